@@ -1,0 +1,132 @@
+"""Scenario: one dataclass describes a whole run (STYLE pattern 7).
+
+Loaded from YAML with Drake's ``yaml_load_typed``; unknown keys fail loudly; maps (joint
+dictionaries) replace the defaults instead of merging with them. The defaults are the
+paper's experiment (Table II, Section VII). Every field is documented in the README
+("Scenario fields").
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_file, yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+
+from diagrams.plant import BushingParams, InitialState
+from systems.hand_wrench_sensor import SensorNoise
+
+SCENARIOS_FILE = pathlib.Path(__file__).resolve().parent.parent / "scenarios" / "paper.yaml"
+
+
+def _diag(values):
+    return [[float(values[i]) if i == j else 0.0 for j in range(len(values))]
+            for i in range(len(values))]
+
+
+@dataclass
+class Gains:
+    """Table II. Matrices are full 6 x 6 (row lists); joint gains are per joint name."""
+
+    M_o: list[list[float]] = field(default_factory=lambda: _diag([1.0] * 6))
+    B_o: list[list[float]] = field(default_factory=lambda: _diag([30.0] * 3 + [3.0] * 3))
+    K_o: list[list[float]] = field(default_factory=lambda: _diag([200.0] * 3 + [5.0] * 3))
+    F_star: list[float] = field(default_factory=lambda: [0.0] * 6)
+    # M_j: "M" is the joint-space inertia matrix (Table II); else a per-joint diagonal.
+    M_j: str = "M"
+    M_j_diagonal: dict[str, float] = field(default_factory=dict)
+    B_j_all: float = 20.0
+    B_j: dict[str, float] = field(default_factory=dict)
+    K_j: dict[str, float] = field(default_factory=lambda: {"q1": 600.0, "q9": 600.0})
+    k_P: float = 0.2
+    k_I: float = 0.0
+    integral_limit_N_s: float = 100.0
+
+
+@dataclass
+class ObjectReferenceStep:
+    """A step of the object reference y* at time_s: position offset (m, frame N) and
+    rotation offset (xyz Euler angles, deg, applied in N) from the initial estimate."""
+
+    time_s: float = 1.0
+    position_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rotation_offset_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclass
+class ExternalWrench:
+    """A wrench [force (N); moment (N m)] on the object, about its origin O, from start_time_s
+    for duration_s (inf: stays on), expressed in frame 'world' or 'object'."""
+
+    start_time_s: float = 1.0
+    duration_s: float = math.inf
+    wrench: list[float] = field(default_factory=lambda: [10.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    frame: str = "world"
+
+
+@dataclass
+class OutputOptions:
+    replay: bool = True
+    figures: bool = True
+    log_period_s: float = 0.0  # 0: log every controller tick
+
+
+@dataclass
+class Scenario:
+    description: str = "Section VII: two-hand grasp, position-only task, q1 -> 30, q9 -> -10"
+    grasp: str = "two_hands"
+    task: str = "position_only"
+    selection_matrix: list[list[float]] = field(default_factory=list)  # task: custom
+    annihilator: str = "explicit"
+    projector: str = "inertia_weighted"
+    primary_damping: float = 0.0
+    gains: Gains = field(default_factory=Gains)
+    joint_targets_deg: dict[str, float] = field(
+        default_factory=lambda: {"q1": 30.0, "q9": -10.0})
+    joint_target_time_s: float = 0.0
+    interaction_force_target_N: list[float] = field(default_factory=lambda: [20.0])
+    object_reference_step: Optional[ObjectReferenceStep] = None
+    external_wrench: Optional[ExternalWrench] = None
+    initial_state: InitialState = field(default_factory=InitialState)
+    duration_s: float = 10.0
+    controller_rate_hz: float = 2000.0
+    plant: MultibodyPlantConfig = field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=5e-4))
+    bushing: BushingParams = field(default_factory=BushingParams)
+    sensor_noise: SensorNoise = field(default_factory=SensorNoise)
+    object_mass_kg: Optional[float] = None  # true mass; None: the model file's (2 kg)
+    controller_object_mass_kg: Optional[float] = None  # believed mass; None: true mass
+    torque_limit_N_m: Optional[float] = None
+    output: OutputOptions = field(default_factory=OutputOptions)
+
+    @property
+    def controller_period_s(self) -> float:
+        return 1.0 / self.controller_rate_hz
+
+
+def load_scenario_text(text: str, name: str | None = None) -> Scenario:
+    return yaml_load_typed(schema=Scenario, data=text, child_name=name,
+                           retain_map_defaults=False)
+
+
+def scenario_names(path: str | pathlib.Path = SCENARIOS_FILE) -> list[str]:
+    """The scenario names (top-level keys) of a scenario file."""
+    return [k for k in yaml_load_file(str(path), private=True) if not k.startswith("_")]
+
+
+def load_scenario(name: str | None = None, path: str | pathlib.Path | None = None) -> Scenario:
+    path = pathlib.Path(path) if path is not None else SCENARIOS_FILE
+    return yaml_load_typed(schema=Scenario, filename=str(path), child_name=name,
+                           retain_map_defaults=False)
+
+
+def as_matrix(rows, name, shape=(6, 6)) -> np.ndarray:
+    A = np.asarray(rows, dtype=float)
+    if A.shape != shape:
+        raise ValueError(f"{name} must be {shape[0]} x {shape[1]}, got shape {A.shape}")
+    return A

@@ -1,0 +1,190 @@
+"""Writes the SDFormat model files of this folder from the paper's Table I.
+
+The files are committed; this script is how they were made, and
+``tests/test_models.py`` checks that running it again reproduces them, so the
+numbers below (Table I of the paper) are the single source of the geometry and
+inertia. Run ``python models/generate_models.py`` after changing them.
+
+Geometry (Section VII, Fig. 2 is missing from the paper; see README "Robot"):
+x to the right, y forward, z up, origin at the centre between the shoulders.
+Every body frame sits at the joint that moves it and is parallel to the world
+frame at q = 0, with the arms hanging straight down. Joint axes, expressed in
+the child body frame (= world at q = 0):
+
+    right arm  q1 x  q2 y  q3 z | q4 x (elbow) | q5 z  q6 x  q7 y
+    left arm   q8 x  q9 -y q10 -z | q11 x      | q12 -z q13 x q14 -y
+
+The left arm is the mirror image of the right arm in the plane x = 0: a
+rotation axis a mirrors to -P a with P = diag(-1, 1, 1), so x axes are kept and
+y, z axes flip. Equal joint vectors then give mirrored hand poses.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+HERE = pathlib.Path(__file__).resolve().parent
+
+# Table I (lengths m, masses kg, inertias g m^2 -> kg m^2 below).
+SHOULDER_HALF_WIDTH = 0.2
+UPPER_ARM = dict(length=0.4, mass=7.0, inertia_g=(100.0, 100.0, 1.0))
+LOWER_ARM = dict(length=0.4, mass=7.0, inertia_g=(100.0, 100.0, 1.0))
+HAND = dict(length=0.1, mass=2.0, inertia_g=(8.0, 8.0, 8.0))
+OBJECT = dict(length=0.4, mass=2.0, inertia_g=(8.0, 8.0, 8.0))
+LINK_RADIUS = 0.03
+
+RIGHT_AXES = ["1 0 0", "0 1 0", "0 0 1", "1 0 0", "0 0 1", "1 0 0", "0 1 0"]
+LEFT_AXES = ["1 0 0", "0 -1 0", "0 0 -1", "1 0 0", "0 0 -1", "1 0 0", "0 -1 0"]
+
+
+def _inertial(mass, inertia_g, com_z):
+    ixx, iyy, izz = (1e-3 * v for v in inertia_g)
+    return f"""      <inertial>
+        <pose>0 0 {com_z:g} 0 0 0</pose>
+        <mass>{mass:g}</mass>
+        <inertia><ixx>{ixx:g}</ixx><iyy>{iyy:g}</iyy><izz>{izz:g}</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia>
+      </inertial>"""
+
+
+def _massless():
+    # Intermediate bodies of the spherical shoulder and wrist carry no mass:
+    # Table I lumps all of it into the three links.
+    return """      <inertial>
+        <mass>0</mass>
+        <inertia><ixx>0</ixx><iyy>0</iyy><izz>0</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia>
+      </inertial>"""
+
+
+def _cylinder_visual(name, length, color):
+    return f"""      <visual name="{name}">
+        <pose>0 0 {-length / 2:g} 0 0 0</pose>
+        <geometry><cylinder><radius>{LINK_RADIUS:g}</radius><length>{length:g}</length></cylinder></geometry>
+        <material><diffuse>{color}</diffuse></material>
+      </visual>"""
+
+
+def _link(name, pose, body):
+    return f"""    <link name="{name}">
+      <pose relative_to="{pose[0]}">{pose[1]}</pose>
+{body}
+    </link>"""
+
+
+def _joint(name, parent, child, axis):
+    return f"""    <joint name="{name}" type="revolute">
+      <parent>{parent}</parent>
+      <child>{child}</child>
+      <axis><xyz>{axis}</xyz></axis>
+    </joint>"""
+
+
+def _arm(side, x, first_joint, axes, color):
+    """One 7-DOF arm: spherical shoulder, elbow, spherical wrist, contact frame."""
+    names = [f"q{first_joint + k}" for k in range(7)]
+    links = [
+        f"{side}_shoulder_link1",
+        f"{side}_shoulder_link2",
+        f"{side}_upper_arm",
+        f"{side}_lower_arm",
+        f"{side}_wrist_link1",
+        f"{side}_wrist_link2",
+        f"{side}_hand",
+    ]
+    ua, la, ha = UPPER_ARM["length"], LOWER_ARM["length"], HAND["length"]
+    poses = [
+        ("torso", f"{x:g} 0 0 0 0 0"),
+        (links[0], "0 0 0 0 0 0"),
+        (links[1], "0 0 0 0 0 0"),
+        (links[2], f"0 0 {-ua:g} 0 0 0"),
+        (links[3], f"0 0 {-la:g} 0 0 0"),
+        (links[4], "0 0 0 0 0 0"),
+        (links[5], "0 0 0 0 0 0"),
+    ]
+    bodies = [
+        _massless(),
+        _massless(),
+        _inertial(UPPER_ARM["mass"], UPPER_ARM["inertia_g"], -ua / 2)
+        + "\n" + _cylinder_visual("visual", ua, color),
+        _inertial(LOWER_ARM["mass"], LOWER_ARM["inertia_g"], -la / 2)
+        + "\n" + _cylinder_visual("visual", la, color),
+        _massless(),
+        _massless(),
+        _inertial(HAND["mass"], HAND["inertia_g"], -ha / 2)
+        + "\n" + _cylinder_visual("visual", ha, "0.2 0.2 0.2 1"),
+    ]
+    parents = ["torso"] + links[:-1]
+    out = []
+    for k in range(7):
+        out.append(_link(links[k], poses[k], bodies[k]))
+        out.append(_joint(names[k], parents[k], links[k], axes[k]))
+    out.append(
+        f"""    <frame name="{side}_contact" attached_to="{side}_hand">
+      <pose relative_to="{side}_hand">0 0 {-ha:g} 0 0 0</pose>
+    </frame>"""
+    )
+    return "\n".join(out)
+
+
+def humanoid_sdf():
+    torso = """    <link name="torso">
+      <visual name="visual">
+        <geometry><box><size>0.4 0.15 0.05</size></box></geometry>
+        <material><diffuse>0.6 0.6 0.6 1</diffuse></material>
+      </visual>
+    </link>
+    <joint name="torso_weld" type="fixed">
+      <parent>world</parent>
+      <child>torso</child>
+    </joint>"""
+    right = _arm("right", SHOULDER_HALF_WIDTH, 1, RIGHT_AXES, "0.8 0.3 0.3 1")
+    left = _arm("left", -SHOULDER_HALF_WIDTH, 8, LEFT_AXES, "0.3 0.3 0.8 1")
+    return f"""<?xml version="1.0"?>
+<!-- Generated by models/generate_models.py from Table I; do not edit by hand. -->
+<sdf version="1.9">
+  <model name="humanoid">
+{torso}
+{right}
+{left}
+  </model>
+</sdf>
+"""
+
+
+def object_sdf():
+    length = OBJECT["length"]
+    return f"""<?xml version="1.0"?>
+<!-- Generated by models/generate_models.py from Table I; do not edit by hand. -->
+<sdf version="1.9">
+  <model name="object">
+    <link name="object">
+{_inertial(OBJECT["mass"], OBJECT["inertia_g"], 0.0)}
+      <visual name="visual">
+        <geometry><box><size>{length:g} 0.05 0.05</size></box></geometry>
+        <material><diffuse>0.9 0.7 0.1 1</diffuse></material>
+      </visual>
+    </link>
+    <frame name="contact_1" attached_to="object">
+      <pose relative_to="object">{length / 2:g} 0 0 0 0 0</pose>
+    </frame>
+    <frame name="contact_2" attached_to="object">
+      <pose relative_to="object">{-length / 2:g} 0 0 0 0 0</pose>
+    </frame>
+  </model>
+</sdf>
+"""
+
+
+FILES = {
+    "humanoid_two_arm.sdf": humanoid_sdf,
+    "object_bar.sdf": object_sdf,
+}
+
+
+def main():
+    for name, make in FILES.items():
+        (HERE / name).write_text(make())
+        print(f"wrote {HERE / name}")
+
+
+if __name__ == "__main__":
+    main()

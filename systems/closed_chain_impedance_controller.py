@@ -1,0 +1,241 @@
+"""ClosedChainImpedanceController: the multi-priority object impedance law, eqs. (20)-(22).
+
+Primary task, object impedance (1) on the DOFs selected by S (Section III C):
+
+    ydd* = M_o^-1 (F - F* - B_o ydot - K_o dy)                              (22a)
+
+dy = [p_O - p_O*; angle-axis of R_NO R_NO*^T] (rotation from desired to actual, frame N),
+ydot = [v; w] the velocity estimate (19), F the external wrench estimate (18).
+
+Closed-chain transformation (10)-(11), E the annihilator of G S_perp (eq. 8):
+
+    qdd* = J^+ (G^ ydd* + h^ - (E Jdot) qdot) + N_j qdd_ns*                 (21)
+    qdd_ns* = M_j^-1 (tau_f - B_j qdot - K_j (q - q*))                      (22b)
+
+with J^ = E J, G^ = E G S^+ S, h^ = E h, and h of (3)-(4) built from the estimated w, r_i,
+the rigid-fit residual v_rel_i and the commanded relative accelerations a_rel_i of (15).
+
+Inverse dynamics (20), (17):
+
+    tau = M qdd* + c - tau_f,   tau_f = -J^T f                              (20)
+
+f are the measured contact wrenches ON the object, so -f acts on the hands.
+
+Options:
+- ``projector='plain'`` (the paper's): J^+ = J^T (J J^T)^-1, N_j = I - J^+ J.
+  ``projector='inertia_weighted'``: J^# = M^-1 J^T (J M^-1 J^T)^-1 for both the primary
+  term and N_j = I - J^# J (dynamically consistent: tau_f then cannot leak through M^-1
+  into the primary task; see READING-NOTES).
+- ``annihilator='explicit'`` uses Section IV's forms where they exist (else numerical);
+  ``'numerical'`` always uses the SVD annihilator.
+- ``primary_damping``: lambda of a damped least-squares J^+ = J^T (J J^T + lambda^2 I)^-1
+  for the primary term near singular configurations. N_j stays exact (built from the
+  undamped, rank-revealing pseudo-inverse) so the secondary task never disturbs the
+  primary one.
+- ``torque_limit_N_m``: per-joint saturation of tau (None: no limit).
+
+M_j = M (the joint-space inertia) by default, as in Table II.
+
+Ports (all in N, SI units; spatial vectors [linear; angular]):
+- input ``arm_kinematics`` (abstract ArmKinematicsData), ``grasp_estimate`` (abstract),
+  ``object_external_wrench_estimated`` (6), ``hand_wrench_measured`` (m),
+  ``contact_relative_acceleration_commanded`` (3n), ``object_pose_desired``
+  ([p (m); quaternion wxyz], 7), ``joint_position_desired`` (nq, rad).
+- output ``joint_torque_commanded`` (nq, N m), ``joint_acceleration_commanded``
+  (qdd*, rad/s^2), ``object_acceleration_commanded`` (ydd*, 6),
+  ``object_pose_error`` (dy, 6), ``torque_saturated`` (1: 1.0 when any joint saturated).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
+from pydrake.math import RotationMatrix
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from systems.arm_kinematics import ArmKinematicsData
+from systems.closed_chain import (
+    TaskSelection,
+    annihilator,
+    closed_chain,
+    contact_types_of,
+    num_constraints,
+    velocity_product,
+)
+from systems.object_state_estimator import GraspEstimate
+
+PROJECTORS = ("plain", "inertia_weighted")
+
+
+@dataclass
+class ImpedanceGains:
+    """Table II. M_j None means M_j = M, the joint-space inertia matrix."""
+
+    M_o: np.ndarray
+    B_o: np.ndarray
+    K_o: np.ndarray
+    B_j: np.ndarray
+    K_j: np.ndarray
+    F_star: np.ndarray
+    M_j: np.ndarray | None = None
+
+
+@dataclass
+class ControlOutput:
+    tau: np.ndarray
+    qdd: np.ndarray
+    ydd: np.ndarray
+    dy: np.ndarray
+    saturated: bool
+
+
+def orientation_error(R, R_des) -> np.ndarray:
+    """Angle-axis vector (angle * unit axis, frame N) of the rotation R R_des^T that takes
+    the desired orientation to the actual one."""
+    aa = RotationMatrix(R @ R_des.T).ToAngleAxis()
+    return aa.angle() * aa.axis()
+
+
+def pose_error(p, R, pose_des) -> np.ndarray:
+    """dy of eq. (1): [p - p*; angle-axis(R R*^T)]; pose_des = [p*; quaternion wxyz]."""
+    q = np.asarray(pose_des[3:], float)
+    R_des = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+    return np.concatenate([p - pose_des[:3], orientation_error(R, R_des)])
+
+
+class ClosedChainImpedanceController(LeafSystem):
+    def __init__(self, grasp, task: TaskSelection, gains: ImpedanceGains, num_joints: int,
+                 annihilator_method: str = "explicit", projector: str = "plain",
+                 primary_damping: float = 0.0, torque_limit_N_m=None):
+        super().__init__()
+        self._types = contact_types_of(grasp)
+        self._grasp = grasp
+        self._task = task
+        if projector not in PROJECTORS:
+            raise ValueError(f"unknown projector {projector!r}; expected one of {PROJECTORS}")
+        if annihilator_method not in ("explicit", "numerical"):
+            raise ValueError(f"unknown annihilator {annihilator_method!r}; "
+                             "expected 'explicit' or 'numerical'")
+        if not (np.isfinite(primary_damping) and primary_damping >= 0):
+            raise ValueError(f"primary_damping must be finite and >= 0, got {primary_damping}")
+        self._projector = projector
+        self._method = annihilator_method
+        self._lambda2 = float(primary_damping) ** 2
+        nq = num_joints
+        self._nq = nq
+        self._gains = gains
+        self._M_o_inv = np.linalg.inv(gains.M_o)
+        self._M_j_inv = None if gains.M_j is None else np.linalg.inv(gains.M_j)
+        self._SpS = task.S_plus @ task.S
+        self._limit = None if torque_limit_N_m is None else np.broadcast_to(
+            np.asarray(torque_limit_N_m, float), (nq,)).copy()
+        m = num_constraints(self._types)
+        n = len(self._types)
+        self.arm_kinematics_input = self.DeclareAbstractInputPort(
+            "arm_kinematics", AbstractValue.Make(ArmKinematicsData(*([None] * 8))))
+        self.grasp_estimate_input = self.DeclareAbstractInputPort(
+            "grasp_estimate", AbstractValue.Make(GraspEstimate(*([None] * 7))))
+        self.external_wrench_input = self.DeclareVectorInputPort(
+            "object_external_wrench_estimated", 6)
+        self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured", m)
+        self.relative_acceleration_input = self.DeclareVectorInputPort(
+            "contact_relative_acceleration_commanded", 3 * n)
+        self.object_pose_desired_input = self.DeclareVectorInputPort("object_pose_desired", 7)
+        self.joint_position_desired_input = self.DeclareVectorInputPort(
+            "joint_position_desired", nq)
+        inputs = [self.arm_kinematics_input, self.grasp_estimate_input,
+                  self.external_wrench_input, self.hand_wrench_input,
+                  self.relative_acceleration_input, self.object_pose_desired_input,
+                  self.joint_position_desired_input]
+        self._control = self.DeclareCacheEntry(
+            "control law (20)-(22)",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(ControlOutput(
+                    np.zeros(nq), np.zeros(nq), np.zeros(6), np.zeros(6), False)),
+                calc=self._calc_control),
+            {p.ticket() for p in inputs},
+        )
+        deps = {self._control.ticket()}
+        self.joint_torque_output = self.DeclareVectorOutputPort(
+            "joint_torque_commanded", nq,
+            lambda c, o: o.SetFromVector(self._control.Eval(c).tau), prerequisites_of_calc=deps)
+        self.joint_acceleration_output = self.DeclareVectorOutputPort(
+            "joint_acceleration_commanded", nq,
+            lambda c, o: o.SetFromVector(self._control.Eval(c).qdd), prerequisites_of_calc=deps)
+        self.object_acceleration_output = self.DeclareVectorOutputPort(
+            "object_acceleration_commanded", 6,
+            lambda c, o: o.SetFromVector(self._control.Eval(c).ydd), prerequisites_of_calc=deps)
+        self.object_pose_error_output = self.DeclareVectorOutputPort(
+            "object_pose_error", 6,
+            lambda c, o: o.SetFromVector(self._control.Eval(c).dy), prerequisites_of_calc=deps)
+        self.torque_saturated_output = self.DeclareVectorOutputPort(
+            "torque_saturated", 1,
+            lambda c, o: o.SetFromVector([float(self._control.Eval(c).saturated)]),
+            prerequisites_of_calc=deps)
+
+    @property
+    def task(self):
+        return self._task
+
+    def compute(self, kin: ArmKinematicsData, est: GraspEstimate, F, f, a_rel, pose_des,
+                q_des) -> ControlOutput:
+        """The control law for one sample; the LeafSystem calls this, tests may too."""
+        g = self._gains
+        dy = pose_error(est.p_NO, est.R_NO, pose_des)
+        ydd = self._M_o_inv @ (F - g.F_star - g.B_o @ est.ydot - g.K_o @ dy)
+        n = len(self._types)
+        h = velocity_product(est.ydot[3:], est.r, self._types, est.v_rel,
+                             np.reshape(a_rel, (n, 3)))
+        E = annihilator(self._grasp, self._task, est.G, est.r, self._method)
+        cc = closed_chain(E, kin.J, kin.Jdot_v, est.G, self._task, h)
+        Jh = cc.J_hat
+        rhs = cc.G_hat @ ydd + cc.h_hat - cc.Jdot_v_hat
+        tau_f = -kin.J.T @ f
+        M = kin.M
+        M_j_inv_rhs = (np.linalg.solve(M, tau_f - g.B_j @ kin.v - g.K_j @ (kin.q - q_des))
+                       if self._M_j_inv is None else
+                       self._M_j_inv @ (tau_f - g.B_j @ kin.v - g.K_j @ (kin.q - q_des)))
+        if self._projector == "plain":
+            A = Jh @ Jh.T
+            W_JT = Jh.T
+        else:
+            W_JT = np.linalg.solve(M, Jh.T)  # M^-1 J^T
+            A = Jh @ W_JT
+        primary = W_JT @ self._solve(A, rhs, self._lambda2)
+        # N qdd_ns = qdd_ns - J^# (J qdd_ns), with the exact (undamped) J^#.
+        null = M_j_inv_rhs - W_JT @ self._solve(A, Jh @ M_j_inv_rhs, 0.0)
+        qdd = primary + null
+        tau = M @ qdd + kin.c - tau_f
+        saturated = False
+        if self._limit is not None:
+            clipped = np.clip(tau, -self._limit, self._limit)
+            saturated = bool(np.any(clipped != tau))
+            tau = clipped
+        return ControlOutput(tau, qdd, ydd, dy, saturated)
+
+    @staticmethod
+    def _solve(A, b, lambda2):
+        """x = (A + lambda^2 I)^-1 b for symmetric positive semi-definite A; an exact
+        rank-revealing pseudo-inverse solve when A is singular and lambda is 0."""
+        if lambda2 > 0.0:
+            return np.linalg.solve(A + lambda2 * np.eye(A.shape[0]), b)
+        try:
+            L = np.linalg.cholesky(A)
+        except np.linalg.LinAlgError:
+            return np.linalg.lstsq(A, b, rcond=1e-10)[0]
+        y = np.linalg.solve(L, b)
+        return np.linalg.solve(L.T, y)
+
+    def _calc_control(self, context, value):
+        value.set_value(self.compute(
+            self.arm_kinematics_input.Eval(context),
+            self.grasp_estimate_input.Eval(context),
+            self.external_wrench_input.Eval(context),
+            self.hand_wrench_input.Eval(context),
+            self.relative_acceleration_input.Eval(context),
+            self.object_pose_desired_input.Eval(context),
+            self.joint_position_desired_input.Eval(context),
+        ))

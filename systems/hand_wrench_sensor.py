@@ -1,0 +1,118 @@
+"""HandWrenchSensor: the wrench each hand (or fingertip) applies on the object, as a
+force/torque sensor at the contact would report it.
+
+For contact i this is f_i (force, N) and, for a hand, t_i (moment about the hand's contact
+point A_i, N m), both expressed in the ground frame N: the entries of f in eqs. (14), (17),
+(18). They are the bushing's own force, not a re-derivation of the bushing law:
+Drake's LinearBushingRollPitchYaw::CalcBushingSpatialForceOnFrameC gives F_C_C, the force on
+the object-side frame C about Co expressed in C; it is rotated to N and shifted from Co to
+the hand point Ao, F_Ao = F_Co.Shift(p_CoAo).
+
+Optional measurement errors, off by default: a constant bias and white Gaussian noise, the
+noise drawn once per sensor tick k = round(t / period) from a generator seeded by
+(seed, k), so a run is reproducible and the noise needs no state.
+
+Ordering: the paper's, [f_1; t_1; f_2; t_2] for hands, [f_1; f_2; f_3] for fingers.
+
+Ports:
+- input  ``plant_state``: the simulated plant's full state [q; v].
+- output ``hand_wrench_measured``: f, 6 per hand, 3 per finger (N, N m, frame N).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from systems.closed_chain import CONTACT_SIZE, HAND, num_constraints
+
+
+@dataclass
+class SensorNoise:
+    """Force/torque sensor errors (per axis, frame N)."""
+
+    force_std_N: float = 0.0
+    torque_std_N_m: float = 0.0
+    force_bias_N: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    torque_bias_N_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    seed: int = 0
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.force_std_N or self.torque_std_N_m or np.any(self.force_bias_N)
+                    or np.any(self.torque_bias_N_m))
+
+
+def bushing_wrench_on_object(bushing, plant_context):
+    """(force, moment about the hand frame origin Ao), both in N, on the object (frame C)."""
+    F_C_C = bushing.CalcBushingSpatialForceOnFrameC(plant_context)
+    X_NC = bushing.frameC().CalcPoseInWorld(plant_context)
+    p_NAo = bushing.frameA().CalcPoseInWorld(plant_context).translation()
+    F_Co_N = F_C_C.Rotate(X_NC.rotation())
+    F_Ao_N = F_Co_N.Shift(p_NAo - X_NC.translation())
+    return F_Ao_N.translational(), F_Ao_N.rotational()
+
+
+class HandWrenchSensor(LeafSystem):
+    def __init__(self, plant, bushings, contact_types, noise: SensorNoise | None = None,
+                 period_s: float = 5e-4):
+        super().__init__()
+        if len(bushings) != len(contact_types):
+            raise ValueError(f"{len(bushings)} bushings for {len(contact_types)} contacts")
+        self._plant = plant
+        self._bushings = list(bushings)
+        self._types = tuple(contact_types)
+        self._noise = noise or SensorNoise()
+        self._period = period_s
+        self._m = num_constraints(self._types)
+        self._bias = self._stacked(self._noise.force_bias_N, self._noise.torque_bias_N_m)
+        self._std = self._stacked([self._noise.force_std_N] * 3,
+                                  [self._noise.torque_std_N_m] * 3)
+        self.plant_state_input = self.DeclareVectorInputPort(
+            "plant_state", plant.num_multibody_states())
+        self._scratch = self.DeclareCacheEntry(
+            "plant context at the sampled state",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
+                calc=self._calc_scratch),
+            {self.plant_state_input.ticket()},
+        )
+        self.hand_wrench_output = self.DeclareVectorOutputPort(
+            "hand_wrench_measured", self._m, self._calc_wrench,
+            prerequisites_of_calc={self._scratch.ticket(), self.time_ticket()})
+
+    def _stacked(self, lin, ang):
+        out = np.zeros(self._m)
+        row = 0
+        for kind in self._types:
+            out[row:row + 3] = lin
+            if kind == HAND:
+                out[row + 3:row + 6] = ang
+            row += CONTACT_SIZE[kind]
+        return out
+
+    def _calc_scratch(self, context, value):
+        self._plant.SetPositionsAndVelocities(
+            value.get_mutable_value(), self.plant_state_input.Eval(context))
+
+    def true_wrench(self, plant_context) -> np.ndarray:
+        out = np.zeros(self._m)
+        row = 0
+        for bushing, kind in zip(self._bushings, self._types):
+            force, moment = bushing_wrench_on_object(bushing, plant_context)
+            out[row:row + 3] = force
+            if kind == HAND:
+                out[row + 3:row + 6] = moment
+            row += CONTACT_SIZE[kind]
+        return out
+
+    def _calc_wrench(self, context, output):
+        f = self.true_wrench(self._scratch.Eval(context))
+        if self._noise.enabled:
+            tick = int(round(context.get_time() / self._period))
+            rng = np.random.default_rng((int(self._noise.seed), tick))
+            f = f + self._bias + self._std * rng.standard_normal(self._m)
+        output.SetFromVector(f)
