@@ -5,7 +5,6 @@ paper's initial state (Section VII); `make_controller_plant` builds the controll
 arm-only model from the same files, as a real robot controller would hold.
 """
 
-from __future__ import annotations
 
 import dataclasses
 import pathlib

@@ -6,7 +6,6 @@ paper's experiment (Table II, Section VII). Every field is documented in the REA
 ("Scenario fields").
 """
 
-from __future__ import annotations
 
 import math
 import pathlib

@@ -19,7 +19,6 @@ Ports:
 - output ``hand_wrench_measured``: f, 6 per hand, 3 per finger (N, N m, frame N).
 """
 
-from __future__ import annotations
 
 from dataclasses import dataclass, field
 

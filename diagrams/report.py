@@ -1,0 +1,74 @@
+"""Running several scenarios and reporting them against the paper's Section VII."""
+
+import os
+import pathlib
+import sys
+import tempfile
+
+from diagrams.run import simulate, write_results
+
+PAPER = {
+    "paper_position_only": "joints reach 30 / -10 deg with no steady-state error; "
+                           "position held; object rotates; f12 -> 20 N",
+    "paper_full_pose": "joints stall at q1 = 1 deg, q9 = -6 deg (paper's Fig. 2 kinematics)",
+}
+
+
+def _row(name, s):
+    j = s["joints_final_deg"]
+    f = s["interaction_force_final_N"]
+    settle = s["interaction_force_settling_s"]
+    other = s["internal_force_other_max_N"]
+    return (f"{name:38s} q1 {j.get('q1', float('nan')):7.2f}  q9 {j.get('q9', float('nan')):7.2f}"
+            f"  drift {1e3 * s['object_position_drift_max_m']:7.2f} mm"
+            f"  rot {s['object_rotation_final_deg']:6.1f} deg"
+            f"  f {', '.join(f'{v:.2f}' for v in f)} N"
+            f"  settle {', '.join('n/a' if v is None else f'{v:.3f}' for v in settle)} s"
+            f"  other {'n/a' if other is None else f'{other:.2f}'}"
+            f"{'  DIVERGED' if s['diverged'] else ''}")
+
+
+def run_many(runs, out: pathlib.Path, replay=True, progress=True) -> int:
+    meshcat = None
+    if replay:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+    results = {}
+    status = 0
+    for name, scenario in runs:
+        print(f"{name}: {scenario.description}", file=sys.stderr)
+        if meshcat is not None:
+            meshcat.Delete()
+            meshcat.DeleteRecording()
+        result = simulate(scenario, name=name, meshcat=meshcat, progress=progress)
+        html = meshcat.StaticHtml() if meshcat is not None else None
+        write_results(result, out / name, replay_html=html,
+                      figures=scenario.output.figures)
+        for note in result.notes:
+            if note not in _said:
+                print(note, file=sys.stderr)
+                _said.add(note)
+        results[name] = result
+        if result.summary["diverged"]:
+            print(f"  diverged: {result.summary['diverged_reason']}", file=sys.stderr)
+            status = 1
+    # The paper's Fig. 4 shows the full-pose comparison beside the position-only run.
+    if "paper_position_only" in results and "paper_full_pose" in results:
+        from diagrams.figures import fig_joint_angles
+
+        target = out / "paper_position_only" / "fig4_joint_angles.png"
+        fd, tmp = tempfile.mkstemp(suffix=".png", dir=target.parent)
+        os.close(fd)
+        fig_joint_angles(results["paper_position_only"], tmp, results["paper_full_pose"])
+        os.replace(tmp, target)
+    print("\nResults (final values; drift = max |p(t) - p(0)| of the true object):")
+    for name, r in results.items():
+        print(_row(name, r.summary))
+        if name in PAPER:
+            print(f"{'':38s} paper: {PAPER[name]}")
+        print(f"{'':38s} -> {r.out_dir}")
+    return status
+
+
+_said = set()

@@ -1,0 +1,222 @@
+"""Loading and checking scenarios before anything runs.
+
+Every check raises ScenarioError with one message naming the scenario, the field, the bad
+value and what was expected. `run_experiment.py` prints it and exits with status 2.
+"""
+
+import math
+import pathlib
+
+import numpy as np
+
+from diagrams.plant import GRASP_MODELS, grasp_model, make_controller_plant, robot_joint_names
+from diagrams.scenario import SCENARIOS_FILE, Scenario, load_scenario, scenario_names
+from systems.closed_chain import TASK_TYPES, ClosedChainError, contact_pairs, task_selection
+from systems.closed_chain_impedance_controller import PROJECTORS
+from systems.external_wrench_source import FRAMES
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot run, with a message for the user."""
+
+
+_JOINT_NAMES = {}
+
+
+def joint_names_of(grasp: str):
+    if grasp not in _JOINT_NAMES:
+        plant = make_controller_plant(grasp_model(grasp))
+        instance = plant.GetModelInstanceByName("humanoid") if plant.HasModelInstanceNamed(
+            "humanoid") else plant.GetModelInstanceByName(
+                pathlib.Path(grasp_model(grasp).robot_file).stem)
+        _JOINT_NAMES[grasp] = robot_joint_names(plant, instance)
+    return _JOINT_NAMES[grasp]
+
+
+class _Checker:
+    def __init__(self, name):
+        self.name = name
+
+    def fail(self, field, value, expected):
+        raise ScenarioError(f"scenario {self.name!r}: {field} = {value!r}: expected {expected}")
+
+    def finite(self, field, value, shape=None):
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            self.fail(field, value, "numbers")
+        if shape is not None and a.shape != shape:
+            self.fail(field, value, f"shape {shape} (got shape {a.shape})")
+        if not np.all(np.isfinite(a)):
+            self.fail(field, value, "finite numbers")
+        return a
+
+    def positive(self, field, value, allow_zero=False, allow_inf=False):
+        if value is None or not isinstance(value, (int, float)) or math.isnan(value) or (
+                math.isinf(value) and not allow_inf):
+            self.fail(field, value, "a finite number" if not allow_inf else "a number")
+        if value < 0 or (value == 0 and not allow_zero):
+            self.fail(field, value, "a number >= 0" if allow_zero else "a number > 0")
+
+    def matrix(self, field, value, definite):
+        A = self.finite(field, value, (6, 6))
+        if not np.allclose(A, A.T, rtol=0, atol=1e-12 * max(1.0, np.abs(A).max())):
+            self.fail(field, value, "a symmetric 6 x 6 matrix")
+        eig = np.linalg.eigvalsh(A)
+        if definite and eig.min() <= 0:
+            self.fail(field, value, f"a positive definite matrix (smallest eigenvalue "
+                                    f"{eig.min():g})")
+        if not definite and eig.min() < -1e-12 * max(1.0, eig.max()):
+            self.fail(field, value, f"a positive semi-definite matrix (smallest eigenvalue "
+                                    f"{eig.min():g})")
+
+    def joints(self, field, mapping, names, allow_zero=True, nonneg=True):
+        for joint, v in mapping.items():
+            if joint not in names:
+                self.fail(f"{field}.{joint}", v, f"a joint name, one of {names}")
+            if nonneg:
+                self.positive(f"{field}.{joint}", v, allow_zero=allow_zero)
+            else:
+                self.finite(f"{field}.{joint}", v)
+
+
+def validate(sc: Scenario, name: str) -> Scenario:
+    c = _Checker(name)
+    if sc.grasp not in GRASP_MODELS:
+        c.fail("grasp", sc.grasp, f"one of {sorted(GRASP_MODELS)}")
+    if sc.task not in TASK_TYPES:
+        c.fail("task", sc.task, f"one of {list(TASK_TYPES)}")
+    if sc.task == "custom":
+        if not sc.selection_matrix:
+            c.fail("selection_matrix", sc.selection_matrix, "a p x 6 matrix for task 'custom'")
+        try:
+            task_selection("custom", sc.selection_matrix)
+        except ClosedChainError as e:
+            c.fail("selection_matrix", sc.selection_matrix, str(e))
+    elif sc.selection_matrix:
+        c.fail("selection_matrix", sc.selection_matrix, "empty unless task is 'custom'")
+    if sc.annihilator not in ("explicit", "numerical"):
+        c.fail("annihilator", sc.annihilator, "'explicit' or 'numerical'")
+    if sc.projector not in PROJECTORS:
+        c.fail("projector", sc.projector, f"one of {list(PROJECTORS)}")
+    c.positive("primary_damping", sc.primary_damping, allow_zero=True)
+    names = joint_names_of(sc.grasp)
+    g = sc.gains
+    c.matrix("gains.M_o", g.M_o, definite=True)
+    c.matrix("gains.B_o", g.B_o, definite=True)
+    c.matrix("gains.K_o", g.K_o, definite=False)
+    c.finite("gains.F_star", g.F_star, (6,))
+    if g.M_j not in ("M", "diagonal"):
+        c.fail("gains.M_j", g.M_j, "'M' (the joint-space inertia) or 'diagonal'")
+    if g.M_j == "diagonal":
+        c.joints("gains.M_j_diagonal", g.M_j_diagonal, names, allow_zero=False)
+        missing = [n for n in names if n not in g.M_j_diagonal]
+        if missing:
+            c.fail("gains.M_j_diagonal", g.M_j_diagonal, f"a positive value for every joint "
+                                                         f"(missing {missing})")
+    elif g.M_j_diagonal:
+        c.fail("gains.M_j_diagonal", g.M_j_diagonal, "empty unless gains.M_j is 'diagonal'")
+    c.positive("gains.B_j_all", g.B_j_all)
+    c.joints("gains.B_j", g.B_j, names, allow_zero=False)
+    c.joints("gains.K_j", g.K_j, names, allow_zero=True)
+    c.positive("gains.k_P", g.k_P, allow_zero=True)
+    c.positive("gains.k_I", g.k_I, allow_zero=True)
+    c.positive("gains.integral_limit_N_s", g.integral_limit_N_s, allow_inf=True)
+    c.joints("joint_targets_deg", sc.joint_targets_deg, names, nonneg=False)
+    c.positive("joint_target_time_s", sc.joint_target_time_s, allow_zero=True)
+    n_pairs = len(contact_pairs(len(grasp_model(sc.grasp).contact_types)))
+    f_t = c.finite("interaction_force_target_N", sc.interaction_force_target_N)
+    if f_t.ndim != 1 or len(f_t) not in (1, n_pairs):
+        c.fail("interaction_force_target_N", sc.interaction_force_target_N,
+               f"a list of 1 or {n_pairs} forces (one per contact pair)")
+    if sc.object_reference_step is not None:
+        s = sc.object_reference_step
+        c.positive("object_reference_step.time_s", s.time_s, allow_zero=True)
+        c.finite("object_reference_step.position_offset_m", s.position_offset_m, (3,))
+        c.finite("object_reference_step.rotation_offset_deg", s.rotation_offset_deg, (3,))
+    if sc.external_wrench is not None:
+        w = sc.external_wrench
+        c.positive("external_wrench.start_time_s", w.start_time_s, allow_zero=True)
+        c.positive("external_wrench.duration_s", w.duration_s, allow_inf=True)
+        c.finite("external_wrench.wrench", w.wrench, (6,))
+        if w.frame not in FRAMES:
+            c.fail("external_wrench.frame", w.frame, f"one of {list(FRAMES)}")
+    ini = sc.initial_state
+    c.joints("initial_state.joint_positions_deg", ini.joint_positions_deg, names, nonneg=False)
+    c.finite("initial_state.object_position_m", ini.object_position_m, (3,))
+    c.finite("initial_state.object_rpy_deg", ini.object_rpy_deg, (3,))
+    c.positive("duration_s", sc.duration_s)
+    c.positive("controller_rate_hz", sc.controller_rate_hz)
+    c.positive("plant.time_step", sc.plant.time_step)
+    ratio = sc.controller_period_s / sc.plant.time_step
+    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        c.fail("controller_rate_hz", sc.controller_rate_hz,
+               f"a rate whose period is a whole multiple of plant.time_step = "
+               f"{sc.plant.time_step} s")
+    b = sc.bushing
+    for field in ("force_stiffness_N_per_m", "torque_stiffness_N_m_per_rad"):
+        a = c.finite(f"bushing.{field}", getattr(b, field), (3,))
+        if np.any(a <= 0):
+            c.fail(f"bushing.{field}", getattr(b, field), "three stiffnesses > 0")
+    for field in ("force_damping_N_s_per_m", "torque_damping_N_m_s_per_rad"):
+        a = c.finite(f"bushing.{field}", getattr(b, field), (3,))
+        if np.any(a < 0):
+            c.fail(f"bushing.{field}", getattr(b, field), "three dampings >= 0")
+    n = sc.sensor_noise
+    c.positive("sensor_noise.force_std_N", n.force_std_N, allow_zero=True)
+    c.positive("sensor_noise.torque_std_N_m", n.torque_std_N_m, allow_zero=True)
+    c.finite("sensor_noise.force_bias_N", n.force_bias_N, (3,))
+    c.finite("sensor_noise.torque_bias_N_m", n.torque_bias_N_m, (3,))
+    for field in ("object_mass_kg", "controller_object_mass_kg", "torque_limit_N_m"):
+        if getattr(sc, field) is not None:
+            c.positive(field, getattr(sc, field))
+    c.positive("output.log_period_s", sc.output.log_period_s, allow_zero=True)
+    return sc
+
+
+def _load(path, name):
+    try:
+        return load_scenario(name, path)
+    except RuntimeError as e:  # Drake's yaml reports unknown keys and type errors this way
+        raise ScenarioError(f"scenario {name!r} in {path}: {e}") from None
+    except Exception as e:  # malformed YAML (yaml.YAMLError and friends)
+        raise ScenarioError(f"scenario file {path}: cannot parse: {e}") from None
+
+
+def load_runs(config=None, names=None, duration=None):
+    """[(name, Scenario)] to run: names from the scenario file (default scenarios/paper.yaml),
+    'all' for every one; a --config file whose top level is one scenario runs as its stem."""
+    path = pathlib.Path(config) if config is not None else SCENARIOS_FILE
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist or is not a file")
+    try:
+        path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"scenario file {str(path)!r} cannot be read: {e}") from None
+    try:
+        available = scenario_names(path)
+    except Exception as e:
+        raise ScenarioError(f"scenario file {str(path)!r}: malformed YAML: {e}") from None
+    fields = set(Scenario.__dataclass_fields__)
+    single = bool(available) and set(available) <= fields
+    if not available:
+        raise ScenarioError(f"scenario file {str(path)!r} holds no scenario")
+    if single:
+        if names:
+            raise ScenarioError(f"scenario file {str(path)!r} holds a single scenario at its "
+                                f"top level; --scenario {names} does not apply")
+        runs = [(path.stem, _load(path, None))]
+    else:
+        names = names or available
+        if "all" in names:
+            names = available
+        for n in names:
+            if n not in available:
+                raise ScenarioError(f"unknown scenario {n!r}; {path.name} has {available}")
+        runs = [(n, _load(path, n)) for n in names]
+    if duration is not None:
+        for _, sc in runs:
+            sc.duration_s = duration
+    for n, sc in runs:
+        validate(sc, n)
+    return runs

@@ -1,0 +1,45 @@
+# Scenarios of the paper's Section VII and the checks of its Discussion.
+# Every field not given takes the Scenario dataclass default (diagrams/scenario.py), which is
+# the paper's experiment: Table II gains, q1 -> 30 deg, q9 -> -10 deg, f12* = 20 N.
+# Maps (joint dictionaries) replace the default map; they do not merge with it.
+
+# The paper's experiment: two-hand grasp, position-only task (Figs. 3-5).
+paper_position_only:
+  description: "Section VII: two-hand grasp, position-only task, q1 -> 30 deg, q9 -> -10 deg, f12* = 20 N"
+
+# The paper's comparison: the same step with full-pose control.
+paper_full_pose:
+  description: "Section VII comparison: the same step with full-pose control"
+  task: full_pose
+
+# The paper's plain projector N_j = I - J^+ J (the default uses the inertia-weighted one;
+# see README "Faithful where it can be").
+paper_position_only_plain_projector:
+  description: "The paper's experiment with the paper's plain null-space projector"
+  projector: plain
+
+# Orientation-only control with the same arms and the same joint step.
+orientation_only:
+  description: "Two-hand grasp, orientation-only task, same joint step: the position is free"
+  task: orientation_only
+
+# A 10 N push along x on the position-only task; q1 and q9 held at their initial angles.
+push_position_only:
+  description: "10 N step push along x at t = 0.5 s on the position-only task; compare with eq. (1)"
+  duration_s: 3.0
+  joint_targets_deg: {}
+  external_wrench:
+    start_time_s: 0.5
+    wrench: [10.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    frame: world
+
+# A 5 cm step of the object's reference position along x, full pose; q1, q9 held.
+reference_step_full_pose:
+  description: "5 cm step of the object reference along x at t = 0.5 s, full-pose task"
+  task: full_pose
+  duration_s: 3.0
+  joint_targets_deg: {}
+  object_reference_step:
+    time_s: 0.5
+    position_offset_m: [0.05, 0.0, 0.0]
+    rotation_offset_deg: [0.0, 0.0, 0.0]
