@@ -162,7 +162,7 @@ def fig_response(result, path):
     m_obj = result.experiment.systems["wrench_estimator"]._mass
     fig, axs = plt.subplots(len(axes), 1, figsize=(7, 3.6 * len(axes)), squeeze=False)
     for ax, (k, amp, t0) in zip(axs[:, 0], axes):
-        i0 = int(np.searchsorted(t, t0))
+        i0 = min(int(np.searchsorted(t, t0)), len(t) - 1)
         est = log["object_pose_estimated"][:, k] - log["object_pose_estimated"][i0, k]
         true = log["object_state_true"][:, 4 + k] - log["object_state_true"][i0, 4 + k]
         tt = np.clip(t - t0, 0.0, None)

@@ -1,0 +1,69 @@
+"""The closed loop on the two-arm diagram, one short run per task type (issue 3): the
+selected object DOFs hold their impedance while the free ones move."""
+
+import numpy as np
+import pytest
+
+from diagrams.run import _rotation, simulate
+from diagrams.scenario import load_scenario
+
+DURATION = 0.4
+
+
+def _run(task, **changes):
+    sc = load_scenario("paper_position_only")
+    sc.task = task
+    for k, v in changes.items():
+        setattr(sc, k, v)
+    return simulate(sc, name=f"test_{task}", duration_s=DURATION, progress=False)
+
+
+def _position_change(log):
+    p = log["object_state_true"][:, 4:7]
+    return np.max(np.linalg.norm(p - p[0], axis=1))
+
+
+def _rotation_change_deg(log):
+    q = log["object_state_true"]
+    R0 = _rotation(q[0, :4])
+    angles = []
+    for row in q[::20]:
+        c = (np.trace(R0.T @ _rotation(row[:4])) - 1) / 2
+        angles.append(np.degrees(np.arccos(np.clip(c, -1, 1))))
+    return max(angles)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {task: _run(task) for task in ["position_only", "orientation_only", "full_pose"]}
+
+
+def test_position_only_holds_position_and_frees_orientation(runs):
+    r = runs["position_only"]
+    assert not r.summary["diverged"]
+    assert _position_change(r.log) < 1e-3
+    assert _rotation_change_deg(r.log) > 5.0
+    assert r.summary["joints_final_deg"]["q1"] > 10.0
+
+
+def test_orientation_only_holds_orientation_and_frees_position(runs):
+    r = runs["orientation_only"]
+    assert not r.summary["diverged"]
+    assert _rotation_change_deg(r.log) < 0.5
+    assert _position_change(r.log) > 5e-3
+
+
+def test_full_pose_holds_both(runs):
+    r = runs["full_pose"]
+    assert not r.summary["diverged"]
+    assert _rotation_change_deg(r.log) < 0.5
+    assert _position_change(r.log) < 1e-3
+    # The joints still move in the arms' own null space (elbow self-motion).
+    q9 = r.summary["joints_final_deg"]["q9"]
+    assert q9 < -3.0
+
+
+def test_squeeze_reaches_target_in_every_task(runs):
+    for task, r in runs.items():
+        f = r.log["interaction_force_measured"][:, 0]
+        assert abs(f[-1] - 20.0) < 0.5, task

@@ -1,0 +1,70 @@
+"""End to end (issue 4): every shipped scenario runs briefly and writes a complete folder."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from diagrams.scenario import SCENARIOS_FILE, scenario_names
+from diagrams.run import LOG_KEYS_DOC, settling_time
+from scripts import run_experiment
+
+SUMMARY_KEYS = {
+    "scenario", "task", "grasp", "sim_time_s", "wall_time_s", "joints_final_deg",
+    "joint_targets_deg", "object_position_drift_max_m", "object_rotation_final_deg",
+    "interaction_force_final_N", "interaction_force_target_N",
+    "interaction_force_settling_s", "internal_force_other_max_N", "diverged",
+}
+
+
+@pytest.mark.parametrize("name", scenario_names(SCENARIOS_FILE))
+def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
+    status = run_experiment.main(["--scenario", name, "--duration", "0.05", "--out",
+                                  str(tmp_path), "--no-replay", "--no-progress"])
+    assert status == 0
+    folder = tmp_path / name
+    for f in ["fig3_object_pose.png", "fig4_joint_angles.png", "fig5_interaction_force.png",
+              "log.npz", "diagram.dot", "summary.json"]:
+        assert (folder / f).is_file(), f
+    summary = json.loads((folder / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["scenario"] == name
+    assert summary["sim_time_s"] == pytest.approx(0.05, abs=1e-3)
+    assert not summary["diverged"]
+    assert set(summary["joints_final_deg"]) == {f"q{k}" for k in range(1, 15)}
+    log = np.load(folder / "log.npz")
+    assert set(LOG_KEYS_DOC) <= set(log.files)
+    assert all(log[k].shape[0] == log["t"].shape[0] for k in log.files)
+    # No partial folders are left behind.
+    assert [p.name for p in tmp_path.iterdir()] == [name]
+    if name.startswith("push") or name.startswith("reference_step"):
+        assert (folder / "fig_response.png").is_file()
+
+
+def test_replay_and_diagram_export(tmp_path):
+    status = run_experiment.main(["--scenario", "paper_position_only", "--duration", "0.02",
+                                  "--out", str(tmp_path), "--no-progress"])
+    assert status == 0
+    html = (tmp_path / "paper_position_only" / "replay.html").read_text()
+    assert html.startswith("<") and "meshcat" in html.lower()
+    dot = (tmp_path / "paper_position_only" / "diagram.dot").read_text()
+    for system in ["controller", "hand_wrench_sensor", "object_state_estimator",
+                   "wrench_estimator", "interaction_force_pi", "arm_kinematics", "plant"]:
+        assert system in dot
+
+
+def test_help_lists_the_flags():
+    out = subprocess.run([sys.executable, "scripts/run_experiment.py", "--help"],
+                         capture_output=True, text=True, check=True).stdout
+    for flag in ["--scenario", "--config", "--out", "--duration", "--no-replay"]:
+        assert flag in out
+
+
+def test_settling_time():
+    t = np.linspace(0, 1, 101)
+    y = 20 * (1 - np.exp(-t / 0.1))
+    # |y - 20| <= 0.4 once exp(-t/0.1) <= 0.02: t >= 0.1 ln 50 = 0.391
+    assert settling_time(t, y, 20.0) == pytest.approx(0.40, abs=0.011)
+    assert np.isnan(settling_time(t, 0 * t, 20.0))
