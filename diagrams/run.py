@@ -94,7 +94,7 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
                 break
             if progress:
                 _progress(t, duration, time.perf_counter() - wall0)
-    except RuntimeError as e:  # Drake throws e.g. on bushing gimbal lock
+    except RuntimeError as e:  # NonFiniteSignal, or Drake's own errors (bushing gimbal lock)
         diverged, reason = True, f"simulation stopped at t = {context.get_time():.4f} s: {e}"
     wall = time.perf_counter() - wall0
     if progress:
@@ -103,6 +103,9 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
         meshcat.StopRecording()
         meshcat.PublishRecording()
     log = collect_log(exp, context)
+    if not diverged:
+        reason = speed_limit_violation(exp, log)
+        diverged = bool(reason)
     summary = summarize(exp, log, wall, diverged, reason)
     summary["scenario"] = name
     return RunResult(exp, log, summary)
@@ -119,10 +122,31 @@ def collect_log(exp: Experiment, context) -> dict:
         n = min(len(t_ref), len(t))
         out[name] = data[:n]
         t_ref = t_ref[:n]
+    # Keep the samples up to the first non-finite (or absurdly large) one: what a diverged
+    # run had until then.
+    n = len(t_ref)
     for name in exp.loggers:
-        out[name] = out[name][: len(t_ref)]
-    out["t"] = t_ref
+        with np.errstate(invalid="ignore"):
+            bad = np.nonzero(~(np.abs(out[name][:n]) < 1e9).all(axis=1))[0]
+        if len(bad):
+            n = int(bad[0])
+    for name in exp.loggers:
+        out[name] = out[name][:n]
+    out["t"] = t_ref[:n]
     return out
+
+
+MAX_SPEED = 20.0  # rad/s: ten times anything these tasks command
+
+
+def speed_limit_violation(exp: Experiment, log: dict) -> str:
+    nq = len(exp.joint_names)
+    speeds = np.abs(log["arm_state"][:, nq:])
+    if speeds.size and speeds.max() > MAX_SPEED:
+        k = int(np.argmax(speeds.max(axis=1) > MAX_SPEED))
+        return (f"joint speed above {MAX_SPEED:g} rad/s at t = {log['t'][k]:.4f} s "
+                "(unstable: check the controller rate, time step and bushing parameters)")
+    return ""
 
 
 def _rotation(quat_wxyz) -> np.ndarray:
@@ -164,6 +188,10 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
     names = exp.joint_names
     nq = len(names)
     t = log["t"]
+    if len(t) < 2:
+        return {"scenario": "", "task": sc.task, "grasp": sc.grasp, "sim_time_s": 0.0,
+                "wall_time_s": wall_s, "diverged": True,
+                "diverged_reason": reason or "no samples were logged"}
     q = log["arm_state"][:, :nq]
     obj = log["object_state_true"]
     p_true = obj[:, 4:7]

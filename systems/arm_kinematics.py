@@ -31,6 +31,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.closed_chain import CONTACT_SIZE, HAND, num_constraints
+from systems.faults import check_finite
 
 
 @dataclass
@@ -93,7 +94,7 @@ class ArmKinematics(LeafSystem):
             M=np.zeros((nv, nv)), c=np.zeros(nv))
 
     def _calc_scratch(self, context, value):
-        x = self.arm_state_input.Eval(context)
+        x = check_finite("arm_state_measured", context, self.arm_state_input.Eval(context))
         self._plant.SetPositionsAndVelocities(value.get_mutable_value(), x)
 
     def _calc_kinematics(self, context, output):

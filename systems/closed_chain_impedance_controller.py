@@ -65,6 +65,7 @@ from systems.closed_chain import (
     num_constraints,
     velocity_product,
 )
+from systems.faults import check_finite
 from systems.object_state_estimator import GraspEstimate
 
 PROJECTORS = ("plain", "inertia_weighted")
@@ -230,12 +231,11 @@ class ClosedChainImpedanceController(LeafSystem):
         return np.linalg.solve(L.T, y)
 
     def _calc_control(self, context, value):
-        value.set_value(self.compute(
-            self.arm_kinematics_input.Eval(context),
-            self.grasp_estimate_input.Eval(context),
-            self.external_wrench_input.Eval(context),
-            self.hand_wrench_input.Eval(context),
-            self.relative_acceleration_input.Eval(context),
-            self.object_pose_desired_input.Eval(context),
-            self.joint_position_desired_input.Eval(context),
-        ))
+        vectors = [check_finite(port.get_name(), context, port.Eval(context)) for port in (
+            self.external_wrench_input, self.hand_wrench_input,
+            self.relative_acceleration_input, self.object_pose_desired_input,
+            self.joint_position_desired_input)]
+        out = self.compute(self.arm_kinematics_input.Eval(context),
+                           self.grasp_estimate_input.Eval(context), *vectors)
+        check_finite("joint_torque_commanded", context, out.tau)
+        value.set_value(out)

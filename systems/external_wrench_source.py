@@ -19,6 +19,8 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from systems.faults import check_finite
+
 FRAMES = ("world", "object")
 
 
@@ -40,7 +42,8 @@ class ExternalWrenchSource(LeafSystem):
             "plant context", ValueProducer(
                 allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
                 calc=lambda c, v: plant.SetPositionsAndVelocities(
-                    v.get_mutable_value(), self.plant_state_input.Eval(c))),
+                    v.get_mutable_value(),
+                    check_finite("plant_state", c, self.plant_state_input.Eval(c)))),
             {self.plant_state_input.ticket()})
         prereq = {self.time_ticket()}
         if frame == "object":

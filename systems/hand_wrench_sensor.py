@@ -27,6 +27,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.closed_chain import CONTACT_SIZE, HAND, num_constraints
+from systems.faults import check_finite
 
 
 @dataclass
@@ -94,8 +95,8 @@ class HandWrenchSensor(LeafSystem):
         return out
 
     def _calc_scratch(self, context, value):
-        self._plant.SetPositionsAndVelocities(
-            value.get_mutable_value(), self.plant_state_input.Eval(context))
+        self._plant.SetPositionsAndVelocities(value.get_mutable_value(), check_finite(
+            "plant_state", context, self.plant_state_input.Eval(context)))
 
     def true_wrench(self, plant_context) -> np.ndarray:
         out = np.zeros(self._m)
@@ -114,4 +115,4 @@ class HandWrenchSensor(LeafSystem):
             tick = int(round(context.get_time() / self._period))
             rng = np.random.default_rng((int(self._noise.seed), tick))
             f = f + self._bias + self._std * rng.standard_normal(self._m)
-        output.SetFromVector(f)
+        output.SetFromVector(check_finite("hand_wrench_measured", context, f))
