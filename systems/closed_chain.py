@@ -17,6 +17,7 @@ tests check alone.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,10 +60,36 @@ def num_constraints(contact_types) -> int:
     return sum(CONTACT_SIZE[t] for t in contact_types)
 
 
+@functools.lru_cache(maxsize=64)
+def _layout(contact_types):
+    """Row indices of each contact's linear and angular constraints in a stacked vector:
+    (lin (n x 3), ang (hands x 3), hand contact numbers)."""
+    lin, ang, hands = [], [], []
+    row = 0
+    for i, t in enumerate(contact_types):
+        lin.append(range(row, row + 3))
+        row += 3
+        if t == HAND:
+            ang.append(range(row, row + 3))
+            hands.append(i)
+            row += 3
+    return (np.array(lin, dtype=np.intp), np.array(ang, dtype=np.intp).reshape(-1, 3),
+            np.array(hands, dtype=np.intp))
+
+
 def skew(r) -> np.ndarray:
     """r^x, the matrix with skew(r) @ a == cross(r, a)."""
     x, y, z = r
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def _skew_stack(r) -> np.ndarray:
+    """skew(r_i) for each row of r (n x 3 -> n x 3 x 3)."""
+    S = np.zeros((len(r), 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -r[:, 2], r[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = r[:, 2], -r[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -r[:, 1], r[:, 0]
+    return S
 
 
 def _as_contacts(r, n_expected=None, name="r") -> np.ndarray:
@@ -81,17 +108,31 @@ def grasp_matrix(r, contact_types) -> np.ndarray:
 
     A linear row block is [I3, -r_i^x] (v_i = v + w x r_i); an angular block is [0, I3].
     """
-    r = _as_contacts(r, len(contact_types))
-    G = np.zeros((num_constraints(contact_types), 6))
-    row = 0
-    for ri, t in zip(r, contact_types):
-        G[row:row + 3, :3] = np.eye(3)
-        G[row:row + 3, 3:] = -skew(ri)
-        row += 3
-        if t == HAND:
-            G[row:row + 3, 3:] = np.eye(3)
-            row += 3
+    types = tuple(contact_types)
+    r = _as_contacts(r, len(types))
+    template, flat = _grasp_template(types)
+    G = template.copy()
+    # -r^x = [[0, z, -y], [-z, 0, x], [y, -x, 0]] in each linear block's angular columns.
+    G.flat[flat] = (r[:, _SKEW_COMPONENTS] * _SKEW_SIGNS).ravel()
     return G
+
+
+_SKEW_COMPONENTS = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGNS = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
+
+
+@functools.lru_cache(maxsize=64)
+def _grasp_template(types):
+    """G's constant identity blocks, and the flat indices of its -r_i^x entries."""
+    lin, ang, _ = _layout(types)
+    G = np.zeros((num_constraints(types), 6))
+    G[lin, np.arange(3)] = 1.0
+    if len(ang):
+        G[ang, 3 + np.arange(3)] = 1.0
+    offsets = [(0, 4), (0, 5), (1, 3), (1, 5), (2, 3), (2, 4)]
+    flat = np.array([[(rows[0] + dr) * 6 + c for dr, c in offsets] for rows in lin]).ravel()
+    G.setflags(write=False)
+    return G, flat
 
 
 def velocity_product(w, r, contact_types, v_rel=None, a_rel=None, alpha_rel=None):
@@ -100,23 +141,21 @@ def velocity_product(w, r, contact_types, v_rel=None, a_rel=None, alpha_rel=None
     Linear rows: w x (w x r_i) + 2 w x v_rel_i + a_rel_i; angular rows: alpha_rel_i.
     v_rel, a_rel, alpha_rel are (n, 3) arrays (zeros when omitted).
     """
+    types = tuple(contact_types)
     w = np.asarray(w, dtype=float)
-    r = _as_contacts(r, len(contact_types))
-    n = len(contact_types)
-    zeros = np.zeros((n, 3))
-    v_rel = zeros if v_rel is None else _as_contacts(v_rel, n, "v_rel")
-    a_rel = zeros if a_rel is None else _as_contacts(a_rel, n, "a_rel")
-    alpha_rel = zeros if alpha_rel is None else _as_contacts(alpha_rel, n, "alpha_rel")
-    h = np.zeros(num_constraints(contact_types))
-    row = 0
-    for i, t in enumerate(contact_types):
-        h[row:row + 3] = (
-            np.cross(w, np.cross(w, r[i])) + 2.0 * np.cross(w, v_rel[i]) + a_rel[i]
-        )
-        row += 3
-        if t == HAND:
-            h[row:row + 3] = alpha_rel[i]
-            row += 3
+    r = _as_contacts(r, len(types))
+    n = len(types)
+    lin, ang, hands = _layout(types)
+    # w x (w x r) = w (w . r) - r (w . w); w x v = v @ skew(w)^T
+    h_lin = np.outer(r @ w, w) - (w @ w) * r
+    if v_rel is not None:
+        h_lin += 2.0 * (_as_contacts(v_rel, n, "v_rel") @ skew(w).T)
+    if a_rel is not None:
+        h_lin += _as_contacts(a_rel, n, "a_rel")
+    h = np.zeros(num_constraints(types))
+    h[lin] = h_lin
+    if alpha_rel is not None and len(ang):
+        h[ang] = _as_contacts(alpha_rel, n, "alpha_rel")[hands]
     return h
 
 
@@ -197,6 +236,14 @@ def _check_not_collinear(r, what):
             )
 
 
+_I3, _Z3 = np.eye(3), np.zeros((3, 3))
+# Section IV A and B (the r_i^x blocks of IV B are filled in per call).
+_E_TWO_HANDS_ORIENTATION = np.block(
+    [[_I3, _Z3, -_I3, _Z3], [_Z3, _I3, _Z3, _Z3], [_Z3, _Z3, _Z3, _I3]])
+_E_TWO_HANDS_POSITION = np.block(
+    [[_I3, _Z3, _Z3, _Z3], [_Z3, _Z3, _I3, _Z3], [_Z3, _I3, _Z3, -_I3]])
+
+
 def annihilator_explicit(grasp, task: str, r=None) -> np.ndarray:
     """The explicit annihilators of Section IV.
 
@@ -210,16 +257,13 @@ def annihilator_explicit(grasp, task: str, r=None) -> np.ndarray:
         return np.eye(num_constraints(types))
     if types == GRASP_TYPES["two_hands"]:
         if task == "orientation_only":
-            return np.block([[I3, Z3, -I3, Z3], [Z3, I3, Z3, Z3], [Z3, Z3, Z3, I3]])
+            return _E_TWO_HANDS_ORIENTATION.copy()
         if task == "position_only":
             r = _as_contacts(r, 2)
-            return np.block(
-                [
-                    [I3, skew(r[0]), Z3, Z3],
-                    [Z3, Z3, I3, skew(r[1])],
-                    [Z3, I3, Z3, -I3],
-                ]
-            )
+            E = _E_TWO_HANDS_POSITION.copy()
+            E[0:3, 3:6] = skew(r[0])
+            E[3:6, 9:12] = skew(r[1])
+            return E
     if types == GRASP_TYPES["three_fingers"]:
         if task == "orientation_only":
             return np.block([[I3, -I3, Z3], [I3, Z3, -I3]])
@@ -307,35 +351,31 @@ def closed_chain(E, J, Jdot_v, G, task: TaskSelection, h) -> ClosedChain:
 def rigid_body_fit(G, xdot):
     """Least-squares object twist of eq. (19), ydot = G^+ xdot, and the residual
     xdot - G ydot (the contacts' velocities relative to a rigid object)."""
-    ydot = np.linalg.solve(G.T @ G, G.T @ xdot)
+    Gt = G.T
+    ydot = np.linalg.solve(Gt @ G, Gt @ xdot)
     return ydot, xdot - G @ ydot
 
 
 def split_contacts(x, contact_types):
     """Per-contact linear parts (n x 3) and angular parts (n x 3, zero for fingers) of a
     stacked constraint-space vector."""
-    n = len(contact_types)
-    lin, ang = np.zeros((n, 3)), np.zeros((n, 3))
-    row = 0
-    for i, t in enumerate(contact_types):
-        lin[i] = x[row:row + 3]
-        row += 3
-        if t == HAND:
-            ang[i] = x[row:row + 3]
-            row += 3
-    return lin, ang
+    types = tuple(contact_types)
+    lin, ang, hands = _layout(types)
+    x = np.asarray(x)
+    angular = np.zeros((len(types), 3))
+    if len(ang):
+        angular[hands] = x[ang]
+    return x[lin], angular
 
 
 def stack_contacts(lin, ang, contact_types):
     """Inverse of split_contacts."""
-    out = np.zeros(num_constraints(contact_types))
-    row = 0
-    for i, t in enumerate(contact_types):
-        out[row:row + 3] = lin[i]
-        row += 3
-        if t == HAND:
-            out[row:row + 3] = ang[i]
-            row += 3
+    types = tuple(contact_types)
+    lin_idx, ang_idx, hands = _layout(types)
+    out = np.zeros(num_constraints(types))
+    out[lin_idx] = lin
+    if len(ang_idx):
+        out[ang_idx] = np.asarray(ang)[hands]
     return out
 
 
@@ -350,16 +390,31 @@ def interaction_forces(f_lin, p, pairs):
     f_lin (n x 3): forces that the contacts apply ON the object; f_ij > 0 is squeeze.
     Returns (f_ij array, u_ij array of shape (pairs, 3)).
     """
-    u = np.array([p[j] - p[i] for i, j in pairs], dtype=float)
-    norms = np.linalg.norm(u, axis=1)
-    if np.any(norms <= 1e-9):
+    i, j = pairs if isinstance(pairs, PairIndex) else _pair_index(tuple(pairs))
+    u = p[j] - p[i]
+    norms = np.sqrt(np.einsum("ij,ij->i", u, u))
+    if norms.min() <= 1e-9:
         k = int(np.argmin(norms))
         raise ClosedChainError(
-            f"contacts {pairs[k][0] + 1} and {pairs[k][1] + 1} coincide at {p[pairs[k][0]]}"
-        )
+            f"contacts {i[k] + 1} and {j[k] + 1} coincide at {p[i[k]]}")
     u = u / norms[:, None]
-    f = np.array([(f_lin[i] - f_lin[j]) @ u[k] for k, (i, j) in enumerate(pairs)])
+    f = np.einsum("ij,ij->i", f_lin[i] - f_lin[j], u)
     return f, u
+
+
+class PairIndex(tuple):
+    """(first contacts, second contacts) of a pair list as index arrays; pass it instead of
+    the pair list to skip the conversion on a hot path."""
+
+
+@functools.lru_cache(maxsize=64)
+def _pair_index(pairs):
+    return PairIndex((np.array([a for a, _ in pairs], dtype=np.intp),
+                      np.array([b for _, b in pairs], dtype=np.intp)))
+
+
+def pair_index(pairs) -> PairIndex:
+    return _pair_index(tuple(tuple(p) for p in pairs))
 
 
 def squeeze_directions(u, pairs, contact_types):

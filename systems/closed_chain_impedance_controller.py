@@ -51,22 +51,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
-from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.arm_kinematics import ArmKinematicsData
 from systems.closed_chain import (
     TaskSelection,
     annihilator,
-    closed_chain,
     contact_types_of,
     num_constraints,
     velocity_product,
 )
 from systems.faults import check_finite
 from systems.object_state_estimator import GraspEstimate
+from systems.rotations import quaternion_to_matrix, rotation_vector
 
 PROJECTORS = ("plain", "inertia_weighted")
 
@@ -96,14 +94,12 @@ class ControlOutput:
 def orientation_error(R, R_des) -> np.ndarray:
     """Angle-axis vector (angle * unit axis, frame N) of the rotation R R_des^T that takes
     the desired orientation to the actual one."""
-    aa = RotationMatrix(R @ R_des.T).ToAngleAxis()
-    return aa.angle() * aa.axis()
+    return rotation_vector(R @ R_des.T)
 
 
 def pose_error(p, R, pose_des) -> np.ndarray:
     """dy of eq. (1): [p - p*; angle-axis(R R*^T)]; pose_des = [p*; quaternion wxyz]."""
-    q = np.asarray(pose_des[3:], float)
-    R_des = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+    R_des = quaternion_to_matrix(pose_des[3:])
     return np.concatenate([p - pose_des[:3], orientation_error(R, R_des)])
 
 
@@ -131,6 +127,8 @@ class ClosedChainImpedanceController(LeafSystem):
         self._M_o_inv = np.linalg.inv(gains.M_o)
         self._M_j_inv = None if gains.M_j is None else np.linalg.inv(gains.M_j)
         self._SpS = task.S_plus @ task.S
+        self._full_pose = task.name == "full_pose" or task.S_perp.shape[1] == 0
+        self._R_des_key, self._R_des = None, None
         self._limit = None if torque_limit_N_m is None else np.broadcast_to(
             np.asarray(torque_limit_N_m, float), (nq,)).copy()
         m = num_constraints(self._types)
@@ -151,6 +149,7 @@ class ClosedChainImpedanceController(LeafSystem):
                   self.external_wrench_input, self.hand_wrench_input,
                   self.relative_acceleration_input, self.object_pose_desired_input,
                   self.joint_position_desired_input]
+        self._checked_inputs = [(p.get_name(), p) for p in inputs[2:]]
         self._control = self.DeclareCacheEntry(
             "control law (20)-(22)",
             ValueProducer(
@@ -185,30 +184,36 @@ class ClosedChainImpedanceController(LeafSystem):
                 q_des) -> ControlOutput:
         """The control law for one sample; the LeafSystem calls this, tests may too."""
         g = self._gains
-        dy = pose_error(est.p_NO, est.R_NO, pose_des)
+        key = pose_des[3:].tobytes()
+        if key != self._R_des_key:  # the reference changes only at steps
+            self._R_des_key, self._R_des = key, quaternion_to_matrix(pose_des[3:])
+        dy = np.concatenate([est.p_NO - pose_des[:3],
+                             orientation_error(est.R_NO, self._R_des)])
         ydd = self._M_o_inv @ (F - g.F_star - g.B_o @ est.ydot - g.K_o @ dy)
         n = len(self._types)
         h = velocity_product(est.ydot[3:], est.r, self._types, est.v_rel,
                              np.reshape(a_rel, (n, 3)))
-        E = annihilator(self._grasp, self._task, est.G, est.r, self._method)
-        cc = closed_chain(E, kin.J, kin.Jdot_v, est.G, self._task, h)
-        Jh = cc.J_hat
-        rhs = cc.G_hat @ ydd + cc.h_hat - cc.Jdot_v_hat
+        # G^ ydd + h^ - (E Jdot) qdot; full pose has E = I.
+        rhs = est.G @ (self._SpS @ ydd) + h - kin.Jdot_v
+        if self._full_pose:
+            Jh = kin.J
+        else:
+            E = annihilator(self._grasp, self._task, est.G, est.r, self._method)
+            Jh = E @ kin.J
+            rhs = E @ rhs
         tau_f = -kin.J.T @ f
         M = kin.M
-        M_j_inv_rhs = (np.linalg.solve(M, tau_f - g.B_j @ kin.v - g.K_j @ (kin.q - q_des))
-                       if self._M_j_inv is None else
-                       self._M_j_inv @ (tau_f - g.B_j @ kin.v - g.K_j @ (kin.q - q_des)))
-        if self._projector == "plain":
-            A = Jh @ Jh.T
-            W_JT = Jh.T
-        else:
-            W_JT = np.linalg.solve(M, Jh.T)  # M^-1 J^T
-            A = Jh @ W_JT
-        primary = W_JT @ self._solve(A, rhs, self._lambda2)
-        # N qdd_ns = qdd_ns - J^# (J qdd_ns), with the exact (undamped) J^#.
-        null = M_j_inv_rhs - W_JT @ self._solve(A, Jh @ M_j_inv_rhs, 0.0)
-        qdd = primary + null
+        M_inv = np.linalg.inv(M)
+        x = tau_f - g.B_j @ kin.v - g.K_j @ (kin.q - q_des)
+        qdd_ns = M_inv @ x if self._M_j_inv is None else self._M_j_inv @ x
+        # J^# = W J^T (J W J^T)^-1 with W = I (plain, the paper's) or W = M^-1 (weighted).
+        W_JT = Jh.T if self._projector == "plain" else M_inv @ Jh.T
+        A = Jh @ W_JT
+        A_inv = self._inverse(A)
+        A_primary = A_inv if self._lambda2 == 0.0 else np.linalg.inv(
+            A + self._lambda2 * np.eye(A.shape[0]))
+        # N qdd_ns = qdd_ns - J^# (J^ qdd_ns), with the exact (undamped) J^#.
+        qdd = W_JT @ (A_primary @ rhs) + qdd_ns - W_JT @ (A_inv @ (Jh @ qdd_ns))
         tau = M @ qdd + kin.c - tau_f
         saturated = False
         if self._limit is not None:
@@ -218,23 +223,21 @@ class ClosedChainImpedanceController(LeafSystem):
         return ControlOutput(tau, qdd, ydd, dy, saturated)
 
     @staticmethod
-    def _solve(A, b, lambda2):
-        """x = (A + lambda^2 I)^-1 b for symmetric positive semi-definite A; an exact
-        rank-revealing pseudo-inverse solve when A is singular and lambda is 0."""
-        if lambda2 > 0.0:
-            return np.linalg.solve(A + lambda2 * np.eye(A.shape[0]), b)
+    def _inverse(A):
+        """(J W J^T)^-1, or its rank-revealing pseudo-inverse when J^ is (near) singular, so
+        that J^# J^ stays an exact projector onto the rows J^ still has."""
         try:
-            L = np.linalg.cholesky(A)
+            A_inv = np.linalg.inv(A)
+            # diag(A^-1)_k diag(A)_k >= 1, and grows like the condition number.
+            if (np.diagonal(A_inv) * np.diagonal(A)).max() < 1e10:
+                return A_inv
         except np.linalg.LinAlgError:
-            return np.linalg.lstsq(A, b, rcond=1e-10)[0]
-        y = np.linalg.solve(L, b)
-        return np.linalg.solve(L.T, y)
+            pass
+        return np.linalg.pinv(A, rcond=1e-8, hermitian=True)
 
     def _calc_control(self, context, value):
-        vectors = [check_finite(port.get_name(), context, port.Eval(context)) for port in (
-            self.external_wrench_input, self.hand_wrench_input,
-            self.relative_acceleration_input, self.object_pose_desired_input,
-            self.joint_position_desired_input)]
+        vectors = [check_finite(name, context, port.Eval(context))
+                   for name, port in self._checked_inputs]
         out = self.compute(self.arm_kinematics_input.Eval(context),
                            self.grasp_estimate_input.Eval(context), *vectors)
         check_finite("joint_torque_commanded", context, out.tau)

@@ -4,9 +4,9 @@ force/torque sensor at the contact would report it.
 For contact i this is f_i (force, N) and, for a hand, t_i (moment about the hand's contact
 point A_i, N m), both expressed in the ground frame N: the entries of f in eqs. (14), (17),
 (18). They are the bushing's own force, not a re-derivation of the bushing law:
-Drake's LinearBushingRollPitchYaw::CalcBushingSpatialForceOnFrameC gives F_C_C, the force on
-the object-side frame C about Co expressed in C; it is rotated to N and shifted from Co to
-the hand point Ao, F_Ao = F_Co.Shift(p_CoAo).
+Drake's LinearBushingRollPitchYaw::CalcBushingSpatialForceOnFrameA gives F_A_A, the wrench
+on the hand-side frame A about Ao expressed in A; the object feels minus that about the same
+point (the bushing's two forces act at one point), rotated to N.
 
 Optional measurement errors, off by default: a constant bias and white Gaussian noise, the
 noise drawn once per sensor tick k = round(t / period) from a generator seeded by
@@ -47,13 +47,14 @@ class SensorNoise:
 
 
 def bushing_wrench_on_object(bushing, plant_context):
-    """(force, moment about the hand frame origin Ao), both in N, on the object (frame C)."""
-    F_C_C = bushing.CalcBushingSpatialForceOnFrameC(plant_context)
-    X_NC = bushing.frameC().CalcPoseInWorld(plant_context)
-    p_NAo = bushing.frameA().CalcPoseInWorld(plant_context).translation()
-    F_Co_N = F_C_C.Rotate(X_NC.rotation())
-    F_Ao_N = F_Co_N.Shift(p_NAo - X_NC.translation())
-    return F_Ao_N.translational(), F_Ao_N.rotational()
+    """(force, moment about the hand frame origin Ao), both in N, on the object.
+
+    The bushing's forces on A and on C act at one point, so the wrench on the object about
+    Ao is minus Drake's F_A_A (the wrench on the hand about Ao), rotated to N: one call and
+    no shift. tests/test_systems.py checks it against F_C_C rotated and shifted to Ao."""
+    F_A_A = bushing.CalcBushingSpatialForceOnFrameA(plant_context)
+    R_NA = bushing.frameA().CalcPoseInWorld(plant_context).rotation().matrix()
+    return -(R_NA @ F_A_A.translational()), -(R_NA @ F_A_A.rotational())
 
 
 class HandWrenchSensor(LeafSystem):
@@ -66,6 +67,7 @@ class HandWrenchSensor(LeafSystem):
         self._bushings = list(bushings)
         self._types = tuple(contact_types)
         self._noise = noise or SensorNoise()
+        self._noisy = self._noise.enabled
         self._period = period_s
         self._m = num_constraints(self._types)
         self._bias = self._stacked(self._noise.force_bias_N, self._noise.torque_bias_N_m)
@@ -80,9 +82,14 @@ class HandWrenchSensor(LeafSystem):
                 calc=self._calc_scratch),
             {self.plant_state_input.ticket()},
         )
+        # Only noise depends on time; without it the output must not, or every sample
+        # would be computed twice (once when the loggers publish after the plant's
+        # update, again when the clock advances to the next step).
+        reads = {self._scratch.ticket()}
+        if self._noisy:
+            reads.add(self.time_ticket())
         self.hand_wrench_output = self.DeclareVectorOutputPort(
-            "hand_wrench_measured", self._m, self._calc_wrench,
-            prerequisites_of_calc={self._scratch.ticket(), self.time_ticket()})
+            "hand_wrench_measured", self._m, self._calc_wrench, prerequisites_of_calc=reads)
 
     def _stacked(self, lin, ang):
         out = np.zeros(self._m)
@@ -111,7 +118,7 @@ class HandWrenchSensor(LeafSystem):
 
     def _calc_wrench(self, context, output):
         f = self.true_wrench(self._scratch.Eval(context))
-        if self._noise.enabled:
+        if self._noisy:
             tick = int(round(context.get_time() / self._period))
             rng = np.random.default_rng((int(self._noise.seed), tick))
             f = f + self._bias + self._std * rng.standard_normal(self._m)

@@ -24,9 +24,15 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from systems.closed_chain import contact_pairs, interaction_forces, num_constraints, split_contacts
+from systems.closed_chain import (
+    contact_pairs,
+    interaction_forces,
+    num_constraints,
+    pair_index,
+    split_contacts,
+)
 from systems.object_state_estimator import GraspEstimate
 
 
@@ -36,6 +42,7 @@ class InteractionForcePI(LeafSystem):
         super().__init__()
         self._types = tuple(contact_types)
         self._pairs = contact_pairs(len(self._types))
+        self._pair_index = pair_index(self._pairs)
         target = np.broadcast_to(np.asarray(target_N, float), (len(self._pairs),)).copy()
         for name, value in (("k_P", k_P), ("k_I", k_I)):
             if not np.isfinite(value) or value < 0:
@@ -55,7 +62,13 @@ class InteractionForcePI(LeafSystem):
             "grasp_estimate", AbstractValue.Make(GraspEstimate(*([None] * 7))))
         self._integral = self.DeclareDiscreteState(n_pairs)
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
-        reads = {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket()}
+        # f_ij and u_ij, shared by both outputs and the update.
+        self._forces_cache = self.DeclareCacheEntry(
+            "interaction forces (15)",
+            ValueProducer(allocate=lambda: AbstractValue.Make((None, None)),
+                          calc=lambda c, v: v.set_value(self._compute_forces(c))),
+            {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket()})
+        reads = {self._forces_cache.ticket()}
         self.interaction_force_output = self.DeclareVectorOutputPort(
             "interaction_force_measured", n_pairs, self._calc_force,
             prerequisites_of_calc=reads)
@@ -72,10 +85,13 @@ class InteractionForcePI(LeafSystem):
     def target_N(self):
         return self._target.copy()
 
-    def _forces(self, context):
+    def _compute_forces(self, context):
         est = self.grasp_estimate_input.Eval(context)
         f_lin, _ = split_contacts(self.hand_wrench_input.Eval(context), self._types)
-        return interaction_forces(f_lin, est.p_NO + est.r, self._pairs)
+        return interaction_forces(f_lin, est.p_NO + est.r, self._pair_index)
+
+    def _forces(self, context):
+        return self._forces_cache.Eval(context)
 
     def _calc_force(self, context, output):
         output.SetFromVector(self._forces(context)[0])
@@ -84,10 +100,11 @@ class InteractionForcePI(LeafSystem):
         f, u = self._forces(context)
         z = context.get_discrete_state(self._integral).value()
         gain = self._kP * (self._target - f) + self._kI * z
+        push = gain[:, None] * u
         a = np.zeros((len(self._types), 3))
-        for k, (i, j) in enumerate(self._pairs):
-            a[i] += gain[k] * u[k]
-            a[j] -= gain[k] * u[k]
+        first, second = self._pair_index
+        np.add.at(a, first, push)
+        np.add.at(a, second, -push)
         output.SetFromVector(a.ravel())
 
     def _update(self, context, discrete_state):

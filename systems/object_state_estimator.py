@@ -31,6 +31,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.arm_kinematics import ArmKinematicsData
 from systems.closed_chain import HAND, grasp_matrix, rigid_body_fit, split_contacts
+from systems.rotations import midpoint_rotation
 
 
 @dataclass
@@ -55,13 +56,16 @@ def estimate_object_pose(p, R, p_OC, R_OC, contact_types):
     """(R_NO, p_NO) from contact positions p (n x 3), contact orientations R (n x 3 x 3)
     and the grasp model p_OC (n x 3), R_OC (n x 3 x 3)."""
     hands = [i for i, t in enumerate(contact_types) if t == HAND]
-    if hands:
+    if len(hands) == 2:
+        a, b = hands
+        R_NO = midpoint_rotation(R[a] @ R_OC[a].T, R[b] @ R_OC[b].T)
+    elif hands:
         R_NO = project_to_rotation(sum(R[i] @ R_OC[i].T for i in hands))
     else:
         a = p_OC - p_OC.mean(axis=0)
         b = p - p.mean(axis=0)
         R_NO = project_to_rotation(b.T @ a)
-    p_NO = np.mean(p - p_OC @ R_NO.T, axis=0)
+    p_NO = (p - p_OC @ R_NO.T).sum(axis=0) * (1.0 / len(p))
     return R_NO, p_NO
 
 

@@ -25,8 +25,9 @@ from systems.object_state_estimator import GraspEstimate
 
 def external_wrench(G, f, mass, r_G, gravity):
     """Eq. (18) for one sample; r_G is O -> centre of mass in N."""
-    g_hat = np.concatenate([gravity, np.cross(r_G, gravity)])
-    return -G.T @ f - mass * g_hat
+    (x, y, z), (gx, gy, gz) = r_G, gravity
+    g_hat = np.array([gx, gy, gz, y * gz - z * gy, z * gx - x * gz, x * gy - y * gx])
+    return -(G.T @ f) - mass * g_hat
 
 
 class WrenchEstimator(LeafSystem):

@@ -78,9 +78,9 @@ def test_sensor_torque_of_a_bushing_rolled_about_x(sensor_and_context):
     np.testing.assert_allclose(f, [0, 0, 0, -K_TORQUE * theta, 0, 0] * 2, atol=1e-9)
 
 
-def test_sensor_equals_minus_the_bushing_wrench_on_the_hand(sensor_and_context, rng):
-    """Independent cross-check at a random stretch: the wrench on the object about the hand
-    point equals minus Drake's wrench on the hand frame A (action = reaction)."""
+def test_sensor_equals_the_bushing_wrench_on_the_object(sensor_and_context, rng):
+    """Independent cross-check at a random stretch and velocity: the sensed wrench equals
+    Drake's wrench on the object frame C, rotated to N and shifted from Co to Ao."""
     world, pc, sensor, ctx = sensor_and_context
     X = world.plant.EvalBodyPoseInWorld(pc, world.object_body)
     R = RotationMatrix(RollPitchYaw(rng.uniform(-0.05, 0.05, 3))) @ X.rotation()
@@ -90,11 +90,12 @@ def test_sensor_equals_minus_the_bushing_wrench_on_the_hand(sensor_and_context, 
     sensor.plant_state_input.FixValue(ctx, x)
     f = sensor.hand_wrench_output.Eval(ctx)
     for i, b in enumerate(world.bushings):
-        F_A_A = b.CalcBushingSpatialForceOnFrameA(pc)
-        R_WA = b.frameA().CalcPoseInWorld(pc).rotation()
-        F_A_W = F_A_A.Rotate(R_WA)
-        np.testing.assert_allclose(f[6 * i:6 * i + 3], -F_A_W.translational(), atol=1e-9)
-        np.testing.assert_allclose(f[6 * i + 3:6 * i + 6], -F_A_W.rotational(), atol=1e-9)
+        F_C_C = b.CalcBushingSpatialForceOnFrameC(pc)
+        X_WC = b.frameC().CalcPoseInWorld(pc)
+        p_WAo = b.frameA().CalcPoseInWorld(pc).translation()
+        F_Ao_W = F_C_C.Rotate(X_WC.rotation()).Shift(p_WAo - X_WC.translation())
+        np.testing.assert_allclose(f[6 * i:6 * i + 3], F_Ao_W.translational(), atol=1e-9)
+        np.testing.assert_allclose(f[6 * i + 3:6 * i + 6], F_Ao_W.rotational(), atol=1e-9)
     assert np.linalg.norm(f) > 1.0  # the case is not trivial
 
 

@@ -1,0 +1,309 @@
+#!/usr/bin/env python
+"""Benchmark: our controller against Drake's C++ InverseDynamicsController and the plant's floor.
+
+All cases run in one process on the paper's scenario (paper_position_only), each repeated
+(--repeats, at least 3; min and median reported):
+
+1. ours      the full experiment diagram (loggers on, no Meshcat): wall time, real-time factor
+2. baseline  the same plant, plant settings, rate and duration driven by Drake's C++
+             InverseDynamicsController (joint PD + inverse dynamics on the arm-only plant,
+             holding the initial posture)
+3. floor     the same plant with constant actuation and no controller
+4. tick      one tick of everything custom (sensing, estimators, PI, controller), timed over
+             plant states recorded from the run: median and 99th percentile (us)
+5. math      the closed-chain transformation with the explicit E, the numerical E and the
+             open-chain (full pose, E = I) form, for two hands and three fingers (us/call)
+6. scaling   the numerical closed-chain transformation for n = 2, 3, 4, 6, 8 contacts
+
+It also re-runs the paper's experiment and checks its summary numbers against
+--reference (a summary.json; default results/paper_position_only/summary.json if present)
+to 1e-6 relative, so speed work cannot silently change the physics.
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import platform
+import statistics
+import sys
+import time
+import timeit
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import numpy as np  # noqa: E402
+
+CHECKED_KEYS = ["object_position_drift_max_m", "object_rotation_final_deg",
+                "interaction_force_final_N", "joints_final_deg", "interaction_force_settling_s"]
+
+
+def _cpu():
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+def _stats(values):
+    return {"min": min(values), "median": statistics.median(values), "all": values}
+
+
+def run_ours(scenario, duration):
+    from pydrake.systems.analysis import Simulator
+
+    from diagrams.experiment import build_diagram
+
+    exp = build_diagram(scenario)
+    sim = Simulator(exp.diagram)
+    exp.initialize(sim.get_mutable_context())
+    sim.Initialize()
+    t0 = time.perf_counter()
+    sim.AdvanceTo(duration)
+    return time.perf_counter() - t0, exp, sim
+
+
+def _plant_only(scenario, controller):
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from diagrams.experiment import Experiment
+    from diagrams.plant import (
+        add_plant,
+        grasp_model,
+        joint_position_vector,
+        make_controller_plant,
+        set_initial_state,
+    )
+
+    grasp = grasp_model(scenario.grasp)
+    builder = DiagramBuilder()
+    world = add_plant(builder, grasp, scenario.bushing, scenario.plant)
+    plant = world.plant
+    nq = plant.num_actuated_dofs(world.robot)
+    q0 = joint_position_vector(plant, world.robot, scenario.initial_state.joint_positions_deg)
+    if controller:
+        from pydrake.systems.controllers import InverseDynamicsController
+
+        cplant = make_controller_plant(grasp)
+        kp, kd = np.full(nq, 600.0), np.full(nq, 50.0)
+        idc = builder.AddSystem(InverseDynamicsController(cplant, kp, np.zeros(nq), kd, False))
+        builder.Connect(plant.get_state_output_port(world.robot),
+                        idc.get_input_port_estimated_state())
+        ref = builder.AddSystem(ConstantVectorSource(np.concatenate([q0, np.zeros(nq)])))
+        builder.Connect(ref.get_output_port(), idc.get_input_port_desired_state())
+        builder.Connect(idc.get_output_port_control(),
+                        plant.get_actuation_input_port(world.robot))
+    else:
+        # Gravity-compensating constant torque at the initial posture.
+        cplant = make_controller_plant(grasp)
+        cc = cplant.CreateDefaultContext()
+        cplant.SetPositions(cc, q0)
+        u = builder.AddSystem(ConstantVectorSource(-cplant.CalcGravityGeneralizedForces(cc)))
+        builder.Connect(u.get_output_port(), plant.get_actuation_input_port(world.robot))
+    diagram = builder.Build()
+    return diagram, world, set_initial_state
+
+
+def run_plant_only(scenario, duration, controller):
+    from pydrake.systems.analysis import Simulator
+
+    diagram, world, set_initial_state = _plant_only(scenario, controller)
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    set_initial_state(world, world.plant.GetMyMutableContextFromRoot(ctx),
+                      scenario.initial_state)
+    sim.Initialize()
+    t0 = time.perf_counter()
+    sim.AdvanceTo(duration)
+    return time.perf_counter() - t0
+
+
+def controller_tick(scenario, duration=2.0, samples=400):
+    """Times one tick of all custom systems at plant states recorded from a run."""
+    from pydrake.systems.analysis import Simulator
+
+    from diagrams.experiment import build_diagram
+    from diagrams.tick_probe import record_states, time_ticks
+
+    exp = build_diagram(scenario)
+    states = record_states(exp, duration, samples)
+    return time_ticks(exp, states)
+
+
+def closed_chain_math(repeats=2000):
+    from systems.closed_chain import (
+        annihilator,
+        closed_chain,
+        contact_types_of,
+        grasp_matrix,
+        num_constraints,
+        task_selection,
+        velocity_product,
+    )
+
+    rng = np.random.default_rng(0)
+    out = {}
+
+    def case(grasp, types, task_name, method):
+        n = len(types)
+        m = num_constraints(types)
+        r = rng.normal(size=(n, 3)) * 0.2
+        J = rng.normal(size=(m, 14))
+        Jdv = rng.normal(size=m)
+        w = rng.normal(size=3)
+        task = task_selection(task_name)
+
+        def once():
+            G = grasp_matrix(r, types)
+            h = velocity_product(w, r, types)
+            E = annihilator(grasp, task, G, r, method)
+            return closed_chain(E, J, Jdv, G, task, h)
+
+        once()
+        t = timeit.repeat(once, number=repeats // 10, repeat=10)
+        return 1e6 * min(t) / (repeats // 10)
+
+    for grasp in ["two_hands", "three_fingers"]:
+        types = contact_types_of(grasp)
+        res = {
+            "open_chain_full_pose_us": case(grasp, types, "full_pose", "explicit"),
+            "explicit_position_only_us": case(grasp, types, "position_only", "explicit"),
+            "numerical_position_only_us": case(grasp, types, "position_only", "numerical"),
+            "explicit_orientation_only_us": case(grasp, types, "orientation_only", "explicit"),
+            "numerical_orientation_only_us": case(grasp, types, "orientation_only",
+                                                  "numerical"),
+        }
+        out[grasp] = res
+    scaling = {}
+    for n in [2, 3, 4, 6, 8]:
+        scaling[str(n)] = case(("hand",) * n, ("hand",) * n, "position_only", "numerical")
+    return out, scaling
+
+
+def check_reference(summary, reference):
+    """Relative differences of the checked summary numbers (max over entries)."""
+    worst = {}
+    for key in CHECKED_KEYS:
+        a, b = summary.get(key), reference.get(key)
+        if isinstance(a, dict):
+            a, b = [a[k] for k in sorted(a)], [b[k] for k in sorted(b)]
+        a = np.atleast_1d(np.asarray(a, float))
+        b = np.atleast_1d(np.asarray(b, float))
+        scale = np.maximum(np.abs(b), 1e-9)
+        worst[key] = float(np.max(np.abs(a - b) / scale))
+    return worst
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds (10)")
+    p.add_argument("--repeats", type=int, default=3, help="repeats per case (>= 3)")
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--reference", metavar="SUMMARY.json",
+                   help="summary.json to compare the paper's experiment with")
+    args = p.parse_args(argv)
+    if args.repeats < 3:
+        p.error("--repeats must be at least 3")
+    import pydrake
+
+    from diagrams.run import simulate
+    from diagrams.scenario import load_scenario
+
+    scenario = load_scenario("paper_position_only")
+    d = args.duration
+    print(f"benchmark: paper_position_only, {d:g} s simulated, controller "
+          f"{scenario.controller_rate_hz:g} Hz, plant step {scenario.plant.time_step:g} s, "
+          f"{args.repeats} repeats", flush=True)
+    ours, baseline, floor = [], [], []
+    for k in range(args.repeats):
+        ours.append(run_ours(scenario, d)[0])
+        baseline.append(run_plant_only(scenario, d, controller=True))
+        floor.append(run_plant_only(scenario, d, controller=False))
+        print(f"  repeat {k + 1}: ours {ours[-1]:.2f} s, baseline {baseline[-1]:.2f} s, "
+              f"floor {floor[-1]:.2f} s", flush=True)
+    tick = controller_tick(scenario)
+    math, scaling = closed_chain_math()
+    o, b, f = _stats(ours), _stats(baseline), _stats(floor)
+    result = {
+        "scenario": "paper_position_only",
+        "sim_time_s": d,
+        "controller_rate_hz": scenario.controller_rate_hz,
+        "plant_time_step_s": scenario.plant.time_step,
+        "ours_wall_s": o, "baseline_wall_s": b, "floor_wall_s": f,
+        "realtime_factor": d / o["median"],
+        "realtime_factor_best": d / o["min"],
+        "baseline_realtime_factor": d / b["median"],
+        "floor_realtime_factor": d / f["median"],
+        "wall_ratio_vs_baseline": o["median"] / b["median"],
+        "controller_tick_us_median": tick["median_us"],
+        "controller_tick_us_p99": tick["p99_us"],
+        "controller_tick_samples": tick["samples"],
+        "closed_chain_us": math,
+        "closed_chain_ratio_explicit_vs_open": (
+            math["two_hands"]["explicit_position_only_us"]
+            / math["two_hands"]["open_chain_full_pose_us"]),
+        "closed_chain_ratio_numeric_vs_open": (
+            math["two_hands"]["numerical_position_only_us"]
+            / math["two_hands"]["open_chain_full_pose_us"]),
+        "closed_chain_ratio_explicit_vs_open_three_fingers": (
+            math["three_fingers"]["explicit_position_only_us"]
+            / math["three_fingers"]["open_chain_full_pose_us"]),
+        "closed_chain_ratio_numeric_vs_open_three_fingers": (
+            math["three_fingers"]["numerical_position_only_us"]
+            / math["three_fingers"]["open_chain_full_pose_us"]),
+        "scaling": scaling,
+        "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "platform": platform.platform()},
+        "versions": {"python": platform.python_version(), "drake": pydrake.__version__
+                     if hasattr(pydrake, "__version__") else "unknown",
+                     "numpy": np.__version__},
+        "targets": {"wall_ratio_vs_baseline": "<= 2", "realtime_factor": ">= 5",
+                    "controller_tick_us_median": "<= 60", "controller_tick_us_p99": "<= 200",
+                    "closed_chain_ratio_explicit_vs_open": "<= 1.1"},
+    }
+    ref_path = args.reference or ROOT / "results" / "paper_position_only" / "summary.json"
+    if pathlib.Path(ref_path).is_file():
+        reference = json.loads(pathlib.Path(ref_path).read_text())
+        run = simulate(scenario, name="paper_position_only",
+                       duration_s=reference.get("sim_time_s", d) + 5e-4, progress=False)
+        diffs = check_reference(run.summary, reference)
+        result["physics_check"] = {"reference": str(ref_path), "max_relative_difference": diffs,
+                                   "unchanged": all(v <= 1e-6 for v in diffs.values())}
+    rows = [
+        ("ours (full diagram, loggers on)", f"{o['min']:.2f} / {o['median']:.2f} s",
+         f"{d / o['median']:.2f}x"),
+        ("baseline (C++ InverseDynamicsController)", f"{b['min']:.2f} / {b['median']:.2f} s",
+         f"{d / b['median']:.2f}x"),
+        ("floor (plant, constant torque)", f"{f['min']:.2f} / {f['median']:.2f} s",
+         f"{d / f['median']:.2f}x"),
+    ]
+    print(f"\n{'case':44s} {'wall min / median':>20s} {'real-time':>10s}")
+    for r in rows:
+        print(f"{r[0]:44s} {r[1]:>20s} {r[2]:>10s}")
+    print(f"wall ratio ours / baseline (median): {result['wall_ratio_vs_baseline']:.2f} (target <= 2)")
+    print(f"controller tick: median {tick['median_us']:.1f} us, p99 {tick['p99_us']:.1f} us "
+          f"(targets 60 / 200)")
+    for g, res in math.items():
+        print(f"closed-chain math, {g}: " + ", ".join(f"{k[:-3]} {v:.1f} us" for k, v in res.items()))
+    print(f"explicit / open-chain: {result['closed_chain_ratio_explicit_vs_open']:.2f} "
+          f"(target <= 1.1); numerical / open-chain: "
+          f"{result['closed_chain_ratio_numeric_vs_open']:.2f}")
+    print("numerical E scaling (contacts: us): "
+          + ", ".join(f"{n}: {v:.1f}" for n, v in scaling.items()))
+    if "physics_check" in result:
+        print(f"physics unchanged vs {ref_path}: {result['physics_check']['unchanged']} "
+              f"{result['physics_check']['max_relative_difference']}")
+    if args.json:
+        pathlib.Path(args.json).write_text(json.dumps(result, indent=2))
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
