@@ -174,13 +174,46 @@ def validate(sc: Scenario, name: str) -> Scenario:
     return sc
 
 
+def _locate_bad_field(raw: dict, prefix=""):
+    """The dotted name of the first field that does not load on its own (Drake's loader
+    does not always name it, e.g. for a string where a number belongs)."""
+    from pydrake.common.yaml import yaml_dump, yaml_load_typed
+
+    for key, value in raw.items():
+        try:
+            yaml_load_typed(schema=Scenario, data=yaml_dump(_nest(prefix, key, value)),
+                            retain_map_defaults=False)
+        except Exception:
+            if isinstance(value, dict) and value:
+                inner = _locate_bad_field(value, prefix + key + ".")
+                if inner:
+                    return inner
+            return prefix + key, value
+    return None
+
+
+def _nest(prefix, key, value):
+    out = {key: value}
+    for part in reversed([p for p in prefix.split(".") if p]):
+        out = {part: out}
+    return out
+
+
 def _load(path, name):
+    from pydrake.common.yaml import yaml_load_file
+
     try:
         return load_scenario(name, path)
-    except RuntimeError as e:  # Drake's yaml reports unknown keys and type errors this way
-        raise ScenarioError(f"scenario {name!r} in {path}: {e}") from None
-    except Exception as e:  # malformed YAML (yaml.YAMLError and friends)
-        raise ScenarioError(f"scenario file {path}: cannot parse: {e}") from None
+    except (RuntimeError, ValueError, TypeError) as e:
+        # Drake's yaml reports unknown keys and type errors this way.
+        try:
+            raw = yaml_load_file(str(path), private=True)
+            raw = raw[name] if name is not None else raw
+            found = _locate_bad_field(raw)
+        except Exception:
+            found = None
+        where = f" field {found[0]} = {found[1]!r}:" if found else ""
+        raise ScenarioError(f"scenario {name or path.stem!r} in {path}:{where} {e}") from None
 
 
 def load_runs(config=None, names=None, duration=None):

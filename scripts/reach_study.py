@@ -1,0 +1,103 @@
+#!/usr/bin/env python
+"""Reach study: how far can the secondary task push q1 under each primary task?
+
+For each task (full pose, position only) and each q1 command from 5 to 90 deg in steps of
+5 (q9 -> -10 deg as in the paper), runs the paper's experiment and records whether q1
+converges to within 0.5 deg of its command while the primary task holds (object position
+drift at most 5 mm; under full pose also a final rotation of at most 1 deg) and the run
+stays stable. Writes reach.json ({"full_pose": {"q1_reach_max_deg": ...}, "position_only":
+{...}}, plus every run's numbers) and fig_reach.png into --out (default results/reach/).
+Runs in parallel on all cores.
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+TASKS = ["full_pose", "position_only"]
+TOL_DEG = 0.5
+DRIFT_MAX_M = 5e-3
+ROTATION_MAX_DEG = 1.0
+
+
+def one_run(args):
+    task, q1_cmd, duration = args
+    from diagrams.run import simulate
+    from diagrams.scenario import load_scenario
+
+    sc = load_scenario("paper_position_only")
+    sc.task = task
+    sc.joint_targets_deg = {"q1": float(q1_cmd), "q9": -10.0}
+    s = simulate(sc, name=f"reach_{task}_{q1_cmd}", duration_s=duration, progress=False).summary
+    q1 = s.get("joints_final_deg", {}).get("q1", float("nan"))
+    holds = (not s["diverged"]) and s.get("object_position_drift_max_m", 1.0) <= DRIFT_MAX_M
+    if task == "full_pose":
+        holds = holds and s.get("object_rotation_final_deg", 180.0) <= ROTATION_MAX_DEG
+    return {"task": task, "q1_command_deg": q1_cmd, "q1_final_deg": q1,
+            "q9_final_deg": s.get("joints_final_deg", {}).get("q9", float("nan")),
+            "converged": bool(holds and abs(q1 - q1_cmd) <= TOL_DEG),
+            "primary_holds": bool(holds), "diverged": s["diverged"],
+            "object_position_drift_max_m": s.get("object_position_drift_max_m"),
+            "object_rotation_final_deg": s.get("object_rotation_final_deg")}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default=str(ROOT / "results" / "reach"))
+    p.add_argument("--duration", type=float, default=6.0, help="simulated s per run (6)")
+    p.add_argument("--step", type=float, default=5.0, help="q1 command step, deg (5)")
+    p.add_argument("--max", type=float, default=90.0, help="largest q1 command, deg (90)")
+    p.add_argument("--workers", type=int, default=os.cpu_count())
+    args = p.parse_args(argv)
+    import numpy as np
+
+    commands = [float(c) for c in np.arange(args.step, args.max + 1e-9, args.step)]
+    jobs = [(task, c, args.duration) for task in TASKS for c in commands]
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        rows = list(pool.map(one_run, jobs))
+    report = {}
+    for task in TASKS:
+        mine = [r for r in rows if r["task"] == task]
+        ok = [r["q1_command_deg"] for r in mine if r["converged"]]
+        report[task] = {"q1_reach_max_deg": max(ok) if ok else None,
+                        "converged_commands_deg": ok, "runs": mine}
+    report["settings"] = {"duration_s": args.duration, "tolerance_deg": TOL_DEG,
+                          "drift_max_m": DRIFT_MAX_M, "rotation_max_deg": ROTATION_MAX_DEG,
+                          "q9_command_deg": -10.0}
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / "reach.json.partial"
+    tmp.write_text(json.dumps(report, indent=2))
+    os.replace(tmp, out / "reach.json")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot(commands, commands, "k:", lw=1, label="command")
+    for task, style in zip(TASKS, ["o-", "s--"]):
+        mine = report[task]["runs"]
+        ax.plot([r["q1_command_deg"] for r in mine], [r["q1_final_deg"] for r in mine], style,
+                label=f"{task} (reach {report[task]['q1_reach_max_deg']} deg)")
+    ax.set_xlabel("q1 command (deg)")
+    ax.set_ylabel(f"q1 after {args.duration:g} s (deg)")
+    ax.set_title("Reach of the secondary task under each primary task", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "fig_reach.png.partial.png", dpi=110)
+    os.replace(out / "fig_reach.png.partial.png", out / "fig_reach.png")
+    for task in TASKS:
+        print(f"{task}: largest q1 command reached within {TOL_DEG} deg: "
+              f"{report[task]['q1_reach_max_deg']} deg")
+    print(f"wrote {out / 'reach.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""Bad input (issue 6): every case gets one clear message naming the field, the bad value
+and what was expected; run_experiment.py exits with status 2, prints no traceback and
+writes nothing."""
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from scripts import run_experiment
+
+# (case id, YAML text of one scenario at the file's top level, words the message must hold)
+CASES = [
+    ("unknown_key", "not_a_field: 1", ["not_a_field", "unknown"]),
+    ("unknown_nested_key", "gains: {k_Q: 1.0}", ["k_Q", "unknown"]),
+    ("wrong_type", "duration_s: ten", ["duration_s"]),
+    ("unknown_grasp", "grasp: two_paws", ["grasp", "two_paws", "two_hands"]),
+    ("unknown_task", "task: wiggle", ["task", "wiggle", "position_only"]),
+    ("custom_without_S", "task: custom", ["selection_matrix", "p x 6"]),
+    ("S_wrong_shape", "task: custom\nselection_matrix: [[1, 0, 0]]", ["selection_matrix", "p x 6"]),
+    ("S_rank_deficient", "task: custom\nselection_matrix: [[1,0,0,0,0,0],[2,0,0,0,0,0]]",
+     ["selection_matrix", "full row rank"]),
+    ("S_without_custom", "selection_matrix: [[1,0,0,0,0,0]]", ["selection_matrix", "custom"]),
+    ("M_o_not_symmetric", "gains: {M_o: [[1,1,0,0,0,0],[0,1,0,0,0,0],[0,0,1,0,0,0],"
+     "[0,0,0,1,0,0],[0,0,0,0,1,0],[0,0,0,0,0,1]]}", ["gains.M_o", "symmetric"]),
+    ("M_o_not_positive_definite", "gains: {M_o: [[1,0,0,0,0,0],[0,1,0,0,0,0],[0,0,1,0,0,0],"
+     "[0,0,0,1,0,0],[0,0,0,0,1,0],[0,0,0,0,0,0]]}", ["gains.M_o", "positive definite"]),
+    ("B_o_not_positive_definite", "gains: {B_o: [[-30,0,0,0,0,0],[0,30,0,0,0,0],"
+     "[0,0,30,0,0,0],[0,0,0,3,0,0],[0,0,0,0,3,0],[0,0,0,0,0,3]]}",
+     ["gains.B_o", "positive definite"]),
+    ("K_o_indefinite", "gains: {K_o: [[200,0,0,0,0,0],[0,200,0,0,0,0],[0,0,200,0,0,0],"
+     "[0,0,0,-5,0,0],[0,0,0,0,5,0],[0,0,0,0,0,5]]}", ["gains.K_o", "semi-definite"]),
+    ("M_o_wrong_shape", "gains: {M_o: [[1,0],[0,1]]}", ["gains.M_o", "(6, 6)"]),
+    ("F_star_not_finite", "gains: {F_star: [.nan, 0, 0, 0, 0, 0]}", ["gains.F_star", "finite"]),
+    ("F_star_wrong_length", "gains: {F_star: [0, 0, 0]}", ["gains.F_star", "(6,)"]),
+    ("k_P_negative", "gains: {k_P: -0.2}", ["gains.k_P", "-0.2", ">= 0"]),
+    ("k_I_infinite", "gains: {k_I: .inf}", ["gains.k_I", "finite"]),
+    ("B_j_all_zero", "gains: {B_j_all: 0.0}", ["gains.B_j_all", "> 0"]),
+    ("K_j_unknown_joint", "gains: {K_j: {q15: 600}}", ["gains.K_j.q15", "joint name"]),
+    ("K_j_negative", "gains: {K_j: {q1: -600}}", ["gains.K_j.q1", ">= 0"]),
+    ("M_j_unknown", "gains: {M_j: identity}", ["gains.M_j", "identity"]),
+    ("joint_target_unknown_joint", "joint_targets_deg: {elbow: 30}",
+     ["joint_targets_deg.elbow", "joint name"]),
+    ("initial_joint_unknown", "initial_state: {joint_positions_deg: {q0: 1}}",
+     ["initial_state.joint_positions_deg.q0", "joint name"]),
+    ("duration_negative", "duration_s: -1.0", ["duration_s", "> 0"]),
+    ("rate_zero", "controller_rate_hz: 0.0", ["controller_rate_hz", "> 0"]),
+    ("time_step_negative", "plant: {time_step: -0.001}", ["plant.time_step", "> 0"]),
+    ("rate_not_a_multiple", "controller_rate_hz: 1500.0", ["controller_rate_hz", "multiple"]),
+    ("bushing_stiffness_zero", "bushing: {force_stiffness_N_per_m: [0, 1e4, 1e4]}",
+     ["bushing.force_stiffness_N_per_m", "> 0"]),
+    ("bushing_damping_negative", "bushing: {torque_damping_N_m_s_per_rad: [1, -1, 1]}",
+     ["bushing.torque_damping_N_m_s_per_rad", ">= 0"]),
+    ("bushing_wrong_length", "bushing: {force_damping_N_s_per_m: [200, 200]}",
+     ["bushing.force_damping_N_s_per_m", "(3,)"]),
+    ("object_mass_negative", "object_mass_kg: -2.0", ["object_mass_kg", "> 0"]),
+    ("controller_mass_zero", "controller_object_mass_kg: 0.0",
+     ["controller_object_mass_kg", "> 0"]),
+    ("torque_limit_negative", "torque_limit_N_m: -5.0", ["torque_limit_N_m", "> 0"]),
+    ("wrench_wrong_length", "external_wrench: {wrench: [1, 2, 3]}",
+     ["external_wrench.wrench", "(6,)"]),
+    ("wrench_unknown_frame", "external_wrench: {frame: hand}",
+     ["external_wrench.frame", "hand", "world"]),
+    ("force_target_count", "interaction_force_target_N: [20, 20]",
+     ["interaction_force_target_N", "1 or 1"]),
+    ("projector_unknown", "projector: oblique", ["projector", "oblique", "inertia_weighted"]),
+    ("annihilator_unknown", "annihilator: symbolic", ["annihilator", "symbolic", "numerical"]),
+    ("noise_negative", "sensor_noise: {force_std_N: -0.1}", ["sensor_noise.force_std_N", ">= 0"]),
+    ("reference_step_wrong_length", "object_reference_step: {position_offset_m: [0.1]}",
+     ["object_reference_step.position_offset_m", "(3,)"]),
+    ("malformed_yaml", "gains: {k_P: [0.2\n", ["malformed YAML", "line 1"]),
+]
+
+
+def _run(tmp_path, argv, capsys):
+    out = tmp_path / "results"
+    status = run_experiment.main(argv + ["--out", str(out), "--no-replay", "--no-progress"])
+    err = capsys.readouterr().err
+    return status, err, out
+
+
+@pytest.mark.parametrize("case, text, words", CASES, ids=[c[0] for c in CASES])
+def test_bad_scenario_is_refused_clearly(tmp_path, capsys, case, text, words):
+    config = tmp_path / f"{case}.yaml"
+    config.write_text(textwrap.dedent(text) + "\n")
+    status, err, out = _run(tmp_path, ["--config", str(config)], capsys)
+    assert status == 2, err
+    assert err.startswith("error: "), err
+    assert "Traceback" not in err
+    for w in words:
+        assert w in err, f"{w!r} not in {err!r}"
+    assert not out.exists(), "a refused scenario must write nothing"
+
+
+def test_missing_file(tmp_path, capsys):
+    status, err, out = _run(tmp_path, ["--config", str(tmp_path / "nope.yaml")], capsys)
+    assert status == 2 and "nope.yaml" in err and "does not exist" in err
+    assert not out.exists()
+
+
+def test_unreadable_file(tmp_path, capsys):
+    config = tmp_path / "binary.yaml"
+    config.write_bytes(b"\xff\xfe\x00 not text")
+    status, err, out = _run(tmp_path, ["--config", str(config)], capsys)
+    assert status == 2 and "cannot be read" in err
+    assert not out.exists()
+
+
+def test_unknown_scenario_name(tmp_path, capsys):
+    status, err, out = _run(tmp_path, ["--scenario", "paper_sideways"], capsys)
+    assert status == 2 and "paper_sideways" in err and "paper_position_only" in err
+    assert not out.exists()
+
+
+def test_no_traceback_from_the_command_line(tmp_path):
+    config = tmp_path / "bad.yaml"
+    config.write_text("task: wiggle\n")
+    proc = subprocess.run([sys.executable, "scripts/run_experiment.py", "--config", str(config),
+                           "--out", str(tmp_path / "r")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and "wiggle" in proc.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_every_shipped_scenario_validates():
+    from diagrams.validation import load_runs
+
+    assert len(load_runs(None, ["all"])) >= 6
