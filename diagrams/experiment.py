@@ -154,7 +154,16 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
         scenario.torque_limit_N_m))
 
     robot_state = plant.get_state_output_port(world.robot)
-    builder.Connect(robot_state, kin.arm_state_input)
+    measured_state = robot_state
+    if scenario.sensor_noise.joint_velocity_std_rad_per_s > 0:
+        from systems.joint_state_sensor import JointStateSensor
+
+        joint_sensor = builder.AddNamedSystem("joint_state_sensor", JointStateSensor(
+            nq, scenario.sensor_noise.joint_velocity_std_rad_per_s,
+            scenario.sensor_noise.seed, period))
+        builder.Connect(robot_state, joint_sensor.arm_state_input)
+        measured_state = joint_sensor.arm_state_output
+    builder.Connect(measured_state, kin.arm_state_input)
     builder.Connect(plant.get_state_output_port(), sensor.plant_state_input)
     builder.Connect(kin.arm_kinematics_output, estimator.arm_kinematics_input)
     builder.Connect(sensor.hand_wrench_output, wrench_est.hand_wrench_input)

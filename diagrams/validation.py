@@ -167,6 +167,13 @@ def validate(sc: Scenario, name: str) -> Scenario:
     c.positive("sensor_noise.torque_std_N_m", n.torque_std_N_m, allow_zero=True)
     c.finite("sensor_noise.force_bias_N", n.force_bias_N, (3,))
     c.finite("sensor_noise.torque_bias_N_m", n.torque_bias_N_m, (3,))
+    c.positive("sensor_noise.joint_velocity_std_rad_per_s", n.joint_velocity_std_rad_per_s,
+               allow_zero=True)
+    c.positive("sensor_noise.wrench_filter_cutoff_hz", n.wrench_filter_cutoff_hz,
+               allow_zero=True)
+    if n.wrench_filter_cutoff_hz >= 0.5 * sc.controller_rate_hz:
+        c.fail("sensor_noise.wrench_filter_cutoff_hz", n.wrench_filter_cutoff_hz,
+               f"a cutoff below the Nyquist rate {0.5 * sc.controller_rate_hz:g} Hz")
     for field in ("object_mass_kg", "controller_object_mass_kg", "torque_limit_N_m"):
         if getattr(sc, field) is not None:
             c.positive(field, getattr(sc, field))

@@ -206,14 +206,7 @@ class ClosedChainImpedanceController(LeafSystem):
         M_inv = np.linalg.inv(M)
         x = tau_f - g.B_j @ kin.v - g.K_j @ (kin.q - q_des)
         qdd_ns = M_inv @ x if self._M_j_inv is None else self._M_j_inv @ x
-        # J^# = W J^T (J W J^T)^-1 with W = I (plain, the paper's) or W = M^-1 (weighted).
-        W_JT = Jh.T if self._projector == "plain" else M_inv @ Jh.T
-        A = Jh @ W_JT
-        A_inv = self._inverse(A)
-        A_primary = A_inv if self._lambda2 == 0.0 else np.linalg.inv(
-            A + self._lambda2 * np.eye(A.shape[0]))
-        # N qdd_ns = qdd_ns - J^# (J^ qdd_ns), with the exact (undamped) J^#.
-        qdd = W_JT @ (A_primary @ rhs) + qdd_ns - W_JT @ (A_inv @ (Jh @ qdd_ns))
+        qdd = self._accelerations(Jh, M, M_inv, rhs, qdd_ns)
         tau = M @ qdd + kin.c - tau_f
         saturated = False
         if self._limit is not None:
@@ -222,18 +215,44 @@ class ClosedChainImpedanceController(LeafSystem):
             tau = clipped
         return ControlOutput(tau, qdd, ydd, dy, saturated)
 
-    @staticmethod
-    def _inverse(A):
-        """(J W J^T)^-1, or its rank-revealing pseudo-inverse when J^ is (near) singular, so
-        that J^# J^ stays an exact projector onto the rows J^ still has."""
+    def _accelerations(self, Jh, M, M_inv, rhs, qdd_ns):
+        """qdd* = J^# rhs + N qdd_ns (21), J^# = W J^T (J W J^T)^-1, N = I - J^# J, with
+        W = I (plain, the paper's) or W = M^-1 (inertia-weighted).
+
+        Well-conditioned J^ (1-norm condition of J W J^T below 1e6): explicit inverse.
+        Otherwise an SVD of J^ (weighted: of J^ L^-T, M = L L^T): the primary term uses the
+        damped pseudo-inverse s / (s^2 + lambda^2), and N projects with the orthonormal
+        right singular vectors, so J^ N = 0 to rounding however ill-conditioned J^ is.
+        """
+        W_JT = Jh.T if self._projector == "plain" else M_inv @ Jh.T
+        A = Jh @ W_JT
         try:
             A_inv = np.linalg.inv(A)
-            # diag(A^-1)_k diag(A)_k >= 1, and grows like the condition number.
-            if (np.diagonal(A_inv) * np.diagonal(A)).max() < 1e10:
-                return A_inv
+            cond = np.abs(A).sum(axis=0).max() * np.abs(A_inv).sum(axis=0).max()
         except np.linalg.LinAlgError:
-            pass
-        return np.linalg.pinv(A, rcond=1e-8, hermitian=True)
+            cond = np.inf
+        if cond < 1e6:
+            A_primary = A_inv if self._lambda2 == 0.0 else np.linalg.inv(
+                A + self._lambda2 * np.eye(A.shape[0]))
+            # N qdd_ns = qdd_ns - J^# (J^ qdd_ns), with the undamped J^#.
+            return W_JT @ (A_primary @ rhs) + qdd_ns - W_JT @ (A_inv @ (Jh @ qdd_ns))
+        if self._projector == "plain":
+            Jt, to_q, from_q = Jh, None, None
+        else:
+            L = np.linalg.cholesky(M)
+            Jt = np.linalg.solve(L, Jh.T).T  # J^ L^-T
+            to_q = lambda y: np.linalg.solve(L.T, y)  # noqa: E731  L^-T y
+            from_q = lambda x: L.T @ x  # noqa: E731
+        U, sv, Vt = np.linalg.svd(Jt, full_matrices=False)
+        keep = sv > 1e-10 * sv[0]
+        gain = np.where(keep, sv / (sv ** 2 + self._lambda2), 0.0)
+        primary = Vt.T @ (gain * (U.T @ rhs))
+        Vr = Vt[keep]
+        y = qdd_ns if from_q is None else from_q(qdd_ns)
+        null = y - Vr.T @ (Vr @ y)
+        if to_q is None:
+            return primary + null
+        return to_q(primary + null)
 
     def _calc_control(self, context, value):
         vectors = [check_finite(name, context, port.Eval(context))

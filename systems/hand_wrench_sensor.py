@@ -10,7 +10,9 @@ point (the bushing's two forces act at one point), rotated to N.
 
 Optional measurement errors, off by default: a constant bias and white Gaussian noise, the
 noise drawn once per sensor tick k = round(t / period) from a generator seeded by
-(seed, k), so a run is reproducible and the noise needs no state.
+(seed, k), so a run is reproducible and the noise needs no state; and a first-order
+low-pass filter with cutoff f_c, y_k = y_{k-1} + a (f_k - y_{k-1}), a = 1 - exp(-2 pi f_c h),
+whose state y lives in the Context (initialised to the first sample).
 
 Ordering: the paper's, [f_1; t_1; f_2; t_2] for hands, [f_1; f_2; f_3] for fingers.
 
@@ -38,10 +40,13 @@ class SensorNoise:
     torque_std_N_m: float = 0.0
     force_bias_N: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     torque_bias_N_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    wrench_filter_cutoff_hz: float = 0.0  # 0: no filter
+    joint_velocity_std_rad_per_s: float = 0.0  # noise on the measured joint velocities
     seed: int = 0
 
     @property
     def enabled(self) -> bool:
+        """Noise or bias on the wrenches (the filter and joint noise are separate)."""
         return bool(self.force_std_N or self.torque_std_N_m or np.any(self.force_bias_N)
                     or np.any(self.torque_bias_N_m))
 
@@ -88,6 +93,13 @@ class HandWrenchSensor(LeafSystem):
         reads = {self._scratch.ticket()}
         if self._noisy:
             reads.add(self.time_ticket())
+        self._filter = None
+        if self._noise.wrench_filter_cutoff_hz > 0:
+            self._alpha = 1.0 - np.exp(-2 * np.pi * self._noise.wrench_filter_cutoff_hz * period_s)
+            self._filter = self.DeclareDiscreteState(self._m)
+            self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update_filter)
+            self.DeclareInitializationDiscreteUpdateEvent(self._init_filter)
+            reads.add(self.xd_ticket())
         self.hand_wrench_output = self.DeclareVectorOutputPort(
             "hand_wrench_measured", self._m, self._calc_wrench, prerequisites_of_calc=reads)
 
@@ -116,10 +128,24 @@ class HandWrenchSensor(LeafSystem):
             row += CONTACT_SIZE[kind]
         return out
 
-    def _calc_wrench(self, context, output):
+    def _raw(self, context):
         f = self.true_wrench(self._scratch.Eval(context))
         if self._noisy:
             tick = int(round(context.get_time() / self._period))
             rng = np.random.default_rng((int(self._noise.seed), tick))
             f = f + self._bias + self._std * rng.standard_normal(self._m)
+        return f
+
+    def _filtered(self, context):
+        y = context.get_discrete_state(self._filter).value()
+        return y + self._alpha * (self._raw(context) - y)
+
+    def _calc_wrench(self, context, output):
+        f = self._raw(context) if self._filter is None else self._filtered(context)
         output.SetFromVector(check_finite("hand_wrench_measured", context, f))
+
+    def _update_filter(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._filter).SetFromVector(self._filtered(context))
+
+    def _init_filter(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._filter).SetFromVector(self._raw(context))
