@@ -31,7 +31,7 @@ class BushingParams:
     the bushing frame. A finger contact sets the torque terms to zero (point contact)."""
 
     force_stiffness_N_per_m: list[float] = field(default_factory=lambda: [1.0e4] * 3)
-    force_damping_N_s_per_m: list[float] = field(default_factory=lambda: [2.0e2] * 3)
+    force_damping_N_s_per_m: list[float] = field(default_factory=lambda: [1.5e2] * 3)
     torque_stiffness_N_m_per_rad: list[float] = field(default_factory=lambda: [1.0e2] * 3)
     torque_damping_N_m_s_per_rad: list[float] = field(default_factory=lambda: [1.0] * 3)
 

@@ -352,7 +352,10 @@ def rigid_body_fit(G, xdot):
     """Least-squares object twist of eq. (19), ydot = G^+ xdot, and the residual
     xdot - G ydot (the contacts' velocities relative to a rigid object)."""
     Gt = G.T
-    ydot = np.linalg.solve(Gt @ G, Gt @ xdot)
+    try:
+        ydot = np.linalg.solve(Gt @ G, Gt @ xdot)
+    except np.linalg.LinAlgError:  # G without full column rank (e.g. two point contacts)
+        ydot = np.linalg.lstsq(G, xdot, rcond=None)[0]
     return ydot, xdot - G @ ydot
 
 
@@ -390,7 +393,8 @@ def interaction_forces(f_lin, p, pairs):
     f_lin (n x 3): forces that the contacts apply ON the object; f_ij > 0 is squeeze.
     Returns (f_ij array, u_ij array of shape (pairs, 3)).
     """
-    i, j = pairs if isinstance(pairs, PairIndex) else _pair_index(tuple(pairs))
+    i, j = pairs if isinstance(pairs, PairIndex) else pair_index(pairs)
+    p, f_lin = np.asarray(p, float), np.asarray(f_lin, float)
     u = p[j] - p[i]
     norms = np.sqrt(np.einsum("ij,ij->i", u, u))
     if norms.min() <= 1e-9:

@@ -493,6 +493,9 @@ def test_velocity_product_relative_terms_by_finite_difference(grasp, theta0, v, 
 
 
 def _chain_setup(types, r, task, rng, method):
+    if method == "explicit" and types == NAMED_GRASPS["three_fingers"]:
+        # eq. (13)'s rows scale with |r_i|: keep the explicit E well conditioned for J^+
+        assume(well_spread_fingers(r))
     m = num_constraints(types)
     nq = m + int(rng.integers(1, 6))
     J = rng.uniform(-1, 1, (m, nq))

@@ -1,0 +1,66 @@
+#!/usr/bin/env python
+"""Robustness sweep on Dask: N randomized variants of a scenario (see diagrams/sweep.py).
+
+Locally (an embedded LocalCluster on all cores):
+    python scripts/sweep.py --n 200
+On an existing Dask cluster (workers need this project installed):
+    python scripts/sweep.py --n 200 --scheduler tcp://HOST:8786
+A killed sweep is continued with --resume. Outputs in --out (default results/sweep/):
+runs/run_NNNN.json (one per run, written when it finishes), sweep.csv, sweep_summary.json,
+fig_sweep.png.
+"""
+
+import argparse
+import os
+import pathlib
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", default="paper_position_only", help="scenario name")
+    p.add_argument("--config", metavar="FILE.yaml", help="scenario file (default scenarios/paper.yaml)")
+    p.add_argument("--n", type=int, default=200, help="number of runs (200)")
+    p.add_argument("--seed", type=int, default=0, help="sweep seed (0)")
+    p.add_argument("--duration", type=float, default=4.0, help="simulated s per run (4)")
+    p.add_argument("--out", default=str(ROOT / "results" / "sweep"))
+    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    p.add_argument("--workers", type=int, default=None, help="local workers (all cores)")
+    p.add_argument("--resume", action="store_true", help="keep finished runs, do the rest")
+    args = p.parse_args(argv)
+
+    from diagrams.scenario import SCENARIOS_FILE
+    from diagrams.sweep import run_sweep
+    from diagrams.validation import ScenarioError, load_runs
+
+    try:
+        runs = load_runs(args.config, [args.scenario] if args.config is None else None)
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    name = runs[0][0]
+    path = pathlib.Path(args.config) if args.config else SCENARIOS_FILE
+    single = args.config is not None and name == path.stem
+    if args.n < 1 or args.duration <= 0:
+        print("error: --n must be >= 1 and --duration > 0", file=sys.stderr)
+        return 2
+    try:
+        rows, executed = run_sweep(path.read_text(), None if single else name, args.n,
+                                   args.seed, args.duration, pathlib.Path(args.out),
+                                   args.scheduler, args.workers, args.resume)
+    except FileExistsError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    stable = sum(r["stable"] for r in rows)
+    print(f"{len(rows)} runs ({executed} run now): {stable} stable, {len(rows) - stable} "
+          f"diverged; results in {args.out}")
+    return 0 if stable == len(rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
