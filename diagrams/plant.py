@@ -57,7 +57,15 @@ TWO_HANDS = GraspModel(
     object_contact_frames=("contact_1", "contact_2"),
     contact_types=("hand", "hand"),
 )
-GRASP_MODELS = {TWO_HANDS.name: TWO_HANDS}
+THREE_FINGERS = GraspModel(
+    name="three_fingers",
+    robot_file="three_finger_hand.sdf",
+    object_file="object_sphere.sdf",
+    robot_contact_frames=("f1_tip", "f2_tip", "f3_tip"),
+    object_contact_frames=("contact_1", "contact_2", "contact_3"),
+    contact_types=("finger", "finger", "finger"),
+)
+GRASP_MODELS = {TWO_HANDS.name: TWO_HANDS, THREE_FINGERS.name: THREE_FINGERS}
 
 
 def grasp_model(name: str) -> GraspModel:

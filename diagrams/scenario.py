@@ -19,7 +19,14 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from diagrams.plant import BushingParams, InitialState
 from systems.hand_wrench_sensor import SensorNoise
 
-SCENARIOS_FILE = pathlib.Path(__file__).resolve().parent.parent / "scenarios" / "paper.yaml"
+SCENARIOS_DIR = pathlib.Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIOS_FILE = SCENARIOS_DIR / "paper.yaml"
+
+
+def shipped_scenario_files() -> list[pathlib.Path]:
+    """The scenario files shipped in scenarios/, the paper's first."""
+    return [SCENARIOS_FILE] + sorted(p for p in SCENARIOS_DIR.glob("*.yaml")
+                                     if p != SCENARIOS_FILE)
 
 
 def _diag(values):

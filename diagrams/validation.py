@@ -8,9 +8,10 @@ import math
 import pathlib
 
 import numpy as np
+from pydrake.multibody.tree import ModelInstanceIndex
 
 from diagrams.plant import GRASP_MODELS, grasp_model, make_controller_plant, robot_joint_names
-from diagrams.scenario import SCENARIOS_FILE, Scenario, load_scenario, scenario_names
+from diagrams.scenario import Scenario, load_scenario, scenario_names, shipped_scenario_files
 from systems.closed_chain import TASK_TYPES, ClosedChainError, contact_pairs, task_selection
 from systems.closed_chain_impedance_controller import PROJECTORS
 from systems.external_wrench_source import FRAMES
@@ -26,10 +27,9 @@ _JOINT_NAMES = {}
 def joint_names_of(grasp: str):
     if grasp not in _JOINT_NAMES:
         plant = make_controller_plant(grasp_model(grasp))
-        instance = plant.GetModelInstanceByName("humanoid") if plant.HasModelInstanceNamed(
-            "humanoid") else plant.GetModelInstanceByName(
-                pathlib.Path(grasp_model(grasp).robot_file).stem)
-        _JOINT_NAMES[grasp] = robot_joint_names(plant, instance)
+        robot = [ModelInstanceIndex(i) for i in range(plant.num_model_instances())
+                 if plant.num_positions(ModelInstanceIndex(i)) > 0][0]
+        _JOINT_NAMES[grasp] = robot_joint_names(plant, robot)
     return _JOINT_NAMES[grasp]
 
 
@@ -80,10 +80,35 @@ class _Checker:
                 self.finite(f"{field}.{joint}", v)
 
 
+def check_grasp_geometry(grasp: str):
+    """Finger contacts must span a plane (three or more point contacts on a line cannot
+    hold the object's rotation about that line, and eq. 12-13 needs r1 x r2 != 0)."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from diagrams.plant import MODELS
+    from diagrams.experiment import object_grasp_model
+    from systems.closed_chain import FINGER, _check_not_collinear
+
+    model = grasp_model(grasp)
+    if model.contact_types.count(FINGER) < 3:
+        return
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(MODELS / model.object_file))
+    plant.Finalize()
+    p_OC, _ = object_grasp_model(plant, model)
+    fingers = p_OC[[i for i, t in enumerate(model.contact_types) if t == FINGER]]
+    try:
+        _check_not_collinear(fingers, f"grasp {grasp!r} ({model.object_file})")
+    except ClosedChainError as e:
+        raise ScenarioError(str(e)) from None
+
+
 def validate(sc: Scenario, name: str) -> Scenario:
     c = _Checker(name)
     if sc.grasp not in GRASP_MODELS:
         c.fail("grasp", sc.grasp, f"one of {sorted(GRASP_MODELS)}")
+    check_grasp_geometry(sc.grasp)
     if sc.task not in TASK_TYPES:
         c.fail("task", sc.task, f"one of {list(TASK_TYPES)}")
     if sc.task == "custom":
@@ -224,9 +249,26 @@ def _load(path, name):
 
 
 def load_runs(config=None, names=None, duration=None):
-    """[(name, Scenario)] to run: names from the scenario file (default scenarios/paper.yaml),
-    'all' for every one; a --config file whose top level is one scenario runs as its stem."""
-    path = pathlib.Path(config) if config is not None else SCENARIOS_FILE
+    """[(name, Scenario)] to run: names from the scenario file (default: every file in
+    scenarios/, names unique across them), 'all' for every one; a --config file whose top
+    level is one scenario runs as its stem."""
+    if config is None:
+        names = list(names or [])
+        files = shipped_scenario_files()
+        index = {}
+        for f in files:
+            for n in scenario_names(f):
+                index.setdefault(n, f)
+        wanted = list(index) if "all" in names else names
+        for n in wanted:
+            if n not in index:
+                raise ScenarioError(f"unknown scenario {n!r}; the shipped scenarios are "
+                                    f"{list(index)}")
+        runs = []
+        for n in wanted:
+            runs += load_runs(index[n], [n], duration)
+        return runs
+    path = pathlib.Path(config)
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist or is not a file")
     try:

@@ -227,11 +227,13 @@ def annihilator_numerical(G, S_perp, tol=1e-10) -> np.ndarray:
 
 
 def _check_not_collinear(r, what):
-    n = np.cross(r[1] - r[0], r[2] - r[0])
-    scale = max(np.linalg.norm(r[1] - r[0]) * np.linalg.norm(r[2] - r[0]), 1e-300)
-    if np.linalg.norm(n) <= 1e-9 * scale:
+    """Raises ClosedChainError if all the points r (n >= 3) lie on one line."""
+    d = r[1:] - r[0]
+    sv = np.linalg.svd(d, compute_uv=False)
+    if len(sv) < 2 or sv[1] <= 1e-9 * max(sv[0], 1e-300):
         raise ClosedChainError(
-                f"{what}: finger contacts 1, 2, 3 at {np.round(r, 6).tolist()} are collinear;"
+                f"{what}: finger contacts {', '.join(str(k + 1) for k in range(len(r)))} at "
+            f"{np.round(r, 6).tolist()} are collinear;"
                 " a three-finger grasp needs contacts that span a plane"
             )
 
