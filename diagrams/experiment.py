@@ -146,7 +146,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     g = scenario.gains
     pi = builder.AddNamedSystem("interaction_force_pi", InteractionForcePI(
         types, scenario.interaction_force_target_N, g.k_P, g.k_I, g.integral_limit_N_s,
-        period))
+        period, scenario.internal_wrench))
     task = task_selection(scenario.task, scenario.selection_matrix or None)
     controller = builder.AddNamedSystem("controller", ClosedChainImpedanceController(
         scenario.grasp, task, impedance_gains(scenario, joint_names), nq,
@@ -175,6 +175,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     builder.Connect(wrench_est.external_wrench_output, controller.external_wrench_input)
     builder.Connect(sensor.hand_wrench_output, controller.hand_wrench_input)
     builder.Connect(pi.relative_acceleration_output, controller.relative_acceleration_input)
+    builder.Connect(pi.relative_angular_acceleration_output,
+                    controller.relative_angular_acceleration_input)
 
     # Targets. q* and y* start at the initial configuration and its estimated object pose
     # (from the controller's model, not the true object) and step as the scenario says.
@@ -242,6 +244,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     log("joint_torque_commanded", controller.joint_torque_output)
     log("torque_saturated", controller.torque_saturated_output)
     log("contact_positions", kin.contact_positions_output)
+    if pi.internal_other_output.size():
+        log("internal_wrench_other_measured", pi.internal_other_output)
 
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams

@@ -118,6 +118,36 @@ def fig_internal_forces(result, path):
     plt.close(fig)
 
 
+INTERNAL_LABELS = ["shear y (N)", "shear z (N)", "twist (N m)", "bending y (N m)",
+                   "bending z (N m)"]
+
+
+def fig_internal_comparison(without, with_option, path):
+    """Every internal wrench component over time, with and without the internal PI."""
+    fig, axs = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    for ax, result, title in [(axs[0], without, "paper's PI (15): squeeze only"),
+                              (axs[1], with_option, "internal-wrench PI: all components")]:
+        log = result.log
+        t = log["t"]
+        ax.plot(t, log["interaction_force_measured"][:, 0] - 20.0, "k", lw=1.2,
+                label="f12 - f12* (N)")
+        other = log.get("internal_wrench_other_measured")
+        if other is not None:
+            for k in range(other.shape[1]):
+                label = INTERNAL_LABELS[k] if k < len(INTERNAL_LABELS) else f"other {k}"
+                ax.plot(t, other[:, k], lw=1, label=label)
+        ax.axhline(1.0, color="gray", ls=":", lw=0.8)
+        ax.axhline(-1.0, color="gray", ls=":", lw=0.8)
+        ax.set_ylabel("internal component")
+        ax.set_title(f"{title}: max other {result.summary['internal_force_other_max_N']:.2f}"
+                     " (N or N m)", fontsize=9)
+        ax.legend(fontsize=7, ncol=3)
+    axs[1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def second_order_step(t, M, B, K, amplitude):
     """x(t) of M x'' + B x' + K x = K * amplitude * step(t), x(0) = x'(0) = 0."""
     A = np.array([[0.0, 1.0], [-K / M, -B / M]])

@@ -62,6 +62,15 @@ def run_many(runs, out: pathlib.Path, replay=True, progress=True) -> int:
         os.close(fd)
         fig_joint_angles(results["paper_position_only"], tmp, results["paper_full_pose"])
         os.replace(tmp, target)
+    if "paper_position_only_60s" in results and "paper_position_only_internal_wrench" in results:
+        from diagrams.figures import fig_internal_comparison
+
+        target = out / "paper_position_only_internal_wrench" / "fig_internal_wrench_comparison.png"
+        fd, tmp = tempfile.mkstemp(suffix=".png", dir=target.parent)
+        os.close(fd)
+        fig_internal_comparison(results["paper_position_only_60s"],
+                                results["paper_position_only_internal_wrench"], tmp)
+        os.replace(tmp, target)
     print("\nResults (final values; drift = max |p(t) - p(0)| of the true object):")
     for name, r in results.items():
         print(_row(name, r.summary))

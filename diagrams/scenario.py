@@ -18,6 +18,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 
 from diagrams.plant import BushingParams, InitialState
 from systems.hand_wrench_sensor import SensorNoise
+from systems.interaction_force_pi import InternalWrenchGains
 
 SCENARIOS_DIR = pathlib.Path(__file__).resolve().parent.parent / "scenarios"
 SCENARIOS_FILE = SCENARIOS_DIR / "paper.yaml"
@@ -95,6 +96,7 @@ class Scenario:
         default_factory=lambda: {"q1": 30.0, "q9": -10.0})
     joint_target_time_s: float = 0.0
     interaction_force_target_N: list[float] = field(default_factory=lambda: [20.0])
+    internal_wrench: InternalWrenchGains = field(default_factory=InternalWrenchGains)
     object_reference_step: Optional[ObjectReferenceStep] = None
     external_wrench: Optional[ExternalWrench] = None
     initial_state: InitialState = field(default_factory=InitialState)

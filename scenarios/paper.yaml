@@ -43,3 +43,16 @@ reference_step_full_pose:
     time_s: 0.5
     position_offset_m: [0.05, 0.0, 0.0]
     rotation_offset_deg: [0.0, 0.0, 0.0]
+
+# Beyond the paper (issue 8): the paper's experiment for 60 s, without and with the PI on
+# the whole internal wrench (squeeze plus the five shear/twist directions, targets zero).
+paper_position_only_60s:
+  description: "The paper's experiment for 60 s (only the squeeze regulated, as in the paper)"
+  duration_s: 60.0
+  output: {replay: false}
+
+paper_position_only_internal_wrench:
+  description: "The paper's experiment for 60 s with the whole internal wrench regulated"
+  duration_s: 60.0
+  internal_wrench: {enabled: true}
+  output: {replay: false}

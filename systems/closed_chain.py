@@ -452,3 +452,32 @@ def internal_other_components(G, f, u, pairs, contact_types):
     # their span by least squares.
     coeff, *_ = np.linalg.lstsq(s.T, f_int, rcond=None)
     return f_int - s.T @ coeff
+
+
+def internal_other_basis(G, squeeze, contact_types):
+    """An orthonormal basis O (m x k) of the internal directions other than the squeezes:
+    null(G^T) minus span(squeeze directions), k = m - 6 - (number of independent squeezes).
+
+    Deterministic and readable: Gram-Schmidt over the constraint-space unit vectors in
+    order (contact 1's force x, y, z, then its torque x, y, z, then contact 2's, ...), each
+    first projected onto that subspace; for two hands the five directions are, near the
+    paper's pose, the shear forces along y and z, then the twist and bending moments.
+    """
+    m = num_constraints(contact_types)
+    P = np.eye(m) - G @ np.linalg.solve(G.T @ G, G.T)  # projector onto null(G^T)
+    if len(squeeze):
+        Q, R = np.linalg.qr(np.asarray(squeeze, float).T)
+        Q = Q[:, np.abs(np.diag(R)) > 1e-9]
+        P = P - Q @ Q.T
+    k = int(round(np.trace(P)))
+    basis = []
+    for e in np.eye(m):
+        v = P @ e
+        for b in basis:
+            v = v - (b @ v) * b
+        norm = np.linalg.norm(v)
+        if norm > 1e-6:
+            basis.append(v / norm)
+        if len(basis) == k:
+            break
+    return np.array(basis).T.reshape(m, k)

@@ -39,7 +39,8 @@ M_j = M (the joint-space inertia) by default, as in Table II.
 Ports (all in N, SI units; spatial vectors [linear; angular]):
 - input ``arm_kinematics`` (abstract ArmKinematicsData), ``grasp_estimate`` (abstract),
   ``object_external_wrench_estimated`` (6), ``hand_wrench_measured`` (m),
-  ``contact_relative_acceleration_commanded`` (3n), ``object_pose_desired``
+  ``contact_relative_acceleration_commanded`` (3n, a_rel_i),
+  ``contact_relative_angular_acceleration_commanded`` (3n, alpha_rel_i), ``object_pose_desired``
   ([p (m); quaternion wxyz], 7), ``joint_position_desired`` (nq, rad).
 - output ``joint_torque_commanded`` (nq, N m), ``joint_acceleration_commanded``
   (qdd*, rad/s^2), ``object_acceleration_commanded`` (ydd*, 6),
@@ -142,13 +143,15 @@ class ClosedChainImpedanceController(LeafSystem):
         self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured", m)
         self.relative_acceleration_input = self.DeclareVectorInputPort(
             "contact_relative_acceleration_commanded", 3 * n)
+        self.relative_angular_acceleration_input = self.DeclareVectorInputPort(
+            "contact_relative_angular_acceleration_commanded", 3 * n)
         self.object_pose_desired_input = self.DeclareVectorInputPort("object_pose_desired", 7)
         self.joint_position_desired_input = self.DeclareVectorInputPort(
             "joint_position_desired", nq)
         inputs = [self.arm_kinematics_input, self.grasp_estimate_input,
                   self.external_wrench_input, self.hand_wrench_input,
                   self.relative_acceleration_input, self.object_pose_desired_input,
-                  self.joint_position_desired_input]
+                  self.joint_position_desired_input, self.relative_angular_acceleration_input]
         self._checked_inputs = [(p.get_name(), p) for p in inputs[2:]]
         self._control = self.DeclareCacheEntry(
             "control law (20)-(22)",
@@ -181,7 +184,7 @@ class ClosedChainImpedanceController(LeafSystem):
         return self._task
 
     def compute(self, kin: ArmKinematicsData, est: GraspEstimate, F, f, a_rel, pose_des,
-                q_des) -> ControlOutput:
+                q_des, alpha_rel=None) -> ControlOutput:
         """The control law for one sample; the LeafSystem calls this, tests may too."""
         g = self._gains
         key = pose_des[3:].tobytes()
@@ -192,7 +195,8 @@ class ClosedChainImpedanceController(LeafSystem):
         ydd = self._M_o_inv @ (F - g.F_star - g.B_o @ est.ydot - g.K_o @ dy)
         n = len(self._types)
         h = velocity_product(est.ydot[3:], est.r, self._types, est.v_rel,
-                             np.reshape(a_rel, (n, 3)))
+                             np.reshape(a_rel, (n, 3)),
+                             None if alpha_rel is None else np.reshape(alpha_rel, (n, 3)))
         # G^ ydd + h^ - (E Jdot) qdot; full pose has E = I.
         rhs = est.G @ (self._SpS @ ydd) + h - kin.Jdot_v
         if self._full_pose:

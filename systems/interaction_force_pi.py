@@ -13,14 +13,36 @@ commanded joint accelerations: the loop closes through the contact compliance.
 The integral z_ij of (f_ij* - f_ij) is a discrete state, updated once per controller period
 h (forward Euler, z <- clip(z + h e, -limit, +limit)). k_I = 0 in the paper.
 
+Beyond the paper (off by default): regulating the whole internal wrench. The internal
+wrenches are null(G^T) (Section V): m - 6 directions (6 for two hands, 3 for three
+fingers). (15) servoes only the squeeze directions s_ij; the others (shear and twist between
+hands) are left to drift. With O (m x k) an orthonormal basis of null(G^T) minus span(s_ij)
+(closed_chain.internal_other_basis), the other internal components are c = O^T f, and
+
+    x_rel = D_P O (c* - c) + D_I O integral(c* - c) dt
+
+is a relative acceleration in constraint space: its linear rows add to a_rel_i, its angular
+rows are the alpha_rel_i of (3), both entering h. Why it works: a relative motion dx of the
+contacts changes the bushing wrench on the object by K_b dx (K_b > 0, per row), so
+dc = O^T K_b D O (c* - c) dt^2-like: with D_P = k_P_force on force rows and k_P_torque on
+torque rows chosen so that K_b D_P is the same on every row (k_P_torque = k_P_force *
+k_force / k_torque), O^T K_b D_P O is a positive multiple of I and every other component
+is driven to its target, decoupled from the squeeze (O is orthogonal to s_ij). The loop has
+the squeeze loop's structure: acceleration command, contact compliance, P gain; its damping
+comes from the bushing damping.
+
 Ports:
 - input  ``hand_wrench_measured``: f (N, N m), paper ordering.
 - input  ``grasp_estimate``: GraspEstimate (abstract), for the contact points p_O + r_i.
 - output ``interaction_force_measured``: f_ij per pair (N).
 - output ``contact_relative_acceleration_commanded``: a_rel_i, 3 per contact (m/s^2, N).
+- output ``contact_relative_angular_acceleration_commanded``: alpha_rel_i, 3 per contact
+  (rad/s^2, N); zero unless the internal-wrench option is on.
+- output ``internal_wrench_other_measured``: c = O^T f, the internal components other than
+  the squeeze (N or N m; empty when the grasp has none).
 """
 
-from __future__ import annotations
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -29,16 +51,31 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from systems.closed_chain import (
     contact_pairs,
     interaction_forces,
+    internal_other_basis,
     num_constraints,
     pair_index,
     split_contacts,
+    squeeze_directions,
+    stack_contacts,
 )
 from systems.object_state_estimator import GraspEstimate
 
 
+@dataclass
+class InternalWrenchGains:
+    """The optional PI on the internal wrench other than the squeeze (issue 8)."""
+
+    enabled: bool = False
+    k_P_force: float = 0.2  # (m/s^2)/N on force rows
+    k_P_torque: float = 20.0  # (rad/s^2)/(N m) on torque rows: k_P_force * 1e4 / 1e2
+    k_I_force: float = 0.0
+    k_I_torque: float = 0.0
+    other_target: list[float] = field(default_factory=list)  # empty: all zero
+
+
 class InteractionForcePI(LeafSystem):
     def __init__(self, contact_types, target_N, k_P, k_I=0.0, integral_limit_N_s=np.inf,
-                 period_s=5e-4):
+                 period_s=5e-4, internal: InternalWrenchGains | None = None):
         super().__init__()
         self._types = tuple(contact_types)
         self._pairs = contact_pairs(len(self._types))
@@ -60,7 +97,29 @@ class InteractionForcePI(LeafSystem):
             "hand_wrench_measured", num_constraints(self._types))
         self.grasp_estimate_input = self.DeclareAbstractInputPort(
             "grasp_estimate", AbstractValue.Make(GraspEstimate(*([None] * 7))))
-        self._integral = self.DeclareDiscreteState(n_pairs)
+        self._internal = internal if internal is not None and internal.enabled else None
+        m = num_constraints(self._types)
+        # null(G^T) has m - 6 dimensions; the squeezes take n_pairs of them.
+        self._n_other = max(m - 6 - n_pairs, 0)
+        if self._internal is not None:
+            g = self._internal
+            for name in ("k_P_force", "k_P_torque", "k_I_force", "k_I_torque"):
+                v = getattr(g, name)
+                if not np.isfinite(v) or v < 0:
+                    raise ValueError(f"internal_wrench.{name} must be finite and >= 0, got {v}")
+            target = np.zeros(self._n_other) if not g.other_target else np.asarray(
+                g.other_target, float)
+            if target.shape != (self._n_other,):
+                raise ValueError(f"internal_wrench.other_target must hold {self._n_other} "
+                                 f"values (one per other internal direction), got "
+                                 f"{list(g.other_target)}")
+            self._other_target = target
+            ones_lin = stack_contacts(np.ones((len(self._types), 3)),
+                                      np.zeros((len(self._types), 3)), self._types)
+            self._row_P = np.where(ones_lin > 0, g.k_P_force, g.k_P_torque)
+            self._row_I = np.where(ones_lin > 0, g.k_I_force, g.k_I_torque)
+        n_state = n_pairs + (self._n_other if self._internal is not None else 0)
+        self._integral = self.DeclareDiscreteState(n_state)
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
         # f_ij and u_ij, shared by both outputs and the update.
         self._forces_cache = self.DeclareCacheEntry(
@@ -72,10 +131,28 @@ class InteractionForcePI(LeafSystem):
         self.interaction_force_output = self.DeclareVectorOutputPort(
             "interaction_force_measured", n_pairs, self._calc_force,
             prerequisites_of_calc=reads)
+        self._other_cache = self.DeclareCacheEntry(
+            "internal wrench other than the squeeze",
+            ValueProducer(allocate=lambda: AbstractValue.Make((None, None)),
+                          calc=lambda c, v: v.set_value(self._compute_other(c))),
+            reads)
+        self._command = self.DeclareCacheEntry(
+            "relative accelerations",
+            ValueProducer(allocate=lambda: AbstractValue.Make((None, None)),
+                          calc=lambda c, v: v.set_value(self._compute_command(c))),
+            reads | {self._other_cache.ticket(), self.xd_ticket()})
         self.relative_acceleration_output = self.DeclareVectorOutputPort(
             "contact_relative_acceleration_commanded", 3 * len(self._types),
-            self._calc_acceleration,
-            prerequisites_of_calc=reads | {self.xd_ticket()})
+            lambda c, o: o.SetFromVector(self._command.Eval(c)[0]),
+            prerequisites_of_calc={self._command.ticket()})
+        self.relative_angular_acceleration_output = self.DeclareVectorOutputPort(
+            "contact_relative_angular_acceleration_commanded", 3 * len(self._types),
+            lambda c, o: o.SetFromVector(self._command.Eval(c)[1]),
+            prerequisites_of_calc={self._command.ticket()})
+        self.internal_other_output = self.DeclareVectorOutputPort(
+            "internal_wrench_other_measured", self._n_other,
+            lambda c, o: o.SetFromVector(self._other_cache.Eval(c)[0]),
+            prerequisites_of_calc={self._other_cache.ticket()})
 
     @property
     def pairs(self):
@@ -96,19 +173,41 @@ class InteractionForcePI(LeafSystem):
     def _calc_force(self, context, output):
         output.SetFromVector(self._forces(context)[0])
 
-    def _calc_acceleration(self, context, output):
+    def _compute_other(self, context):
+        """(c, O): the other internal components and their basis (empty if none)."""
+        if self._n_other == 0:
+            return np.zeros(0), None
+        est = self.grasp_estimate_input.Eval(context)
+        f_all = self.hand_wrench_input.Eval(context)
+        _, u = self._forces(context)
+        s = squeeze_directions(u, self._pairs, self._types)
+        O = internal_other_basis(est.G, s, self._types)
+        return O.T @ f_all, O
+
+    def _compute_command(self, context):
         f, u = self._forces(context)
         z = context.get_discrete_state(self._integral).value()
-        gain = self._kP * (self._target - f) + self._kI * z
+        n_pairs = len(self._pairs)
+        gain = self._kP * (self._target - f) + self._kI * z[:n_pairs]
         push = gain[:, None] * u
         a = np.zeros((len(self._types), 3))
         first, second = self._pair_index
         np.add.at(a, first, push)
         np.add.at(a, second, -push)
-        output.SetFromVector(a.ravel())
+        alpha = np.zeros((len(self._types), 3))
+        if self._internal is not None and self._n_other:
+            c, O = self._other_cache.Eval(context)
+            x = self._row_P * (O @ (self._other_target - c)) + self._row_I * (O @ z[n_pairs:])
+            lin, ang = split_contacts(x, self._types)
+            a += lin
+            alpha += ang
+        return a.ravel(), alpha.ravel()
 
     def _update(self, context, discrete_state):
         f, _ = self._forces(context)
         z = context.get_discrete_state(self._integral).value()
-        z_next = np.clip(z + self._h * (self._target - f), -self._limit, self._limit)
+        e = self._target - f
+        if self._internal is not None and self._n_other:
+            e = np.concatenate([e, self._other_target - self._other_cache.Eval(context)[0]])
+        z_next = np.clip(z + self._h * e, -self._limit, self._limit)
         discrete_state.get_mutable_vector(self._integral).SetFromVector(z_next)

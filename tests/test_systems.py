@@ -345,6 +345,7 @@ class Bench:
         self.F = rng.normal(size=6) * z
         self.f = rng.normal(size=12) * 5 * z
         self.a_rel = rng.normal(size=6) * z
+        self.alpha_rel = rng.normal(size=6) * z
         pose = np.concatenate([self.est.p_NO,
                                RotationMatrix(self.est.R_NO).ToQuaternion().wxyz()])
         self.pose_des = pose + z * np.concatenate([rng.normal(size=3) * 0.01, np.zeros(4)])
@@ -358,6 +359,7 @@ class Bench:
         c.external_wrench_input.FixValue(self.ctx, self.F)
         c.hand_wrench_input.FixValue(self.ctx, self.f)
         c.relative_acceleration_input.FixValue(self.ctx, self.a_rel)
+        c.relative_angular_acceleration_input.FixValue(self.ctx, self.alpha_rel)
         c.object_pose_desired_input.FixValue(self.ctx, self.pose_des)
         c.joint_position_desired_input.FixValue(self.ctx, self.q_des)
 
@@ -396,7 +398,8 @@ def test_qdd_satisfies_closed_chain_relation(kinematics, estimator, rng, task, p
     """Eq. (11): J^ qdd* + (E Jdot) qdot = G^ ydd* + h^ with the controller's own ydd*."""
     b = Bench(kinematics, estimator, rng, task=task, projector=projector)
     qdd, ydd = b.out("joint_acceleration_output"), b.out("object_acceleration_output")
-    h = velocity_product(b.est.ydot[3:], b.est.r, TYPES, b.est.v_rel, b.a_rel.reshape(2, 3))
+    h = velocity_product(b.est.ydot[3:], b.est.r, TYPES, b.est.v_rel, b.a_rel.reshape(2, 3),
+                         b.alpha_rel.reshape(2, 3))
     E = annihilator("two_hands", b.task, b.est.G, b.est.r)
     cc = closed_chain(E, b.kin.J, b.kin.Jdot_v, b.est.G, b.task, h)
     np.testing.assert_allclose(cc.J_hat @ qdd + cc.Jdot_v_hat, cc.G_hat @ ydd + cc.h_hat,
