@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from pydrake.math import RollPitchYaw  # noqa: E402
 
+from diagrams.response import response_axes, second_order_step  # noqa: E402
 from diagrams.run import _rotation, internal_other  # noqa: E402
 
 
@@ -148,39 +149,9 @@ def fig_internal_comparison(without, with_option, path):
     plt.close(fig)
 
 
-def second_order_step(t, M, B, K, amplitude):
-    """x(t) of M x'' + B x' + K x = K * amplitude * step(t), x(0) = x'(0) = 0."""
-    A = np.array([[0.0, 1.0], [-K / M, -B / M]])
-    lam, V = np.linalg.eig(A)
-    c = np.linalg.solve(V, np.array([-amplitude, 0.0]))
-    e = (V[0][None, :] * c[None, :] * np.exp(np.outer(t, lam))).sum(axis=1)
-    return amplitude + e.real
-
-
-def response_axes(result):
-    """(axis index, amplitude, start time) of the selected DOFs that a push or a reference
-    step excites, in the closed form's terms."""
-    sc = result.experiment.scenario
-    S = result.experiment.systems["controller"].task.S
-    selected = np.abs(S).sum(axis=0) > 0
-    K = np.diag(np.asarray(sc.gains.K_o, float))
-    out = []
-    if sc.external_wrench is not None and sc.external_wrench.frame == "world":
-        w = np.asarray(sc.external_wrench.wrench, float)
-        for k in range(6):
-            if w[k] != 0 and selected[k] and K[k] > 0:
-                out.append((k, w[k] / K[k], sc.external_wrench.start_time_s))
-    if sc.object_reference_step is not None:
-        d = np.asarray(sc.object_reference_step.position_offset_m, float)
-        for k in range(3):
-            if d[k] != 0 and selected[k]:
-                out.append((k, d[k], sc.object_reference_step.time_s))
-    return out
-
-
 def fig_response(result, path):
     """The selected DOFs' response to a push or a reference step against eq. (1)."""
-    axes = response_axes(result)
+    axes = response_axes(result.experiment)
     if not axes:
         return False
     sc = result.experiment.scenario

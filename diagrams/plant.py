@@ -6,7 +6,6 @@ arm-only model from the same files, as a real robot controller would hold.
 """
 
 
-import dataclasses
 import pathlib
 from dataclasses import dataclass, field
 
@@ -121,6 +120,15 @@ def add_plant(builder, grasp: GraspModel = TWO_HANDS, bushing: BushingParams | N
                         plant.GetBodyByName(grasp.object_body, obj), bushings)
 
 
+def object_model_mass(grasp_name: str) -> float:
+    """The object's mass in its model file (kg)."""
+    model = grasp_model(grasp_name)
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(MODELS / model.object_file))
+    plant.Finalize()
+    return plant.GetBodyByName(model.object_body).default_mass()
+
+
 def make_controller_plant(grasp: GraspModel = TWO_HANDS) -> MultibodyPlant:
     """The controller's own model: the robot alone (no object), continuous, same files."""
     plant = MultibodyPlant(0.0)
@@ -194,6 +202,3 @@ def _world_stiffness(world, plant_context, bushing):
     K = np.diag(bushing.force_stiffness_constants())
     return R_WA @ K @ R_WA.T
 
-
-def bushing_params_as_dict(b: BushingParams) -> dict:
-    return dataclasses.asdict(b)

@@ -38,11 +38,12 @@ def run_many(runs, out: pathlib.Path, replay=True, progress=True) -> int:
     status = 0
     for name, scenario in runs:
         print(f"{name}: {scenario.description}", file=sys.stderr)
-        if meshcat is not None:
-            meshcat.Delete()
-            meshcat.DeleteRecording()
-        result = simulate(scenario, name=name, meshcat=meshcat, progress=progress)
-        html = meshcat.StaticHtml() if meshcat is not None else None
+        viz = meshcat if scenario.output.replay else None
+        if viz is not None:
+            viz.Delete()
+            viz.DeleteRecording()
+        result = simulate(scenario, name=name, meshcat=viz, progress=progress)
+        html = viz.StaticHtml() if viz is not None else None
         write_results(result, out / name, replay_html=html,
                       figures=scenario.output.figures)
         for note in result.notes:

@@ -25,6 +25,7 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import Simulator
 
 from diagrams.experiment import Experiment, build_diagram
+from diagrams.response import response_metrics
 from diagrams.scenario import Scenario
 from systems.closed_chain import (
     contact_pairs,
@@ -79,11 +80,11 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
     exp.initialize(context)
     if meshcat is not None:
         meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=False)
-    sim.Initialize()
     diverged, reason = False, ""
     wall0 = time.perf_counter()
     t = 0.0
     try:
+        sim.Initialize()
         while t < duration - 1e-12:
             t = min(t + chunk_s, duration)
             sim.AdvanceTo(t)
@@ -94,8 +95,12 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
                 break
             if progress:
                 _progress(t, duration, time.perf_counter() - wall0)
-    except RuntimeError as e:  # NonFiniteSignal, or Drake's own errors (bushing gimbal lock)
-        diverged, reason = True, f"simulation stopped at t = {context.get_time():.4f} s: {e}"
+    except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+        # NonFiniteSignal, a degenerate grasp (ClosedChainError), a singular matrix, or
+        # Drake's own errors (bushing gimbal lock): stop, keep the logs so far, report.
+        diverged = True
+        reason = (f"simulation stopped at t = {context.get_time():.4f} s: "
+                  f"{type(e).__name__}: {e}")
     wall = time.perf_counter() - wall0
     if progress:
         sys.stderr.write("\n")
@@ -189,8 +194,15 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
     nq = len(names)
     t = log["t"]
     if len(t) < 2:
+        nan = float("nan")
+        n_pairs = len(exp.systems["interaction_force_pi"].pairs)
         return {"scenario": "", "task": sc.task, "grasp": sc.grasp, "sim_time_s": 0.0,
-                "wall_time_s": wall_s, "diverged": True,
+                "wall_time_s": wall_s, "joints_final_deg": {}, "joint_targets_deg": {},
+                "joint_errors_final_deg": {}, "object_position_drift_max_m": nan,
+                "object_rotation_final_deg": nan, "interaction_force_final_N": [nan] * n_pairs,
+                "interaction_force_target_N": list(exp.systems["interaction_force_pi"].target_N),
+                "interaction_force_settling_s": [None] * n_pairs,
+                "internal_force_other_max_N": None, "response": [], "diverged": True,
                 "diverged_reason": reason or "no samples were logged"}
     q = log["arm_state"][:, :nq]
     obj = log["object_state_true"]
@@ -231,6 +243,7 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
         "internal_force_other_max_N": float(np.max(other)) if len(other) else None,
         "internal_force_other_final_N": float(other[-1]) if len(other) else None,
         "torque_saturated_ticks": int(np.sum(log["torque_saturated"][:, 0] > 0.5)),
+        "response": response_metrics(exp, log),
         "diverged": bool(diverged or not finite),
         "diverged_reason": reason,
     }

@@ -65,8 +65,11 @@ def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration
     from diagrams.run import simulate
     from diagrams.scenario import load_scenario_text
 
+    from diagrams.plant import object_model_mass
+
     sc = load_scenario_text(scenario_yaml, scenario_name)
-    apply_variant(sc, v, nominal_mass=2.0 if sc.object_mass_kg is None else sc.object_mass_kg)
+    nominal = sc.object_mass_kg if sc.object_mass_kg is not None else object_model_mass(sc.grasp)
+    apply_variant(sc, v, nominal_mass=nominal)
     result = simulate(sc, name=f"sweep_{v['index']:04d}", duration_s=duration, progress=False)
     s = result.summary
     errors = s.get("joint_errors_final_deg", {})
@@ -91,10 +94,16 @@ def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration
 
 
 def write_atomic(path: pathlib.Path, text: str):
+    """Writes text to path through a temporary sibling: readers see the old file or the
+    whole new one, never a part."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        pathlib.Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path,

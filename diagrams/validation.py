@@ -114,10 +114,13 @@ def validate(sc: Scenario, name: str) -> Scenario:
     if sc.task == "custom":
         if not sc.selection_matrix:
             c.fail("selection_matrix", sc.selection_matrix, "a p x 6 matrix for task 'custom'")
+        rows = sc.selection_matrix
+        if any(not isinstance(r, list) or len(r) != 6 for r in rows):
+            c.fail("selection_matrix", rows, "a p x 6 matrix (every row 6 numbers)")
         try:
-            task_selection("custom", sc.selection_matrix)
+            task_selection("custom", rows)
         except ClosedChainError as e:
-            c.fail("selection_matrix", sc.selection_matrix, str(e))
+            c.fail("selection_matrix", rows, str(e))
     elif sc.selection_matrix:
         c.fail("selection_matrix", sc.selection_matrix, "empty unless task is 'custom'")
     if sc.annihilator not in ("explicit", "numerical"):
@@ -153,7 +156,14 @@ def validate(sc: Scenario, name: str) -> Scenario:
     f_t = c.finite("interaction_force_target_N", sc.interaction_force_target_N)
     if f_t.ndim != 1 or len(f_t) not in (1, n_pairs):
         c.fail("interaction_force_target_N", sc.interaction_force_target_N,
-               f"a list of 1 or {n_pairs} forces (one per contact pair)")
+               f"one force per contact pair ({n_pairs}) or a single force for all")
+    iw = sc.internal_wrench
+    for field in ("k_P_force", "k_P_torque", "k_I_force", "k_I_torque"):
+        c.positive(f"internal_wrench.{field}", getattr(iw, field), allow_zero=True)
+    n_constraints = sum(6 if t == "hand" else 3 for t in grasp_model(sc.grasp).contact_types)
+    n_other = max(n_constraints - 6 - n_pairs, 0)
+    if iw.other_target:
+        c.finite("internal_wrench.other_target", iw.other_target, (n_other,))
     if sc.object_reference_step is not None:
         s = sc.object_reference_step
         c.positive("object_reference_step.time_s", s.time_s, allow_zero=True)
@@ -192,6 +202,8 @@ def validate(sc: Scenario, name: str) -> Scenario:
     c.positive("sensor_noise.torque_std_N_m", n.torque_std_N_m, allow_zero=True)
     c.finite("sensor_noise.force_bias_N", n.force_bias_N, (3,))
     c.finite("sensor_noise.torque_bias_N_m", n.torque_bias_N_m, (3,))
+    if n.seed < 0:
+        c.fail("sensor_noise.seed", n.seed, "a seed >= 0")
     c.positive("sensor_noise.joint_velocity_std_rad_per_s", n.joint_velocity_std_rad_per_s,
                allow_zero=True)
     c.positive("sensor_noise.wrench_filter_cutoff_hz", n.wrench_filter_cutoff_hz,

@@ -34,7 +34,7 @@ def main(argv=None):
     p.add_argument("--resume", action="store_true", help="keep finished runs, do the rest")
     args = p.parse_args(argv)
 
-    from diagrams.scenario import SCENARIOS_FILE
+    from diagrams.scenario import scenario_names, shipped_scenario_files
     from diagrams.sweep import run_sweep
     from diagrams.validation import ScenarioError, load_runs
 
@@ -44,7 +44,10 @@ def main(argv=None):
         print(f"error: {e}", file=sys.stderr)
         return 2
     name = runs[0][0]
-    path = pathlib.Path(args.config) if args.config else SCENARIOS_FILE
+    if args.config:
+        path = pathlib.Path(args.config)
+    else:  # the shipped file that holds the scenario
+        path = next(f for f in shipped_scenario_files() if name in scenario_names(f))
     single = args.config is not None and name == path.stem
     if args.n < 1 or args.duration <= 0:
         print("error: --n must be >= 1 and --duration > 0", file=sys.stderr)

@@ -24,8 +24,9 @@ f are the measured contact wrenches ON the object, so -f acts on the hands.
 Options:
 - ``projector='plain'`` (the paper's): J^+ = J^T (J J^T)^-1, N_j = I - J^+ J.
   ``projector='inertia_weighted'``: J^# = M^-1 J^T (J M^-1 J^T)^-1 for both the primary
-  term and N_j = I - J^# J (dynamically consistent: tau_f then cannot leak through M^-1
-  into the primary task; see READING-NOTES).
+  term and N_j = I - J^# J (dynamically consistent: with the plain projector the contact
+  term tau_f of the secondary task leaks through M^-1 into the null-space motion and leaves
+  joint errors; see READING-NOTES).
 - ``annihilator='explicit'`` uses Section IV's forms where they exist (else numerical);
   ``'numerical'`` always uses the SVD annihilator.
 - ``primary_damping``: lambda of a damped least-squares J^+ = J^T (J J^T + lambda^2 I)^-1
@@ -129,7 +130,6 @@ class ClosedChainImpedanceController(LeafSystem):
         self._M_j_inv = None if gains.M_j is None else np.linalg.inv(gains.M_j)
         self._SpS = task.S_plus @ task.S
         self._full_pose = task.name == "full_pose" or task.S_perp.shape[1] == 0
-        self._R_des_key, self._R_des = None, None
         self._limit = None if torque_limit_N_m is None else np.broadcast_to(
             np.asarray(torque_limit_N_m, float), (nq,)).copy()
         m = num_constraints(self._types)
@@ -187,11 +187,7 @@ class ClosedChainImpedanceController(LeafSystem):
                 q_des, alpha_rel=None) -> ControlOutput:
         """The control law for one sample; the LeafSystem calls this, tests may too."""
         g = self._gains
-        key = pose_des[3:].tobytes()
-        if key != self._R_des_key:  # the reference changes only at steps
-            self._R_des_key, self._R_des = key, quaternion_to_matrix(pose_des[3:])
-        dy = np.concatenate([est.p_NO - pose_des[:3],
-                             orientation_error(est.R_NO, self._R_des)])
+        dy = pose_error(est.p_NO, est.R_NO, pose_des)
         ydd = self._M_o_inv @ (F - g.F_star - g.B_o @ est.ydot - g.K_o @ dy)
         n = len(self._types)
         h = velocity_product(est.ydot[3:], est.r, self._types, est.v_rel,

@@ -23,7 +23,8 @@ def rotation_vector(R) -> np.ndarray:
         k = theta / (2.0 * s)
         return np.array([k * vx, k * vy, k * vz])
     # Near pi the antisymmetric part vanishes: the axis is the dominant column of R + I.
-    B = np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]) + np.eye(3)
+    R = np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]])
+    B = 0.5 * (R + R.T) + np.eye(3)  # = 2 axis axis^T at theta = pi
     j = int(np.argmax(np.diag(B)))
     axis = B[:, j] / math.sqrt(B[j, j] * 2.0) if B[j, j] > 0 else np.array([1.0, 0, 0])
     axis /= np.linalg.norm(axis)

@@ -67,3 +67,19 @@ def test_squeeze_reaches_target_in_every_task(runs):
     for task, r in runs.items():
         f = r.log["interaction_force_measured"][:, 0]
         assert abs(f[-1] - 20.0) < 0.5, task
+
+
+def test_push_follows_the_object_impedance():
+    """A 10 N push on the position-only task: the estimated object point follows the
+    closed-form second-order response of (1) with M_o + m (eq. 23: the quasi-static
+    estimate (18) adds the object's inertia) and settles at F / K_o = 50 mm."""
+    from diagrams.validation import load_runs
+
+    name, sc = load_runs(None, ["push_position_only"])[0]
+    r = simulate(sc, name=name, duration_s=2.0, progress=False)
+    (resp,) = r.summary["response"]
+    assert resp["axis"] == "x"
+    assert resp["final_m"] == pytest.approx(10.0 / 200.0, rel=0.03)
+    assert resp["rms_vs_eq23_m"] < 1e-3
+    # M_o alone (eq. 1 as commanded) is measurably further off than eq. (23)
+    assert resp["rms_vs_eq1_m"] > 3 * resp["rms_vs_eq23_m"]

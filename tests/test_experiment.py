@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from diagrams.scenario import SCENARIOS_FILE, scenario_names
+from diagrams.scenario import scenario_names, shipped_scenario_files
 from diagrams.run import LOG_KEYS_DOC, settling_time
 from scripts import run_experiment
 
@@ -19,7 +19,7 @@ SUMMARY_KEYS = {
 }
 
 
-@pytest.mark.parametrize("name", scenario_names(SCENARIOS_FILE))
+@pytest.mark.parametrize("name", [n for f in shipped_scenario_files() for n in scenario_names(f)])
 def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
     status = run_experiment.main(["--scenario", name, "--duration", "0.05", "--out",
                                   str(tmp_path), "--no-replay", "--no-progress"])
@@ -33,7 +33,8 @@ def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
     assert summary["scenario"] == name
     assert summary["sim_time_s"] == pytest.approx(0.05, abs=1e-3)
     assert not summary["diverged"]
-    assert set(summary["joints_final_deg"]) == {f"q{k}" for k in range(1, 15)}
+    n_joints = 14 if summary["grasp"] == "two_hands" else 12
+    assert len(summary["joints_final_deg"]) == n_joints
     log = np.load(folder / "log.npz")
     assert set(LOG_KEYS_DOC) <= set(log.files)
     assert all(log[k].shape[0] == log["t"].shape[0] for k in log.files)

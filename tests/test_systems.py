@@ -6,6 +6,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import MultibodyForces
+from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.common.value import AbstractValue
 
 from diagrams.experiment import object_grasp_model
@@ -21,7 +22,6 @@ from systems.closed_chain import (
 from systems.closed_chain_impedance_controller import (
     ClosedChainImpedanceController,
     ImpedanceGains,
-    orientation_error,
 )
 from systems.hand_wrench_sensor import HandWrenchSensor, SensorNoise
 from systems.interaction_force_pi import InteractionForcePI
@@ -168,8 +168,7 @@ def test_estimator_pose_at_initial_state(kinematics, estimator):
     est.arm_kinematics_input.FixValue(ctx, AbstractValue.Make(_kin_at(kinematics, Q0, np.zeros(14))))
     pose = est.object_pose_output.Eval(ctx)
     np.testing.assert_allclose(pose[:3], [0, 0.5, -0.4], atol=1e-12)
-    R = RotationMatrix(__import__("pydrake.common.eigen_geometry", fromlist=["Quaternion"])
-                       .Quaternion(pose[3:])).matrix()
+    R = RotationMatrix(Quaternion(pose[3:])).matrix()
     np.testing.assert_allclose(R, RotationMatrix.MakeXRotation(np.pi / 2).matrix(), atol=1e-12)
 
 
@@ -321,16 +320,19 @@ def test_pi_integral_one_discrete_step_and_limit():
 def _gains(K_j_scale=1.0):
     K_j = np.zeros((14, 14))
     K_j[0, 0] = K_j[8, 8] = 600.0 * K_j_scale
+    # Not Table II's identities: a full M_o and a nonzero F* so (22a) is really checked.
+    A = np.random.default_rng(11).normal(size=(6, 6))
     return ImpedanceGains(
-        M_o=np.eye(6), B_o=np.diag([30.0] * 3 + [3.0] * 3), K_o=np.diag([200.0] * 3 + [5.0] * 3),
-        B_j=20.0 * np.eye(14), K_j=K_j, F_star=np.zeros(6))
+        M_o=np.eye(6) + 0.1 * A @ A.T, B_o=np.diag([30.0] * 3 + [3.0] * 3),
+        K_o=np.diag([200.0] * 3 + [5.0] * 3), B_j=20.0 * np.eye(14), K_j=K_j,
+        F_star=np.array([1.0, -2.0, 0.5, 0.1, 0.2, -0.3]))
 
 
 class Bench:
     """A controller with every input fixed at a random, consistent sample."""
 
     def __init__(self, kinematics, estimator, rng, task="position_only", projector="plain",
-                 method="explicit", q=None, v=None, zero_inputs=False):
+                 method="explicit", q=None, v=None, zero_inputs=False, gains=None):
         est_sys, est_ctx = estimator
         self.q = Q0 + rng.uniform(-0.2, 0.2, 14) if q is None else q
         self.v = rng.normal(size=14) * 0.3 if v is None else v
@@ -338,17 +340,20 @@ class Bench:
         est_sys.arm_kinematics_input.FixValue(est_ctx, AbstractValue.Make(self.kin))
         self.est = est_sys.grasp_estimate_output.Eval(est_ctx)
         self.task = task_selection(task)
-        self.ctrl = ClosedChainImpedanceController("two_hands", self.task, _gains(), 14,
-                                                   method, projector)
+        self.ctrl = ClosedChainImpedanceController("two_hands", self.task, gains or _gains(),
+                                                   14, method, projector)
         self.ctx = self.ctrl.CreateDefaultContext()
         z = 0.0 if zero_inputs else 1.0
         self.F = rng.normal(size=6) * z
         self.f = rng.normal(size=12) * 5 * z
         self.a_rel = rng.normal(size=6) * z
         self.alpha_rel = rng.normal(size=6) * z
-        pose = np.concatenate([self.est.p_NO,
-                               RotationMatrix(self.est.R_NO).ToQuaternion().wxyz()])
-        self.pose_des = pose + z * np.concatenate([rng.normal(size=3) * 0.01, np.zeros(4)])
+        # The desired pose is off in position and by 0.3 rad about a random axis.
+        axis = rng.normal(size=3)
+        R_off = RotationMatrix(AngleAxis(0.3 * z, axis / np.linalg.norm(axis))).matrix()
+        self.pose_des = np.concatenate([
+            self.est.p_NO + z * rng.normal(size=3) * 0.01,
+            RotationMatrix(R_off @ self.est.R_NO).ToQuaternion().wxyz()])
         self.q_des = self.q + z * rng.normal(size=14) * 0.1
         self.fix()
 
@@ -404,13 +409,16 @@ def test_qdd_satisfies_closed_chain_relation(kinematics, estimator, rng, task, p
     cc = closed_chain(E, b.kin.J, b.kin.Jdot_v, b.est.G, b.task, h)
     np.testing.assert_allclose(cc.J_hat @ qdd + cc.Jdot_v_hat, cc.G_hat @ ydd + cc.h_hat,
                                atol=1e-8)
-    # And ydd* is the impedance law (22a) with the angle-axis orientation error.
-    from pydrake.common.eigen_geometry import Quaternion
-
+    # And ydd* is the impedance law (22a) with the angle-axis orientation error of the
+    # rotation R R*^T (from desired to actual), computed here with Drake's AngleAxis.
     R_des = RotationMatrix(Quaternion(b.pose_des[3:] / np.linalg.norm(b.pose_des[3:]))).matrix()
-    dy = np.concatenate([b.est.p_NO - b.pose_des[:3], orientation_error(b.est.R_NO, R_des)])
+    aa = RotationMatrix(b.est.R_NO @ R_des.T).ToAngleAxis()
+    assert aa.angle() == pytest.approx(0.3, abs=1e-9)
+    dy = np.concatenate([b.est.p_NO - b.pose_des[:3], aa.angle() * aa.axis()])
     g = _gains()
-    np.testing.assert_allclose(ydd, b.F - g.B_o @ b.est.ydot - g.K_o @ dy, atol=1e-10)
+    np.testing.assert_allclose(
+        ydd, np.linalg.solve(g.M_o, b.F - g.F_star - g.B_o @ b.est.ydot - g.K_o @ dy),
+        atol=1e-10)
 
 
 @pytest.mark.parametrize("projector", ["plain", "inertia_weighted"])
@@ -430,7 +438,9 @@ def test_secondary_term_lies_in_the_null_space(kinematics, estimator, rng, proje
 def test_gravity_compensation_at_rest(kinematics, estimator, controller_plant, rng):
     """No errors, no motion, no contact force: tau = -tau_g(q)."""
     q = Q0 + rng.uniform(-0.2, 0.2, 14)
-    b = Bench(kinematics, estimator, rng, q=q, v=np.zeros(14), zero_inputs=True)
+    g = _gains()
+    g.F_star = np.zeros(6)
+    b = Bench(kinematics, estimator, rng, q=q, v=np.zeros(14), zero_inputs=True, gains=g)
     np.testing.assert_allclose(b.out("joint_acceleration_output"), 0, atol=1e-12)
     pc = controller_plant.CreateDefaultContext()
     controller_plant.SetPositions(pc, q)
