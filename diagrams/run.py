@@ -30,25 +30,26 @@ from diagrams.scenario import Scenario
 from systems.closed_chain import (
     contact_pairs,
     grasp_matrix,
-    interaction_forces,
-    internal_other_components,
-    split_contacts,
+    squeeze_directions,
 )
 
 LOG_KEYS_DOC = {
     "t": "controller-tick sample times (s), shared by every signal below",
-    "arm_state": "[q1..q14 (rad); qdot1..qdot14 (rad/s)]",
-    "joint_position_desired": "q* (rad), 14",
+    "arm_state": "[q (rad); qdot (rad/s)] of the robot's joints, in joint order (q1..q14)",
+    "joint_position_desired": "q* (rad), one per joint",
     "object_state_true": "true object state [quat wxyz; p (m); w (rad/s); v (m/s)] (ground truth)",
     "object_pose_estimated": "estimated [p (m); quat wxyz]",
     "object_velocity_estimated": "eq. (19) [v (m/s); w (rad/s)]",
     "object_pose_desired": "y* [p (m); quat wxyz]",
-    "hand_wrench_measured": "f: [f_i (N); t_i (N m)] per hand, frame N",
+    "hand_wrench_measured": "f: [f_i (N); t_i (N m)] per hand, [f_i] per finger, frame N",
     "interaction_force_measured": "f_ij per contact pair (N), eq. (15)",
     "object_external_wrench_estimated": "F of eq. (18) [force (N); moment (N m)]",
-    "joint_torque_commanded": "tau (N m), 14",
+    "joint_torque_commanded": "tau (N m), one per joint",
     "torque_saturated": "1 when a joint torque hit its limit",
     "contact_positions": "contact points p_i (m, frame N) from forward kinematics",
+    # only where the grasp has internal directions beside the squeezes (two hands):
+    "internal_wrench_other_measured": "O^T f: internal wrench components other than the "
+                                      "squeeze (N or N m), see interaction_force_pi.py",
 }
 
 
@@ -160,21 +161,26 @@ def _rotation(quat_wxyz) -> np.ndarray:
 
 
 def internal_other(exp: Experiment, log: dict, stride: int = 1) -> np.ndarray:
-    """Per sample, the largest |component| of the internal wrench other than the squeeze."""
+    """Per sample, the largest |component| (N or N m, per contact) of the internal wrench
+    other than the squeeze: closed_chain.internal_other_components, batched over samples."""
     types = exp.world.grasp.contact_types
     n = len(types)
     pairs = contact_pairs(n)
     idx = np.arange(0, len(log["t"]), stride)
-    out = np.zeros(len(idx))
-    for k, i in enumerate(idx):
-        p = log["contact_positions"][i].reshape(n, 3)
-        p_O = log["object_pose_estimated"][i, :3]
-        G = grasp_matrix(p - p_O, types)
-        f = log["hand_wrench_measured"][i]
-        f_lin, _ = split_contacts(f, types)
-        _, u = interaction_forces(f_lin, p, pairs)
-        out[k] = np.max(np.abs(internal_other_components(G, f, u, pairs, types)))
-    return out
+    p = log["contact_positions"][idx].reshape(len(idx), n, 3)
+    r = p - log["object_pose_estimated"][idx, None, :3]
+    f = log["hand_wrench_measured"][idx]
+    G = np.stack([grasp_matrix(ri, types) for ri in r])  # (N, m, 6)
+    Gt = np.swapaxes(G, 1, 2)
+    f_int = f - (G @ np.linalg.solve(Gt @ G, Gt @ f[..., None]))[..., 0]
+    i, j = np.array(pairs).T
+    u = p[:, j] - p[:, i]
+    u /= np.linalg.norm(u, axis=2, keepdims=True)
+    s = np.stack([squeeze_directions(uk, pairs, types) for uk in u])  # (N, pairs, m)
+    ss = s @ np.swapaxes(s, 1, 2)
+    coeff = np.linalg.solve(ss, (s @ f_int[..., None]))
+    other = f_int - (np.swapaxes(s, 1, 2) @ coeff)[..., 0]
+    return np.abs(other).max(axis=1)
 
 
 def settling_time(t, y, target, band=0.02) -> float:
@@ -215,7 +221,7 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
     stiff = [names[i] for i in range(nq) if sc.gains.K_j.get(names[i], 0.0) != 0.0]
     q_ref = np.rad2deg(exp.q_target)
     finite = bool(np.all(np.isfinite(q))) and len(t) > 0
-    other = internal_other(exp, log, stride=max(1, len(t) // 2000)) if finite else np.array([])
+    other = internal_other(exp, log) if finite else np.array([])
     summary = {
         "scenario": "",
         "description": sc.description,
@@ -242,6 +248,9 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
         "interaction_force_peak_N": [float(v) for v in np.max(f, axis=0)],
         "internal_force_other_max_N": float(np.max(other)) if len(other) else None,
         "internal_force_other_final_N": float(other[-1]) if len(other) else None,
+        "internal_force_other_max_after_1s_N": (
+            float(np.max(other[t[: len(other)] >= 1.0])) if np.any(t >= 1.0) and len(other)
+            else None),
         "torque_saturated_ticks": int(np.sum(log["torque_saturated"][:, 0] > 0.5)),
         "response": response_metrics(exp, log),
         "diverged": bool(diverged or not finite),
@@ -258,7 +267,8 @@ def write_results(result: RunResult, out_dir: pathlib.Path, replay_html: str | N
     tmp = pathlib.Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
     try:
         np.savez_compressed(tmp / "log.npz", **result.log)
-        (tmp / "log_keys.json").write_text(json.dumps(LOG_KEYS_DOC, indent=2))
+        (tmp / "log_keys.json").write_text(json.dumps(
+            {k: v for k, v in LOG_KEYS_DOC.items() if k in result.log}, indent=2))
         dot = result.experiment.diagram.GetGraphvizString(max_depth=1)
         (tmp / "diagram.dot").write_text(dot)
         if shutil.which("dot"):
