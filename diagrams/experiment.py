@@ -244,8 +244,6 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     log("joint_torque_commanded", controller.joint_torque_output)
     log("torque_saturated", controller.torque_saturated_output)
     log("contact_positions", kin.contact_positions_output)
-    if pi.internal_other_output.size():
-        log("internal_wrench_other_measured", pi.internal_other_output)
 
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams

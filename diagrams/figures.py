@@ -132,14 +132,14 @@ def fig_internal_comparison(without, with_option, path):
         t = log["t"]
         ax.plot(t, log["interaction_force_measured"][:, 0] - 20.0, "k", lw=1.2,
                 label="f12 - f12* (N)")
-        other = log.get("internal_wrench_other_measured")
+        other = log.get("internal_wrench_other")
         if other is not None:
             for k in range(other.shape[1]):
                 label = INTERNAL_LABELS[k] if k < len(INTERNAL_LABELS) else f"other {k}"
                 ax.plot(t, other[:, k], lw=1, label=label)
         ax.axhline(1.0, color="gray", ls=":", lw=0.8)
         ax.axhline(-1.0, color="gray", ls=":", lw=0.8)
-        ax.set_ylabel("internal component")
+        ax.set_ylabel("coordinate on the unit\ninternal direction (N or N m)")
         ax.set_title(f"{title}: max other {result.summary['internal_force_other_max_N']:.2f}"
                      " (N or N m)", fontsize=9)
         ax.legend(fontsize=7, ncol=3)

@@ -30,6 +30,9 @@ from diagrams.scenario import Scenario
 from systems.closed_chain import (
     contact_pairs,
     grasp_matrix,
+    interaction_forces,
+    internal_other_basis,
+    split_contacts,
     squeeze_directions,
 )
 
@@ -47,9 +50,11 @@ LOG_KEYS_DOC = {
     "joint_torque_commanded": "tau (N m), one per joint",
     "torque_saturated": "1 when a joint torque hit its limit",
     "contact_positions": "contact points p_i (m, frame N) from forward kinematics",
-    # only where the grasp has internal directions beside the squeezes (two hands):
-    "internal_wrench_other_measured": "O^T f: internal wrench components other than the "
-                                      "squeeze (N or N m), see interaction_force_pi.py",
+    # derived after the run (not logged), where the grasp has internal directions beside
+    # the squeezes (two hands):
+    "internal_wrench_other": "O^T f: coordinates of the measured wrenches on the unit "
+                             "internal directions other than the squeeze (N or N m), "
+                             "closed_chain.internal_other_basis",
 }
 
 
@@ -109,6 +114,9 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
         meshcat.StopRecording()
         meshcat.PublishRecording()
     log = collect_log(exp, context)
+    other = internal_other_coordinates(exp, log)
+    if other is not None:
+        log["internal_wrench_other"] = other
     if not diverged:
         reason = speed_limit_violation(exp, log)
         diverged = bool(reason)
@@ -181,6 +189,28 @@ def internal_other(exp: Experiment, log: dict, stride: int = 1) -> np.ndarray:
     coeff = np.linalg.solve(ss, (s @ f_int[..., None]))
     other = f_int - (np.swapaxes(s, 1, 2) @ coeff)[..., 0]
     return np.abs(other).max(axis=1)
+
+
+def internal_other_coordinates(exp: Experiment, log: dict):
+    """O^T f per sample (None when the grasp has no internal direction beside the
+    squeezes): what the internal-wrench PI regulates, computed from the logs so that runs
+    without the option pay nothing per tick."""
+    types = exp.world.grasp.contact_types
+    n = len(types)
+    pairs = contact_pairs(n)
+    m = sum(6 if t == "hand" else 3 for t in types)
+    k = max(m - 6 - len(pairs), 0)
+    if k == 0:
+        return None
+    out = np.zeros((len(log["t"]), k))
+    for i in range(len(log["t"])):
+        p = log["contact_positions"][i].reshape(n, 3)
+        G = grasp_matrix(p - log["object_pose_estimated"][i, :3], types)
+        f = log["hand_wrench_measured"][i]
+        _, u = interaction_forces(split_contacts(f, types)[0], p, pairs)
+        O = internal_other_basis(G, squeeze_directions(u, pairs, types), types)
+        out[i] = O.T @ f
+    return out
 
 
 def settling_time(t, y, target, band=0.02) -> float:

@@ -77,19 +77,16 @@ def _layout(contact_types):
             np.array(hands, dtype=np.intp))
 
 
+def _cross(a, b) -> np.ndarray:
+    """a x b for 3-vectors (np.cross is slow on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def skew(r) -> np.ndarray:
     """r^x, the matrix with skew(r) @ a == cross(r, a)."""
     x, y, z = r
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def _skew_stack(r) -> np.ndarray:
-    """skew(r_i) for each row of r (n x 3 -> n x 3 x 3)."""
-    S = np.zeros((len(r), 3, 3))
-    S[:, 0, 1], S[:, 0, 2] = -r[:, 2], r[:, 1]
-    S[:, 1, 0], S[:, 1, 2] = r[:, 2], -r[:, 0]
-    S[:, 2, 0], S[:, 2, 1] = -r[:, 1], r[:, 0]
-    return S
 
 
 def _as_contacts(r, n_expected=None, name="r") -> np.ndarray:
@@ -229,8 +226,11 @@ def annihilator_numerical(G, S_perp, tol=1e-10) -> np.ndarray:
 def _check_not_collinear(r, what):
     """Raises ClosedChainError if all the points r (n >= 3) lie on one line."""
     d = r[1:] - r[0]
-    sv = np.linalg.svd(d, compute_uv=False)
-    if len(sv) < 2 or sv[1] <= 1e-9 * max(sv[0], 1e-300):
+    # collinear iff every d_k x d_j vanishes (relative to |d_k| |d_j|)
+    spans = [np.linalg.norm(_cross(d[a], d[b])) / max(
+        np.linalg.norm(d[a]) * np.linalg.norm(d[b]), 1e-300)
+        for a in range(len(d)) for b in range(a + 1, len(d))]
+    if not spans or max(spans) <= 1e-9:
         raise ClosedChainError(
                 f"{what}: finger contacts {', '.join(str(k + 1) for k in range(len(r)))} at "
             f"{np.round(r, 6).tolist()} are collinear;"
@@ -284,7 +284,7 @@ def _three_finger_position_only(r) -> np.ndarray:
     order = (0, 1, 2)
     # (12) needs r1 x r2 != 0: renumber the contacts if the first pair is parallel.
     for cand in [(0, 1, 2), (0, 2, 1), (1, 2, 0)]:
-        c = np.cross(r[cand[0]], r[cand[1]])
+        c = _cross(r[cand[0]], r[cand[1]])
         if np.linalg.norm(c) > 1e-9 * max(
             np.linalg.norm(r[cand[0]]) * np.linalg.norm(r[cand[1]]), 1e-300
         ):
@@ -296,7 +296,7 @@ def _three_finger_position_only(r) -> np.ndarray:
             f"{np.round(r, 6).tolist()} is parallel (the contacts are collinear with O)"
         )
     r1, r2, r3 = r[order[0]], r[order[1]], r[order[2]]
-    c = np.cross(r1, r2)
+    c = _cross(r1, r2)
     alpha, beta, gamma = np.linalg.solve(np.column_stack([r1, r2, c]), r3)
     I3 = np.eye(3)
     z = np.zeros(3)

@@ -36,7 +36,7 @@ def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
     n_joints = 14 if summary["grasp"] == "two_hands" else 12
     assert len(summary["joints_final_deg"]) == n_joints
     log = np.load(folder / "log.npz")
-    assert set(LOG_KEYS_DOC) - {"internal_wrench_other_measured"} <= set(log.files)
+    assert set(LOG_KEYS_DOC) - {"internal_wrench_other"} <= set(log.files)
     assert all(log[k].shape[0] == log["t"].shape[0] for k in log.files)
     # No partial folders are left behind.
     assert [p.name for p in tmp_path.iterdir()] == [name]

@@ -64,11 +64,11 @@ def test_perturbed_internal_component_returns_to_its_target():
     components stay near zero, and the squeeze, the object and the joints are unaffected."""
     target = [1.0, 0.0, 0.0, 0.0, 0.0]
     on = _run(True, target)
-    c = on.log["internal_wrench_other_measured"]
+    c = on.log["internal_wrench_other"]
     assert c[-1, 0] == pytest.approx(1.0, abs=0.02)
     np.testing.assert_allclose(c[-1, 1:], 0.0, atol=0.02)
     assert on.log["interaction_force_measured"][-1, 0] == pytest.approx(20.0, abs=0.1)
     assert on.summary["object_position_drift_max_m"] < 5e-3
     # Without the option the same components are not regulated: they sit far from zero.
     off = _run(False)
-    assert np.abs(off.log["internal_wrench_other_measured"][-1]).max() > 0.3
+    assert np.abs(off.log["internal_wrench_other"][-1]).max() > 0.3
