@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
@@ -61,7 +61,6 @@ class Experiment:
     q0: np.ndarray
     q_target: np.ndarray
     joint_names: list
-    object_pose_desired0: np.ndarray  # [p; quat wxyz] at t = 0
 
     def initialize(self, context):
         """Sets the true object mass and the initial state in a diagram context."""
@@ -258,5 +257,4 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
         systems=dict(arm_kinematics=kin, hand_wrench_sensor=sensor, estimator=estimator,
                      wrench_estimator=wrench_est, interaction_force_pi=pi,
                      controller=controller),
-        scenario=scenario, q0=q0, q_target=q_target, joint_names=joint_names,
-        object_pose_desired0=pose0)
+        scenario=scenario, q0=q0, q_target=q_target, joint_names=joint_names)

@@ -72,7 +72,6 @@ def _plant_only(scenario, controller):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from diagrams.experiment import Experiment
     from diagrams.plant import (
         add_plant,
         grasp_model,
@@ -126,7 +125,6 @@ def run_plant_only(scenario, duration, controller):
 
 def controller_tick(scenario, duration=2.0, samples=400):
     """Times one tick of all custom systems at plant states recorded from a run."""
-    from pydrake.systems.analysis import Simulator
 
     from diagrams.experiment import build_diagram
     from diagrams.tick_probe import record_states, time_ticks

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-from pydrake.common.value import AbstractValue
 
 from diagrams.run import simulate
 from diagrams.scenario import load_scenario

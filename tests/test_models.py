@@ -1,7 +1,5 @@
 """The robot and object models (issue 2 section 2): Table I, the initial state, joint signs."""
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest

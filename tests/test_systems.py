@@ -466,3 +466,27 @@ def test_controller_rejects_bad_options():
         ClosedChainImpedanceController("two_hands", task, _gains(), 14, annihilator_method="x")
     with pytest.raises(ValueError, match="grasp"):
         ClosedChainImpedanceController("two_paws", task, _gains(), 14)
+
+
+# ---------------------------------------------------------------- external wrench source
+@pytest.mark.parametrize("frame", ["world", "object"])
+def test_external_wrench_source(world_context, frame):
+    """The push is on only inside its window, about the object origin, and an 'object'
+    frame wrench is rotated into the world by the object's orientation."""
+    from systems.external_wrench_source import ExternalWrenchSource
+
+    world, pc = world_context
+    w = np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3])
+    src = ExternalWrenchSource(world.plant, world.object_body, w, 0.5, 1.0, frame)
+    ctx = src.CreateDefaultContext()
+    src.plant_state_input.FixValue(ctx, world.plant.GetPositionsAndVelocities(pc))
+    R = world.plant.EvalBodyPoseInWorld(pc, world.object_body).rotation().matrix()
+    expected = w if frame == "world" else np.concatenate([R @ w[:3], R @ w[3:]])
+    for t, on in [(0.4, False), (0.5, True), (1.2, True), (1.5, False)]:
+        ctx.SetTime(t)
+        (force,) = src.wrench_output.Eval(ctx)
+        F = force.F_Bq_W
+        got = np.concatenate([F.translational(), F.rotational()])
+        np.testing.assert_allclose(got, expected if on else 0.0, atol=1e-12)
+        assert force.body_index == world.object_body.index()
+        np.testing.assert_array_equal(force.p_BoBq_B, 0.0)
