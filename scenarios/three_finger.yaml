@@ -38,13 +38,14 @@ three_finger_orientation_only:
   description: "Three-finger grasp, orientation-only task: the sphere moves so finger 1 can yaw"
   task: orientation_only
   # With the position free, the sphere's weight loads the joint impedance (2) through
-  # tau_f: without joint stiffness the fingers fold under it. Every joint gets a stiffness
-  # toward its initial angle, finger 1's yaw a stronger one toward 10 deg; the minimum-error
-  # balance of the secondary task then stops short of 10 deg (see README).
+  # tau_f: without joint stiffness the fingers fold under it. The flexion joints get a
+  # stiffness toward their initial angles (the yaw joints carry no weight and stay free),
+  # finger 1's yaw a stronger one toward 10 deg; the minimum-error balance of the secondary
+  # task then stops a little short of 10 deg (see README).
   gains:
     B_j_all: 0.002
-    K_j: {f1_q1: 1.0, f1_q2: 0.3, f1_q3: 0.3, f1_q4: 0.3, f2_q1: 0.3, f2_q2: 0.3,
-          f2_q3: 0.3, f2_q4: 0.3, f3_q1: 0.3, f3_q2: 0.3, f3_q3: 0.3, f3_q4: 0.3}
+    K_j: {f1_q1: 1.0, f1_q2: 0.3, f1_q3: 0.3, f1_q4: 0.3, f2_q2: 0.3, f2_q3: 0.3,
+          f2_q4: 0.3, f3_q2: 0.3, f3_q3: 0.3, f3_q4: 0.3}
     k_P: 2.0
 
 three_finger_full_pose:
