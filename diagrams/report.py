@@ -1,10 +1,9 @@
 """Running several scenarios and reporting them against the paper's Section VII."""
 
-import os
 import pathlib
 import sys
-import tempfile
 
+from diagrams.files import atomic_path
 from diagrams.run import simulate, write_results
 
 PAPER = {
@@ -58,20 +57,15 @@ def run_many(runs, out: pathlib.Path, replay=True, progress=True) -> int:
     if "paper_position_only" in results and "paper_full_pose" in results:
         from diagrams.figures import fig_joint_angles
 
-        target = out / "paper_position_only" / "fig4_joint_angles.png"
-        fd, tmp = tempfile.mkstemp(suffix=".png", dir=target.parent)
-        os.close(fd)
-        fig_joint_angles(results["paper_position_only"], tmp, results["paper_full_pose"])
-        os.replace(tmp, target)
+        with atomic_path(out / "paper_position_only" / "fig4_joint_angles.png") as tmp:
+            fig_joint_angles(results["paper_position_only"], tmp, results["paper_full_pose"])
     if "paper_position_only_60s" in results and "paper_position_only_internal_wrench" in results:
         from diagrams.figures import fig_internal_comparison
 
-        target = out / "paper_position_only_internal_wrench" / "fig_internal_wrench_comparison.png"
-        fd, tmp = tempfile.mkstemp(suffix=".png", dir=target.parent)
-        os.close(fd)
-        fig_internal_comparison(results["paper_position_only_60s"],
-                                results["paper_position_only_internal_wrench"], tmp)
-        os.replace(tmp, target)
+        folder = out / "paper_position_only_internal_wrench"
+        with atomic_path(folder / "fig_internal_wrench_comparison.png") as tmp:
+            fig_internal_comparison(results["paper_position_only_60s"],
+                                    results["paper_position_only_internal_wrench"], tmp)
     print("\nResults (final values; drift = max |p(t) - p(0)| of the true object):")
     for name, r in results.items():
         print(_row(name, r.summary))

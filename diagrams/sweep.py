@@ -16,9 +16,10 @@ import csv
 import json
 import os
 import pathlib
-import tempfile
 
 import numpy as np
+
+from diagrams.files import atomic_path, write_text_atomic
 
 PUSH_START_S = 1.0
 PUSH_DURATION_S = 1.0
@@ -93,19 +94,6 @@ def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration
     return row
 
 
-def write_atomic(path: pathlib.Path, text: str):
-    """Writes text to path through a temporary sibling: readers see the old file or the
-    whole new one, never a part."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path,
               scheduler=None, workers=None, resume=False, log=print):
     """Runs the sweep; returns (rows, number of runs executed now)."""
@@ -136,7 +124,7 @@ def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path
                                      pure=False, key=f"sweep-run-{v['index']}") for v in todo]
             for future in as_completed(futures):
                 row = future.result()
-                write_atomic(runs_dir / f"run_{row['index']:04d}.json", json.dumps(row))
+                write_text_atomic(runs_dir / f"run_{row['index']:04d}.json", json.dumps(row))
                 executed += 1
                 log(f"  run {row['index']:4d} done ({executed}/{len(todo)}): "
                     f"{'stable' if row['stable'] else 'DIVERGED'}")
@@ -166,7 +154,7 @@ def write_outputs(rows, out: pathlib.Path):
     w.writeheader()
     for r in rows:
         w.writerow({k: (json.dumps(v) if isinstance(v, list) else v) for k, v in r.items()})
-    write_atomic(out / "sweep.csv", buf.getvalue())
+    write_text_atomic(out / "sweep.csv", buf.getvalue())
     summary = {
         "runs": len(rows),
         "stable": sum(r["stable"] for r in rows),
@@ -177,7 +165,7 @@ def write_outputs(rows, out: pathlib.Path):
                 "interaction_force_error_N", "interaction_force_settling_s",
                 "internal_force_other_max_N"]:
         summary[key] = _stat(rows, key)
-    write_atomic(out / "sweep_summary.json", json.dumps(summary, indent=2))
+    write_text_atomic(out / "sweep_summary.json", json.dumps(summary, indent=2))
     import matplotlib
 
     matplotlib.use("Agg")
@@ -197,9 +185,7 @@ def write_outputs(rows, out: pathlib.Path):
     fig.suptitle(f"Robustness sweep: {summary['stable']} stable, {summary['diverged']} diverged "
                  f"of {summary['runs']}", fontsize=10)
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(dir=out, prefix=".fig_sweep.", suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(out / "fig_sweep.png") as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, out / "fig_sweep.png")
     return summary

@@ -298,7 +298,9 @@ def main(argv=None):
         print(f"physics unchanged vs {ref_path}: {result['physics_check']['unchanged']} "
               f"{result['physics_check']['max_relative_difference']}")
     if args.json:
-        pathlib.Path(args.json).write_text(json.dumps(result, indent=2))
+        from diagrams.files import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(result, indent=2))
         print(f"wrote {args.json}")
     return 0
 

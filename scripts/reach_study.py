@@ -74,9 +74,9 @@ def main(argv=None):
                           "q9_command_deg": -10.0}
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "reach.json.partial"
-    tmp.write_text(json.dumps(report, indent=2))
-    os.replace(tmp, out / "reach.json")
+    from diagrams.files import atomic_path, write_text_atomic
+
+    write_text_atomic(out / "reach.json", json.dumps(report, indent=2))
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
@@ -90,8 +90,8 @@ def main(argv=None):
     ax.set_title("Reach of the secondary task under each primary task", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "fig_reach.png.partial.png", dpi=110)
-    os.replace(out / "fig_reach.png.partial.png", out / "fig_reach.png")
+    with atomic_path(out / "fig_reach.png") as tmp:
+        fig.savefig(tmp, dpi=110)
     for task in TASKS:
         print(f"{task}: largest q1 command reached within {TOL_DEG} deg: "
               f"{report[task]['q1_reach_max_deg']} deg")

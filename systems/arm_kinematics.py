@@ -28,10 +28,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 
 from systems.closed_chain import CONTACT_SIZE, HAND, num_constraints
-from systems.faults import check_finite
+from systems.plant_scratch import declare_plant_scratch
 
 
 @dataclass
@@ -61,14 +61,8 @@ class ArmKinematics(LeafSystem):
         self._nq, self._nv = nq, nv
         self._m = num_constraints(self._types)
         self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", nq + nv)
-        self._scratch = self.DeclareCacheEntry(
-            "controller plant context at the measured state",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make(controller_plant.CreateDefaultContext()),
-                calc=self._calc_scratch,
-            ),
-            {self.arm_state_input.ticket()},
-        )
+        self._scratch = declare_plant_scratch(self, controller_plant, self.arm_state_input,
+                                              "arm_state_measured")
         self.arm_kinematics_output = self.DeclareAbstractOutputPort(
             "arm_kinematics",
             alloc=lambda: AbstractValue.Make(self.empty_data()),
@@ -92,10 +86,6 @@ class ArmKinematics(LeafSystem):
             q=np.zeros(self._nq), v=np.zeros(nv), p_contacts=np.zeros((n, 3)),
             R_contacts=np.zeros((n, 3, 3)), J=np.zeros((m, nv)), Jdot_v=np.zeros(m),
             M=np.zeros((nv, nv)), c=np.zeros(nv))
-
-    def _calc_scratch(self, context, value):
-        x = check_finite("arm_state_measured", context, self.arm_state_input.Eval(context))
-        self._plant.SetPositionsAndVelocities(value.get_mutable_value(), x)
 
     def _calc_kinematics(self, context, output):
         plant = self._plant

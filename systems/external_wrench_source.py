@@ -17,9 +17,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 
-from systems.faults import check_finite
+from systems.plant_scratch import declare_plant_scratch
 
 FRAMES = ("world", "object")
 
@@ -38,13 +38,8 @@ class ExternalWrenchSource(LeafSystem):
         self._frame = frame
         self.plant_state_input = self.DeclareVectorInputPort(
             "plant_state", plant.num_multibody_states())
-        self._scratch = self.DeclareCacheEntry(
-            "plant context", ValueProducer(
-                allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
-                calc=lambda c, v: plant.SetPositionsAndVelocities(
-                    v.get_mutable_value(),
-                    check_finite("plant_state", c, self.plant_state_input.Eval(c)))),
-            {self.plant_state_input.ticket()})
+        self._scratch = declare_plant_scratch(self, plant, self.plant_state_input,
+                                              "plant_state")
         prereq = {self.time_ticket()}
         if frame == "object":
             prereq.add(self._scratch.ticket())

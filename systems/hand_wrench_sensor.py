@@ -25,11 +25,11 @@ Ports:
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 
 from systems.closed_chain import CONTACT_SIZE, HAND, num_constraints
 from systems.faults import check_finite
+from systems.plant_scratch import declare_plant_scratch
 
 
 @dataclass
@@ -80,13 +80,8 @@ class HandWrenchSensor(LeafSystem):
                                   [self._noise.torque_std_N_m] * 3)
         self.plant_state_input = self.DeclareVectorInputPort(
             "plant_state", plant.num_multibody_states())
-        self._scratch = self.DeclareCacheEntry(
-            "plant context at the sampled state",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
-                calc=self._calc_scratch),
-            {self.plant_state_input.ticket()},
-        )
+        self._scratch = declare_plant_scratch(self, plant, self.plant_state_input,
+                                              "plant_state")
         # Only noise depends on time; without it the output must not, or every sample
         # would be computed twice (once when the loggers publish after the plant's
         # update, again when the clock advances to the next step).
@@ -112,10 +107,6 @@ class HandWrenchSensor(LeafSystem):
                 out[row + 3:row + 6] = ang
             row += CONTACT_SIZE[kind]
         return out
-
-    def _calc_scratch(self, context, value):
-        self._plant.SetPositionsAndVelocities(value.get_mutable_value(), check_finite(
-            "plant_state", context, self.plant_state_input.Eval(context)))
 
     def true_wrench(self, plant_context) -> np.ndarray:
         out = np.zeros(self._m)
