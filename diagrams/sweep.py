@@ -8,6 +8,9 @@ Each variant i draws, from a generator seeded by (seed, i):
 - the controller's believed object mass, within -20% to +20% of the true one;
 - an external push on the object: a random direction, 0 to 10 N, on from 1 s for 1 s.
 
+The interaction-force error and settling are taken on 25 ms moving averages of f_ij (the
+sensor noise alone exceeds the 2% band sample by sample).
+
 Each run's result is written atomically to runs/run_NNNN.json as soon as it finishes, so a
 killed sweep loses nothing and --resume skips the runs already written.
 """
@@ -71,12 +74,23 @@ def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration
     sc = load_scenario_text(scenario_yaml, scenario_name)
     nominal = sc.object_mass_kg if sc.object_mass_kg is not None else object_model_mass(sc.grasp)
     apply_variant(sc, v, nominal_mass=nominal)
+    from diagrams.run import settling_time
+
     result = simulate(sc, name=f"sweep_{v['index']:04d}", duration_s=duration, progress=False)
     s = result.summary
     errors = s.get("joint_errors_final_deg", {})
-    f_final = s.get("interaction_force_final_N", [np.nan])
     f_target = s.get("interaction_force_target_N", [np.nan])
-    settle = s.get("interaction_force_settling_s", [None])
+    # With sensor noise a single sample of f_ij says little: use 25 ms moving averages.
+    t, f = result.log["t"], result.log["interaction_force_measured"]
+    window = max(1, int(round(0.025 / sc.controller_period_s)))
+    kernel = np.ones(window) / window
+    smooth = (np.stack([np.convolve(f[:, k], kernel, mode="valid") for k in range(f.shape[1])],
+                       axis=1) if len(t) > window else f)
+    ts = t[window - 1:] if len(t) > window else t
+    f_final = smooth[-1] if len(smooth) else [np.nan]
+    settle = [settling_time(ts, smooth[:, k], f_target[k]) if len(smooth) else None
+              for k in range(f.shape[1])]
+    settle = [None if x is None or not np.isfinite(x) else x for x in settle]
     row = dict(v)
     row.update({
         "stable": not s["diverged"],
@@ -85,7 +99,7 @@ def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration
         "object_drift_max_m": s.get("object_position_drift_max_m", float("nan")),
         "object_drift_final_m": s.get("object_position_drift_final_m", float("nan")),
         "interaction_force_error_N": float(np.max(np.abs(np.subtract(f_final, f_target)))),
-        "interaction_force_settling_s": (max(x for x in settle) if settle and None not in settle
+        "interaction_force_settling_s": (max(settle) if settle and None not in settle
                                          else None),
         "internal_force_other_max_N": s.get("internal_force_other_max_N"),
         "sim_time_s": s.get("sim_time_s"),
