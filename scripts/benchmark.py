@@ -50,6 +50,15 @@ def _cpu():
     return platform.processor()
 
 
+def _version(package):
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def _stats(values):
     return {"min": min(values), "median": statistics.median(values), "all": values}
 
@@ -209,8 +218,6 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.repeats < 3:
         p.error("--repeats must be at least 3")
-    import pydrake
-
     from diagrams.run import simulate
     from diagrams.scenario import load_scenario
 
@@ -258,8 +265,7 @@ def main(argv=None):
             / math["three_fingers"]["open_chain_full_pose_us"]),
         "scaling": scaling,
         "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "platform": platform.platform()},
-        "versions": {"python": platform.python_version(), "drake": pydrake.__version__
-                     if hasattr(pydrake, "__version__") else "unknown",
+        "versions": {"python": platform.python_version(), "drake": _version("drake"),
                      "numpy": np.__version__},
         "targets": {"wall_ratio_vs_baseline": "<= 2", "realtime_factor": ">= 5",
                     "controller_tick_us_median": "<= 60", "controller_tick_us_p99": "<= 200",

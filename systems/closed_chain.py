@@ -454,6 +454,19 @@ def internal_other_components(G, f, u, pairs, contact_types):
     return f_int - s.T @ coeff
 
 
+def internal_other_projector(G, squeeze):
+    """The orthogonal projector O O^T onto the internal directions other than the squeezes,
+    (I - G (G^T G)^-1 G^T) - Q Q^T with Q an orthonormal basis of the squeeze directions; it
+    does not depend on how the basis O is chosen."""
+    m = G.shape[0]
+    P = np.eye(m) - G @ np.linalg.solve(G.T @ G, G.T)
+    if len(squeeze):
+        Q, R = np.linalg.qr(np.asarray(squeeze, float).T)
+        Q = Q[:, np.abs(np.diag(R)) > 1e-9]
+        P = P - Q @ Q.T
+    return P
+
+
 def internal_other_basis(G, squeeze, contact_types):
     """An orthonormal basis O (m x k) of the internal directions other than the squeezes:
     null(G^T) minus span(squeeze directions), k = m - 6 - (number of independent squeezes).
@@ -464,11 +477,7 @@ def internal_other_basis(G, squeeze, contact_types):
     paper's pose, the shear forces along y and z, then the twist and bending moments.
     """
     m = num_constraints(contact_types)
-    P = np.eye(m) - G @ np.linalg.solve(G.T @ G, G.T)  # projector onto null(G^T)
-    if len(squeeze):
-        Q, R = np.linalg.qr(np.asarray(squeeze, float).T)
-        Q = Q[:, np.abs(np.diag(R)) > 1e-9]
-        P = P - Q @ Q.T
+    P = internal_other_projector(G, squeeze)
     k = int(round(np.trace(P)))
     basis = []
     for e in np.eye(m):

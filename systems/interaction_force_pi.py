@@ -52,6 +52,7 @@ from systems.closed_chain import (
     contact_pairs,
     interaction_forces,
     internal_other_basis,
+    internal_other_projector,
     num_constraints,
     pair_index,
     split_contacts,
@@ -118,6 +119,8 @@ class InteractionForcePI(LeafSystem):
                                       np.zeros((len(self._types), 3)), self._types)
             self._row_P = np.where(ones_lin > 0, g.k_P_force, g.k_P_torque)
             self._row_I = np.where(ones_lin > 0, g.k_I_force, g.k_I_torque)
+            self._projector_only = (not np.any(target) and g.k_I_force == 0
+                                    and g.k_I_torque == 0)
         n_state = n_pairs + (self._n_other if self._internal is not None else 0)
         self._integral = self.DeclareDiscreteState(n_state)
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
@@ -195,7 +198,16 @@ class InteractionForcePI(LeafSystem):
         np.add.at(a, first, push)
         np.add.at(a, second, -push)
         alpha = np.zeros((len(self._types), 3))
-        if self._internal is not None and self._n_other:
+        if self._internal is not None and self._n_other and self._projector_only:
+            # Zero targets and no integral: O (0 - O^T f) = -(O O^T) f, with the projector
+            # O O^T computed directly (same command, no basis construction per tick).
+            est = self.grasp_estimate_input.Eval(context)
+            P = internal_other_projector(est.G, squeeze_directions(u, self._pairs, self._types))
+            x = -self._row_P * (P @ self.hand_wrench_input.Eval(context))
+            lin, ang = split_contacts(x, self._types)
+            a += lin
+            alpha += ang
+        elif self._internal is not None and self._n_other:
             c, O = self._other_cache.Eval(context)
             x = self._row_P * (O @ (self._other_target - c)) + self._row_I * (O @ z[n_pairs:])
             lin, ang = split_contacts(x, self._types)

@@ -72,3 +72,30 @@ def test_perturbed_internal_component_returns_to_its_target():
     # Without the option the same components are not regulated: they sit far from zero.
     off = _run(False)
     assert np.abs(off.log["internal_wrench_other"][-1]).max() > 0.3
+
+
+def test_projector_path_equals_basis_path(rng):
+    """With zero targets the PI uses the projector O O^T instead of building O: the same
+    command, since O O^T does not depend on the choice of basis."""
+    from systems.closed_chain import internal_other_projector
+
+    for _ in range(5):
+        r = rng.normal(size=(2, 3)) * 0.2
+        G = grasp_matrix(r, TWO)
+        _, u = interaction_forces(np.zeros((2, 3)), r, [(0, 1)])
+        s = squeeze_directions(u, [(0, 1)], TWO)
+        O = internal_other_basis(G, s, TWO)
+        f = rng.normal(size=12)
+        np.testing.assert_allclose(internal_other_projector(G, s) @ f, O @ (O.T @ f),
+                                   atol=1e-12)
+
+
+def test_closed_loop_same_with_either_path():
+    """The fast (projector) and general (basis) paths give the same closed loop."""
+    fast = _run(True, duration=0.3)
+    slow_sc = load_scenario("paper_position_only")
+    slow_sc.internal_wrench.enabled = True
+    slow_sc.internal_wrench.other_target = [0.0] * 5
+    slow_sc.internal_wrench.k_I_force = 1e-300  # forces the basis path, no effect
+    slow = simulate(slow_sc, duration_s=0.3, progress=False)
+    np.testing.assert_allclose(fast.log["arm_state"], slow.log["arm_state"], atol=1e-8)
