@@ -56,39 +56,53 @@ def main(argv=None):
     p.add_argument("--step", type=float, default=5.0, help="q1 command step, deg (5)")
     p.add_argument("--max", type=float, default=90.0, help="largest q1 command, deg (90)")
     p.add_argument("--workers", type=int, default=os.cpu_count())
+    p.add_argument("--plot-only", action="store_true",
+                   help="redraw fig_reach.png from an existing reach.json in --out")
     args = p.parse_args(argv)
     import numpy as np
 
-    commands = [float(c) for c in np.arange(args.step, args.max + 1e-9, args.step)]
-    jobs = [(task, c, args.duration) for task in TASKS for c in commands]
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        rows = list(pool.map(one_run, jobs))
-    report = {}
-    for task in TASKS:
-        mine = [r for r in rows if r["task"] == task]
-        ok = [r["q1_command_deg"] for r in mine if r["converged"]]
-        report[task] = {"q1_reach_max_deg": max(ok) if ok else None,
-                        "converged_commands_deg": ok, "runs": mine}
-    report["settings"] = {"duration_s": args.duration, "tolerance_deg": TOL_DEG,
-                          "drift_max_m": DRIFT_MAX_M, "rotation_max_deg": ROTATION_MAX_DEG,
-                          "q9_command_deg": -10.0}
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     from diagrams.files import atomic_path, write_text_atomic
 
-    write_text_atomic(out / "reach.json", json.dumps(report, indent=2))
+    out = pathlib.Path(args.out)
+    if args.plot_only:
+        report = json.loads((out / "reach.json").read_text())
+    else:
+        commands = [float(c) for c in np.arange(args.step, args.max + 1e-9, args.step)]
+        jobs = [(task, c, args.duration) for task in TASKS for c in commands]
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            rows = list(pool.map(one_run, jobs))
+        report = {}
+        for task in TASKS:
+            mine = [r for r in rows if r["task"] == task]
+            ok = [r["q1_command_deg"] for r in mine if r["converged"]]
+            report[task] = {"q1_reach_max_deg": max(ok) if ok else None,
+                            "converged_commands_deg": ok, "runs": mine}
+        report["settings"] = {"duration_s": args.duration, "tolerance_deg": TOL_DEG,
+                              "drift_max_m": DRIFT_MAX_M, "rotation_max_deg": ROTATION_MAX_DEG,
+                              "q9_command_deg": -10.0}
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out / "reach.json", json.dumps(report, indent=2))
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.plot(commands, commands, "k:", lw=1, label="command")
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(6, 7), sharex=True)
+    cmds = [r["q1_command_deg"] for r in report[TASKS[0]]["runs"]]
+    ax.plot(cmds, cmds, "k:", lw=1, label="command")
     for task, style in zip(TASKS, ["o-", "s--"]):
         mine = report[task]["runs"]
-        ax.plot([r["q1_command_deg"] for r in mine], [r["q1_final_deg"] for r in mine], style,
+        x = [r["q1_command_deg"] for r in mine]
+        ax.plot(x, [r["q1_final_deg"] for r in mine], style,
                 label=f"{task} (reach {report[task]['q1_reach_max_deg']} deg)")
-    ax.set_xlabel("q1 command (deg)")
-    ax.set_ylabel(f"q1 after {args.duration:g} s (deg)")
-    ax.set_title("Reach of the secondary task under each primary task", fontsize=9)
+        ax2.plot(x, [r["object_rotation_final_deg"] for r in mine], style, label=task)
+    ax2.axhline(ROTATION_MAX_DEG, color="gray", ls=":", lw=1,
+                label=f"full pose holds: rotation <= {ROTATION_MAX_DEG:g} deg")
+    ax2.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylabel(f"q1 after {report['settings']['duration_s']:g} s (deg)")
+    ax2.set_ylabel("true object rotation (deg)")
+    ax2.set_xlabel("q1 command (deg)")
+    ax.set_title("Reach of the secondary task under each primary task (q9 -> -10 deg)",
+                 fontsize=9)
     ax.legend(fontsize=8)
+    ax2.legend(fontsize=8)
     fig.tight_layout()
     with atomic_path(out / "fig_reach.png") as tmp:
         fig.savefig(tmp, dpi=110)
