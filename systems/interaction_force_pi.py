@@ -220,6 +220,8 @@ class InteractionForcePI(LeafSystem):
         z = context.get_discrete_state(self._integral).value()
         e = self._target - f
         if self._internal is not None and self._n_other:
-            e = np.concatenate([e, self._other_target - self._other_cache.Eval(context)[0]])
+            # The other components' integral only matters with k_I (basis path).
+            e = np.concatenate([e, np.zeros(self._n_other) if self._projector_only else
+                                self._other_target - self._other_cache.Eval(context)[0]])
         z_next = np.clip(z + self._h * e, -self._limit, self._limit)
         discrete_state.get_mutable_vector(self._integral).SetFromVector(z_next)
