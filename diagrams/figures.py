@@ -12,12 +12,13 @@ import numpy as np  # noqa: E402
 from pydrake.math import RollPitchYaw  # noqa: E402
 
 from diagrams.response import response_axes, second_order_step  # noqa: E402
-from diagrams.run import _rotation, internal_other  # noqa: E402
+from diagrams.run import internal_other  # noqa: E402
+from systems.rotations import quaternion_to_matrix  # noqa: E402
 
 
 def _euler_deg(quats):
     """xyz Euler angles (Drake's roll-pitch-yaw), unwrapped, in degrees."""
-    rpy = np.array([RollPitchYaw(_rotation(q)).vector() for q in quats])
+    rpy = np.array([RollPitchYaw(quaternion_to_matrix(q)).vector() for q in quats])
     return np.rad2deg(np.unwrap(rpy, axis=0))
 
 

@@ -20,13 +20,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import Simulator
 
 from diagrams.experiment import Experiment, build_diagram
 from diagrams.response import response_metrics
 from diagrams.scenario import Scenario
+from systems.rotations import quaternion_to_matrix
 from systems.closed_chain import (
     contact_pairs,
     grasp_matrix,
@@ -163,11 +163,6 @@ def speed_limit_violation(exp: Experiment, log: dict) -> str:
     return ""
 
 
-def _rotation(quat_wxyz) -> np.ndarray:
-    q = np.asarray(quat_wxyz, float)
-    return RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
-
-
 def internal_other(exp: Experiment, log: dict, stride: int = 1) -> np.ndarray:
     """Per sample, the largest |component| (N or N m, per contact) of the internal wrench
     other than the squeeze: closed_chain.internal_other_components, batched over samples."""
@@ -244,7 +239,7 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
     obj = log["object_state_true"]
     p_true = obj[:, 4:7]
     drift = np.linalg.norm(p_true - p_true[0], axis=1)
-    R0, RT = _rotation(obj[0, :4]), _rotation(obj[-1, :4])
+    R0, RT = quaternion_to_matrix(obj[0, :4]), quaternion_to_matrix(obj[-1, :4])
     rot_final = math.degrees(RotationMatrix(R0.T @ RT).ToAngleAxis().angle())
     f = log["interaction_force_measured"]
     targets = list(exp.systems["interaction_force_pi"].target_N)

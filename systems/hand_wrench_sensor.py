@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from systems.closed_chain import CONTACT_SIZE, HAND, num_constraints
+from systems.closed_chain import num_constraints, stack_contacts
 from systems.faults import check_finite
 from systems.plant_scratch import declare_plant_scratch
 
@@ -99,25 +99,13 @@ class HandWrenchSensor(LeafSystem):
             "hand_wrench_measured", self._m, self._calc_wrench, prerequisites_of_calc=reads)
 
     def _stacked(self, lin, ang):
-        out = np.zeros(self._m)
-        row = 0
-        for kind in self._types:
-            out[row:row + 3] = lin
-            if kind == HAND:
-                out[row + 3:row + 6] = ang
-            row += CONTACT_SIZE[kind]
-        return out
+        n = len(self._types)
+        return stack_contacts(np.tile(lin, (n, 1)), np.tile(ang, (n, 1)), self._types)
 
     def true_wrench(self, plant_context) -> np.ndarray:
-        out = np.zeros(self._m)
-        row = 0
-        for bushing, kind in zip(self._bushings, self._types):
-            force, moment = bushing_wrench_on_object(bushing, plant_context)
-            out[row:row + 3] = force
-            if kind == HAND:
-                out[row + 3:row + 6] = moment
-            row += CONTACT_SIZE[kind]
-        return out
+        wrenches = [bushing_wrench_on_object(b, plant_context) for b in self._bushings]
+        return stack_contacts(np.array([w[0] for w in wrenches]),
+                              np.array([w[1] for w in wrenches]), self._types)
 
     def _raw(self, context):
         f = self.true_wrench(self._scratch.Eval(context))

@@ -4,7 +4,8 @@ selected object DOFs hold their impedance while the free ones move."""
 import numpy as np
 import pytest
 
-from diagrams.run import _rotation, simulate
+from diagrams.run import simulate
+from systems.rotations import quaternion_to_matrix
 from diagrams.scenario import load_scenario
 
 DURATION = 0.4
@@ -25,10 +26,10 @@ def _position_change(log):
 
 def _rotation_change_deg(log):
     q = log["object_state_true"]
-    R0 = _rotation(q[0, :4])
+    R0 = quaternion_to_matrix(q[0, :4])
     angles = []
     for row in q[::20]:
-        c = (np.trace(R0.T @ _rotation(row[:4])) - 1) / 2
+        c = (np.trace(R0.T @ quaternion_to_matrix(row[:4])) - 1) / 2
         angles.append(np.degrees(np.arccos(np.clip(c, -1, 1))))
     return max(angles)
 
