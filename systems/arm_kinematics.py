@@ -17,8 +17,10 @@ Ports:
 - output ``arm_kinematics``: an ArmKinematicsData (abstract), depends on that input only.
 - output ``contact_positions``: p_i stacked (m, frame N), for logging.
 
-Plant math goes through a scratch context of the controller plant held in a cache entry
-(STYLE pattern 3), never a member context.
+The quantities come from systems/tree_kinematics.py (one compiled call, checked against
+Drake's own computation of each of them when the system is built); a robot that module
+cannot model uses Drake's calls instead, through a scratch context of the controller plant
+held in a cache entry (STYLE pattern 3), never a member context. `backend` says which.
 """
 
 from __future__ import annotations
@@ -30,8 +32,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
-from systems.closed_chain import CONTACT_SIZE, HAND, num_constraints
+from systems.closed_chain import HAND, num_constraints
+from systems.control_kernels import kin_size, kin_views
+from systems.faults import check_finite
 from systems.plant_scratch import declare_plant_scratch
+from systems.tree_kinematics import TreeKinematics, UnsupportedTree, drake_kinematics
 
 
 @dataclass
@@ -44,11 +49,16 @@ class ArmKinematicsData:
     Jdot_v: np.ndarray  # (m,), m/s^2 and rad/s^2
     M: np.ndarray  # (nv, nv), kg m^2
     c: np.ndarray  # (nv,), N m
+    # The fields above as views of one flat array (control_kernels' layout), or None.
+    buffer: np.ndarray | None = None
 
 
 class ArmKinematics(LeafSystem):
-    def __init__(self, controller_plant, contact_frame_names, contact_types):
+    def __init__(self, controller_plant, contact_frame_names, contact_types,
+                 backend="compiled"):
         super().__init__()
+        if backend not in ("compiled", "drake"):
+            raise ValueError(f"unknown backend {backend!r}; expected 'compiled' or 'drake'")
         self._plant = controller_plant
         if len(contact_frame_names) != len(contact_types):
             raise ValueError(
@@ -60,6 +70,17 @@ class ArmKinematics(LeafSystem):
         nq, nv = controller_plant.num_positions(), controller_plant.num_velocities()
         self._nq, self._nv = nq, nv
         self._m = num_constraints(self._types)
+        self._hands = [t == HAND for t in self._types]
+        self._tree = None
+        self.unsupported_reason = None
+        if backend == "compiled":
+            try:
+                self._tree = TreeKinematics.from_plant(controller_plant, self._frames,
+                                                       self._hands)
+            except UnsupportedTree as e:
+                self.unsupported_reason = str(e)
+        self.backend = "compiled" if self._tree is not None else "drake"
+        self._size = kin_size(len(self._types), self._m, nv)
         self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", nq + nv)
         self._scratch = declare_plant_scratch(self, controller_plant, self.arm_state_input,
                                               "arm_state_measured")
@@ -67,13 +88,13 @@ class ArmKinematics(LeafSystem):
             "arm_kinematics",
             alloc=lambda: AbstractValue.Make(self.empty_data()),
             calc=self._calc_kinematics,
-            prerequisites_of_calc={self._scratch.ticket()},
+            prerequisites_of_calc={self.arm_state_input.ticket()},
         )
         self.contact_positions_output = self.DeclareVectorOutputPort(
             "contact_positions", 3 * len(self._types),
             lambda c, o: o.SetFromVector(
-                self.arm_kinematics_output.Eval(c).p_contacts.ravel()),
-            prerequisites_of_calc={self._scratch.ticket()},
+                self.arm_kinematics_output.Eval(c).buffer[:3 * len(self._types)]),
+            prerequisites_of_calc={self.arm_kinematics_output.cache_entry().ticket()},
         )
 
     @property
@@ -81,35 +102,23 @@ class ArmKinematics(LeafSystem):
         return self._types
 
     def empty_data(self) -> ArmKinematicsData:
-        n, m, nv = len(self._types), self._m, self._nv
-        return ArmKinematicsData(
-            q=np.zeros(self._nq), v=np.zeros(nv), p_contacts=np.zeros((n, 3)),
-            R_contacts=np.zeros((n, 3, 3)), J=np.zeros((m, nv)), Jdot_v=np.zeros(m),
-            M=np.zeros((nv, nv)), c=np.zeros(nv))
+        return self._wrap(np.zeros(self._size))
+
+    def _wrap(self, buf) -> ArmKinematicsData:
+        p, R, J, Jdv, M, c, q, v = kin_views(buf, len(self._types), self._m, self._nv)
+        return ArmKinematicsData(q=q, v=v, p_contacts=p, R_contacts=R, J=J, Jdot_v=Jdv,
+                                 M=M, c=c, buffer=buf)
 
     def _calc_kinematics(self, context, output):
-        plant = self._plant
-        pc = self._scratch.Eval(context)
-        x = self.arm_state_input.Eval(context)
-        data = self.empty_data()
-        data.q[:] = x[: self._nq]
-        data.v[:] = x[self._nq:]
-        row = 0
-        zero = np.zeros(3)
-        for i, (frame, kind) in enumerate(zip(self._frames, self._types)):
-            X = frame.CalcPoseInWorld(pc)
-            data.p_contacts[i] = X.translation()
-            data.R_contacts[i] = X.rotation().matrix()
-            Jw = plant.CalcJacobianSpatialVelocity(
-                pc, JacobianWrtVariable.kV, frame, zero, self._world, self._world)
-            bias = plant.CalcBiasSpatialAcceleration(
-                pc, JacobianWrtVariable.kV, frame, zero, self._world, self._world)
-            data.J[row:row + 3] = Jw[3:]
-            data.Jdot_v[row:row + 3] = bias.translational()
-            if kind == HAND:
-                data.J[row + 3:row + 6] = Jw[:3]
-                data.Jdot_v[row + 3:row + 6] = bias.rotational()
-            row += CONTACT_SIZE[kind]
-        data.M[:] = plant.CalcMassMatrix(pc)
-        data.c[:] = plant.CalcBiasTerm(pc) - plant.CalcGravityGeneralizedForces(pc)
-        output.set_value(data)
+        x = check_finite("arm_state_measured", context, self.arm_state_input.Eval(context))
+        buf = np.empty(self._size)
+        nv = self._nv
+        if self._tree is not None:
+            self._tree.compute_into(x, buf)
+        else:
+            data = self._wrap(buf)
+            pc = self._scratch.Eval(context)
+            (data.p_contacts[:], data.R_contacts[:], data.J[:], data.Jdot_v[:], data.M[:],
+             data.c[:]) = drake_kinematics(self._plant, pc, self._frames, self._hands)
+        buf[self._size - 2 * nv:] = x
+        output.set_value(self._wrap(buf))

@@ -447,11 +447,12 @@ def internal_other_components(G, f, u, pairs, contact_types):
     """The internal wrench with its squeeze components (15) removed: what (15) leaves
     unregulated (shear and twist between hands). Per-contact [force; torque] stacked."""
     f_int = internal_wrench(G, f)
-    s = squeeze_directions(u, pairs, contact_types)
-    # The squeeze directions of three or more contacts are not orthogonal: project onto
-    # their span by least squares.
-    coeff, *_ = np.linalg.lstsq(s.T, f_int, rcond=None)
-    return f_int - s.T @ coeff
+    # The squeeze directions of three or more contacts are not orthogonal (and with four or
+    # more, not independent): remove f_int's projection onto their span.
+    # The basis is re-projected onto null(G^T): for nearly dependent directions its columns
+    # carry rounding of order eps / (smallest kept singular value) outside that space.
+    Q = span_basis(squeeze_directions(u, pairs, contact_types))
+    return internal_wrench(G, f_int - Q @ (Q.T @ f_int))
 
 
 def internal_other_projector(G, squeeze):
@@ -461,10 +462,16 @@ def internal_other_projector(G, squeeze):
     m = G.shape[0]
     P = np.eye(m) - G @ np.linalg.solve(G.T @ G, G.T)
     if len(squeeze):
-        Q, R = np.linalg.qr(np.asarray(squeeze, float).T)
-        Q = Q[:, np.abs(np.diag(R)) > 1e-9]
-        P = P - Q @ Q.T
+        PQ = P @ span_basis(squeeze)  # back onto null(G^T), as in internal_other_components
+        P = P - PQ @ PQ.T
     return P
+
+
+def span_basis(vectors, tol=1e-9) -> np.ndarray:
+    """An orthonormal basis (columns) of the span of the rows of `vectors`, rank-revealing
+    (SVD): dependent or nearly dependent rows do not inflate it."""
+    U, sv, _ = np.linalg.svd(np.asarray(vectors, float).T, full_matrices=False)
+    return U[:, sv > tol * max(sv[0], 1.0)] if len(sv) else U[:, :0]
 
 
 def internal_other_basis(G, squeeze, contact_types):

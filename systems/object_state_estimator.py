@@ -27,10 +27,17 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 
 from systems.arm_kinematics import ArmKinematicsData
-from systems.closed_chain import HAND, grasp_matrix, rigid_body_fit, split_contacts
+from systems.closed_chain import (
+    HAND,
+    grasp_matrix,
+    num_constraints,
+    rigid_body_fit,
+    split_contacts,
+)
+from systems.control_kernels import OK, est_size, est_views, estimate_kernel, kin_size
 from systems.rotations import midpoint_rotation
 
 
@@ -43,6 +50,8 @@ class GraspEstimate:
     ydot: np.ndarray  # (6,) [v; w]
     v_rel: np.ndarray  # (n, 3) m/s
     w_rel: np.ndarray  # (n, 3) rad/s
+    # The fields above as views of one flat array (control_kernels' layout), or None.
+    buffer: np.ndarray | None = None
 
 
 def project_to_rotation(A) -> np.ndarray:
@@ -80,19 +89,19 @@ class ObjectStateEstimator(LeafSystem):
             raise ValueError(
                 f"grasp model shapes p_OC {self._p_OC.shape}, R_OC {self._R_OC.shape}; "
                 f"expected ({n}, 3) and ({n}, 3, 3) for {n} contacts")
+        self._m = num_constraints(self._types)
+        self._dims = np.array([n, self._m, -1] + [t == HAND for t in self._types],
+                              dtype=np.int64)
         self.arm_kinematics_input = self.DeclareAbstractInputPort(
             "arm_kinematics", AbstractValue.Make(ArmKinematicsData(*([None] * 8))))
-        self._estimate = self.DeclareCacheEntry(
-            "grasp estimate",
-            ValueProducer(allocate=lambda: AbstractValue.Make(self._empty()),
-                          calc=self._calc_estimate),
-            {self.arm_kinematics_input.ticket()},
-        )
-        deps = {self._estimate.ticket()}
+        # The output port's own cache holds the estimate (no separate cache entry: one
+        # Python callback less per tick).
         self.grasp_estimate_output = self.DeclareAbstractOutputPort(
             "grasp_estimate", lambda: AbstractValue.Make(self._empty()),
-            lambda context, out: out.set_value(self._estimate.Eval(context)),
-            prerequisites_of_calc=deps)
+            self._calc_estimate,
+            prerequisites_of_calc={self.arm_kinematics_input.ticket()})
+        self._estimate = self.grasp_estimate_output
+        deps = {self.grasp_estimate_output.cache_entry().ticket()}
         self.object_pose_output = self.DeclareVectorOutputPort(
             "object_pose_estimated", 7, self._calc_pose, prerequisites_of_calc=deps)
         self.object_velocity_output = self.DeclareVectorOutputPort(
@@ -100,17 +109,34 @@ class ObjectStateEstimator(LeafSystem):
 
     def _empty(self):
         n = len(self._types)
-        return GraspEstimate(np.eye(3), np.zeros(3), np.zeros((n, 3)), None, np.zeros(6),
-                             np.zeros((n, 3)), np.zeros((n, 3)))
+        est = np.zeros(est_size(n, self._m))
+        views = est_views(est, n, self._m)
+        views[0][:] = np.eye(3)
+        return GraspEstimate(*views, buffer=est)
 
     def compute(self, kin: ArmKinematicsData) -> GraspEstimate:
+        """The estimate for one sample: the compiled kernel on a buffer-backed input,
+        else (or when the kernel declines a sample) compute_reference."""
+        buf = kin.buffer
+        n, nv = len(self._types), kin.q.shape[0]
+        if buf is not None and buf.shape[0] == kin_size(n, self._m, nv):
+            est = np.empty(est_size(n, self._m))
+            self._dims[2] = nv
+            if estimate_kernel(buf, est, self._dims, self._p_OC, self._R_OC) == OK:
+                return GraspEstimate(*est_views(est, n, self._m), buffer=est)
+        return self.compute_reference(kin)
+
+    def compute_reference(self, kin: ArmKinematicsData) -> GraspEstimate:
+        """The plain-numpy estimate (the readable reference the kernel is tested against)."""
         R_NO, p_NO = estimate_object_pose(
             kin.p_contacts, kin.R_contacts, self._p_OC, self._R_OC, self._types)
         r = kin.p_contacts - p_NO
         G = grasp_matrix(r, self._types)
         ydot, residual = rigid_body_fit(G, kin.J @ kin.v)
         v_rel, w_rel = split_contacts(residual, self._types)
-        return GraspEstimate(R_NO, p_NO, r, G, ydot, v_rel, w_rel)
+        est = np.concatenate([R_NO.ravel(), p_NO, r.ravel(), G.ravel(), ydot,
+                              v_rel.ravel(), w_rel.ravel()])
+        return GraspEstimate(*est_views(est, len(self._types), self._m), buffer=est)
 
     def _calc_estimate(self, context, value):
         value.set_value(self.compute(self.arm_kinematics_input.Eval(context)))

@@ -732,10 +732,12 @@ def test_squeeze_directions_and_other_components(grasp, origin, seed):
 
     other = internal_other_components(G, f, u, pairs, types)
     np.testing.assert_allclose(G.T @ other, 0.0, atol=1e-9)
-    np.testing.assert_allclose(s @ other, 0.0, atol=1e-9)
+    # Squeeze directions independent only to ~1e-9 (contacts collinear to 1e-9) are taken as
+    # dependent, which leaves components of that order along them: hence 1e-7 here.
+    np.testing.assert_allclose(s @ other, 0.0, atol=1e-7)
     rest = internal_wrench(G, f) - other  # must be a combination of squeeze directions
     coeff = np.linalg.lstsq(s.T, rest, rcond=None)[0]
-    np.testing.assert_allclose(s.T @ coeff, rest, atol=1e-9)
+    np.testing.assert_allclose(s.T @ coeff, rest, atol=1e-7)
 
 
 @SETTINGS

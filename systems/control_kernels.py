@@ -1,0 +1,542 @@
+"""Compiled (numba) forms of the per-tick math of the estimator, the squeeze PI and the
+controller: the same equations as the plain-numpy functions in closed_chain.py and the
+systems' `compute` methods, which stay the readable reference; tests/test_kernels.py checks
+each kernel against that reference to rounding.
+
+Why: at 2 kHz the controller has 500 us for everything, and the numpy forms spend most of
+their time in per-call overhead on 3 x 3 to 14 x 14 arrays (about 60 calls a tick). The
+kernels take their inputs as a few flat arrays (numba checks every argument's type on each
+call) and return a status: 0 done; anything else means "take the reference path for this
+sample" (a singular or ill-conditioned case, or a geometry that needs the descriptive error
+of the reference), so the exact math and its error messages are never lost.
+
+Layouts (n contacts, m constraint rows, nv joints):
+- kinematics buffer: [p (n, 3), R (n, 3, 3), J (m, nv), Jdot_v (m), M (nv, nv), c (nv),
+  q (nv), v (nv)] (tree_kinematics.output_size plus q, v);
+- grasp-estimate buffer: [R_NO (3, 3), p_NO (3), r (n, 3), G (m, 6), ydot (6),
+  v_rel (n, 3), w_rel (n, 3)].
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+OK, NEEDS_REFERENCE = 0, 1
+
+# Annihilator modes (closed_chain.annihilator's cases).
+E_IDENTITY, E_TWO_HANDS_POSITION, E_TWO_HANDS_ORIENTATION = 0, 1, 2
+E_FINGERS_ORIENTATION, E_FINGERS_POSITION, E_NUMERICAL = 3, 4, 5
+
+
+def kin_size(n, m, nv):
+    return n * 12 + m * nv + m + nv * nv + 3 * nv
+
+
+def est_size(n, m):
+    return 12 + 9 * n + 6 * m + 6
+
+
+def kin_views(buf, n, m, nv):
+    """(p, R, J, Jdot_v, M, c, q, v) views of a kinematics buffer."""
+    return _views(buf, [(n, 3), (n, 3, 3), (m, nv), (m,), (nv, nv), (nv,), (nv,), (nv,)])
+
+
+def est_views(buf, n, m):
+    """(R_NO, p_NO, r, G, ydot, v_rel, w_rel) views of a grasp-estimate buffer."""
+    return _views(buf, [(3, 3), (3,), (n, 3), (m, 6), (6,), (n, 3), (n, 3)])
+
+
+def _views(buf, shapes):
+    out, j = [], 0
+    for shape in shapes:
+        size = int(np.prod(shape))
+        out.append(buf[j:j + size].reshape(shape))
+        j += size
+    return out
+
+
+@numba.njit(cache=True)
+def _rotation_vector(R, out):
+    """closed_chain's rotation_vector (log map) for theta < pi - 1e-4; returns False near
+    pi (the reference handles that branch)."""
+    vx = R[2, 1] - R[1, 2]
+    vy = R[0, 2] - R[2, 0]
+    vz = R[1, 0] - R[0, 1]
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    c = max(-1.0, min(1.0, c))
+    s = 0.5 * np.sqrt(vx * vx + vy * vy + vz * vz)
+    theta = np.arctan2(s, c)
+    if theta < 1e-6:
+        k = 0.5 + theta * theta / 12.0
+    elif np.pi - theta > 1e-4:
+        k = theta / (2.0 * s)
+    else:
+        return False
+    out[0], out[1], out[2] = k * vx, k * vy, k * vz
+    return True
+
+
+@numba.njit(cache=True)
+def _rotation_matrix(v, R):
+    x, y, z = v[0], v[1], v[2]
+    theta2 = x * x + y * y + z * z
+    if theta2 < 1e-16:
+        a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
+    else:
+        theta = np.sqrt(theta2)
+        a, b = np.sin(theta) / theta, (1.0 - np.cos(theta)) / theta2
+    R[0, 0] = 1.0 - b * (y * y + z * z)
+    R[0, 1] = b * x * y - a * z
+    R[0, 2] = b * x * z + a * y
+    R[1, 0] = b * x * y + a * z
+    R[1, 1] = 1.0 - b * (x * x + z * z)
+    R[1, 2] = b * y * z - a * x
+    R[2, 0] = b * x * z - a * y
+    R[2, 1] = b * y * z + a * x
+    R[2, 2] = 1.0 - b * (x * x + y * y)
+
+
+@numba.njit(cache=True)
+def _project_to_rotation(A):
+    U, _, Vt = np.linalg.svd(A)
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U @ Vt))
+    return U @ D @ Vt
+
+
+@numba.njit(cache=True)
+def _grasp_matrix(r, hand, G):
+    G[:, :] = 0.0
+    row = 0
+    for i in range(r.shape[0]):
+        x, y, z = r[i, 0], r[i, 1], r[i, 2]
+        for k in range(3):
+            G[row + k, k] = 1.0
+        # -r^x in the angular columns of the linear rows
+        G[row, 4], G[row, 5] = z, -y
+        G[row + 1, 3], G[row + 1, 5] = -z, x
+        G[row + 2, 3], G[row + 2, 4] = y, -x
+        if hand[i]:
+            for k in range(3):
+                G[row + 3 + k, 3 + k] = 1.0
+            row += 6
+        else:
+            row += 3
+
+
+@numba.njit(cache=True)
+def estimate_kernel(kin, est, dims, p_OC, R_OC):
+    """ObjectStateEstimator.compute: pose from the contacts, eq. (19) and its residual.
+    dims = [n, m, nv, hand flags (n)]."""
+    n, m, nv = dims[0], dims[1], dims[2]
+    hand = dims[3:3 + n] != 0
+    p = kin[0:3 * n].reshape((n, 3))
+    R = kin[3 * n:12 * n].reshape((n, 3, 3))
+    o = 12 * n
+    J = kin[o:o + m * nv].reshape((m, nv))
+    o += m * nv + m + nv * nv + nv
+    v = kin[o + nv:o + 2 * nv]
+    R_NO = est[0:9].reshape((3, 3))
+    p_NO = est[9:12]
+    r = est[12:12 + 3 * n].reshape((n, 3))
+    k = 12 + 3 * n
+    G = est[k:k + 6 * m].reshape((m, 6))
+    k += 6 * m
+    ydot = est[k:k + 6]
+    v_rel = est[k + 6:k + 6 + 3 * n].reshape((n, 3))
+    w_rel = est[k + 6 + 3 * n:k + 6 + 6 * n].reshape((n, 3))
+    nh = 0
+    for i in range(n):
+        if hand[i]:
+            nh += 1
+    if nh == 2:
+        a, b = -1, -1
+        for i in range(n):
+            if hand[i]:
+                if a < 0:
+                    a = i
+                else:
+                    b = i
+        Ra = R[a] @ R_OC[a].T
+        Rb = R[b] @ R_OC[b].T
+        half = np.empty(3)
+        if not _rotation_vector(Ra.T @ Rb, half):
+            return NEEDS_REFERENCE
+        half *= 0.5
+        E = np.empty((3, 3))
+        _rotation_matrix(half, E)
+        R_NO[:, :] = Ra @ E
+    elif nh > 0:
+        S = np.zeros((3, 3))
+        for i in range(n):
+            if hand[i]:
+                S += R[i] @ R_OC[i].T
+        R_NO[:, :] = _project_to_rotation(S)
+    else:
+        ca = np.zeros(3)
+        cb = np.zeros(3)
+        for i in range(n):
+            ca += p_OC[i]
+            cb += p[i]
+        ca /= n
+        cb /= n
+        B = np.zeros((3, 3))
+        for i in range(n):
+            B += np.outer(p[i] - cb, p_OC[i] - ca)
+        R_NO[:, :] = _project_to_rotation(B)
+    s = np.zeros(3)
+    for i in range(n):
+        s += p[i] - R_NO @ p_OC[i]
+    p_NO[:] = s * (1.0 / n)
+    for i in range(n):
+        r[i] = p[i] - p_NO
+    _grasp_matrix(r, hand, G)
+    xdot = J @ v
+    A = G.T @ G
+    if abs(np.linalg.det(A)) < 1e-300:
+        return NEEDS_REFERENCE  # G without full column rank: least squares (reference)
+    ydot[:] = np.linalg.solve(A, G.T @ xdot)
+    res = xdot - G @ ydot
+    row = 0
+    for i in range(n):
+        v_rel[i] = res[row:row + 3]
+        if hand[i]:
+            w_rel[i] = res[row + 3:row + 6]
+            row += 6
+        else:
+            w_rel[i, :] = 0.0
+            row += 3
+    return OK
+
+
+@numba.njit(cache=True)
+def interaction_kernel(f_all, est, dims, params, z, out):
+    """InteractionForcePI's forces (15) and relative accelerations, paper's law plus the
+    optional internal-wrench projector path (zero targets, no integral).
+    dims = [n, m, hand flags (n), internal (0/1)];
+    params = [k_P, k_I, targets (pairs), row_P (m)];
+    out = [f_ij (pairs), a_rel (3n), alpha_rel (3n)]."""
+    n, m = dims[0], dims[1]
+    hand = dims[2:2 + n] != 0
+    internal = dims[2 + n] != 0
+    npairs = n * (n - 1) // 2
+    kP, kI = params[0], params[1]
+    target = params[2:2 + npairs]
+    row_P = params[2 + npairs:2 + npairs + m]
+    p_NO = est[9:12]
+    r = est[12:12 + 3 * n].reshape((n, 3))
+    G = est[12 + 3 * n:12 + 3 * n + 6 * m].reshape((m, 6))
+    f_out = out[0:npairs]
+    a = out[npairs:npairs + 3 * n].reshape((n, 3))
+    alpha = out[npairs + 3 * n:npairs + 6 * n].reshape((n, 3))
+    a[:, :] = 0.0
+    alpha[:, :] = 0.0
+    start = np.empty(n, dtype=np.int64)
+    row = 0
+    for i in range(n):
+        start[i] = row
+        row += 6 if hand[i] else 3
+    u = np.empty((npairs, 3))
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = (p_NO + r[j]) - (p_NO + r[i])
+            norm = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            if norm <= 1e-9:
+                return NEEDS_REFERENCE
+            u[k] = d / norm
+            fi = f_all[start[i]:start[i] + 3]
+            fj = f_all[start[j]:start[j] + 3]
+            f_out[k] = (fi[0] - fj[0]) * u[k, 0] + (fi[1] - fj[1]) * u[k, 1] + \
+                (fi[2] - fj[2]) * u[k, 2]
+            gain = kP * (target[k] - f_out[k]) + kI * z[k]
+            a[i] += gain * u[k]
+            a[j] -= gain * u[k]
+            k += 1
+    if internal:
+        # -(O O^T) f with O O^T = (I - G (G^T G)^-1 G^T) - Q Q^T, Q a basis of the squeezes.
+        P = np.eye(m) - G @ np.linalg.solve(G.T @ G, G.T)
+        S = np.zeros((m, npairs))
+        k = 0
+        for i in range(n):
+            for j in range(i + 1, n):
+                for c in range(3):
+                    S[start[i] + c, k] = u[k, c] / np.sqrt(2.0)
+                    S[start[j] + c, k] = -u[k, c] / np.sqrt(2.0)
+                k += 1
+        U, sv, _ = np.linalg.svd(S, full_matrices=False)
+        PU = P @ U
+        for c in range(npairs):
+            if sv[c] > 1e-9 * max(sv[0], 1.0):
+                P -= np.outer(PU[:, c], PU[:, c])
+        x = -row_P * (P @ f_all)
+        for i in range(n):
+            a[i] += x[start[i]:start[i] + 3]
+            if hand[i]:
+                alpha[i] += x[start[i] + 3:start[i] + 6]
+    return OK
+
+
+@numba.njit(cache=True)
+def _sparse_left(E, A):
+    """E @ A, skipping E's zeros (the explicit annihilators are mostly zeros and ones:
+    this is why they cost little more than the open chain)."""
+    out = np.zeros((E.shape[0], A.shape[1]))
+    for i in range(E.shape[0]):
+        for k in range(E.shape[1]):
+            e = E[i, k]
+            if e != 0.0:
+                for j in range(A.shape[1]):
+                    out[i, j] += e * A[k, j]
+    return out
+
+
+@numba.njit(cache=True)
+def _sparse_vec(E, x):
+    out = np.zeros(E.shape[0])
+    for i in range(E.shape[0]):
+        s = 0.0
+        for k in range(E.shape[1]):
+            if E[i, k] != 0.0:
+                s += E[i, k] * x[k]
+        out[i] = s
+    return out
+
+
+@numba.njit(cache=True)
+def _skew_into(E, row, col, r):
+    E[row, col + 1], E[row, col + 2] = -r[2], r[1]
+    E[row + 1, col], E[row + 1, col + 2] = r[2], -r[0]
+    E[row + 2, col], E[row + 2, col + 1] = -r[1], r[0]
+
+
+@numba.njit(cache=True)
+def annihilator_kernel(mode, G, r, S_perp):
+    """closed_chain.annihilator for the modes above; returns (E, status)."""
+    m = G.shape[0]
+    if mode == E_TWO_HANDS_ORIENTATION:
+        E = np.zeros((9, 12))
+        for k in range(3):
+            E[k, k], E[k, 6 + k] = 1.0, -1.0
+            E[3 + k, 3 + k] = 1.0
+            E[6 + k, 9 + k] = 1.0
+        return E, OK
+    if mode == E_TWO_HANDS_POSITION:
+        E = np.zeros((9, 12))
+        for k in range(3):
+            E[k, k] = 1.0
+            E[3 + k, 6 + k] = 1.0
+            E[6 + k, 3 + k], E[6 + k, 9 + k] = 1.0, -1.0
+        _skew_into(E, 0, 3, r[0])
+        _skew_into(E, 3, 9, r[1])
+        return E, OK
+    if mode == E_FINGERS_ORIENTATION:
+        E = np.zeros((6, 9))
+        for k in range(3):
+            E[k, k], E[k, 3 + k] = 1.0, -1.0
+            E[3 + k, k], E[3 + k, 6 + k] = 1.0, -1.0
+        return E, OK
+    if mode == E_NUMERICAL:
+        A = G @ S_perp
+        U, sv, _ = np.linalg.svd(A)
+        rank = 0
+        for s in sv:
+            if s > 1e-10 * max(sv[0], 1.0):
+                rank += 1
+        return U[:, rank:].T.copy(), OK
+    if mode == E_FINGERS_POSITION:
+        # Eq. (12)-(13) with the reference's renumbering; any degenerate geometry goes to
+        # the reference, which raises the descriptive error.
+        d1, d2 = r[1] - r[0], r[2] - r[0]
+        c = np.cross(d1, d2)
+        scale = max(np.linalg.norm(d1) * np.linalg.norm(d2), 1e-300)
+        if np.linalg.norm(c) / scale <= 1e-9:
+            return np.zeros((6, 9)), NEEDS_REFERENCE
+        order = np.array([0, 1, 2])
+        found = False
+        for cand in ((0, 1, 2), (0, 2, 1), (1, 2, 0)):
+            cc = np.cross(r[cand[0]], r[cand[1]])
+            if np.linalg.norm(cc) > 1e-9 * max(
+                    np.linalg.norm(r[cand[0]]) * np.linalg.norm(r[cand[1]]), 1e-300):
+                order[0], order[1], order[2] = cand[0], cand[1], cand[2]
+                found = True
+                break
+        if not found:
+            return np.zeros((6, 9)), NEEDS_REFERENCE
+        r1, r2, r3 = r[order[0]], r[order[1]], r[order[2]]
+        c = np.cross(r1, r2)
+        B = np.empty((3, 3))
+        B[:, 0], B[:, 1], B[:, 2] = r1, r2, c
+        abg = np.linalg.solve(B, r3)
+        al, be, ga = abg[0], abg[1], abg[2]
+        Ep = np.zeros((6, 9))
+        Ep[0, 0:3] = r1
+        Ep[1, 3:6] = r2
+        Ep[2, 0:3], Ep[2, 3:6] = r2, r1
+        for k in range(3):
+            Ep[3 + k, k] = al
+            Ep[3 + k, 3 + k] = be
+            Ep[3 + k, 6 + k] = -1.0
+        # - gamma skew(r2) in block 0, + gamma skew(r1) in block 1
+        S2 = np.zeros((3, 9))
+        _skew_into(S2, 0, 0, r2)
+        _skew_into(S2, 0, 3, r1)
+        Ep[3:6, 0:3] -= ga * S2[:, 0:3]
+        Ep[3:6, 3:6] += ga * S2[:, 3:6]
+        E = np.zeros((6, 9))
+        for k in range(3):
+            E[:, 3 * order[k]:3 * order[k] + 3] = Ep[:, 3 * k:3 * k + 3]
+        return E, OK
+    return np.eye(m), OK
+
+
+@numba.njit(cache=True)
+def _velocity_product(w, r, v_rel, a_rel, alpha_rel, hand, m):
+    n = r.shape[0]
+    h = np.zeros(m)
+    ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    row = 0
+    for i in range(n):
+        wr = w[0] * r[i, 0] + w[1] * r[i, 1] + w[2] * r[i, 2]
+        wv = np.cross(w, v_rel[i])
+        for k in range(3):
+            h[row + k] = wr * w[k] - ww * r[i, k] + 2.0 * wv[k] + a_rel[i, k]
+        if hand[i]:
+            for k in range(3):
+                h[row + 3 + k] = alpha_rel[i, k]
+            row += 6
+        else:
+            row += 3
+    return h
+
+
+@numba.njit(cache=True)
+def closed_chain_kernel(mode, J, Jdot_v, G, SpS, h, r, S_perp):
+    """Eq. (10)-(11) as the controller uses them: (J^ = E J, rhs^ = E (G S^+S ydd-free part
+    is added by the caller) ...). Here: (J^, E (h - Jdot qdot), E G S^+ S); open chain
+    (mode E_IDENTITY) without any product with E."""
+    GS = G @ SpS
+    if mode == E_IDENTITY:
+        return J, h - Jdot_v, GS, OK
+    E, status = annihilator_kernel(mode, G, r, S_perp)
+    return _sparse_left(E, J), _sparse_vec(E, h - Jdot_v), _sparse_left(E, GS), status
+
+
+@numba.njit(cache=True)
+def control_kernel(kin, est, inputs, params, dims, out):
+    """ClosedChainImpedanceController.compute, eqs. (20)-(22), well-conditioned branch.
+    dims = [n, m, nv, hand flags (n), E mode, inertia-weighted (0/1), has M_j (0/1),
+            has torque limit (0/1), columns of S_perp];
+    params = [M_o^-1 (36), F* (6), B_o (36), K_o (36), S^+S (36), B_j, K_j, M_j^-1 (nv^2
+              each), limit (nv), lambda^2, S_perp (6 x k)];
+    inputs = [F (6), f (m), a_rel (3n), alpha_rel (3n), pose_des (7), q_des (nv)];
+    out = [tau (nv), qdd (nv), ydd (6), dy (6), saturated (1)]."""
+    n, m, nv = dims[0], dims[1], dims[2]
+    hand = dims[3:3 + n] != 0
+    mode = dims[3 + n]
+    weighted = dims[4 + n] != 0
+    has_Mj = dims[5 + n] != 0
+    has_limit = dims[6 + n] != 0
+    kperp = dims[7 + n]
+    o = 12 * n
+    J = kin[o:o + m * nv].reshape((m, nv))
+    o += m * nv
+    Jdv = kin[o:o + m]
+    o += m
+    M = kin[o:o + nv * nv].reshape((nv, nv))
+    o += nv * nv
+    c = kin[o:o + nv]
+    q = kin[o + nv:o + 2 * nv]
+    v = kin[o + 2 * nv:o + 3 * nv]
+    R_NO = est[0:9].reshape((3, 3))
+    p_NO = est[9:12]
+    r = est[12:12 + 3 * n].reshape((n, 3))
+    k = 12 + 3 * n
+    G = est[k:k + 6 * m].reshape((m, 6))
+    k += 6 * m
+    ydot = est[k:k + 6]
+    v_rel = est[k + 6:k + 6 + 3 * n].reshape((n, 3))
+    F = inputs[0:6]
+    f = inputs[6:6 + m]
+    a_rel = inputs[6 + m:6 + m + 3 * n].reshape((n, 3))
+    alpha_rel = inputs[6 + m + 3 * n:6 + m + 6 * n].reshape((n, 3))
+    pose_des = inputs[6 + m + 6 * n:13 + m + 6 * n]
+    q_des = inputs[13 + m + 6 * n:13 + m + 6 * n + nv]
+    M_o_inv = params[0:36].reshape((6, 6))
+    F_star = params[36:42]
+    B_o = params[42:78].reshape((6, 6))
+    K_o = params[78:114].reshape((6, 6))
+    SpS = params[114:150].reshape((6, 6))
+    k = 150
+    B_j = params[k:k + nv * nv].reshape((nv, nv))
+    k += nv * nv
+    K_j = params[k:k + nv * nv].reshape((nv, nv))
+    k += nv * nv
+    M_j_inv = params[k:k + nv * nv].reshape((nv, nv))
+    k += nv * nv
+    limit = params[k:k + nv]
+    k += nv
+    lambda2 = params[k]
+    S_perp = params[k + 1:k + 1 + 6 * kperp].reshape((6, kperp))
+    tau = out[0:nv]
+    qdd = out[nv:2 * nv]
+    ydd = out[2 * nv:2 * nv + 6]
+    dy = out[2 * nv + 6:2 * nv + 12]
+
+    # dy of (1): [p - p*; angle-axis(R R*^T)]
+    w_, x_, y_, z_ = pose_des[3], pose_des[4], pose_des[5], pose_des[6]
+    nrm = np.sqrt(w_ * w_ + x_ * x_ + y_ * y_ + z_ * z_)
+    w_, x_, y_, z_ = w_ / nrm, x_ / nrm, y_ / nrm, z_ / nrm
+    R_des = np.empty((3, 3))
+    R_des[0, 0] = 1 - 2 * (y_ * y_ + z_ * z_)
+    R_des[0, 1] = 2 * (x_ * y_ - w_ * z_)
+    R_des[0, 2] = 2 * (x_ * z_ + w_ * y_)
+    R_des[1, 0] = 2 * (x_ * y_ + w_ * z_)
+    R_des[1, 1] = 1 - 2 * (x_ * x_ + z_ * z_)
+    R_des[1, 2] = 2 * (y_ * z_ - w_ * x_)
+    R_des[2, 0] = 2 * (x_ * z_ - w_ * y_)
+    R_des[2, 1] = 2 * (y_ * z_ + w_ * x_)
+    R_des[2, 2] = 1 - 2 * (x_ * x_ + y_ * y_)
+    for i in range(3):
+        dy[i] = p_NO[i] - pose_des[i]
+    rv = np.empty(3)
+    if not _rotation_vector(R_NO @ R_des.T, rv):
+        return NEEDS_REFERENCE
+    dy[3:6] = rv
+    ydd[:] = M_o_inv @ (F - F_star - B_o @ ydot - K_o @ dy)                 # (22a)
+    h = _velocity_product(ydot[3:6], r, v_rel, a_rel, alpha_rel, hand, m)
+    Jh, rhs0, GSh, status = closed_chain_kernel(mode, J, Jdv, G, SpS, h, r, S_perp)
+    if status != OK:
+        return status
+    rhs = GSh @ ydd + rhs0                       # G^ ydd + h^ - (E Jdot) qdot
+    tau_f = -(J.T @ f)
+    M_inv = np.linalg.inv(M)
+    x = tau_f - B_j @ v - K_j @ (q - q_des)
+    qdd_ns = M_j_inv @ x if has_Mj else M_inv @ x                           # (22b)
+    W_JT = M_inv @ Jh.T if weighted else Jh.T.copy()
+    A = Jh @ W_JT
+    A_inv = np.linalg.inv(A)
+    cond = np.abs(A).sum(axis=0).max() * np.abs(A_inv).sum(axis=0).max()
+    if not cond < 1e6:
+        return NEEDS_REFERENCE  # near-singular J^: the SVD branch of the reference
+    if lambda2 == 0.0:
+        primary = W_JT @ (A_inv @ rhs)
+    else:
+        primary = W_JT @ (np.linalg.inv(A + lambda2 * np.eye(A.shape[0])) @ rhs)
+    qdd[:] = primary + qdd_ns - W_JT @ (A_inv @ (Jh @ qdd_ns))             # (21)
+    tau[:] = M @ qdd + c - tau_f                                             # (20)
+    sat = 0.0
+    if has_limit:
+        for i in range(nv):
+            if tau[i] > limit[i]:
+                tau[i] = limit[i]
+                sat = 1.0
+            elif tau[i] < -limit[i]:
+                tau[i] = -limit[i]
+                sat = 1.0
+    out[2 * nv + 12] = sat
+    for i in range(nv):
+        if not np.isfinite(tau[i]):
+            return NEEDS_REFERENCE
+    return OK
