@@ -25,32 +25,25 @@ held in a cache entry (STYLE pattern 3), never a member context. `backend` says 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
 from systems.closed_chain import HAND, num_constraints
-from systems.control_kernels import kin_size, kin_views
+from systems.control_kernels import BufferBacked, kin_layout, kin_size, kin_views
 from systems.faults import check_finite
 from systems.plant_scratch import declare_plant_scratch
 from systems.tree_kinematics import TreeKinematics, UnsupportedTree, drake_kinematics
 
 
-@dataclass
-class ArmKinematicsData:
-    q: np.ndarray
-    v: np.ndarray
-    p_contacts: np.ndarray  # (n, 3) contact points in N, m
-    R_contacts: np.ndarray  # (n, 3, 3) contact frame orientations R_NCi
-    J: np.ndarray  # (m, nv), paper ordering
-    Jdot_v: np.ndarray  # (m,), m/s^2 and rad/s^2
-    M: np.ndarray  # (nv, nv), kg m^2
-    c: np.ndarray  # (nv,), N m
-    # The fields above as views of one flat array (control_kernels' layout), or None.
-    buffer: np.ndarray | None = None
+class ArmKinematicsData(BufferBacked):
+    """q, v; p_contacts (n, 3) contact points in N, m; R_contacts (n, 3, 3) contact frame
+    orientations R_NCi; J (m, nv), paper ordering; Jdot_v (m,), m/s^2 and rad/s^2;
+    M (nv, nv), kg m^2; c (nv,), N m. `buffer`: the same as one flat array
+    (control_kernels' layout), or None."""
+
+    FIELDS = ("q", "v", "p_contacts", "R_contacts", "J", "Jdot_v", "M", "c")
 
 
 class ArmKinematics(LeafSystem):
@@ -105,9 +98,9 @@ class ArmKinematics(LeafSystem):
         return self._wrap(np.zeros(self._size))
 
     def _wrap(self, buf) -> ArmKinematicsData:
-        p, R, J, Jdv, M, c, q, v = kin_views(buf, len(self._types), self._m, self._nv)
-        return ArmKinematicsData(q=q, v=v, p_contacts=p, R_contacts=R, J=J, Jdot_v=Jdv,
-                                 M=M, c=c, buffer=buf)
+        # kin_layout orders (p, R, J, Jdot_v, M, c, q, v); FIELDS start with q, v.
+        p, R, J, Jdv, M, c, q, v = kin_layout(len(self._types), self._m, self._nv)
+        return ArmKinematicsData(buffer=buf, layout=(q, v, p, R, J, Jdv, M, c))
 
     def _calc_kinematics(self, context, output):
         x = check_finite("arm_state_measured", context, self.arm_state_input.Eval(context))

@@ -57,7 +57,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.arm_kinematics import ArmKinematicsData
+from systems import control_kernels as ck
 from systems.closed_chain import (
+    GRASP_TYPES,
+    HAND,
     TaskSelection,
     annihilator,
     contact_types_of,
@@ -134,6 +137,8 @@ class ClosedChainImpedanceController(LeafSystem):
             np.asarray(torque_limit_N_m, float), (nq,)).copy()
         m = num_constraints(self._types)
         n = len(self._types)
+        self._n, self._m = n, m
+        self._kernel_dims, self._kernel_params = self._kernel_setup()
         self.arm_kinematics_input = self.DeclareAbstractInputPort(
             "arm_kinematics", AbstractValue.Make(ArmKinematicsData(*([None] * 8))))
         self.grasp_estimate_input = self.DeclareAbstractInputPort(
@@ -183,9 +188,59 @@ class ClosedChainImpedanceController(LeafSystem):
     def task(self):
         return self._task
 
+    def _kernel_setup(self):
+        """control_kernel's dims and params (its docstring has the layout)."""
+        g, nq, task = self._gains, self._nq, self._task
+        if self._full_pose:
+            mode = ck.E_IDENTITY
+        elif self._method == "explicit" and task.name in ("position_only", "orientation_only") \
+                and self._types in GRASP_TYPES.values():
+            two_hands = self._types == GRASP_TYPES["two_hands"]
+            mode = {("position_only", True): ck.E_TWO_HANDS_POSITION,
+                    ("orientation_only", True): ck.E_TWO_HANDS_ORIENTATION,
+                    ("position_only", False): ck.E_FINGERS_POSITION,
+                    ("orientation_only", False): ck.E_FINGERS_ORIENTATION}[(task.name,
+                                                                            two_hands)]
+        else:
+            mode = ck.E_NUMERICAL
+        S_perp = np.asarray(task.S_perp, float)
+        dims = np.array([len(self._types), num_constraints(self._types), nq]
+                        + [t == HAND for t in self._types]
+                        + [mode, self._projector == "inertia_weighted",
+                           self._M_j_inv is not None, self._limit is not None,
+                           S_perp.shape[1]], dtype=np.int64)
+        zeros = np.zeros((nq, nq))
+        params = np.concatenate([
+            self._M_o_inv.ravel(), np.asarray(g.F_star, float), np.asarray(g.B_o).ravel(),
+            np.asarray(g.K_o).ravel(), self._SpS.ravel(), np.asarray(g.B_j).ravel(),
+            np.asarray(g.K_j).ravel(),
+            (zeros if self._M_j_inv is None else self._M_j_inv).ravel(),
+            np.zeros(nq) if self._limit is None else self._limit, [self._lambda2],
+            S_perp.ravel()]).astype(float)
+        return dims, params
+
     def compute(self, kin: ArmKinematicsData, est: GraspEstimate, F, f, a_rel, pose_des,
                 q_des, alpha_rel=None) -> ControlOutput:
-        """The control law for one sample; the LeafSystem calls this, tests may too."""
+        """The control law for one sample; the LeafSystem calls this, tests may too.
+        The compiled kernel runs on buffer-backed inputs; otherwise, or when the kernel
+        declines the sample (near-singular J^, a rotation error near pi, a degenerate grasp),
+        compute_reference does."""
+        n, m, nq = self._n, self._m, self._nq
+        if kin.buffer is not None and est.buffer is not None and \
+                kin.buffer.shape[0] == ck.kin_size(n, m, nq):
+            if alpha_rel is None:
+                alpha_rel = np.zeros(3 * n)
+            inputs = np.concatenate([F, f, a_rel, alpha_rel, pose_des, q_des])
+            out = np.empty(2 * nq + 13)
+            if ck.run(ck.control_kernel, kin.buffer, est.buffer, inputs,
+                      self._kernel_params, self._kernel_dims, out):
+                return ControlOutput(out[:nq], out[nq:2 * nq], out[2 * nq:2 * nq + 6],
+                                     out[2 * nq + 6:2 * nq + 12], bool(out[-1]))
+        return self.compute_reference(kin, est, F, f, a_rel, pose_des, q_des, alpha_rel)
+
+    def compute_reference(self, kin: ArmKinematicsData, est: GraspEstimate, F, f, a_rel,
+                          pose_des, q_des, alpha_rel=None) -> ControlOutput:
+        """The control law in plain numpy: the readable reference of control_kernel."""
         g = self._gains
         dy = pose_error(est.p_NO, est.R_NO, pose_des)
         ydd = self._M_o_inv @ (F - g.F_star - g.B_o @ est.ydot - g.K_o @ dy)

@@ -19,6 +19,9 @@ Layouts (n contacts, m constraint rows, nv joints):
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numba
 import numpy as np
 
@@ -29,6 +32,15 @@ E_IDENTITY, E_TWO_HANDS_POSITION, E_TWO_HANDS_ORIENTATION = 0, 1, 2
 E_FINGERS_ORIENTATION, E_FINGERS_POSITION, E_NUMERICAL = 3, 4, 5
 
 
+def run(kernel, *args) -> bool:
+    """True if the kernel handled the sample; False sends the caller to its reference path
+    (the kernel declined, or LAPACK met a singular matrix, which numba raises)."""
+    try:
+        return kernel(*args) == OK
+    except (np.linalg.LinAlgError, ZeroDivisionError):
+        return False
+
+
 def kin_size(n, m, nv):
     return n * 12 + m * nv + m + nv * nv + 3 * nv
 
@@ -37,23 +49,73 @@ def est_size(n, m):
     return 12 + 9 * n + 6 * m + 6
 
 
+def kin_layout(n, m, nv):
+    return _kin_layout(n, m, nv)
+
+
+def est_layout(n, m):
+    return _est_layout(n, m)
+
+
 def kin_views(buf, n, m, nv):
     """(p, R, J, Jdot_v, M, c, q, v) views of a kinematics buffer."""
-    return _views(buf, [(n, 3), (n, 3, 3), (m, nv), (m,), (nv, nv), (nv,), (nv,), (nv,)])
+    return [buf[a:b].reshape(shape) for a, b, shape in _kin_layout(n, m, nv)]
 
 
 def est_views(buf, n, m):
     """(R_NO, p_NO, r, G, ydot, v_rel, w_rel) views of a grasp-estimate buffer."""
-    return _views(buf, [(3, 3), (3,), (n, 3), (m, 6), (6,), (n, 3), (n, 3)])
+    return [buf[a:b].reshape(shape) for a, b, shape in _est_layout(n, m)]
 
 
-def _views(buf, shapes):
+@functools.lru_cache(maxsize=64)
+def _kin_layout(n, m, nv):
+    return _layout([(n, 3), (n, 3, 3), (m, nv), (m,), (nv, nv), (nv,), (nv,), (nv,)])
+
+
+@functools.lru_cache(maxsize=64)
+def _est_layout(n, m):
+    return _layout([(3, 3), (3,), (n, 3), (m, 6), (6,), (n, 3), (n, 3)])
+
+
+class BufferBacked:
+    """Base of the data passed between the systems (ArmKinematicsData, GraspEstimate):
+    built either from its fields (tests, the reference path) or from one flat buffer in a
+    kernel's layout, whose field views are then made on first access only (making them all
+    on every tick costs more than the kernels)."""
+
+    FIELDS: tuple = ()
+
+    def __init__(self, *args, buffer=None, layout=None, **kwargs):
+        values = dict(zip(self.FIELDS, args))
+        values.update(kwargs)
+        for name in self.FIELDS:
+            if name in values:
+                self.__dict__[name] = values[name]
+            elif buffer is None:
+                self.__dict__[name] = None
+        self.buffer = buffer
+        self._layout_ = layout
+
+    def __getattr__(self, name):
+        layout = self.__dict__.get("_layout_")
+        if layout is not None and name in self.FIELDS:
+            a, b, shape = layout[self.FIELDS.index(name)]
+            view = self.__dict__["buffer"][a:b].reshape(shape)
+            self.__dict__[name] = view
+            return view
+        raise AttributeError(name)
+
+    def __repr__(self):
+        return f"{type(self).__name__}({', '.join(self.FIELDS)})"
+
+
+def _layout(shapes):
     out, j = [], 0
     for shape in shapes:
-        size = int(np.prod(shape))
-        out.append(buf[j:j + size].reshape(shape))
+        size = math.prod(shape)
+        out.append((j, j + size, shape))
         j += size
-    return out
+    return tuple(out)
 
 
 @numba.njit(cache=True)

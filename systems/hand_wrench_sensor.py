@@ -75,6 +75,7 @@ class HandWrenchSensor(LeafSystem):
         self._noisy = self._noise.enabled
         self._period = period_s
         self._m = num_constraints(self._types)
+        self._layout = [(b, b.frameA(), t == "hand") for b, t in zip(self._bushings, self._types)]
         self._bias = self._stacked(self._noise.force_bias_N, self._noise.torque_bias_N_m)
         self._std = self._stacked([self._noise.force_std_N] * 3,
                                   [self._noise.torque_std_N_m] * 3)
@@ -103,9 +104,17 @@ class HandWrenchSensor(LeafSystem):
         return stack_contacts(np.tile(lin, (n, 1)), np.tile(ang, (n, 1)), self._types)
 
     def true_wrench(self, plant_context) -> np.ndarray:
-        wrenches = [bushing_wrench_on_object(b, plant_context) for b in self._bushings]
-        return stack_contacts(np.array([w[0] for w in wrenches]),
-                              np.array([w[1] for w in wrenches]), self._types)
+        # Written straight into the paper's ordering (this runs every tick).
+        f = np.empty(self._m)
+        row = 0
+        for bushing, frame_a, hand in self._layout:
+            F_A_A = bushing.CalcBushingSpatialForceOnFrameA(plant_context)
+            R_NA = frame_a.CalcPoseInWorld(plant_context).rotation().matrix()
+            f[row:row + 3] = -(R_NA @ F_A_A.translational())
+            if hand:
+                f[row + 3:row + 6] = -(R_NA @ F_A_A.rotational())
+            row += 6 if hand else 3
+        return f
 
     def _raw(self, context):
         f = self.true_wrench(self._scratch.Eval(context))

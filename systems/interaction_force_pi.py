@@ -59,6 +59,7 @@ from systems.closed_chain import (
     squeeze_directions,
     stack_contacts,
 )
+from systems.control_kernels import interaction_kernel, run
 from systems.object_state_estimator import GraspEstimate
 
 
@@ -124,33 +125,46 @@ class InteractionForcePI(LeafSystem):
         n_state = n_pairs + (self._n_other if self._internal is not None else 0)
         self._integral = self.DeclareDiscreteState(n_state)
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
-        # f_ij and u_ij, shared by both outputs and the update.
+        # The compiled kernel covers the paper's law and the internal-wrench projector path;
+        # the basis path (targets or integral on the other components) is plain numpy.
+        n = len(self._types)
+        self._use_kernel = self._internal is None or self._projector_only or not self._n_other
+        self._kernel_dims = np.array(
+            [n, m] + [t == "hand" for t in self._types]
+            + [self._internal is not None and bool(self._n_other)], dtype=np.int64)
+        self._kernel_params = np.concatenate([
+            [self._kP, self._kI], self._target,
+            self._row_P if self._internal is not None else np.zeros(m)]).astype(float)
+        # f_ij and u_ij (the reference path's), shared by its outputs and the update.
         self._forces_cache = self.DeclareCacheEntry(
             "interaction forces (15)",
             ValueProducer(allocate=lambda: AbstractValue.Make((None, None)),
                           calc=lambda c, v: v.set_value(self._compute_forces(c))),
             {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket()})
         reads = {self._forces_cache.ticket()}
-        self.interaction_force_output = self.DeclareVectorOutputPort(
-            "interaction_force_measured", n_pairs, self._calc_force,
-            prerequisites_of_calc=reads)
         self._other_cache = self.DeclareCacheEntry(
             "internal wrench other than the squeeze",
             ValueProducer(allocate=lambda: AbstractValue.Make((None, None)),
                           calc=lambda c, v: v.set_value(self._compute_other(c))),
             reads)
+        # (f_ij, a_rel, alpha_rel) of this sample: one cache entry for all three outputs.
         self._command = self.DeclareCacheEntry(
-            "relative accelerations",
-            ValueProducer(allocate=lambda: AbstractValue.Make((None, None)),
-                          calc=lambda c, v: v.set_value(self._compute_command(c))),
-            reads | {self._other_cache.ticket(), self.xd_ticket()})
+            "interaction forces (15) and relative accelerations",
+            ValueProducer(allocate=lambda: AbstractValue.Make((None, None, None)),
+                          calc=lambda c, v: v.set_value(self._compute_all(c))),
+            {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket(),
+             self.xd_ticket()})
+        self.interaction_force_output = self.DeclareVectorOutputPort(
+            "interaction_force_measured", n_pairs,
+            lambda c, o: o.SetFromVector(self._command.Eval(c)[0]),
+            prerequisites_of_calc={self._command.ticket()})
         self.relative_acceleration_output = self.DeclareVectorOutputPort(
             "contact_relative_acceleration_commanded", 3 * len(self._types),
-            lambda c, o: o.SetFromVector(self._command.Eval(c)[0]),
+            lambda c, o: o.SetFromVector(self._command.Eval(c)[1]),
             prerequisites_of_calc={self._command.ticket()})
         self.relative_angular_acceleration_output = self.DeclareVectorOutputPort(
             "contact_relative_angular_acceleration_commanded", 3 * len(self._types),
-            lambda c, o: o.SetFromVector(self._command.Eval(c)[1]),
+            lambda c, o: o.SetFromVector(self._command.Eval(c)[2]),
             prerequisites_of_calc={self._command.ticket()})
         self.internal_other_output = self.DeclareVectorOutputPort(
             "internal_wrench_other_measured", self._n_other,
@@ -173,8 +187,19 @@ class InteractionForcePI(LeafSystem):
     def _forces(self, context):
         return self._forces_cache.Eval(context)
 
-    def _calc_force(self, context, output):
-        output.SetFromVector(self._forces(context)[0])
+    def _compute_all(self, context):
+        """(f_ij, a_rel, alpha_rel): the kernel on a buffer-backed estimate, else (or if
+        the kernel declines the sample, e.g. coinciding contacts) the reference."""
+        est = self.grasp_estimate_input.Eval(context)
+        z = context.get_discrete_state(self._integral).value()
+        if self._use_kernel and est.buffer is not None:
+            n_pairs, n = len(self._pairs), len(self._types)
+            out = np.empty(n_pairs + 6 * n)
+            if run(interaction_kernel, self.hand_wrench_input.Eval(context), est.buffer,
+                   self._kernel_dims, self._kernel_params, z, out):
+                return out[:n_pairs], out[n_pairs:n_pairs + 3 * n], out[n_pairs + 3 * n:]
+        a, alpha = self._compute_command(context)
+        return self._forces(context)[0], a, alpha
 
     def _compute_other(self, context):
         """(c, O): the other internal components and their basis (empty if none)."""
@@ -216,7 +241,7 @@ class InteractionForcePI(LeafSystem):
         return a.ravel(), alpha.ravel()
 
     def _update(self, context, discrete_state):
-        f, _ = self._forces(context)
+        f = self._command.Eval(context)[0]
         z = context.get_discrete_state(self._integral).value()
         e = self._target - f
         if self._internal is not None and self._n_other:

@@ -22,8 +22,6 @@ Ports:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
@@ -37,21 +35,24 @@ from systems.closed_chain import (
     rigid_body_fit,
     split_contacts,
 )
-from systems.control_kernels import OK, est_size, est_views, estimate_kernel, kin_size
+from systems.control_kernels import (
+    BufferBacked,
+    est_layout,
+    est_size,
+    est_views,
+    estimate_kernel,
+    kin_size,
+    run,
+)
 from systems.rotations import midpoint_rotation
 
 
-@dataclass
-class GraspEstimate:
-    R_NO: np.ndarray  # (3, 3)
-    p_NO: np.ndarray  # (3,) m
-    r: np.ndarray  # (n, 3) O -> contact i, in N, m
-    G: np.ndarray  # (m, 6)
-    ydot: np.ndarray  # (6,) [v; w]
-    v_rel: np.ndarray  # (n, 3) m/s
-    w_rel: np.ndarray  # (n, 3) rad/s
-    # The fields above as views of one flat array (control_kernels' layout), or None.
-    buffer: np.ndarray | None = None
+class GraspEstimate(BufferBacked):
+    """R_NO (3, 3); p_NO (3,) m; r (n, 3) O -> contact i, in N, m; G (m, 6); ydot (6,)
+    [v; w]; v_rel (n, 3) m/s; w_rel (n, 3) rad/s. `buffer`: the same as one flat array
+    (control_kernels' layout), or None."""
+
+    FIELDS = ("R_NO", "p_NO", "r", "G", "ydot", "v_rel", "w_rel")
 
 
 def project_to_rotation(A) -> np.ndarray:
@@ -118,12 +119,12 @@ class ObjectStateEstimator(LeafSystem):
         """The estimate for one sample: the compiled kernel on a buffer-backed input,
         else (or when the kernel declines a sample) compute_reference."""
         buf = kin.buffer
-        n, nv = len(self._types), kin.q.shape[0]
-        if buf is not None and buf.shape[0] == kin_size(n, self._m, nv):
+        n = len(self._types)
+        if buf is not None and buf.shape[0] == kin_size(n, self._m, nv := kin.q.shape[0]):
             est = np.empty(est_size(n, self._m))
             self._dims[2] = nv
-            if estimate_kernel(buf, est, self._dims, self._p_OC, self._R_OC) == OK:
-                return GraspEstimate(*est_views(est, n, self._m), buffer=est)
+            if run(estimate_kernel, buf, est, self._dims, self._p_OC, self._R_OC):
+                return GraspEstimate(buffer=est, layout=est_layout(n, self._m))
         return self.compute_reference(kin)
 
     def compute_reference(self, kin: ArmKinematicsData) -> GraspEstimate:
@@ -136,7 +137,7 @@ class ObjectStateEstimator(LeafSystem):
         v_rel, w_rel = split_contacts(residual, self._types)
         est = np.concatenate([R_NO.ravel(), p_NO, r.ravel(), G.ravel(), ydot,
                               v_rel.ravel(), w_rel.ravel()])
-        return GraspEstimate(*est_views(est, len(self._types), self._m), buffer=est)
+        return GraspEstimate(buffer=est, layout=est_layout(len(self._types), self._m))
 
     def _calc_estimate(self, context, value):
         value.set_value(self.compute(self.arm_kinematics_input.Eval(context)))
