@@ -40,7 +40,8 @@ def time_ticks(exp, recorded, warmup=20):
         plant.SetPositionsAndVelocities(pc, x)
         t0 = time.perf_counter()
         torque.Eval(ctrl_ctx)
-        pi.EvalUniquePeriodicDiscreteUpdate(pi_ctx)
+        if pi.integrates:
+            pi.EvalUniquePeriodicDiscreteUpdate(pi_ctx)
         dt = time.perf_counter() - t0
         if k >= warmup:
             out.append(dt * 1e6)

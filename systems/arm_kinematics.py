@@ -102,16 +102,27 @@ class ArmKinematics(LeafSystem):
         p, R, J, Jdv, M, c, q, v = kin_layout(len(self._types), self._m, self._nv)
         return ArmKinematicsData(buffer=buf, layout=(q, v, p, R, J, Jdv, M, c))
 
-    def _calc_kinematics(self, context, output):
-        x = check_finite("arm_state_measured", context, self.arm_state_input.Eval(context))
+    @property
+    def uses_scratch(self) -> bool:
+        """True when the quantities come from Drake's calls (needs a plant context)."""
+        return self._tree is None
+
+    def compute(self, x, plant_context=None) -> ArmKinematicsData:
+        """The kinematics at the measured state x = [q; qdot]; plant_context (a context of
+        the controller plant already at x) is needed only when uses_scratch."""
         buf = np.empty(self._size)
         nv = self._nv
         if self._tree is not None:
             self._tree.compute_into(x, buf)
         else:
             data = self._wrap(buf)
-            pc = self._scratch.Eval(context)
             (data.p_contacts[:], data.R_contacts[:], data.J[:], data.Jdot_v[:], data.M[:],
-             data.c[:]) = drake_kinematics(self._plant, pc, self._frames, self._hands)
+             data.c[:]) = drake_kinematics(self._plant, plant_context, self._frames,
+                                           self._hands)
         buf[self._size - 2 * nv:] = x
-        output.set_value(self._wrap(buf))
+        return self._wrap(buf)
+
+    def _calc_kinematics(self, context, output):
+        x = check_finite("arm_state_measured", context, self.arm_state_input.Eval(context))
+        output.set_value(self.compute(x, None if self._tree is not None
+                                      else self._scratch.Eval(context)))

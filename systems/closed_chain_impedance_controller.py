@@ -225,18 +225,27 @@ class ClosedChainImpedanceController(LeafSystem):
         The compiled kernel runs on buffer-backed inputs; otherwise, or when the kernel
         declines the sample (near-singular J^, a rotation error near pi, a degenerate grasp),
         compute_reference does."""
+        out = self._compute_compiled(kin, est, F, f, a_rel, pose_des, q_des, alpha_rel)
+        if out is None:
+            out = self.compute_reference(kin, est, F, f, a_rel, pose_des, q_des, alpha_rel)
+        return out
+
+    def _compute_compiled(self, kin, est, F, f, a_rel, pose_des, q_des, alpha_rel=None):
+        """control_kernel's result, or None where it declines (or cannot take) the sample;
+        a finite torque from it means every input was finite (NaN propagates to tau)."""
         n, m, nq = self._n, self._m, self._nq
-        if kin.buffer is not None and est.buffer is not None and \
-                kin.buffer.shape[0] == ck.kin_size(n, m, nq):
-            if alpha_rel is None:
-                alpha_rel = np.zeros(3 * n)
-            inputs = np.concatenate([F, f, a_rel, alpha_rel, pose_des, q_des])
-            out = np.empty(2 * nq + 13)
-            if ck.run(ck.control_kernel, kin.buffer, est.buffer, inputs,
+        if kin.buffer is None or est.buffer is None or \
+                kin.buffer.shape[0] != ck.kin_size(n, m, nq):
+            return None
+        if alpha_rel is None:
+            alpha_rel = np.zeros(3 * n)
+        inputs = np.concatenate([F, f, a_rel, alpha_rel, pose_des, q_des])
+        out = np.empty(2 * nq + 13)
+        if not ck.run(ck.control_kernel, kin.buffer, est.buffer, inputs,
                       self._kernel_params, self._kernel_dims, out):
-                return ControlOutput(out[:nq], out[nq:2 * nq], out[2 * nq:2 * nq + 6],
-                                     out[2 * nq + 6:2 * nq + 12], bool(out[-1]))
-        return self.compute_reference(kin, est, F, f, a_rel, pose_des, q_des, alpha_rel)
+            return None
+        return ControlOutput(out[:nq], out[nq:2 * nq], out[2 * nq:2 * nq + 6],
+                             out[2 * nq + 6:2 * nq + 12], bool(out[-1]))
 
     def compute_reference(self, kin: ArmKinematicsData, est: GraspEstimate, F, f, a_rel,
                           pose_des, q_des, alpha_rel=None) -> ControlOutput:
@@ -310,9 +319,14 @@ class ClosedChainImpedanceController(LeafSystem):
         return to_q(primary + null)
 
     def _calc_control(self, context, value):
-        vectors = [check_finite(name, context, port.Eval(context))
-                   for name, port in self._checked_inputs]
-        out = self.compute(self.arm_kinematics_input.Eval(context),
-                           self.grasp_estimate_input.Eval(context), *vectors)
+        vectors = [port.Eval(context) for _, port in self._checked_inputs]
+        kin = self.arm_kinematics_input.Eval(context)
+        est = self.grasp_estimate_input.Eval(context)
+        out = self._compute_compiled(kin, est, *vectors)
+        if out is None:
+            # The slow path names a non-finite input before any math sees it.
+            for (name, _), v in zip(self._checked_inputs, vectors):
+                check_finite(name, context, v)
+            out = self.compute_reference(kin, est, *vectors)
         check_finite("joint_torque_commanded", context, out.tau)
         value.set_value(out)

@@ -14,7 +14,7 @@ Layouts (n contacts, m constraint rows, nv joints):
 - kinematics buffer: [p (n, 3), R (n, 3, 3), J (m, nv), Jdot_v (m), M (nv, nv), c (nv),
   q (nv), v (nv)] (tree_kinematics.output_size plus q, v);
 - grasp-estimate buffer: [R_NO (3, 3), p_NO (3), r (n, 3), G (m, 6), ydot (6),
-  v_rel (n, 3), w_rel (n, 3)].
+  v_rel (n, 3), w_rel (n, 3), quaternion of R_NO (wxyz, 4)].
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def kin_size(n, m, nv):
 
 
 def est_size(n, m):
-    return 12 + 9 * n + 6 * m + 6
+    return 12 + 9 * n + 6 * m + 6 + 4
 
 
 def kin_layout(n, m, nv):
@@ -74,7 +74,7 @@ def _kin_layout(n, m, nv):
 
 @functools.lru_cache(maxsize=64)
 def _est_layout(n, m):
-    return _layout([(3, 3), (3,), (n, 3), (m, 6), (6,), (n, 3), (n, 3)])
+    return _layout([(3, 3), (3,), (n, 3), (m, 6), (6,), (n, 3), (n, 3), (4,)])
 
 
 class BufferBacked:
@@ -160,6 +160,41 @@ def _rotation_matrix(v, R):
 
 
 @numba.njit(cache=True)
+def rotation_to_quaternion(R, q):
+    """q (wxyz, w >= 0) of the rotation matrix R, from its largest component (stable for
+    every rotation); Drake's RotationMatrix.ToQuaternion gives the same (tested)."""
+    t = R[0, 0] + R[1, 1] + R[2, 2]
+    if t >= R[0, 0] and t >= R[1, 1] and t >= R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + t)
+        q[0] = 0.25 * s
+        q[1] = (R[2, 1] - R[1, 2]) / s
+        q[2] = (R[0, 2] - R[2, 0]) / s
+        q[3] = (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q[0] = (R[2, 1] - R[1, 2]) / s
+        q[1] = 0.25 * s
+        q[2] = (R[0, 1] + R[1, 0]) / s
+        q[3] = (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] >= R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
+        q[0] = (R[0, 2] - R[2, 0]) / s
+        q[1] = (R[0, 1] + R[1, 0]) / s
+        q[2] = 0.25 * s
+        q[3] = (R[1, 2] + R[2, 1]) / s
+    else:
+        s = 2.0 * np.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
+        q[0] = (R[1, 0] - R[0, 1]) / s
+        q[1] = (R[0, 2] + R[2, 0]) / s
+        q[2] = (R[1, 2] + R[2, 1]) / s
+        q[3] = 0.25 * s
+    norm = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sign = 1.0 if q[0] >= 0.0 else -1.0
+    for i in range(4):
+        q[i] *= sign / norm
+
+
+@numba.njit(cache=True)
 def _project_to_rotation(A):
     U, _, Vt = np.linalg.svd(A)
     D = np.eye(3)
@@ -208,6 +243,7 @@ def estimate_kernel(kin, est, dims, p_OC, R_OC):
     ydot = est[k:k + 6]
     v_rel = est[k + 6:k + 6 + 3 * n].reshape((n, 3))
     w_rel = est[k + 6 + 3 * n:k + 6 + 6 * n].reshape((n, 3))
+    quat = est[k + 6 + 6 * n:k + 10 + 6 * n]
     nh = 0
     for i in range(n):
         if hand[i]:
@@ -251,6 +287,7 @@ def estimate_kernel(kin, est, dims, p_OC, R_OC):
     for i in range(n):
         s += p[i] - R_NO @ p_OC[i]
     p_NO[:] = s * (1.0 / n)
+    rotation_to_quaternion(R_NO, quat)
     for i in range(n):
         r[i] = p[i] - p_NO
     _grasp_matrix(r, hand, G)
@@ -337,6 +374,51 @@ def interaction_kernel(f_all, est, dims, params, z, out):
             a[i] += x[start[i]:start[i] + 3]
             if hand[i]:
                 alpha[i] += x[start[i] + 3:start[i] + 6]
+    return OK
+
+
+@numba.njit(cache=True)
+def wrench_on_object_kernel(F_A_A, R_NA, hand, f):
+    """HandWrenchSensor's stacking: F_A_A (n, 6) Drake's [torque; force] on each hand frame A
+    about Ao in A, R_NA (n, 3, 3); f = paper-ordered [-R_NA force; -R_NA torque] (the object
+    feels minus the hand's wrench about the same point)."""
+    row = 0
+    for i in range(F_A_A.shape[0]):
+        R = R_NA[i]
+        for k in range(3):
+            f[row + k] = -(R[k, 0] * F_A_A[i, 3] + R[k, 1] * F_A_A[i, 4] + R[k, 2] * F_A_A[i, 5])
+        if hand[i]:
+            for k in range(3):
+                f[row + 3 + k] = -(R[k, 0] * F_A_A[i, 0] + R[k, 1] * F_A_A[i, 1]
+                                   + R[k, 2] * F_A_A[i, 2])
+            row += 6
+        else:
+            row += 3
+
+
+@numba.njit(cache=True)
+def wrench_kernel(f, est, dims, params, out):
+    """WrenchEstimator's eq. (18), F = -G^T f - m [g; r_G x g], r_G = R_NO p_OG.
+    dims = [n, m]; params = [m, p_OG (3), g (3)]; out = F (6)."""
+    n, m = dims[0], dims[1]
+    R = est[0:9].reshape((3, 3))
+    G = est[12 + 3 * n:12 + 3 * n + 6 * m].reshape((m, 6))
+    mass = params[0]
+    p_OG = params[1:4]
+    g = params[4:7]
+    r = np.empty(3)
+    for i in range(3):
+        r[i] = R[i, 0] * p_OG[0] + R[i, 1] * p_OG[1] + R[i, 2] * p_OG[2]
+    g_hat = np.empty(6)
+    g_hat[0:3] = g
+    g_hat[3] = r[1] * g[2] - r[2] * g[1]
+    g_hat[4] = r[2] * g[0] - r[0] * g[2]
+    g_hat[5] = r[0] * g[1] - r[1] * g[0]
+    for j in range(6):
+        s = 0.0
+        for k in range(m):
+            s += G[k, j] * f[k]
+        out[j] = -s - mass * g_hat[j]
     return OK
 
 

@@ -28,6 +28,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from systems.closed_chain import num_constraints, stack_contacts
+from systems.control_kernels import wrench_on_object_kernel
 from systems.faults import check_finite
 from systems.plant_scratch import declare_plant_scratch
 
@@ -75,7 +76,8 @@ class HandWrenchSensor(LeafSystem):
         self._noisy = self._noise.enabled
         self._period = period_s
         self._m = num_constraints(self._types)
-        self._layout = [(b, b.frameA(), t == "hand") for b, t in zip(self._bushings, self._types)]
+        self._pairs = [(b, b.frameA()) for b in self._bushings]
+        self._hands = np.array([t == "hand" for t in self._types])
         self._bias = self._stacked(self._noise.force_bias_N, self._noise.torque_bias_N_m)
         self._std = self._stacked([self._noise.force_std_N] * 3,
                                   [self._noise.torque_std_N_m] * 3)
@@ -104,29 +106,44 @@ class HandWrenchSensor(LeafSystem):
         return stack_contacts(np.tile(lin, (n, 1)), np.tile(ang, (n, 1)), self._types)
 
     def true_wrench(self, plant_context) -> np.ndarray:
-        # Written straight into the paper's ordering (this runs every tick).
+        # Each pydrake call returns a new object; gather the raw numbers, then rotate and
+        # stack them in one compiled call (this runs every tick).
+        n = len(self._pairs)
+        coeffs, R_NA = np.empty((n, 6)), np.empty((n, 3, 3))
+        for i, (bushing, frame_a) in enumerate(self._pairs):
+            coeffs[i] = bushing.CalcBushingSpatialForceOnFrameA(plant_context).get_coeffs()
+            R_NA[i] = frame_a.CalcRotationMatrixInWorld(plant_context).matrix()
         f = np.empty(self._m)
-        row = 0
-        for bushing, frame_a, hand in self._layout:
-            F_A_A = bushing.CalcBushingSpatialForceOnFrameA(plant_context)
-            R_NA = frame_a.CalcPoseInWorld(plant_context).rotation().matrix()
-            f[row:row + 3] = -(R_NA @ F_A_A.translational())
-            if hand:
-                f[row + 3:row + 6] = -(R_NA @ F_A_A.rotational())
-            row += 6 if hand else 3
+        wrench_on_object_kernel(coeffs, R_NA, self._hands, f)
         return f
 
-    def _raw(self, context):
-        f = self.true_wrench(self._scratch.Eval(context))
+    @property
+    def filtered(self) -> bool:
+        return self._filter is not None
+
+    @property
+    def time_dependent(self) -> bool:
+        return self._noisy
+
+    def raw(self, plant_context, time) -> np.ndarray:
+        """The sensor reading (true wrench plus bias and noise, unfiltered) at `time`."""
+        f = self.true_wrench(plant_context)
         if self._noisy:
-            tick = int(round(context.get_time() / self._period))
+            tick = int(round(time / self._period))
             rng = np.random.default_rng((int(self._noise.seed), tick))
             f = f + self._bias + self._std * rng.standard_normal(self._m)
         return f
 
+    def filter_step(self, y, raw) -> np.ndarray:
+        """One step of the low-pass filter from its state y."""
+        return y + self._alpha * (raw - y)
+
+    def _raw(self, context):
+        return self.raw(self._scratch.Eval(context), context.get_time())
+
     def _filtered(self, context):
-        y = context.get_discrete_state(self._filter).value()
-        return y + self._alpha * (self._raw(context) - y)
+        return self.filter_step(context.get_discrete_state(self._filter).value(),
+                                self._raw(context))
 
     def _calc_wrench(self, context, output):
         f = self._raw(context) if self._filter is None else self._filtered(context)

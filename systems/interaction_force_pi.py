@@ -124,7 +124,13 @@ class InteractionForcePI(LeafSystem):
                                     and g.k_I_torque == 0)
         n_state = n_pairs + (self._n_other if self._internal is not None else 0)
         self._integral = self.DeclareDiscreteState(n_state)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
+        # Without integral gains the command does not depend on the integral: then it is not
+        # integrated (it would stay unread) and the command does not depend on it, which saves
+        # a discrete update and a recomputation of the command every tick.
+        self._reads_integral = self._kI != 0 or (
+            self._internal is not None and bool(self._n_other) and not self._projector_only)
+        if self._reads_integral:
+            self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
         # The compiled kernel covers the paper's law and the internal-wrench projector path;
         # the basis path (targets or integral on the other components) is plain numpy.
         n = len(self._types)
@@ -152,8 +158,8 @@ class InteractionForcePI(LeafSystem):
             "interaction forces (15) and relative accelerations",
             ValueProducer(allocate=lambda: AbstractValue.Make((None, None, None)),
                           calc=lambda c, v: v.set_value(self._compute_all(c))),
-            {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket(),
-             self.xd_ticket()})
+            {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket()}
+            | ({self.xd_ticket()} if self._reads_integral else set()))
         self.interaction_force_output = self.DeclareVectorOutputPort(
             "interaction_force_measured", n_pairs,
             lambda c, o: o.SetFromVector(self._command.Eval(c)[0]),
@@ -172,6 +178,11 @@ class InteractionForcePI(LeafSystem):
             prerequisites_of_calc={self._other_cache.ticket()})
 
     @property
+    def integrates(self) -> bool:
+        """Whether the integral state is updated (only with integral gains)."""
+        return self._reads_integral
+
+    @property
     def pairs(self):
         return self._pairs
 
@@ -179,42 +190,52 @@ class InteractionForcePI(LeafSystem):
     def target_N(self):
         return self._target.copy()
 
+    def _inputs(self, context):
+        return (self.hand_wrench_input.Eval(context), self.grasp_estimate_input.Eval(context),
+                context.get_discrete_state(self._integral).value())
+
     def _compute_forces(self, context):
-        est = self.grasp_estimate_input.Eval(context)
-        f_lin, _ = split_contacts(self.hand_wrench_input.Eval(context), self._types)
-        return interaction_forces(f_lin, est.p_NO + est.r, self._pair_index)
+        f_all, est, _ = self._inputs(context)
+        return self.forces(f_all, est)
 
     def _forces(self, context):
         return self._forces_cache.Eval(context)
 
+    def forces(self, f_all, est):
+        """(f_ij, u_ij) of (15) from the measured wrenches and the estimated contacts."""
+        f_lin, _ = split_contacts(f_all, self._types)
+        return interaction_forces(f_lin, est.p_NO + est.r, self._pair_index)
+
     def _compute_all(self, context):
-        """(f_ij, a_rel, alpha_rel): the kernel on a buffer-backed estimate, else (or if
-        the kernel declines the sample, e.g. coinciding contacts) the reference."""
-        est = self.grasp_estimate_input.Eval(context)
-        z = context.get_discrete_state(self._integral).value()
+        return self.command(*self._inputs(context))
+
+    def command(self, f_all, est, z):
+        """(f_ij, a_rel, alpha_rel) for one sample: the kernel on a buffer-backed estimate,
+        else (or if the kernel declines the sample, e.g. coinciding contacts) the reference."""
         if self._use_kernel and est.buffer is not None:
             n_pairs, n = len(self._pairs), len(self._types)
             out = np.empty(n_pairs + 6 * n)
-            if run(interaction_kernel, self.hand_wrench_input.Eval(context), est.buffer,
-                   self._kernel_dims, self._kernel_params, z, out):
+            if run(interaction_kernel, f_all, est.buffer, self._kernel_dims,
+                   self._kernel_params, z, out):
                 return out[:n_pairs], out[n_pairs:n_pairs + 3 * n], out[n_pairs + 3 * n:]
-        a, alpha = self._compute_command(context)
-        return self._forces(context)[0], a, alpha
+        f, u = self.forces(f_all, est)
+        a, alpha = self.command_reference(f_all, est, z, f, u)
+        return f, a, alpha
 
     def _compute_other(self, context):
+        f_all, est, _ = self._inputs(context)
+        return self.other_components(f_all, est, self._forces(context)[1])
+
+    def other_components(self, f_all, est, u):
         """(c, O): the other internal components and their basis (empty if none)."""
         if self._n_other == 0:
             return np.zeros(0), None
-        est = self.grasp_estimate_input.Eval(context)
-        f_all = self.hand_wrench_input.Eval(context)
-        _, u = self._forces(context)
         s = squeeze_directions(u, self._pairs, self._types)
         O = internal_other_basis(est.G, s, self._types)
         return O.T @ f_all, O
 
-    def _compute_command(self, context):
-        f, u = self._forces(context)
-        z = context.get_discrete_state(self._integral).value()
+    def command_reference(self, f_all, est, z, f, u):
+        """(a_rel, alpha_rel) in plain numpy (the reference of interaction_kernel)."""
         n_pairs = len(self._pairs)
         gain = self._kP * (self._target - f) + self._kI * z[:n_pairs]
         push = gain[:, None] * u
@@ -226,27 +247,30 @@ class InteractionForcePI(LeafSystem):
         if self._internal is not None and self._n_other and self._projector_only:
             # Zero targets and no integral: O (0 - O^T f) = -(O O^T) f, with the projector
             # O O^T computed directly (same command, no basis construction per tick).
-            est = self.grasp_estimate_input.Eval(context)
             P = internal_other_projector(est.G, squeeze_directions(u, self._pairs, self._types))
-            x = -self._row_P * (P @ self.hand_wrench_input.Eval(context))
+            x = -self._row_P * (P @ f_all)
             lin, ang = split_contacts(x, self._types)
             a += lin
             alpha += ang
         elif self._internal is not None and self._n_other:
-            c, O = self._other_cache.Eval(context)
+            c, O = self.other_components(f_all, est, u)
             x = self._row_P * (O @ (self._other_target - c)) + self._row_I * (O @ z[n_pairs:])
             lin, ang = split_contacts(x, self._types)
             a += lin
             alpha += ang
         return a.ravel(), alpha.ravel()
 
-    def _update(self, context, discrete_state):
-        f = self._command.Eval(context)[0]
-        z = context.get_discrete_state(self._integral).value()
+    def integral_next(self, f_all, est, z, f):
+        """z after one period (forward Euler, clipped), given this sample's f_ij."""
         e = self._target - f
         if self._internal is not None and self._n_other:
             # The other components' integral only matters with k_I (basis path).
             e = np.concatenate([e, np.zeros(self._n_other) if self._projector_only else
-                                self._other_target - self._other_cache.Eval(context)[0]])
-        z_next = np.clip(z + self._h * e, -self._limit, self._limit)
+                                self._other_target - self.other_components(
+                                    f_all, est, self.forces(f_all, est)[1])[0]])
+        return np.clip(z + self._h * e, -self._limit, self._limit)
+
+    def _update(self, context, discrete_state):
+        f_all, est, z = self._inputs(context)
+        z_next = self.integral_next(f_all, est, z, self._command.Eval(context)[0])
         discrete_state.get_mutable_vector(self._integral).SetFromVector(z_next)

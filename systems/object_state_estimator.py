@@ -49,10 +49,11 @@ from systems.rotations import midpoint_rotation
 
 class GraspEstimate(BufferBacked):
     """R_NO (3, 3); p_NO (3,) m; r (n, 3) O -> contact i, in N, m; G (m, 6); ydot (6,)
-    [v; w]; v_rel (n, 3) m/s; w_rel (n, 3) rad/s. `buffer`: the same as one flat array
+    [v; w]; v_rel (n, 3) m/s; w_rel (n, 3) rad/s; quaternion (4,) wxyz of R_NO (None
+    when built from fields: computed on demand). `buffer`: the same as one flat array
     (control_kernels' layout), or None."""
 
-    FIELDS = ("R_NO", "p_NO", "r", "G", "ydot", "v_rel", "w_rel")
+    FIELDS = ("R_NO", "p_NO", "r", "G", "ydot", "v_rel", "w_rel", "quaternion")
 
 
 def project_to_rotation(A) -> np.ndarray:
@@ -135,8 +136,9 @@ class ObjectStateEstimator(LeafSystem):
         G = grasp_matrix(r, self._types)
         ydot, residual = rigid_body_fit(G, kin.J @ kin.v)
         v_rel, w_rel = split_contacts(residual, self._types)
+        quat = RotationMatrix(R_NO).ToQuaternion().wxyz()
         est = np.concatenate([R_NO.ravel(), p_NO, r.ravel(), G.ravel(), ydot,
-                              v_rel.ravel(), w_rel.ravel()])
+                              v_rel.ravel(), w_rel.ravel(), quat])
         return GraspEstimate(buffer=est, layout=est_layout(len(self._types), self._m))
 
     def _calc_estimate(self, context, value):
@@ -144,8 +146,10 @@ class ObjectStateEstimator(LeafSystem):
 
     def _calc_pose(self, context, output):
         est = self._estimate.Eval(context)
-        quat = RotationMatrix(est.R_NO).ToQuaternion()
-        output.SetFromVector(np.concatenate([est.p_NO, quat.wxyz()]))
+        quat = est.quaternion
+        if quat is None:
+            quat = RotationMatrix(est.R_NO).ToQuaternion().wxyz()
+        output.SetFromVector(np.concatenate([est.p_NO, quat]))
 
     def _calc_velocity(self, context, output):
         output.SetFromVector(self._estimate.Eval(context).ydot)
