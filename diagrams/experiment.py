@@ -111,6 +111,36 @@ def _step_source(builder, name, before, after, t_step):
     return builder.AddNamedSystem(name, TrajectorySource(traj))
 
 
+class SlicedLogger:
+    """Rows a:b of a VectorLogSink, with the FindLog(context).sample_times() / .data() API
+    (the fused stack logs all its signals through one sink)."""
+
+    def __init__(self, logger, a, b):
+        self._logger, self._a, self._b = logger, a, b
+
+    def FindLog(self, context):
+        return _SlicedLog(self._logger.FindLog(context), self._a, self._b)
+
+
+class _SlicedLog:
+    def __init__(self, log, a, b):
+        self._log, self._a, self._b = log, a, b
+
+    def sample_times(self):
+        return self._log.sample_times()
+
+    def data(self):
+        return self._log.data()[self._a:self._b]
+
+    def num_samples(self):
+        return self._log.num_samples()
+
+
+def _named(name, system):
+    system.set_name(name)
+    return system
+
+
 def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     grasp = grasp_model(scenario.grasp)
     builder = DiagramBuilder()
@@ -126,12 +156,12 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     period = scenario.controller_period_s
     types = grasp.contact_types
 
-    kin = builder.AddNamedSystem("arm_kinematics", ArmKinematics(
+    kin = _named("arm_kinematics", ArmKinematics(
         controller_plant, grasp.robot_contact_frames, types))
-    sensor = builder.AddNamedSystem("hand_wrench_sensor", HandWrenchSensor(
+    sensor = _named("hand_wrench_sensor", HandWrenchSensor(
         plant, world.bushings, types, scenario.sensor_noise, period))
     p_OC, R_OC = object_grasp_model(plant, grasp)
-    estimator = builder.AddNamedSystem("object_state_estimator",
+    estimator = _named("object_state_estimator",
                                        ObjectStateEstimator(p_OC, R_OC, types))
     true_mass = (scenario.object_mass_kg if scenario.object_mass_kg is not None
                  else world.object_body.default_mass())
@@ -139,15 +169,15 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
                      if scenario.controller_object_mass_kg is not None else true_mass)
     from systems.wrench_estimator import WrenchEstimator
 
-    wrench_est = builder.AddNamedSystem("wrench_estimator", WrenchEstimator(
+    wrench_est = _named("wrench_estimator", WrenchEstimator(
         sensor.hand_wrench_output.size(), believed_mass,
         world.object_body.default_com(), GRAVITY))
     g = scenario.gains
-    pi = builder.AddNamedSystem("interaction_force_pi", InteractionForcePI(
+    pi = _named("interaction_force_pi", InteractionForcePI(
         types, scenario.interaction_force_target_N, g.k_P, g.k_I, g.integral_limit_N_s,
         period, scenario.internal_wrench))
     task = task_selection(scenario.task, scenario.selection_matrix or None)
-    controller = builder.AddNamedSystem("controller", ClosedChainImpedanceController(
+    controller = _named("controller", ClosedChainImpedanceController(
         scenario.grasp, task, impedance_gains(scenario, joint_names), nq,
         scenario.annihilator, scenario.projector, scenario.primary_damping,
         scenario.torque_limit_N_m))
@@ -162,20 +192,57 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
             scenario.sensor_noise.seed, period))
         builder.Connect(robot_state, joint_sensor.arm_state_input)
         measured_state = joint_sensor.arm_state_output
-    builder.Connect(measured_state, kin.arm_state_input)
-    builder.Connect(plant.get_state_output_port(), sensor.plant_state_input)
-    builder.Connect(kin.arm_kinematics_output, estimator.arm_kinematics_input)
-    builder.Connect(sensor.hand_wrench_output, wrench_est.hand_wrench_input)
-    builder.Connect(estimator.grasp_estimate_output, wrench_est.grasp_estimate_input)
-    builder.Connect(sensor.hand_wrench_output, pi.hand_wrench_input)
-    builder.Connect(estimator.grasp_estimate_output, pi.grasp_estimate_input)
-    builder.Connect(kin.arm_kinematics_output, controller.arm_kinematics_input)
-    builder.Connect(estimator.grasp_estimate_output, controller.grasp_estimate_input)
-    builder.Connect(wrench_est.external_wrench_output, controller.external_wrench_input)
-    builder.Connect(sensor.hand_wrench_output, controller.hand_wrench_input)
-    builder.Connect(pi.relative_acceleration_output, controller.relative_acceleration_input)
-    builder.Connect(pi.relative_angular_acceleration_output,
-                    controller.relative_angular_acceleration_input)
+    systems = dict(arm_kinematics=kin, hand_wrench_sensor=sensor, estimator=estimator,
+                   wrench_estimator=wrench_est, interaction_force_pi=pi, controller=controller)
+    if scenario.controller_stack == "fused":
+        from systems.control_stack import ControlStack
+
+        stack = builder.AddNamedSystem("control_stack", ControlStack(
+            plant, controller_plant, sensor, kin, estimator, wrench_est, pi, controller,
+            period))
+        systems["control_stack"] = stack
+        builder.Connect(plant.get_state_output_port(), stack.plant_state_input)
+        builder.Connect(measured_state, stack.arm_state_input)
+        signals = dict(
+            object_pose_estimated=stack.object_pose_output,
+            object_velocity_estimated=stack.object_velocity_output,
+            hand_wrench_measured=stack.hand_wrench_output,
+            interaction_force_measured=stack.interaction_force_output,
+            object_external_wrench_estimated=stack.external_wrench_output,
+            joint_torque_commanded=stack.joint_torque_output,
+            torque_saturated=stack.torque_saturated_output,
+            contact_positions=stack.contact_positions_output)
+        joint_desired_input = stack.joint_position_desired_input
+        object_desired_input = stack.object_pose_desired_input
+    else:
+        for system in systems.values():
+            builder.AddSystem(system)
+        builder.Connect(measured_state, kin.arm_state_input)
+        builder.Connect(plant.get_state_output_port(), sensor.plant_state_input)
+        builder.Connect(kin.arm_kinematics_output, estimator.arm_kinematics_input)
+        builder.Connect(sensor.hand_wrench_output, wrench_est.hand_wrench_input)
+        builder.Connect(estimator.grasp_estimate_output, wrench_est.grasp_estimate_input)
+        builder.Connect(sensor.hand_wrench_output, pi.hand_wrench_input)
+        builder.Connect(estimator.grasp_estimate_output, pi.grasp_estimate_input)
+        builder.Connect(kin.arm_kinematics_output, controller.arm_kinematics_input)
+        builder.Connect(estimator.grasp_estimate_output, controller.grasp_estimate_input)
+        builder.Connect(wrench_est.external_wrench_output, controller.external_wrench_input)
+        builder.Connect(sensor.hand_wrench_output, controller.hand_wrench_input)
+        builder.Connect(pi.relative_acceleration_output,
+                        controller.relative_acceleration_input)
+        builder.Connect(pi.relative_angular_acceleration_output,
+                        controller.relative_angular_acceleration_input)
+        signals = dict(
+            object_pose_estimated=estimator.object_pose_output,
+            object_velocity_estimated=estimator.object_velocity_output,
+            hand_wrench_measured=sensor.hand_wrench_output,
+            interaction_force_measured=pi.interaction_force_output,
+            object_external_wrench_estimated=wrench_est.external_wrench_output,
+            joint_torque_commanded=controller.joint_torque_output,
+            torque_saturated=controller.torque_saturated_output,
+            contact_positions=kin.contact_positions_output)
+        joint_desired_input = controller.joint_position_desired_input
+        object_desired_input = controller.object_pose_desired_input
 
     # Targets. q* and y* start at the initial configuration and its estimated object pose
     # (from the controller's model, not the true object) and step as the scenario says.
@@ -189,7 +256,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
         q_target[joint_names.index(name)] = np.deg2rad(deg)
     joint_ref = _step_source(builder, "joint_position_desired", q0, q_target,
                              scenario.joint_target_time_s)
-    builder.Connect(joint_ref.get_output_port(), controller.joint_position_desired_input)
+    builder.Connect(joint_ref.get_output_port(), joint_desired_input)
 
     kin_context = kin.CreateDefaultContext()
     kin.arm_state_input.FixValue(kin_context, np.concatenate([q0, np.zeros(nq)]))
@@ -204,11 +271,11 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
                                 RotationMatrix(R1).ToQuaternion().wxyz()])
     object_ref = _step_source(builder, "object_pose_desired", pose0, pose1,
                               step.time_s if step is not None else 0.0)
-    builder.Connect(object_ref.get_output_port(), controller.object_pose_desired_input)
+    builder.Connect(object_ref.get_output_port(), object_desired_input)
 
     # The controller samples at its own rate; a discrete plant whose step equals the
     # controller period samples it exactly once per step, so no hold is needed then.
-    torque = controller.joint_torque_output
+    torque = signals["joint_torque_commanded"]
     plant_step = scenario.plant.time_step
     if not np.isclose(plant_step, period, rtol=1e-9, atol=0.0):
         zoh = builder.AddNamedSystem("torque_zero_order_hold", ZeroOrderHold(period, nq))
@@ -234,15 +301,18 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     log("arm_state", robot_state)
     log("joint_position_desired", joint_ref.get_output_port())
     log("object_state_true", plant.get_state_output_port(world.object_instance))
-    log("object_pose_estimated", estimator.object_pose_output)
-    log("object_velocity_estimated", estimator.object_velocity_output)
     log("object_pose_desired", object_ref.get_output_port())
-    log("hand_wrench_measured", sensor.hand_wrench_output)
-    log("interaction_force_measured", pi.interaction_force_output)
-    log("object_external_wrench_estimated", wrench_est.external_wrench_output)
-    log("joint_torque_commanded", controller.joint_torque_output)
-    log("torque_saturated", controller.torque_saturated_output)
-    log("contact_positions", kin.contact_positions_output)
+    if scenario.controller_stack == "fused":
+        log("telemetry", stack.telemetry_output)
+        telemetry = loggers.pop("telemetry")
+        for name, (a, b) in stack.telemetry_slices.items():
+            loggers[name] = SlicedLogger(telemetry, a, b)
+    else:
+        for name in ("object_pose_estimated", "object_velocity_estimated",
+                     "hand_wrench_measured", "interaction_force_measured",
+                     "object_external_wrench_estimated", "joint_torque_commanded",
+                     "torque_saturated", "contact_positions"):
+            log(name, signals[name])
 
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
@@ -254,7 +324,5 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     diagram.set_name("object_impedance_experiment")
     return Experiment(
         diagram=diagram, world=world, controller_plant=controller_plant, loggers=loggers,
-        systems=dict(arm_kinematics=kin, hand_wrench_sensor=sensor, estimator=estimator,
-                     wrench_estimator=wrench_est, interaction_force_pi=pi,
-                     controller=controller),
+        systems=systems,
         scenario=scenario, q0=q0, q_target=q_target, joint_names=joint_names)

@@ -111,6 +111,9 @@ class Scenario:
     controller_object_mass_kg: Optional[float] = None  # believed mass; None: true mass
     torque_limit_N_m: Optional[float] = None
     output: OutputOptions = field(default_factory=OutputOptions)
+    # "modular": one system per equation (the reference); "fused": the same computations
+    # in one ControlStack system (faster; systems/control_stack.py).
+    controller_stack: str = "modular"
 
     @property
     def controller_period_s(self) -> float:

@@ -29,19 +29,27 @@ def time_ticks(exp, recorded, warmup=20):
     exp.initialize(ctx)
     plant = exp.world.plant
     pc = plant.GetMyMutableContextFromRoot(ctx)
-    ctrl = exp.systems["controller"]
-    pi = exp.systems["interaction_force_pi"]
-    pi_ctx = pi.GetMyContextFromRoot(ctx)
-    torque = ctrl.joint_torque_output
-    ctrl_ctx = ctrl.GetMyContextFromRoot(ctx)
+    stack = exp.systems.get("control_stack")
+    if stack is not None:  # fused: one system does everything
+        torque = stack.joint_torque_output
+        ctrl_ctx = stack.GetMyContextFromRoot(ctx)
+        update = stack.EvalUniquePeriodicDiscreteUpdate if stack.has_update else None
+        upd_ctx = ctrl_ctx
+    else:
+        ctrl = exp.systems["controller"]
+        pi = exp.systems["interaction_force_pi"]
+        torque = ctrl.joint_torque_output
+        ctrl_ctx = ctrl.GetMyContextFromRoot(ctx)
+        update = pi.EvalUniquePeriodicDiscreteUpdate if pi.integrates else None
+        upd_ctx = pi.GetMyContextFromRoot(ctx)
     out = []
     for k, (t, x) in enumerate(zip(times, states)):
         ctx.SetTime(t)
         plant.SetPositionsAndVelocities(pc, x)
         t0 = time.perf_counter()
         torque.Eval(ctrl_ctx)
-        if pi.integrates:
-            pi.EvalUniquePeriodicDiscreteUpdate(pi_ctx)
+        if update is not None:
+            update(upd_ctx)
         dt = time.perf_counter() - t0
         if k >= warmup:
             out.append(dt * 1e6)

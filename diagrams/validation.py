@@ -127,6 +127,8 @@ def validate(sc: Scenario, name: str) -> Scenario:
         c.fail("annihilator", sc.annihilator, "'explicit' or 'numerical'")
     if sc.projector not in PROJECTORS:
         c.fail("projector", sc.projector, f"one of {list(PROJECTORS)}")
+    if sc.controller_stack not in ("modular", "fused"):
+        c.fail("controller_stack", sc.controller_stack, "'modular' or 'fused'")
     c.positive("primary_damping", sc.primary_damping, allow_zero=True)
     names = joint_names_of(sc.grasp)
     g = sc.gains

@@ -4,15 +4,20 @@
 All cases run in one process on the paper's scenario (paper_position_only), each repeated
 (--repeats, at least 3; min and median reported):
 
-1. ours      the full experiment diagram (loggers on, no Meshcat): wall time, real-time factor
+1. ours      the full experiment diagram (loggers on, no Meshcat): wall time, real-time factor;
+             both the default modular diagram (one system per equation; the keys without a
+             prefix) and `controller_stack: fused` (the same computations in one system;
+             keys fused_*)
 2. baseline  the same plant, plant settings, rate and duration driven by Drake's C++
              InverseDynamicsController (joint PD + inverse dynamics on the arm-only plant,
              holding the initial posture)
 3. floor     the same plant with constant actuation and no controller
 4. tick      one tick of everything custom (sensing, estimators, PI, controller), timed over
              plant states recorded from the run: median and 99th percentile (us)
-5. math      the closed-chain transformation with the explicit E, the numerical E and the
-             open-chain (full pose, E = I) form, for two hands and three fingers (us/call)
+5. math      the closed-chain transformation (G, h, E and eq. 10) with the explicit E, the
+             numerical E and the open-chain (full pose, E = I) form, for two hands and three
+             fingers (us/call): compiled, as the controller runs it (the ratio keys), and the
+             plain-numpy reference (closed_chain_numpy_us)
 6. scaling   the numerical closed-chain transformation for n = 2, 3, 4, 6, 8 contacts
 
 It also re-runs the paper's experiment and checks its summary numbers against
@@ -21,6 +26,7 @@ to 1e-6 relative, so speed work cannot silently change the physics.
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import pathlib
@@ -144,7 +150,12 @@ def controller_tick(scenario, duration=2.0, samples=400):
 
 
 def closed_chain_math(repeats=2000):
+    """Cost per call (us) of the closed-chain transformation, G and h included: as the
+    controller computes it (compiled, systems/control_kernels.closed_chain_transform) and
+    in the plain-numpy reference (systems/closed_chain.py)."""
+    from systems import control_kernels as ck
     from systems.closed_chain import (
+        HAND,
         annihilator,
         closed_chain,
         contact_types_of,
@@ -155,7 +166,16 @@ def closed_chain_math(repeats=2000):
     )
 
     rng = np.random.default_rng(0)
-    out = {}
+    compiled, reference = {}, {}
+    modes = {("two_hands", "position_only"): ck.E_TWO_HANDS_POSITION,
+             ("two_hands", "orientation_only"): ck.E_TWO_HANDS_ORIENTATION,
+             ("three_fingers", "position_only"): ck.E_FINGERS_POSITION,
+             ("three_fingers", "orientation_only"): ck.E_FINGERS_ORIENTATION}
+
+    def best(fn):
+        fn()
+        t = timeit.repeat(fn, number=repeats // 10, repeat=10)
+        return 1e6 * min(t) / (repeats // 10)
 
     def case(grasp, types, task_name, method):
         n = len(types)
@@ -165,32 +185,43 @@ def closed_chain_math(repeats=2000):
         Jdv = rng.normal(size=m)
         w = rng.normal(size=3)
         task = task_selection(task_name)
+        hand = np.array([t == HAND for t in types])
+        SpS = task.S_plus @ task.S
+        S_perp = np.ascontiguousarray(task.S_perp, dtype=float)
+        if task_name == "full_pose":
+            mode = ck.E_IDENTITY
+        elif method == "numerical" or isinstance(grasp, tuple):
+            mode = ck.E_NUMERICAL
+        else:
+            mode = modes[(grasp, task_name)]
 
-        def once():
+        def numpy_once():
             G = grasp_matrix(r, types)
             h = velocity_product(w, r, types)
             E = annihilator(grasp, task, G, r, method)
             return closed_chain(E, J, Jdv, G, task, h)
 
-        once()
-        t = timeit.repeat(once, number=repeats // 10, repeat=10)
-        return 1e6 * min(t) / (repeats // 10)
+        return (best(lambda: ck.closed_chain_transform(mode, r, hand, J, Jdv, w, SpS, S_perp)),
+                best(numpy_once))
 
     for grasp in ["two_hands", "three_fingers"]:
         types = contact_types_of(grasp)
-        res = {
-            "open_chain_full_pose_us": case(grasp, types, "full_pose", "explicit"),
-            "explicit_position_only_us": case(grasp, types, "position_only", "explicit"),
-            "numerical_position_only_us": case(grasp, types, "position_only", "numerical"),
-            "explicit_orientation_only_us": case(grasp, types, "orientation_only", "explicit"),
-            "numerical_orientation_only_us": case(grasp, types, "orientation_only",
-                                                  "numerical"),
+        cases = {
+            "open_chain_full_pose_us": ("full_pose", "explicit"),
+            "explicit_position_only_us": ("position_only", "explicit"),
+            "numerical_position_only_us": ("position_only", "numerical"),
+            "explicit_orientation_only_us": ("orientation_only", "explicit"),
+            "numerical_orientation_only_us": ("orientation_only", "numerical"),
         }
-        out[grasp] = res
-    scaling = {}
+        compiled[grasp], reference[grasp] = {}, {}
+        for key, (task_name, method) in cases.items():
+            compiled[grasp][key], reference[grasp][key] = case(grasp, types, task_name,
+                                                               method)
+    scaling, scaling_numpy = {}, {}
     for n in [2, 3, 4, 6, 8]:
-        scaling[str(n)] = case(("hand",) * n, ("hand",) * n, "position_only", "numerical")
-    return out, scaling
+        scaling[str(n)], scaling_numpy[str(n)] = case(("hand",) * n, ("hand",) * n,
+                                                      "position_only", "numerical")
+    return compiled, scaling, reference, scaling_numpy
 
 
 def check_reference(summary, reference):
@@ -226,16 +257,20 @@ def main(argv=None):
     print(f"benchmark: paper_position_only, {d:g} s simulated, controller "
           f"{scenario.controller_rate_hz:g} Hz, plant step {scenario.plant.time_step:g} s, "
           f"{args.repeats} repeats", flush=True)
-    ours, baseline, floor = [], [], []
+    fused_scenario = dataclasses.replace(scenario, controller_stack="fused")
+    ours, fused, baseline, floor = [], [], [], []
     for k in range(args.repeats):
         ours.append(run_ours(scenario, d)[0])
+        fused.append(run_ours(fused_scenario, d)[0])
         baseline.append(run_plant_only(scenario, d, controller=True))
         floor.append(run_plant_only(scenario, d, controller=False))
-        print(f"  repeat {k + 1}: ours {ours[-1]:.2f} s, baseline {baseline[-1]:.2f} s, "
-              f"floor {floor[-1]:.2f} s", flush=True)
+        print(f"  repeat {k + 1}: ours {ours[-1]:.2f} s, ours fused {fused[-1]:.2f} s, "
+              f"baseline {baseline[-1]:.2f} s, floor {floor[-1]:.2f} s", flush=True)
     tick = controller_tick(scenario)
-    math, scaling = closed_chain_math()
+    tick_fused = controller_tick(fused_scenario)
+    math, scaling, math_numpy, scaling_numpy = closed_chain_math()
     o, b, f = _stats(ours), _stats(baseline), _stats(floor)
+    fu = _stats(fused)
     result = {
         "scenario": "paper_position_only",
         "sim_time_s": d,
@@ -250,7 +285,14 @@ def main(argv=None):
         "controller_tick_us_median": tick["median_us"],
         "controller_tick_us_p99": tick["p99_us"],
         "controller_tick_samples": tick["samples"],
+        "fused_wall_s": fu,
+        "fused_realtime_factor": d / fu["median"],
+        "fused_wall_ratio_vs_baseline": fu["median"] / b["median"],
+        "fused_controller_tick_us_median": tick_fused["median_us"],
+        "fused_controller_tick_us_p99": tick_fused["p99_us"],
         "closed_chain_us": math,
+        "closed_chain_numpy_us": math_numpy,
+        "scaling_numpy": scaling_numpy,
         "closed_chain_ratio_explicit_vs_open": (
             math["two_hands"]["explicit_position_only_us"]
             / math["two_hands"]["open_chain_full_pose_us"]),
@@ -266,7 +308,8 @@ def main(argv=None):
         "scaling": scaling,
         "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "platform": platform.platform()},
         "versions": {"python": platform.python_version(), "drake": _version("drake"),
-                     "numpy": np.__version__},
+                     "numpy": np.__version__, "numba": _version("numba"),
+                     "scipy": _version("scipy")},
         "targets": {"wall_ratio_vs_baseline": "<= 2", "realtime_factor": ">= 5",
                     "controller_tick_us_median": "<= 60", "controller_tick_us_p99": "<= 200",
                     "closed_chain_ratio_explicit_vs_open": "<= 1.1"},
@@ -282,6 +325,8 @@ def main(argv=None):
     rows = [
         ("ours (full diagram, loggers on)", f"{o['min']:.2f} / {o['median']:.2f} s",
          f"{d / o['median']:.2f}x"),
+        ("ours, fused (controller_stack: fused)", f"{fu['min']:.2f} / {fu['median']:.2f} s",
+         f"{d / fu['median']:.2f}x"),
         ("baseline (C++ InverseDynamicsController)", f"{b['min']:.2f} / {b['median']:.2f} s",
          f"{d / b['median']:.2f}x"),
         ("floor (plant, constant torque)", f"{f['min']:.2f} / {f['median']:.2f} s",
@@ -291,10 +336,16 @@ def main(argv=None):
     for r in rows:
         print(f"{r[0]:44s} {r[1]:>20s} {r[2]:>10s}")
     print(f"wall ratio ours / baseline (median): {result['wall_ratio_vs_baseline']:.2f} (target <= 2)")
+    print(f"wall ratio ours fused / baseline (median): "
+          f"{result['fused_wall_ratio_vs_baseline']:.2f}")
     print(f"controller tick: median {tick['median_us']:.1f} us, p99 {tick['p99_us']:.1f} us "
-          f"(targets 60 / 200)")
+          f"(targets 60 / 200); fused: median {tick_fused['median_us']:.1f} us, "
+          f"p99 {tick_fused['p99_us']:.1f} us")
     for g, res in math.items():
-        print(f"closed-chain math, {g}: " + ", ".join(f"{k[:-3]} {v:.1f} us" for k, v in res.items()))
+        print(f"closed-chain math (compiled), {g}: "
+              + ", ".join(f"{k[:-3]} {v:.1f} us" for k, v in res.items()))
+        print(f"closed-chain math (numpy reference), {g}: "
+              + ", ".join(f"{k[:-3]} {v:.1f} us" for k, v in math_numpy[g].items()))
     print(f"explicit / open-chain: {result['closed_chain_ratio_explicit_vs_open']:.2f} "
           f"(target <= 1.1); numerical / open-chain: "
           f"{result['closed_chain_ratio_numeric_vs_open']:.2f}")

@@ -223,6 +223,105 @@ def _grasp_matrix(r, hand, G):
 
 
 @numba.njit(cache=True)
+def _mv(A, x):
+    """A x with loops: for these sizes (3 to 14) faster than a BLAS call, and no
+    intermediate arrays."""
+    out = np.empty(A.shape[0])
+    for i in range(A.shape[0]):
+        s = 0.0
+        for k in range(A.shape[1]):
+            s += A[i, k] * x[k]
+        out[i] = s
+    return out
+
+
+@numba.njit(cache=True)
+def _mtv(A, x):
+    """A^T x."""
+    out = np.zeros(A.shape[1])
+    for k in range(A.shape[0]):
+        xk = x[k]
+        for i in range(A.shape[1]):
+            out[i] += A[k, i] * xk
+    return out
+
+
+@numba.njit(cache=True)
+def _mm(A, B):
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(B.shape[1]):
+                    out[i, j] += a * B[k, j]
+    return out
+
+
+@numba.njit(cache=True)
+def _cholesky(A):
+    """(L, ok): A = L L^T for a symmetric positive-definite A; ok False otherwise."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return L, False
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / L[j, j]
+    return L, True
+
+
+@numba.njit(cache=True)
+def _chol_solve(L, b):
+    """x with L L^T x = b."""
+    n = L.shape[0]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
+
+
+@numba.njit(cache=True)
+def _chol_inverse(L):
+    n = L.shape[0]
+    inv = np.empty((n, n))
+    e = np.zeros(n)
+    for j in range(n):
+        e[:] = 0.0
+        e[j] = 1.0
+        inv[:, j] = _chol_solve(L, e)
+    return inv
+
+
+@numba.njit(cache=True)
+def _norm1(A):
+    """The 1-norm (largest column sum of |A|), as the reference's condition estimate."""
+    best = 0.0
+    for j in range(A.shape[1]):
+        s = 0.0
+        for i in range(A.shape[0]):
+            s += abs(A[i, j])
+        best = max(best, s)
+    return best
+
+
+@numba.njit(cache=True)
 def estimate_kernel(kin, est, dims, p_OC, R_OC):
     """ObjectStateEstimator.compute: pose from the contacts, eq. (19) and its residual.
     dims = [n, m, nv, hand flags (n)]."""
@@ -256,15 +355,15 @@ def estimate_kernel(kin, est, dims, p_OC, R_OC):
                     a = i
                 else:
                     b = i
-        Ra = R[a] @ R_OC[a].T
-        Rb = R[b] @ R_OC[b].T
+        Ra = _mm(R[a], R_OC[a].T)
+        Rb = _mm(R[b], R_OC[b].T)
         half = np.empty(3)
-        if not _rotation_vector(Ra.T @ Rb, half):
+        if not _rotation_vector(_mm(Ra.T, Rb), half):
             return NEEDS_REFERENCE
         half *= 0.5
         E = np.empty((3, 3))
         _rotation_matrix(half, E)
-        R_NO[:, :] = Ra @ E
+        R_NO[:, :] = _mm(Ra, E)
     elif nh > 0:
         S = np.zeros((3, 3))
         for i in range(n):
@@ -285,18 +384,18 @@ def estimate_kernel(kin, est, dims, p_OC, R_OC):
         R_NO[:, :] = _project_to_rotation(B)
     s = np.zeros(3)
     for i in range(n):
-        s += p[i] - R_NO @ p_OC[i]
+        s += p[i] - _mv(R_NO, p_OC[i])
     p_NO[:] = s * (1.0 / n)
     rotation_to_quaternion(R_NO, quat)
     for i in range(n):
         r[i] = p[i] - p_NO
     _grasp_matrix(r, hand, G)
-    xdot = J @ v
-    A = G.T @ G
-    if abs(np.linalg.det(A)) < 1e-300:
+    xdot = _mv(J, v)
+    L, ok = _cholesky(_mm(G.T, G))
+    if not ok:
         return NEEDS_REFERENCE  # G without full column rank: least squares (reference)
-    ydot[:] = np.linalg.solve(A, G.T @ xdot)
-    res = xdot - G @ ydot
+    ydot[:] = _chol_solve(L, _mtv(G, xdot))
+    res = xdot - _mv(G, ydot)
     row = 0
     for i in range(n):
         v_rel[i] = res[row:row + 3]
@@ -543,9 +642,13 @@ def _velocity_product(w, r, v_rel, a_rel, alpha_rel, hand, m):
     row = 0
     for i in range(n):
         wr = w[0] * r[i, 0] + w[1] * r[i, 1] + w[2] * r[i, 2]
-        wv = np.cross(w, v_rel[i])
-        for k in range(3):
-            h[row + k] = wr * w[k] - ww * r[i, k] + 2.0 * wv[k] + a_rel[i, k]
+        vr = v_rel[i]
+        wv0 = w[1] * vr[2] - w[2] * vr[1]
+        wv1 = w[2] * vr[0] - w[0] * vr[2]
+        wv2 = w[0] * vr[1] - w[1] * vr[0]
+        h[row] = wr * w[0] - ww * r[i, 0] + 2.0 * wv0 + a_rel[i, 0]
+        h[row + 1] = wr * w[1] - ww * r[i, 1] + 2.0 * wv1 + a_rel[i, 1]
+        h[row + 2] = wr * w[2] - ww * r[i, 2] + 2.0 * wv2 + a_rel[i, 2]
         if hand[i]:
             for k in range(3):
                 h[row + 3 + k] = alpha_rel[i, k]
@@ -560,11 +663,27 @@ def closed_chain_kernel(mode, J, Jdot_v, G, SpS, h, r, S_perp):
     """Eq. (10)-(11) as the controller uses them: (J^ = E J, rhs^ = E (G S^+S ydd-free part
     is added by the caller) ...). Here: (J^, E (h - Jdot qdot), E G S^+ S); open chain
     (mode E_IDENTITY) without any product with E."""
-    GS = G @ SpS
+    GS = _mm(G, SpS)
     if mode == E_IDENTITY:
         return J, h - Jdot_v, GS, OK
     E, status = annihilator_kernel(mode, G, r, S_perp)
     return _sparse_left(E, J), _sparse_vec(E, h - Jdot_v), _sparse_left(E, GS), status
+
+
+@numba.njit(cache=True)
+def closed_chain_transform(mode, r, hand, J, Jdot_v, w, SpS, S_perp):
+    """The whole closed-chain transformation of one sample as the controller computes it
+    (for the benchmark and the tests): G (4), h (4) with v_rel = a_rel = 0, E, and
+    (J^, E (h - Jdot qdot), E G S^+ S) of (10)."""
+    n = r.shape[0]
+    m = 0
+    for i in range(n):
+        m += 6 if hand[i] else 3
+    G = np.empty((m, 6))
+    _grasp_matrix(r, hand, G)
+    zeros = np.zeros((n, 3))
+    h = _velocity_product(w, r, zeros, zeros, zeros, hand, m)
+    return closed_chain_kernel(mode, J, Jdot_v, G, SpS, h, r, S_perp)
 
 
 @numba.njit(cache=True)
@@ -645,31 +764,51 @@ def control_kernel(kin, est, inputs, params, dims, out):
     for i in range(3):
         dy[i] = p_NO[i] - pose_des[i]
     rv = np.empty(3)
-    if not _rotation_vector(R_NO @ R_des.T, rv):
+    RRt = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            RRt[i, j] = R_NO[i, 0] * R_des[j, 0] + R_NO[i, 1] * R_des[j, 1] + \
+                R_NO[i, 2] * R_des[j, 2]
+    if not _rotation_vector(RRt, rv):
         return NEEDS_REFERENCE
     dy[3:6] = rv
-    ydd[:] = M_o_inv @ (F - F_star - B_o @ ydot - K_o @ dy)                 # (22a)
+    e6 = F - F_star - _mv(B_o, ydot) - _mv(K_o, dy)
+    ydd[:] = _mv(M_o_inv, e6)                                                # (22a)
     h = _velocity_product(ydot[3:6], r, v_rel, a_rel, alpha_rel, hand, m)
     Jh, rhs0, GSh, status = closed_chain_kernel(mode, J, Jdv, G, SpS, h, r, S_perp)
     if status != OK:
         return status
-    rhs = GSh @ ydd + rhs0                       # G^ ydd + h^ - (E Jdot) qdot
-    tau_f = -(J.T @ f)
-    M_inv = np.linalg.inv(M)
-    x = tau_f - B_j @ v - K_j @ (q - q_des)
-    qdd_ns = M_j_inv @ x if has_Mj else M_inv @ x                           # (22b)
-    W_JT = M_inv @ Jh.T if weighted else Jh.T.copy()
-    A = Jh @ W_JT
-    A_inv = np.linalg.inv(A)
-    cond = np.abs(A).sum(axis=0).max() * np.abs(A_inv).sum(axis=0).max()
+    rhs = _mv(GSh, ydd) + rhs0                   # G^ ydd + h^ - (E Jdot) qdot
+    tau_f = -_mtv(J, f)
+    L, ok = _cholesky(M)
+    if not ok:
+        return NEEDS_REFERENCE
+    x = tau_f - _mv(B_j, v) - _mv(K_j, q - q_des)
+    qdd_ns = _mv(M_j_inv, x) if has_Mj else _chol_solve(L, x)               # (22b)
+    p = Jh.shape[0]
+    W_JT = np.empty((nv, p))
+    for i in range(p):
+        W_JT[:, i] = _chol_solve(L, Jh[i]) if weighted else Jh[i]
+    A = _mm(Jh, W_JT)
+    LA, ok = _cholesky(A)
+    if not ok:
+        return NEEDS_REFERENCE  # singular J^: the SVD branch of the reference
+    A_inv = _chol_inverse(LA)
+    cond = _norm1(A) * _norm1(A_inv)
     if not cond < 1e6:
         return NEEDS_REFERENCE  # near-singular J^: the SVD branch of the reference
     if lambda2 == 0.0:
-        primary = W_JT @ (A_inv @ rhs)
+        primary = _mv(W_JT, _mv(A_inv, rhs))
     else:
-        primary = W_JT @ (np.linalg.inv(A + lambda2 * np.eye(A.shape[0])) @ rhs)
-    qdd[:] = primary + qdd_ns - W_JT @ (A_inv @ (Jh @ qdd_ns))             # (21)
-    tau[:] = M @ qdd + c - tau_f                                             # (20)
+        Ad = A.copy()
+        for i in range(p):
+            Ad[i, i] += lambda2
+        Ld, ok = _cholesky(Ad)
+        if not ok:
+            return NEEDS_REFERENCE
+        primary = _mv(W_JT, _chol_solve(Ld, rhs))
+    qdd[:] = primary + qdd_ns - _mv(W_JT, _mv(A_inv, _mv(Jh, qdd_ns)))      # (21)
+    tau[:] = _mv(M, qdd) + c - tau_f                                         # (20)
     sat = 0.0
     if has_limit:
         for i in range(nv):
