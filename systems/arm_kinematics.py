@@ -100,7 +100,7 @@ class ArmKinematics(LeafSystem):
     def _wrap(self, buf) -> ArmKinematicsData:
         # kin_layout orders (p, R, J, Jdot_v, M, c, q, v); FIELDS start with q, v.
         p, R, J, Jdv, M, c, q, v = kin_layout(len(self._types), self._m, self._nv)
-        return ArmKinematicsData(buffer=buf, layout=(q, v, p, R, J, Jdv, M, c))
+        return ArmKinematicsData.from_buffer(buf, (q, v, p, R, J, Jdv, M, c))
 
     @property
     def uses_scratch(self) -> bool:

@@ -309,7 +309,7 @@ class ClosedChainImpedanceController(LeafSystem):
             from_q = lambda x: L.T @ x  # noqa: E731
         U, sv, Vt = np.linalg.svd(Jt, full_matrices=False)
         keep = sv > 1e-10 * sv[0]
-        gain = np.where(keep, sv / (sv ** 2 + self._lambda2), 0.0)
+        gain = np.divide(sv, sv ** 2 + self._lambda2, out=np.zeros_like(sv), where=keep)
         primary = Vt.T @ (gain * (U.T @ rhs))
         Vr = Vt[keep]
         y = qdd_ns if from_q is None else from_q(qdd_ns)

@@ -32,6 +32,14 @@ E_IDENTITY, E_TWO_HANDS_POSITION, E_TWO_HANDS_ORIENTATION = 0, 1, 2
 E_FINGERS_ORIENTATION, E_FINGERS_POSITION, E_NUMERICAL = 3, 4, 5
 
 
+@numba.njit(cache=True)
+def all_finite(x):
+    for v in x.ravel():
+        if not np.isfinite(v):
+            return False
+    return True
+
+
 def run(kernel, *args) -> bool:
     """True if the kernel handled the sample; False sends the caller to its reference path
     (the kernel declined, or LAPACK met a singular matrix, which numba raises)."""
@@ -95,6 +103,14 @@ class BufferBacked:
                 self.__dict__[name] = None
         self.buffer = buffer
         self._layout_ = layout
+
+    @classmethod
+    def from_buffer(cls, buffer, layout):
+        """The buffer-backed instance (the hot path: no per-field work until accessed)."""
+        obj = cls.__new__(cls)
+        obj.__dict__["buffer"] = buffer
+        obj.__dict__["_layout_"] = layout
+        return obj
 
     def __getattr__(self, name):
         layout = self.__dict__.get("_layout_")

@@ -8,6 +8,15 @@ exception up to the caller, which saves the logs so far and reports the divergen
 
 import numpy as np
 
+from systems.control_kernels import all_finite
+
+
+def _all_finite(value) -> bool:
+    # Compiled for float arrays (this runs several times a tick); numpy otherwise.
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return all_finite(value)
+    return bool(np.isfinite(value).all())
+
 
 class NonFiniteSignal(RuntimeError):
     def __init__(self, signal: str, time: float, value):
@@ -23,6 +32,6 @@ class NonFiniteSignal(RuntimeError):
 
 def check_finite(signal: str, context, value):
     """Raises NonFiniteSignal unless every entry of value is finite; returns value."""
-    if not np.isfinite(value).all():
+    if not _all_finite(value):
         raise NonFiniteSignal(signal, context.get_time(), value)
     return value

@@ -125,7 +125,7 @@ class ObjectStateEstimator(LeafSystem):
             est = np.empty(est_size(n, self._m))
             self._dims[2] = nv
             if run(estimate_kernel, buf, est, self._dims, self._p_OC, self._R_OC):
-                return GraspEstimate(buffer=est, layout=est_layout(n, self._m))
+                return GraspEstimate.from_buffer(est, est_layout(n, self._m))
         return self.compute_reference(kin)
 
     def compute_reference(self, kin: ArmKinematicsData) -> GraspEstimate:
@@ -139,7 +139,7 @@ class ObjectStateEstimator(LeafSystem):
         quat = RotationMatrix(R_NO).ToQuaternion().wxyz()
         est = np.concatenate([R_NO.ravel(), p_NO, r.ravel(), G.ravel(), ydot,
                               v_rel.ravel(), w_rel.ravel(), quat])
-        return GraspEstimate(buffer=est, layout=est_layout(len(self._types), self._m))
+        return GraspEstimate.from_buffer(est, est_layout(len(self._types), self._m))
 
     def _calc_estimate(self, context, value):
         value.set_value(self.compute(self.arm_kinematics_input.Eval(context)))

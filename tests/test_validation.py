@@ -36,6 +36,8 @@ CASES = [
     ("F_star_wrong_length", "gains: {F_star: [0, 0, 0]}", ["gains.F_star", "(6,)"]),
     ("k_P_negative", "gains: {k_P: -0.2}", ["gains.k_P", "-0.2", ">= 0"]),
     ("k_I_infinite", "gains: {k_I: .inf}", ["gains.k_I", "finite"]),
+    ("controller_stack_unknown", "controller_stack: turbo",
+     ["controller_stack", "turbo", "'modular' or 'fused'"]),
     ("B_j_all_zero", "gains: {B_j_all: 0.0}", ["gains.B_j_all", "> 0"]),
     ("K_j_unknown_joint", "gains: {K_j: {q15: 600}}", ["gains.K_j.q15", "joint name"]),
     ("K_j_negative", "gains: {K_j: {q1: -600}}", ["gains.K_j.q1", ">= 0"]),
