@@ -113,7 +113,8 @@ class ArmKinematics(LeafSystem):
         buf = np.empty(self._size)
         nv = self._nv
         if self._tree is not None:
-            self._tree.compute_into(x, buf)
+            self._tree.compute_into(x, buf)  # also copies x to the buffer's end
+            return self._wrap(buf)
         else:
             data = self._wrap(buf)
             (data.p_contacts[:], data.R_contacts[:], data.J[:], data.Jdot_v[:], data.M[:],

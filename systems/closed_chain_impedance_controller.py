@@ -138,6 +138,7 @@ class ClosedChainImpedanceController(LeafSystem):
         m = num_constraints(self._types)
         n = len(self._types)
         self._n, self._m = n, m
+        self._kin_size = ck.kin_size(n, m, nq)
         self._kernel_dims, self._kernel_params = self._kernel_setup()
         self.arm_kinematics_input = self.DeclareAbstractInputPort(
             "arm_kinematics", AbstractValue.Make(ArmKinematicsData(*([None] * 8))))
@@ -233,12 +234,11 @@ class ClosedChainImpedanceController(LeafSystem):
     def _compute_compiled(self, kin, est, F, f, a_rel, pose_des, q_des, alpha_rel=None):
         """control_kernel's result, or None where it declines (or cannot take) the sample;
         a finite torque from it means every input was finite (NaN propagates to tau)."""
-        n, m, nq = self._n, self._m, self._nq
-        if kin.buffer is None or est.buffer is None or \
-                kin.buffer.shape[0] != ck.kin_size(n, m, nq):
+        nq = self._nq
+        if kin.buffer is None or est.buffer is None or kin.buffer.shape[0] != self._kin_size:
             return None
         if alpha_rel is None:
-            alpha_rel = np.zeros(3 * n)
+            alpha_rel = np.zeros(3 * self._n)
         inputs = np.concatenate([F, f, a_rel, alpha_rel, pose_des, q_des])
         out = np.empty(2 * nq + 13)
         if not ck.run(ck.control_kernel, kin.buffer, est.buffer, inputs,

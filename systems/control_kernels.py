@@ -675,15 +675,58 @@ def _velocity_product(w, r, v_rel, a_rel, alpha_rel, hand, m):
 
 
 @numba.njit(cache=True)
+def _apply_explicit(mode, r, A):
+    """E A for the explicit annihilators of Section IV A-C without forming E: each row
+    block of E is an identity, a difference of identities or one r_i^x, so E A is a few
+    row operations on A (the paper's "essentially no extra computation")."""
+    k = A.shape[1]
+    if mode == E_TWO_HANDS_POSITION:
+        # [I r1^x 0 0; 0 0 I r2^x; 0 I 0 -I]: rows v1 + r1 x w1, v2 + r2 x w2, w1 - w2
+        out = np.empty((9, k))
+        for blk, (lin, ang, ri) in enumerate(((0, 3, 0), (6, 9, 1))):
+            x, y, z = r[ri, 0], r[ri, 1], r[ri, 2]
+            for j in range(k):
+                a0, a1, a2 = A[ang, j], A[ang + 1, j], A[ang + 2, j]
+                out[3 * blk, j] = A[lin, j] + y * a2 - z * a1
+                out[3 * blk + 1, j] = A[lin + 1, j] + z * a0 - x * a2
+                out[3 * blk + 2, j] = A[lin + 2, j] + x * a1 - y * a0
+        for i in range(3):
+            for j in range(k):
+                out[6 + i, j] = A[3 + i, j] - A[9 + i, j]
+        return out
+    if mode == E_TWO_HANDS_ORIENTATION:
+        # [I 0 -I 0; 0 I 0 0; 0 0 0 I]: rows v1 - v2, w1, w2
+        out = np.empty((9, k))
+        for i in range(3):
+            for j in range(k):
+                out[i, j] = A[i, j] - A[6 + i, j]
+                out[3 + i, j] = A[3 + i, j]
+                out[6 + i, j] = A[9 + i, j]
+        return out
+    # E_FINGERS_ORIENTATION: [I -I 0; I 0 -I]: rows v1 - v2, v1 - v3
+    out = np.empty((6, k))
+    for i in range(3):
+        for j in range(k):
+            out[i, j] = A[i, j] - A[3 + i, j]
+            out[3 + i, j] = A[i, j] - A[6 + i, j]
+    return out
+
+
+@numba.njit(cache=True)
 def closed_chain_kernel(mode, J, Jdot_v, G, SpS, h, r, S_perp):
-    """Eq. (10)-(11) as the controller uses them: (J^ = E J, rhs^ = E (G S^+S ydd-free part
-    is added by the caller) ...). Here: (J^, E (h - Jdot qdot), E G S^+ S); open chain
-    (mode E_IDENTITY) without any product with E."""
+    """Eq. (10)-(11) as the controller uses them: (J^ = E J, E (h - Jdot qdot), G^ =
+    E G S^+ S); the open chain (mode E_IDENTITY) without any product with E, the explicit
+    forms of IV A-C as row operations, eq. (13) and the numerical E as (sparse) products."""
     GS = _mm(G, SpS)
+    b = (h - Jdot_v).reshape((-1, 1))
     if mode == E_IDENTITY:
-        return J, h - Jdot_v, GS, OK
+        return J, b[:, 0], GS, OK
+    if mode == E_TWO_HANDS_POSITION or mode == E_TWO_HANDS_ORIENTATION or \
+            mode == E_FINGERS_ORIENTATION:
+        return (_apply_explicit(mode, r, J), _apply_explicit(mode, r, b)[:, 0],
+                _apply_explicit(mode, r, GS), OK)
     E, status = annihilator_kernel(mode, G, r, S_perp)
-    return _sparse_left(E, J), _sparse_vec(E, h - Jdot_v), _sparse_left(E, GS), status
+    return _sparse_left(E, J), _sparse_vec(E, b[:, 0]), _sparse_left(E, GS), status
 
 
 @numba.njit(cache=True)

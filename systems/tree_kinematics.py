@@ -330,6 +330,9 @@ def tree_kinematics_packed(x, mi, mf, out):
     M_out = out[j:j + nv * nv].reshape((nv, nv))
     j += nv * nv
     c_out = out[j:j + nv]
+    j += nv
+    if out.shape[0] >= j + 2 * nv:  # room for the state after the outputs: copy it there
+        out[j:j + 2 * nv] = x[:2 * nv]
     tree_kinematics(x[:nv], x[nv:2 * nv], parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis,
                     mass, p_Bcm, I_Bo, anc, frame_body, R_BQ, p_BQ, frame_hand, gravity,
                     p_out, R_out, J_out, Jdv_out, M_out, c_out)
