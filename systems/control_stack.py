@@ -124,6 +124,7 @@ class ControlStack(LeafSystem):
         self.torque_saturated_output = port("torque_saturated", 1,
                                             lambda t: [float(t.control.saturated)])
         k = kinematics.contact_positions_output.size()
+        self._k = k
         self.contact_positions_output = port("contact_positions", k,
                                              lambda t: t.kin.buffer[:k])
         # All of the above in one vector, for one logger instead of eight (each output
@@ -151,7 +152,7 @@ class ControlStack(LeafSystem):
         t = self._tick.Eval(context)
         output.SetFromVector(np.concatenate([
             t.f, t.est.p_NO, self._quaternion(t.est), t.est.ydot, t.f_ij, t.F, t.control.tau,
-            [float(t.control.saturated)], t.kin.buffer[:self.contact_positions_output.size()]]))
+            [float(t.control.saturated)], t.kin.buffer[:self._k]]))
 
     def _calc_tick(self, context, value):
         sensor = self._sensor
