@@ -11,7 +11,9 @@ All cases run in one process on the paper's scenario (paper_position_only), each
 2. baseline  the same plant, plant settings, rate and duration driven by Drake's C++
              InverseDynamicsController (joint PD + inverse dynamics on the arm-only plant,
              holding the initial posture)
-3. floor     the same plant with constant actuation and no controller
+3. floor     the same plant with constant actuation and no controller; and "python floor":
+             the same constant torque from a do-nothing Python LeafSystem that reads the arm
+             state (one port callback per tick: the least any Python controller costs)
 4. tick      one tick of everything custom (sensing, estimators, PI, controller), timed over
              plant states recorded from the run: median and 99th percentile (us)
 5. math      the closed-chain transformation (G, h, E and eq. 10) with the explicit E, the
@@ -83,6 +85,19 @@ def run_ours(scenario, duration):
     return time.perf_counter() - t0, exp, sim
 
 
+def _ConstantTorqueInPython(n_state, tau):
+    from pydrake.systems.framework import LeafSystem
+
+    class ConstantTorqueInPython(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            state = self.DeclareVectorInputPort("arm_state", n_state)
+            self.DeclareVectorOutputPort(
+                "tau", len(tau), lambda c, o: (state.Eval(c), o.SetFromVector(tau)))
+
+    return ConstantTorqueInPython()
+
+
 def _plant_only(scenario, controller):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
@@ -101,7 +116,7 @@ def _plant_only(scenario, controller):
     plant = world.plant
     nq = plant.num_actuated_dofs(world.robot)
     q0 = joint_position_vector(plant, world.robot, scenario.initial_state.joint_positions_deg)
-    if controller:
+    if controller is True:
         from pydrake.systems.controllers import InverseDynamicsController
 
         cplant = make_controller_plant(grasp)
@@ -118,7 +133,14 @@ def _plant_only(scenario, controller):
         cplant = make_controller_plant(grasp)
         cc = cplant.CreateDefaultContext()
         cplant.SetPositions(cc, q0)
-        u = builder.AddSystem(ConstantVectorSource(-cplant.CalcGravityGeneralizedForces(cc)))
+        tau = -cplant.CalcGravityGeneralizedForces(cc)
+        if controller == "python":
+            # The same torque from a Python LeafSystem that reads the arm state: what any
+            # Python controller pays for one port callback per tick, doing nothing.
+            u = builder.AddSystem(_ConstantTorqueInPython(2 * nq, tau))
+            builder.Connect(plant.get_state_output_port(world.robot), u.get_input_port())
+        else:
+            u = builder.AddSystem(ConstantVectorSource(tau))
         builder.Connect(u.get_output_port(), plant.get_actuation_input_port(world.robot))
     diagram = builder.Build()
     return diagram, world, set_initial_state
@@ -258,19 +280,22 @@ def main(argv=None):
           f"{scenario.controller_rate_hz:g} Hz, plant step {scenario.plant.time_step:g} s, "
           f"{args.repeats} repeats", flush=True)
     fused_scenario = dataclasses.replace(scenario, controller_stack="fused")
-    ours, fused, baseline, floor = [], [], [], []
+    ours, fused, baseline, floor, pyfloor = [], [], [], [], []
     for k in range(args.repeats):
         ours.append(run_ours(scenario, d)[0])
         fused.append(run_ours(fused_scenario, d)[0])
         baseline.append(run_plant_only(scenario, d, controller=True))
         floor.append(run_plant_only(scenario, d, controller=False))
+        pyfloor.append(run_plant_only(scenario, d, controller="python"))
         print(f"  repeat {k + 1}: ours {ours[-1]:.2f} s, ours fused {fused[-1]:.2f} s, "
-              f"baseline {baseline[-1]:.2f} s, floor {floor[-1]:.2f} s", flush=True)
+              f"baseline {baseline[-1]:.2f} s, floor {floor[-1]:.2f} s, "
+              f"python floor {pyfloor[-1]:.2f} s", flush=True)
     tick = controller_tick(scenario)
     tick_fused = controller_tick(fused_scenario)
     math, scaling, math_numpy, scaling_numpy = closed_chain_math()
     o, b, f = _stats(ours), _stats(baseline), _stats(floor)
     fu = _stats(fused)
+    pf = _stats(pyfloor)
     result = {
         "scenario": "paper_position_only",
         "sim_time_s": d,
@@ -285,6 +310,9 @@ def main(argv=None):
         "controller_tick_us_median": tick["median_us"],
         "controller_tick_us_p99": tick["p99_us"],
         "controller_tick_samples": tick["samples"],
+        "python_floor_wall_s": pf,
+        "python_floor_realtime_factor": d / pf["median"],
+        "python_floor_wall_ratio_vs_baseline": pf["median"] / b["median"],
         "fused_wall_s": fu,
         "fused_realtime_factor": d / fu["median"],
         "fused_wall_ratio_vs_baseline": fu["median"] / b["median"],
@@ -331,6 +359,8 @@ def main(argv=None):
          f"{d / b['median']:.2f}x"),
         ("floor (plant, constant torque)", f"{f['min']:.2f} / {f['median']:.2f} s",
          f"{d / f['median']:.2f}x"),
+        ("python floor (constant torque from Python)", f"{pf['min']:.2f} / {pf['median']:.2f} s",
+         f"{d / pf['median']:.2f}x"),
     ]
     print(f"\n{'case':44s} {'wall min / median':>20s} {'real-time':>10s}")
     for r in rows:
