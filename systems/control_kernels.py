@@ -25,6 +25,8 @@ import math
 import numba
 import numpy as np
 
+from systems.tree_kinematics import tree_kinematics_packed
+
 OK, NEEDS_REFERENCE = 0, 1
 
 # Annihilator modes (closed_chain.annihilator's cases).
@@ -882,3 +884,78 @@ def control_kernel(kin, est, inputs, params, dims, out):
         if not np.isfinite(tau[i]):
             return NEEDS_REFERENCE
     return OK
+
+
+# Header of tick_kernel's integer parameters: (start, stop) pairs into P_i or P_f.
+(_TI_MI, _TI_EST, _TI_PI, _TI_CTRL, _TF_MF, _TF_POC, _TF_ROC, _TF_W, _TF_PI, _TF_CTRL,
+ _TO_KIN, _TO_EST, _TO_F, _TO_PI, _TO_CTRL) = range(15)
+_HEADER = 2 * 15
+
+
+@numba.njit(cache=True)
+def tick_kernel(x, f, pose_des, q_des, z, P_i, P_f, out):
+    """One whole controller tick in one compiled call (ControlStack's fast path): the tree
+    kinematics, estimate_kernel, wrench_kernel, interaction_kernel and control_kernel in
+    sequence, with their parameters packed in P_i / P_f and their outputs in `out` (layout
+    in P_i's header; see pack_tick). Returns OK, or the first kernel's refusal (the caller
+    then runs the components one by one, reference paths included)."""
+    def part_i(k):
+        return P_i[P_i[2 * k]:P_i[2 * k + 1]]
+
+    def part_f(k):
+        return P_f[P_i[2 * k]:P_i[2 * k + 1]]
+
+    def part_o(k):
+        return out[P_i[2 * k]:P_i[2 * k + 1]]
+
+    kin = part_o(_TO_KIN)
+    est = part_o(_TO_EST)
+    tree_kinematics_packed(x, part_i(_TI_MI), part_f(_TF_MF), kin)
+    est_dims = part_i(_TI_EST)
+    n = est_dims[0]
+    p_OC = part_f(_TF_POC).reshape((n, 3))
+    R_OC = part_f(_TF_ROC).reshape((n, 3, 3))
+    status = estimate_kernel(kin, est, est_dims, p_OC, R_OC)
+    if status != OK:
+        return status
+    F = part_o(_TO_F)
+    wrench_kernel(f, est, est_dims[0:2], part_f(_TF_W), F)
+    pi_out = part_o(_TO_PI)
+    status = interaction_kernel(f, est, part_i(_TI_PI), part_f(_TF_PI), z, pi_out)
+    if status != OK:
+        return status
+    m = est_dims[1]
+    npairs = n * (n - 1) // 2
+    inputs = np.empty(6 + m + 6 * n + 7 + q_des.shape[0])
+    inputs[0:6] = F
+    inputs[6:6 + m] = f
+    inputs[6 + m:6 + m + 6 * n] = pi_out[npairs:npairs + 6 * n]  # a_rel, then alpha_rel
+    inputs[6 + m + 6 * n:13 + m + 6 * n] = pose_des
+    inputs[13 + m + 6 * n:] = q_des
+    return control_kernel(kin, est, inputs, part_f(_TF_CTRL), part_i(_TI_CTRL),
+                          part_o(_TO_CTRL))
+
+
+def pack_tick(mi, mf, est_dims, p_OC, R_OC, w_params, pi_dims, pi_params, ctrl_dims,
+              ctrl_params, kin_size_, est_size_, n_pairs, n, nq):
+    """(P_i, P_f, out_size, out slices) for tick_kernel."""
+    ints = [np.asarray(a, np.int64) for a in (mi, est_dims, pi_dims, ctrl_dims)]
+    floats = [np.asarray(a, float).ravel() for a in (mf, p_OC, R_OC, w_params, pi_params,
+                                                      ctrl_params)]
+    header, data, k = [], [], _HEADER
+    for a in ints:
+        header += [k, k + a.size]
+        data.append(a)
+        k += a.size
+    j = 0
+    for a in floats:
+        header += [j, j + a.size]
+        j += a.size
+    sizes = [kin_size_, est_size_, 6, n_pairs + 6 * n, 2 * nq + 13]
+    o, slices = 0, []
+    for size in sizes:
+        header += [o, o + size]
+        slices.append((o, o + size))
+        o += size
+    P_i = np.concatenate([np.array(header, np.int64)] + data)
+    return P_i, np.concatenate(floats), o, slices

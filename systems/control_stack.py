@@ -39,7 +39,11 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from systems import control_kernels as ck
+from systems.arm_kinematics import ArmKinematicsData
+from systems.closed_chain_impedance_controller import ControlOutput
 from systems.faults import check_finite
+from systems.object_state_estimator import GraspEstimate
 from systems.plant_scratch import declare_plant_scratch
 
 
@@ -56,6 +60,7 @@ class Tick:
     alpha_rel: np.ndarray
     control: object  # ControlOutput
     raw: np.ndarray  # the unfiltered sensor reading (for the filter update)
+    out: np.ndarray | None = None  # tick_kernel's buffer, when it computed the tick
 
 
 class ControlStack(LeafSystem):
@@ -100,6 +105,9 @@ class ControlStack(LeafSystem):
         self.has_update = self._z is not None or self._y is not None
         if self.has_update:
             self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        self._packed = self._pack_tick_kernel()
+        self._k = kinematics.contact_positions_output.size()
+        self._tel_index = self._telemetry_index() if self._packed is not None else None
         self._tick = self.DeclareCacheEntry(
             "one controller tick", ValueProducer(
                 allocate=lambda: AbstractValue.Make(None), calc=self._calc_tick), reads)
@@ -140,6 +148,40 @@ class ControlStack(LeafSystem):
         self.telemetry_output = self.DeclareVectorOutputPort(
             "telemetry", start, self._calc_telemetry, prerequisites_of_calc=deps)
 
+    def _pack_tick_kernel(self):
+        """tick_kernel's packed parameters, or None if a component has no kernel here (a
+        robot the tree kinematics cannot model, the PI's basis path)."""
+        kin, est, w, pi, ctrl = (self._kin, self._estimator, self._wrench, self._pi,
+                                 self._controller)
+        if kin._tree is None or not pi._use_kernel:
+            return None
+        n, m, nq = len(pi._types), est._m, self._nq
+        est_dims = est._dims.copy()
+        est_dims[2] = nq
+        packed = ck.pack_tick(kin._tree.mi, kin._tree.mf, est_dims, est._p_OC, est._R_OC,
+                              w._params, pi._kernel_dims, pi._kernel_params,
+                              ctrl._kernel_dims, ctrl._kernel_params, ck.kin_size(n, m, nq),
+                              ck.est_size(n, m), len(pi.pairs), n, nq)
+        return packed + (ck.kin_layout(n, m, nq), ck.est_layout(n, m), n, len(pi.pairs))
+
+    def _tick_compiled(self, x, f, pose_des, q_des, z, raw):
+        """The whole tick in one tick_kernel call, or None (then the component path)."""
+        P_i, P_f, size, slices, kin_layout, est_layout, n, n_pairs = self._packed
+        out = np.empty(size)
+        if not ck.run(ck.tick_kernel, x, f, pose_des, q_des, z, P_i, P_f, out):
+            return None
+        (k0, k1), (e0, e1), (F0, F1), (p0, p1), (c0, c1) = slices
+        p, R, J, Jdv, M, c, q, v = kin_layout
+        kin = ArmKinematicsData.from_buffer(out[k0:k1], (q, v, p, R, J, Jdv, M, c))
+        est = GraspEstimate.from_buffer(out[e0:e1], est_layout)
+        nq = self._nq
+        ctrl = out[c0:c1]
+        control = ControlOutput(ctrl[:nq], ctrl[nq:2 * nq], ctrl[2 * nq:2 * nq + 6],
+                                ctrl[2 * nq + 6:2 * nq + 12], bool(ctrl[-1]))
+        pi = out[p0:p1]
+        return Tick(f, kin, est, out[F0:F1], pi[:n_pairs], pi[n_pairs:n_pairs + 3 * n],
+                    pi[n_pairs + 3 * n:], control, raw, out)
+
     @staticmethod
     def _quaternion(est):
         if est.quaternion is not None:
@@ -148,8 +190,22 @@ class ControlStack(LeafSystem):
 
         return RotationMatrix(est.R_NO).ToQuaternion().wxyz()
 
+    def _telemetry_index(self):
+        """Indices into tick_kernel's buffer of every telemetry entry after f."""
+        P_i, P_f, size, slices, kin_layout, est_layout, n, n_pairs = self._packed
+        (k0, _), (e0, _), (F0, F1), (p0, _), (c0, c1) = slices
+        est = {name: (e0 + a, e0 + b) for name, (a, b, _) in zip(GraspEstimate.FIELDS,
+                                                                  est_layout)}
+        nq = self._nq
+        parts = [est["p_NO"], est["quaternion"], est["ydot"], (p0, p0 + n_pairs), (F0, F1),
+                 (c0, c0 + nq), (c1 - 1, c1), (k0, k0 + self._k)]
+        return np.concatenate([np.arange(a, b) for a, b in parts])
+
     def _calc_telemetry(self, context, output):
         t = self._tick.Eval(context)
+        if t.out is not None:
+            output.SetFromVector(np.concatenate((t.f, t.out[self._tel_index])))
+            return
         output.SetFromVector(np.concatenate([
             t.f, t.est.p_NO, self._quaternion(t.est), t.est.ydot, t.f_ij, t.F, t.control.tau,
             [float(t.control.saturated)], t.kin.buffer[:self._k]]))
@@ -161,15 +217,21 @@ class ControlStack(LeafSystem):
             context.get_discrete_state(self._y).value(), raw)
         check_finite("hand_wrench_measured", context, f)
         x = check_finite("arm_state_measured", context, self.arm_state_input.Eval(context))
+        z = (context.get_discrete_state(self._z).value() if self._z is not None
+             else self._z0)
+        pose_des = self.object_pose_desired_input.Eval(context)
+        q_des = self.joint_position_desired_input.Eval(context)
+        if self._packed is not None:
+            tick = self._tick_compiled(x, f, pose_des, q_des, z, raw)
+            if tick is not None:
+                check_finite("joint_torque_commanded", context, tick.control.tau)
+                value.set_value(tick)
+                return
         kin = self._kin.compute(x, None if self._arm_scratch is None
                                 else self._arm_scratch.Eval(context))
         est = self._estimator.compute(kin)
         F = self._wrench.estimate(est, f)
-        z = (context.get_discrete_state(self._z).value() if self._z is not None
-             else self._z0)
         f_ij, a_rel, alpha_rel = self._pi.command(f, est, z)
-        pose_des = self.object_pose_desired_input.Eval(context)
-        q_des = self.joint_position_desired_input.Eval(context)
         ctrl = self._controller
         out = ctrl._compute_compiled(kin, est, F, f, a_rel, pose_des, q_des, alpha_rel)
         if out is None:
