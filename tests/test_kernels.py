@@ -3,6 +3,8 @@ against Drake's own multibody calls, and each kernel of systems/control_kernels.
 the plain-numpy function or method it replaces, at random samples and in the cases where a
 kernel must decline and hand the sample to the reference."""
 
+import zlib
+
 import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
@@ -192,16 +194,32 @@ def _gains(n_joints, rng):
         F_star=rng.normal(size=6))
 
 
+def _reference_condition(ctrl, kin_data, est, method, grasp_name, task):
+    """The 1-norm condition number of J^ W J^^T that the reference uses to pick its branch."""
+    sel = task_selection(task)
+    E = np.eye(kin_data.J.shape[0]) if task == "full_pose" else annihilator(
+        grasp_name, sel, est.G, est.r, method)
+    Jh = E @ kin_data.J
+    W_JT = Jh.T if ctrl._projector == "plain" else np.linalg.solve(kin_data.M, Jh.T)
+    A = Jh @ W_JT
+    return np.abs(A).sum(axis=0).max() * np.abs(np.linalg.inv(A)).sum(axis=0).max()
+
+
 @pytest.mark.parametrize("task", ["full_pose", "position_only", "orientation_only"])
 @pytest.mark.parametrize("projector", ["plain", "inertia_weighted"])
 @pytest.mark.parametrize("method", ["explicit", "numerical"])
 def test_control_kernel_equals_reference(grasp, task, projector, method):
+    """Random samples near the scenario's posture, with and without damping, torque limits
+    and a diagonal M_j. The kernel may decline only a sample the reference also treats as
+    ill-conditioned (its SVD branch); every other sample must match the reference."""
     model, plant, kin, est_sys = grasp
-    rng = np.random.default_rng(hash((task, projector, method)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{model.name}{task}{projector}{method}".encode()))
     nq = plant.num_positions()
     n = len(model.contact_types)
     m = sum(6 if t == HAND else 3 for t in model.contact_types)
-    for damping, limit, M_j in [(0.0, None, None), (0.05, 30.0, "diag")]:
+    compared = 0
+    for k in range(8):
+        damping, limit, M_j = [(0.0, None, None), (0.05, 30.0, "diag")][k % 2]
         gains = _gains(nq, rng)
         if M_j:
             gains.M_j = np.diag(rng.uniform(0.5, 2.0, nq))
@@ -217,7 +235,10 @@ def test_control_kernel_equals_reference(grasp, task, projector, method):
         args = (rng.normal(size=6), rng.normal(size=m) * 5, rng.normal(size=3 * n), pose_des,
                 x[:nq] + rng.normal(size=nq) * 0.1, rng.normal(size=3 * n))
         fast = ctrl._compute_compiled(kin_data, est, *args)
-        assert fast is not None, "the kernel declined a regular sample"
+        if fast is None:
+            cond = _reference_condition(ctrl, kin_data, est, method, model.name, task)
+            assert cond >= 1e6, f"the kernel declined a sample with condition {cond:.3g}"
+            continue
         ref = ctrl.compute_reference(_unbuffered(kin_data, ArmKinematicsData),
                                      _unbuffered(est, GraspEstimate), *args)
         scale = max(1.0, np.abs(ref.tau).max())
@@ -226,6 +247,8 @@ def test_control_kernel_equals_reference(grasp, task, projector, method):
         np.testing.assert_allclose(fast.ydd, ref.ydd, atol=1e-10)
         np.testing.assert_allclose(fast.dy, ref.dy, atol=1e-12)
         assert fast.saturated == ref.saturated
+        compared += 1
+    assert compared >= 4
 
 
 def test_control_kernel_declines_a_singular_arm_and_the_reference_takes_it():
