@@ -573,6 +573,68 @@ def _skew_into(E, row, col, r):
 
 
 @numba.njit(cache=True)
+def _cross3(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@numba.njit(cache=True)
+def _fingers_position_params(r):
+    """Eq. (12)-(13)'s renumbering and alpha, beta, gamma (r3 = alpha r1 + beta r2 + gamma
+    r1 x r2, solved by Cramer's rule: c = r1 x r2 is orthogonal to r1 and r2); status
+    NEEDS_REFERENCE for the degenerate geometries, whose descriptive errors the reference
+    raises. Returns (order, r1, r2, alpha, beta, gamma, status)."""
+    order = np.zeros(3, dtype=np.int64)
+    zero = np.zeros(3)
+    d1, d2 = r[1] - r[0], r[2] - r[0]
+    cx, cy, cz = _cross3(d1, d2)
+    scale = max(np.sqrt(d1 @ d1) * np.sqrt(d2 @ d2), 1e-300)
+    if np.sqrt(cx * cx + cy * cy + cz * cz) / scale <= 1e-9:
+        return order, zero, zero, 0.0, 0.0, 0.0, NEEDS_REFERENCE
+    found = False
+    for cand in ((0, 1, 2), (0, 2, 1), (1, 2, 0)):
+        a, b = r[cand[0]], r[cand[1]]
+        x, y, z = _cross3(a, b)
+        if np.sqrt(x * x + y * y + z * z) > 1e-9 * max(np.sqrt(a @ a) * np.sqrt(b @ b),
+                                                       1e-300):
+            order[0], order[1], order[2] = cand[0], cand[1], cand[2]
+            found = True
+            break
+    if not found:
+        return order, zero, zero, 0.0, 0.0, 0.0, NEEDS_REFERENCE
+    r1, r2, r3 = r[order[0]], r[order[1]], r[order[2]]
+    c = np.array(_cross3(r1, r2))
+    cc = c @ c
+    al = (np.array(_cross3(r3, r2)) @ c) / cc
+    be = (np.array(_cross3(r1, r3)) @ c) / cc
+    ga = (r3 @ c) / cc
+    return order, r1.copy(), r2.copy(), al, be, ga, OK
+
+
+@numba.njit(cache=True)
+def _apply_fingers_position(order, r1, r2, al, be, ga, A):
+    """E A for eq. (13) without forming E: rows r1.A1, r2.A2, r2.A1 + r1.A2 and
+    (alpha I - gamma r2^x) A1 + (beta I + gamma r1^x) A2 - A3, with Ak the rows of contact
+    order[k]."""
+    k = A.shape[1]
+    out = np.empty((6, k))
+    o1, o2, o3 = 3 * order[0], 3 * order[1], 3 * order[2]
+    for j in range(k):
+        a0, a1, a2 = A[o1, j], A[o1 + 1, j], A[o1 + 2, j]
+        b0, b1, b2 = A[o2, j], A[o2 + 1, j], A[o2 + 2, j]
+        out[0, j] = r1[0] * a0 + r1[1] * a1 + r1[2] * a2
+        out[1, j] = r2[0] * b0 + r2[1] * b1 + r2[2] * b2
+        out[2, j] = r2[0] * a0 + r2[1] * a1 + r2[2] * a2 + r1[0] * b0 + r1[1] * b1 + \
+            r1[2] * b2
+        # r2 x a and r1 x b
+        xa0, xa1, xa2 = r2[1] * a2 - r2[2] * a1, r2[2] * a0 - r2[0] * a2, r2[0] * a1 - r2[1] * a0
+        xb0, xb1, xb2 = r1[1] * b2 - r1[2] * b1, r1[2] * b0 - r1[0] * b2, r1[0] * b1 - r1[1] * b0
+        out[3, j] = al * a0 - ga * xa0 + be * b0 + ga * xb0 - A[o3, j]
+        out[4, j] = al * a1 - ga * xa1 + be * b1 + ga * xb1 - A[o3 + 1, j]
+        out[5, j] = al * a2 - ga * xa2 + be * b2 + ga * xb2 - A[o3 + 2, j]
+    return out
+
+
+@numba.njit(cache=True)
 def annihilator_kernel(mode, G, r, S_perp):
     """closed_chain.annihilator for the modes above; returns (E, status)."""
     m = G.shape[0]
@@ -607,47 +669,11 @@ def annihilator_kernel(mode, G, r, S_perp):
                 rank += 1
         return U[:, rank:].T.copy(), OK
     if mode == E_FINGERS_POSITION:
-        # Eq. (12)-(13) with the reference's renumbering; any degenerate geometry goes to
-        # the reference, which raises the descriptive error.
-        d1, d2 = r[1] - r[0], r[2] - r[0]
-        c = np.cross(d1, d2)
-        scale = max(np.linalg.norm(d1) * np.linalg.norm(d2), 1e-300)
-        if np.linalg.norm(c) / scale <= 1e-9:
-            return np.zeros((6, 9)), NEEDS_REFERENCE
-        order = np.array([0, 1, 2])
-        found = False
-        for cand in ((0, 1, 2), (0, 2, 1), (1, 2, 0)):
-            cc = np.cross(r[cand[0]], r[cand[1]])
-            if np.linalg.norm(cc) > 1e-9 * max(
-                    np.linalg.norm(r[cand[0]]) * np.linalg.norm(r[cand[1]]), 1e-300):
-                order[0], order[1], order[2] = cand[0], cand[1], cand[2]
-                found = True
-                break
-        if not found:
-            return np.zeros((6, 9)), NEEDS_REFERENCE
-        r1, r2, r3 = r[order[0]], r[order[1]], r[order[2]]
-        c = np.cross(r1, r2)
-        B = np.empty((3, 3))
-        B[:, 0], B[:, 1], B[:, 2] = r1, r2, c
-        abg = np.linalg.solve(B, r3)
-        al, be, ga = abg[0], abg[1], abg[2]
-        Ep = np.zeros((6, 9))
-        Ep[0, 0:3] = r1
-        Ep[1, 3:6] = r2
-        Ep[2, 0:3], Ep[2, 3:6] = r2, r1
-        for k in range(3):
-            Ep[3 + k, k] = al
-            Ep[3 + k, 3 + k] = be
-            Ep[3 + k, 6 + k] = -1.0
-        # - gamma skew(r2) in block 0, + gamma skew(r1) in block 1
-        S2 = np.zeros((3, 9))
-        _skew_into(S2, 0, 0, r2)
-        _skew_into(S2, 0, 3, r1)
-        Ep[3:6, 0:3] -= ga * S2[:, 0:3]
-        Ep[3:6, 3:6] += ga * S2[:, 3:6]
+        order, r1, r2, al, be, ga, status = _fingers_position_params(r)
         E = np.zeros((6, 9))
-        for k in range(3):
-            E[:, 3 * order[k]:3 * order[k] + 3] = Ep[:, 3 * k:3 * k + 3]
+        if status != OK:
+            return E, status
+        E[:, :] = _apply_fingers_position(order, r1, r2, al, be, ga, np.eye(9))
         return E, OK
     return np.eye(m), OK
 
@@ -718,7 +744,7 @@ def _apply_explicit(mode, r, A):
 def closed_chain_kernel(mode, J, Jdot_v, G, SpS, h, r, S_perp):
     """Eq. (10)-(11) as the controller uses them: (J^ = E J, E (h - Jdot qdot), G^ =
     E G S^+ S); the open chain (mode E_IDENTITY) without any product with E, the explicit
-    forms of IV A-C as row operations, eq. (13) and the numerical E as (sparse) products."""
+    forms of IV A-D (eq. 13 included) as row operations, the numerical E as a product."""
     GS = _mm(G, SpS)
     b = (h - Jdot_v).reshape((-1, 1))
     if mode == E_IDENTITY:
@@ -727,6 +753,13 @@ def closed_chain_kernel(mode, J, Jdot_v, G, SpS, h, r, S_perp):
             mode == E_FINGERS_ORIENTATION:
         return (_apply_explicit(mode, r, J), _apply_explicit(mode, r, b)[:, 0],
                 _apply_explicit(mode, r, GS), OK)
+    if mode == E_FINGERS_POSITION:
+        order, r1, r2, al, be, ga, status = _fingers_position_params(r)
+        if status != OK:
+            return J[:6], b[:6, 0], GS[:6], status
+        return (_apply_fingers_position(order, r1, r2, al, be, ga, J),
+                _apply_fingers_position(order, r1, r2, al, be, ga, b)[:, 0],
+                _apply_fingers_position(order, r1, r2, al, be, ga, GS), OK)
     E, status = annihilator_kernel(mode, G, r, S_perp)
     return _sparse_left(E, J), _sparse_vec(E, b[:, 0]), _sparse_left(E, GS), status
 
