@@ -316,15 +316,28 @@ def _chol_solve(L, b):
 
 
 @numba.njit(cache=True)
+def _chol_solve_rows(L, B):
+    """X with L L^T X^T = B^T, i.e. the solves for every row of B at once (B: k x n);
+    returns X^T (n x k), the layout W J^T needs."""
+    n, k = L.shape[0], B.shape[0]
+    X = np.empty((n, k))
+    for c in range(k):
+        for i in range(n):
+            s = B[c, i]
+            for j in range(i):
+                s -= L[i, j] * X[j, c]
+            X[i, c] = s / L[i, i]
+        for i in range(n - 1, -1, -1):
+            s = X[i, c]
+            for j in range(i + 1, n):
+                s -= L[j, i] * X[j, c]
+            X[i, c] = s / L[i, i]
+    return X
+
+
+@numba.njit(cache=True)
 def _chol_inverse(L):
-    n = L.shape[0]
-    inv = np.empty((n, n))
-    e = np.zeros(n)
-    for j in range(n):
-        e[:] = 0.0
-        e[j] = 1.0
-        inv[:, j] = _chol_solve(L, e)
-    return inv
+    return _chol_solve_rows(L, np.eye(L.shape[0]))
 
 
 @numba.njit(cache=True)
@@ -880,9 +893,7 @@ def control_kernel(kin, est, inputs, params, dims, out):
     x = tau_f - _mv(B_j, v) - _mv(K_j, q - q_des)
     qdd_ns = _mv(M_j_inv, x) if has_Mj else _chol_solve(L, x)               # (22b)
     p = Jh.shape[0]
-    W_JT = np.empty((nv, p))
-    for i in range(p):
-        W_JT[:, i] = _chol_solve(L, Jh[i]) if weighted else Jh[i]
+    W_JT = _chol_solve_rows(L, Jh) if weighted else Jh.T.copy()
     A = _mm(Jh, W_JT)
     LA, ok = _cholesky(A)
     if not ok:
