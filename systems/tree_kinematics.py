@@ -32,131 +32,114 @@ import numpy as np
 WELD, REVOLUTE, PRISMATIC = 0, 1, 2
 
 
-@numba.njit(cache=True, inline="always")
-def _cross(a, b, out):
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-
-
-@numba.njit(cache=True)
-def _axis_rotation(axis, angle, R):
-    x, y, z = axis[0], axis[1], axis[2]
-    c, s = np.cos(angle), np.sin(angle)
-    t = 1.0 - c
-    R[0, 0] = c + t * x * x
-    R[0, 1] = t * x * y - s * z
-    R[0, 2] = t * x * z + s * y
-    R[1, 0] = t * x * y + s * z
-    R[1, 1] = c + t * y * y
-    R[1, 2] = t * y * z - s * x
-    R[2, 0] = t * x * z - s * y
-    R[2, 1] = t * y * z + s * x
-    R[2, 2] = c + t * z * z
-
-
-@numba.njit(cache=True, inline="always")
-def _mv(R, x, out):
-    """out = R x for 3 x 3 R (explicit: BLAS calls on 3 x 3 cost more than the math)."""
-    for i in range(3):
-        out[i] = R[i, 0] * x[0] + R[i, 1] * x[1] + R[i, 2] * x[2]
-
-
-@numba.njit(cache=True, inline="always")
-def _mm(A, B, out):
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-
-
 @numba.njit(cache=True)
 def tree_kinematics(q, v, parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis, mass, p_Bcm,
                     I_Bo, anc, frame_body, R_BQ, p_BQ, frame_hand, gravity,
                     p_out, R_out, J_out, Jdv_out, M_out, c_out):
     """Fills p_out (k, 3), R_out (k, 3, 3), J_out (m, nv), Jdv_out (m,), M_out (nv, nv),
     c_out (nv,) for the k frames (body frame_body[i], pose R_BQ[i], p_BQ[i] in that body;
-    frame_hand[i] true: 6 rows, else 3). Bodies are in topological order (parent first;
-    parent -1 is the world); anc[b, j] is true when dof j moves body b."""
+    frame_hand[i] nonzero: 6 rows, else 3). Bodies are in topological order (parent first;
+    parent -1 is the world); anc[b, j] is nonzero when dof j moves body b.
+
+    Written with scalar indexing throughout: in numba every array view (R[b], X[b, 0], ...)
+    costs a reference-count update, and views in these loops cost more than the math."""
     nb = parent.shape[0]
     nv = v.shape[0]
-    # Per body: R_WB, p_WB, w, v of Bo, and the bias (qdd = 0) alpha, a of Bo.
-    R_WB = np.empty((nb + 1, 3, 3))
-    X = np.zeros((nb + 1, 5, 3))  # rows: p, w, v, alpha, a; index nb is the world
-    R_WB[nb] = np.eye(3)
+    # Per body (index nb: the world): R_WB, and rows p, w, v, alpha, a of Bo (qdd = 0).
+    R_WB = np.zeros((nb + 1, 3, 3))
+    X = np.zeros((nb + 1, 5, 3))
+    for i in range(3):
+        R_WB[nb, i, i] = 1.0
     a_W = np.zeros((nv, 3))  # joint axis in W, by dof
     o_W = np.zeros((nv, 3))  # joint origin (Mo) in W, by dof
     jt = np.zeros(nv, dtype=np.int64)
     R_FM = np.empty((3, 3))
     R_WF = np.empty((3, 3))
     R_WM = np.empty((3, 3))
-    t3 = np.empty(3)
-    u3 = np.empty(3)
-    d = np.empty(3)
-    aw = np.empty(3)
-    p_WM = np.empty(3)
-    v_M = np.empty(3)
-    a_M = np.empty(3)
+    pM = np.empty(3)
+    vM = np.empty(3)
+    aM = np.empty(3)
     w = np.empty(3)
     al = np.empty(3)
+    aw = np.empty(3)
     r = np.empty(3)
     for b in range(nb):
         P = parent[b] if parent[b] >= 0 else nb
-        R_WP = R_WB[P]
-        p_WP, w_P, v_P, al_P, a_P = X[P, 0], X[P, 1], X[P, 2], X[P, 3], X[P, 4]
-        _mm(R_WP, R_PF[b], R_WF)
-        _mv(R_WP, p_PF[b], t3)
         t = jtype[b]
         k = qidx[b]
         for i in range(3):
-            p_WM[i] = p_WP[i] + t3[i]
-            w[i] = w_P[i]
-            al[i] = al_P[i]
+            for j in range(3):
+                R_WF[i, j] = (R_WB[P, i, 0] * R_PF[b, 0, j] + R_WB[P, i, 1] * R_PF[b, 1, j]
+                              + R_WB[P, i, 2] * R_PF[b, 2, j])
+        for i in range(3):
+            pM[i] = X[P, 0, i] + (R_WB[P, i, 0] * p_PF[b, 0] + R_WB[P, i, 1] * p_PF[b, 1]
+                                  + R_WB[P, i, 2] * p_PF[b, 2])
+            w[i] = X[P, 1, i]
+            al[i] = X[P, 3, i]
         if t == REVOLUTE:
-            _axis_rotation(axis[b], q[k], R_FM)
-            _mm(R_WF, R_FM, R_WM)
+            x, y, z = axis[b, 0], axis[b, 1], axis[b, 2]
+            c, s_ = np.cos(q[k]), np.sin(q[k])
+            u = 1.0 - c
+            R_FM[0, 0], R_FM[0, 1], R_FM[0, 2] = c + u * x * x, u * x * y - s_ * z, u * x * z + s_ * y
+            R_FM[1, 0], R_FM[1, 1], R_FM[1, 2] = u * x * y + s_ * z, c + u * y * y, u * y * z - s_ * x
+            R_FM[2, 0], R_FM[2, 1], R_FM[2, 2] = u * x * z - s_ * y, u * y * z + s_ * x, c + u * z * z
+            for i in range(3):
+                for j in range(3):
+                    R_WM[i, j] = (R_WF[i, 0] * R_FM[0, j] + R_WF[i, 1] * R_FM[1, j]
+                                  + R_WF[i, 2] * R_FM[2, j])
         else:
-            R_WM[:, :] = R_WF
+            for i in range(3):
+                for j in range(3):
+                    R_WM[i, j] = R_WF[i, j]
         if t != WELD:
-            _mv(R_WF, axis[b], aw)
+            for i in range(3):
+                aw[i] = R_WF[i, 0] * axis[b, 0] + R_WF[i, 1] * axis[b, 1] + R_WF[i, 2] * axis[b, 2]
             if t == PRISMATIC:
                 for i in range(3):
-                    p_WM[i] += aw[i] * q[k]
+                    pM[i] += aw[i] * q[k]
             for i in range(3):
                 a_W[k, i] = aw[i]
-                o_W[k, i] = p_WM[i]
+                o_W[k, i] = pM[i]
             jt[k] = t
-        # Velocity and bias acceleration of Mo, as a point of P, then the joint's own terms.
-        for i in range(3):
-            d[i] = p_WM[i] - p_WP[i]
-        _cross(w_P, d, t3)
-        _cross(w_P, t3, u3)
-        _cross(al_P, d, t3)
-        for i in range(3):
-            v_M[i] = v_P[i]
-            a_M[i] = a_P[i] + t3[i] + u3[i]
-        _cross(w_P, d, t3)
-        for i in range(3):
-            v_M[i] += t3[i]
+        # Velocity and bias acceleration of Mo as a point of P: v_P + w_P x d,
+        # a_P + al_P x d + w_P x (w_P x d), d = Mo - Po.
+        d0, d1, d2 = pM[0] - X[P, 0, 0], pM[1] - X[P, 0, 1], pM[2] - X[P, 0, 2]
+        w0, w1, w2 = X[P, 1, 0], X[P, 1, 1], X[P, 1, 2]
+        l0, l1, l2 = X[P, 3, 0], X[P, 3, 1], X[P, 3, 2]
+        c0, c1, c2 = w1 * d2 - w2 * d1, w2 * d0 - w0 * d2, w0 * d1 - w1 * d0  # w_P x d
+        vM[0], vM[1], vM[2] = X[P, 2, 0] + c0, X[P, 2, 1] + c1, X[P, 2, 2] + c2
+        aM[0] = X[P, 4, 0] + (l1 * d2 - l2 * d1) + (w1 * c2 - w2 * c1)
+        aM[1] = X[P, 4, 1] + (l2 * d0 - l0 * d2) + (w2 * c0 - w0 * c2)
+        aM[2] = X[P, 4, 2] + (l0 * d1 - l1 * d0) + (w0 * c1 - w1 * c0)
         if t == REVOLUTE:
-            _cross(w_P, aw, t3)
-            for i in range(3):
-                w[i] += aw[i] * v[k]
-                al[i] += t3[i] * v[k]
+            qd = v[k]
+            e0, e1, e2 = w1 * aw[2] - w2 * aw[1], w2 * aw[0] - w0 * aw[2], w0 * aw[1] - w1 * aw[0]
+            w[0] += aw[0] * qd
+            w[1] += aw[1] * qd
+            w[2] += aw[2] * qd
+            al[0] += e0 * qd
+            al[1] += e1 * qd
+            al[2] += e2 * qd
         elif t == PRISMATIC:
-            _cross(w_P, aw, t3)
+            qd = v[k]
+            e0, e1, e2 = w1 * aw[2] - w2 * aw[1], w2 * aw[0] - w0 * aw[2], w0 * aw[1] - w1 * aw[0]
             for i in range(3):
-                v_M[i] += aw[i] * v[k]
-                a_M[i] += 2.0 * v[k] * t3[i]
-        _mm(R_WM, R_MB[b], R_WB[b])
-        _mv(R_WM, p_MB[b], r)
-        _cross(w, r, t3)
-        _cross(w, t3, u3)
+                vM[i] += aw[i] * qd
+            aM[0] += 2.0 * qd * e0
+            aM[1] += 2.0 * qd * e1
+            aM[2] += 2.0 * qd * e2
         for i in range(3):
-            X[b, 0, i] = p_WM[i] + r[i]
-            X[b, 2, i] = v_M[i] + t3[i]
-        _cross(al, r, t3)
+            for j in range(3):
+                R_WB[b, i, j] = (R_WM[i, 0] * R_MB[b, 0, j] + R_WM[i, 1] * R_MB[b, 1, j]
+                                 + R_WM[i, 2] * R_MB[b, 2, j])
+            r[i] = R_WM[i, 0] * p_MB[b, 0] + R_WM[i, 1] * p_MB[b, 1] + R_WM[i, 2] * p_MB[b, 2]
+        c0, c1, c2 = w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]
+        X[b, 0, 0], X[b, 0, 1], X[b, 0, 2] = pM[0] + r[0], pM[1] + r[1], pM[2] + r[2]
+        X[b, 2, 0], X[b, 2, 1], X[b, 2, 2] = vM[0] + c0, vM[1] + c1, vM[2] + c2
+        X[b, 4, 0] = aM[0] + (al[1] * r[2] - al[2] * r[1]) + (w[1] * c2 - w[2] * c1)
+        X[b, 4, 1] = aM[1] + (al[2] * r[0] - al[0] * r[2]) + (w[2] * c0 - w[0] * c2)
+        X[b, 4, 2] = aM[2] + (al[0] * r[1] - al[1] * r[0]) + (w[0] * c1 - w[1] * c0)
         for i in range(3):
-            X[b, 4, i] = a_M[i] + t3[i] + u3[i]
             X[b, 1, i] = w[i]
             X[b, 3, i] = al[i]
 
@@ -175,37 +158,40 @@ def tree_kinematics(q, v, parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis, mas
     cols = np.empty(nv, dtype=np.int64)
     for b in range(nb):
         m = mass[b]
-        R = R_WB[b]
-        _mv(R, p_Bcm[b], rc)
         n = 0
         for j in range(nv):
-            if anc[b, j]:
+            if anc[b, j] != 0:
                 cols[n] = j
                 n += 1
         if n == 0:
             continue
         for i in range(3):
+            rc[i] = (R_WB[b, i, 0] * p_Bcm[b, 0] + R_WB[b, i, 1] * p_Bcm[b, 1]
+                     + R_WB[b, i, 2] * p_Bcm[b, 2])
             pc[i] = X[b, 0, i] + rc[i]
         for jj in range(n):
             j = cols[jj]
             if jt[j] == REVOLUTE:
+                t0, t1, t2 = pc[0] - o_W[j, 0], pc[1] - o_W[j, 1], pc[2] - o_W[j, 2]
+                Jc[0, jj] = a_W[j, 1] * t2 - a_W[j, 2] * t1
+                Jc[1, jj] = a_W[j, 2] * t0 - a_W[j, 0] * t2
+                Jc[2, jj] = a_W[j, 0] * t1 - a_W[j, 1] * t0
                 for i in range(3):
-                    t3[i] = pc[i] - o_W[j, i]
-                _cross(a_W[j], t3, u3)
-                for i in range(3):
-                    Jc[i, jj] = u3[i]
                     Jw[i, jj] = a_W[j, i]
             else:
                 for i in range(3):
                     Jc[i, jj] = a_W[j, i]
                     Jw[i, jj] = 0.0
         # Rotational inertia about the COM, in W (parallel-axis from Bo).
-        _mm(R, I_Bo[b], RI)
+        for i in range(3):
+            for j in range(3):
+                RI[i, j] = (R_WB[b, i, 0] * I_Bo[b, 0, j] + R_WB[b, i, 1] * I_Bo[b, 1, j]
+                            + R_WB[b, i, 2] * I_Bo[b, 2, j])
         rr = rc[0] * rc[0] + rc[1] * rc[1] + rc[2] * rc[2]
         for i in range(3):
             for j in range(3):
-                I_cm[i, j] = (RI[i, 0] * R[j, 0] + RI[i, 1] * R[j, 1] + RI[i, 2] * R[j, 2]
-                              + m * rc[i] * rc[j])
+                I_cm[i, j] = (RI[i, 0] * R_WB[b, j, 0] + RI[i, 1] * R_WB[b, j, 1]
+                              + RI[i, 2] * R_WB[b, j, 2] + m * rc[i] * rc[j])
             I_cm[i, i] -= m * rr
         for jj in range(n):
             for i in range(3):
@@ -217,18 +203,21 @@ def tree_kinematics(q, v, parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis, mas
                 for i in range(3):
                     s += m * Jc[i, aa] * Jc[i, bb] + Jw[i, aa] * IJw[i, bb]
                 M_out[cols[aa], cols[bb]] += s
-        wb = X[b, 1]
-        alb = X[b, 3]
-        _cross(wb, rc, t3)
-        _cross(wb, t3, u3)
-        _cross(alb, rc, t3)
-        for i in range(3):
-            force[i] = m * (X[b, 4, i] + t3[i] + u3[i] - gravity[i])
-        _mv(I_cm, wb, t3)
-        _cross(wb, t3, u3)
-        _mv(I_cm, alb, t3)
-        for i in range(3):
-            moment[i] = t3[i] + u3[i]
+        w0, w1, w2 = X[b, 1, 0], X[b, 1, 1], X[b, 1, 2]
+        l0, l1, l2 = X[b, 3, 0], X[b, 3, 1], X[b, 3, 2]
+        c0, c1, c2 = w1 * rc[2] - w2 * rc[1], w2 * rc[0] - w0 * rc[2], w0 * rc[1] - w1 * rc[0]
+        force[0] = m * (X[b, 4, 0] + (l1 * rc[2] - l2 * rc[1]) + (w1 * c2 - w2 * c1)
+                        - gravity[0])
+        force[1] = m * (X[b, 4, 1] + (l2 * rc[0] - l0 * rc[2]) + (w2 * c0 - w0 * c2)
+                        - gravity[1])
+        force[2] = m * (X[b, 4, 2] + (l0 * rc[1] - l1 * rc[0]) + (w0 * c1 - w1 * c0)
+                        - gravity[2])
+        Iw0 = I_cm[0, 0] * w0 + I_cm[0, 1] * w1 + I_cm[0, 2] * w2
+        Iw1 = I_cm[1, 0] * w0 + I_cm[1, 1] * w1 + I_cm[1, 2] * w2
+        Iw2 = I_cm[2, 0] * w0 + I_cm[2, 1] * w1 + I_cm[2, 2] * w2
+        moment[0] = I_cm[0, 0] * l0 + I_cm[0, 1] * l1 + I_cm[0, 2] * l2 + (w1 * Iw2 - w2 * Iw1)
+        moment[1] = I_cm[1, 0] * l0 + I_cm[1, 1] * l1 + I_cm[1, 2] * l2 + (w2 * Iw0 - w0 * Iw2)
+        moment[2] = I_cm[2, 0] * l0 + I_cm[2, 1] * l1 + I_cm[2, 2] * l2 + (w0 * Iw1 - w1 * Iw0)
         for jj in range(n):
             s = 0.0
             for i in range(3):
@@ -242,33 +231,35 @@ def tree_kinematics(q, v, parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis, mas
     row = 0
     for f in range(frame_body.shape[0]):
         b = frame_body[f]
-        R = R_WB[b]
-        _mv(R, p_BQ[f], r)
         for i in range(3):
+            r[i] = (R_WB[b, i, 0] * p_BQ[f, 0] + R_WB[b, i, 1] * p_BQ[f, 1]
+                    + R_WB[b, i, 2] * p_BQ[f, 2])
             pc[i] = X[b, 0, i] + r[i]
             p_out[f, i] = pc[i]
-        _mm(R, R_BQ[f], R_out[f])
-        wb = X[b, 1]
-        _cross(wb, r, t3)
-        _cross(wb, t3, u3)
-        _cross(X[b, 3], r, t3)
-        hand = frame_hand[f]
-        for i in range(3):
-            Jdv_out[row + i] = X[b, 4, i] + t3[i] + u3[i]
-            if hand:
-                Jdv_out[row + 3 + i] = X[b, 3, i]
+            for j in range(3):
+                R_out[f, i, j] = (R_WB[b, i, 0] * R_BQ[f, 0, j] + R_WB[b, i, 1] * R_BQ[f, 1, j]
+                                  + R_WB[b, i, 2] * R_BQ[f, 2, j])
+        w0, w1, w2 = X[b, 1, 0], X[b, 1, 1], X[b, 1, 2]
+        l0, l1, l2 = X[b, 3, 0], X[b, 3, 1], X[b, 3, 2]
+        c0, c1, c2 = w1 * r[2] - w2 * r[1], w2 * r[0] - w0 * r[2], w0 * r[1] - w1 * r[0]
+        Jdv_out[row] = X[b, 4, 0] + (l1 * r[2] - l2 * r[1]) + (w1 * c2 - w2 * c1)
+        Jdv_out[row + 1] = X[b, 4, 1] + (l2 * r[0] - l0 * r[2]) + (w2 * c0 - w0 * c2)
+        Jdv_out[row + 2] = X[b, 4, 2] + (l0 * r[1] - l1 * r[0]) + (w0 * c1 - w1 * c0)
+        hand = frame_hand[f] != 0
+        if hand:
+            Jdv_out[row + 3], Jdv_out[row + 4], Jdv_out[row + 5] = l0, l1, l2
         rows = 6 if hand else 3
         for j in range(nv):
             for i in range(rows):
                 J_out[row + i, j] = 0.0
-            if anc[b, j]:
+            if anc[b, j] != 0:
                 if jt[j] == REVOLUTE:
-                    for i in range(3):
-                        t3[i] = pc[i] - o_W[j, i]
-                    _cross(a_W[j], t3, u3)
-                    for i in range(3):
-                        J_out[row + i, j] = u3[i]
-                        if hand:
+                    t0, t1, t2 = pc[0] - o_W[j, 0], pc[1] - o_W[j, 1], pc[2] - o_W[j, 2]
+                    J_out[row, j] = a_W[j, 1] * t2 - a_W[j, 2] * t1
+                    J_out[row + 1, j] = a_W[j, 2] * t0 - a_W[j, 0] * t2
+                    J_out[row + 2, j] = a_W[j, 0] * t1 - a_W[j, 1] * t0
+                    if hand:
+                        for i in range(3):
                             J_out[row + 3 + i, j] = a_W[j, i]
                 else:
                     for i in range(3):
@@ -289,13 +280,13 @@ def tree_kinematics_packed(x, mi, mf, out):
     jtype = mi[o + nb:o + 2 * nb]
     qidx = mi[o + 2 * nb:o + 3 * nb]
     o += 3 * nb
-    anc = mi[o:o + nb * nv].reshape((nb, nv)) != 0
+    anc = mi[o:o + nb * nv].reshape((nb, nv))
     o += nb * nv
     frame_body = mi[o:o + nf]
-    frame_hand = mi[o + nf:o + 2 * nf] != 0
+    frame_hand = mi[o + nf:o + 2 * nf]
     m = 0
     for f in range(nf):
-        m += 6 if frame_hand[f] else 3
+        m += 6 if frame_hand[f] != 0 else 3
     k = 0
     R_PF = mf[k:k + 9 * nb].reshape((nb, 3, 3))
     k += 9 * nb
