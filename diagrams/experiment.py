@@ -111,6 +111,13 @@ def _step_source(builder, name, before, after, t_step):
     return builder.AddNamedSystem(name, TrajectorySource(traj))
 
 
+# The controller-side signals the experiment logs (port names of the systems that make
+# them, and of ControlStack).
+LOGGED_SIGNALS = ("object_pose_estimated", "object_velocity_estimated", "hand_wrench_measured",
+                  "interaction_force_measured", "object_external_wrench_estimated",
+                  "joint_torque_commanded", "torque_saturated", "contact_positions")
+
+
 class SlicedLogger:
     """Rows a:b of a VectorLogSink, with the FindLog(context).sample_times() / .data() API
     (the fused stack logs all its signals through one sink)."""
@@ -203,15 +210,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
         systems["control_stack"] = stack
         builder.Connect(plant.get_state_output_port(), stack.plant_state_input)
         builder.Connect(measured_state, stack.arm_state_input)
-        signals = dict(
-            object_pose_estimated=stack.object_pose_output,
-            object_velocity_estimated=stack.object_velocity_output,
-            hand_wrench_measured=stack.hand_wrench_output,
-            interaction_force_measured=stack.interaction_force_output,
-            object_external_wrench_estimated=stack.external_wrench_output,
-            joint_torque_commanded=stack.joint_torque_output,
-            torque_saturated=stack.torque_saturated_output,
-            contact_positions=stack.contact_positions_output)
+        signals = {name: stack.GetOutputPort(name) for name in LOGGED_SIGNALS}
         joint_desired_input = stack.joint_position_desired_input
         object_desired_input = stack.object_pose_desired_input
     else:
@@ -232,15 +231,12 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
                         controller.relative_acceleration_input)
         builder.Connect(pi.relative_angular_acceleration_output,
                         controller.relative_angular_acceleration_input)
-        signals = dict(
-            object_pose_estimated=estimator.object_pose_output,
-            object_velocity_estimated=estimator.object_velocity_output,
-            hand_wrench_measured=sensor.hand_wrench_output,
-            interaction_force_measured=pi.interaction_force_output,
-            object_external_wrench_estimated=wrench_est.external_wrench_output,
-            joint_torque_commanded=controller.joint_torque_output,
-            torque_saturated=controller.torque_saturated_output,
-            contact_positions=kin.contact_positions_output)
+        owner = dict(object_pose_estimated=estimator, object_velocity_estimated=estimator,
+                     hand_wrench_measured=sensor, interaction_force_measured=pi,
+                     object_external_wrench_estimated=wrench_est,
+                     joint_torque_commanded=controller, torque_saturated=controller,
+                     contact_positions=kin)
+        signals = {name: owner[name].GetOutputPort(name) for name in LOGGED_SIGNALS}
         joint_desired_input = controller.joint_position_desired_input
         object_desired_input = controller.object_pose_desired_input
 
@@ -308,10 +304,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
         for name, (a, b) in stack.telemetry_slices.items():
             loggers[name] = SlicedLogger(telemetry, a, b)
     else:
-        for name in ("object_pose_estimated", "object_velocity_estimated",
-                     "hand_wrench_measured", "interaction_force_measured",
-                     "object_external_wrench_estimated", "joint_torque_commanded",
-                     "torque_saturated", "contact_positions"):
+        for name in LOGGED_SIGNALS:
             log(name, signals[name])
 
     if meshcat is not None:

@@ -266,6 +266,7 @@ def _mtv(A, x):
 
 @numba.njit(cache=True)
 def _mm(A, B):
+    """A B with loops, skipping A's zeros (annihilators and selections are mostly zeros)."""
     out = np.zeros((A.shape[0], B.shape[1]))
     for i in range(A.shape[0]):
         for k in range(A.shape[1]):
@@ -553,32 +554,6 @@ def wrench_kernel(f, est, dims, params, out):
 
 
 @numba.njit(cache=True)
-def _sparse_left(E, A):
-    """E @ A, skipping E's zeros (the explicit annihilators are mostly zeros and ones:
-    this is why they cost little more than the open chain)."""
-    out = np.zeros((E.shape[0], A.shape[1]))
-    for i in range(E.shape[0]):
-        for k in range(E.shape[1]):
-            e = E[i, k]
-            if e != 0.0:
-                for j in range(A.shape[1]):
-                    out[i, j] += e * A[k, j]
-    return out
-
-
-@numba.njit(cache=True)
-def _sparse_vec(E, x):
-    out = np.zeros(E.shape[0])
-    for i in range(E.shape[0]):
-        s = 0.0
-        for k in range(E.shape[1]):
-            if E[i, k] != 0.0:
-                s += E[i, k] * x[k]
-        out[i] = s
-    return out
-
-
-@numba.njit(cache=True)
 def _skew_into(E, row, col, r):
     E[row, col + 1], E[row, col + 2] = -r[2], r[1]
     E[row + 1, col], E[row + 1, col + 2] = r[2], -r[0]
@@ -774,7 +749,7 @@ def closed_chain_kernel(mode, J, Jdot_v, G, SpS, h, r, S_perp):
                 _apply_fingers_position(order, r1, r2, al, be, ga, b)[:, 0],
                 _apply_fingers_position(order, r1, r2, al, be, ga, GS), OK)
     E, status = annihilator_kernel(mode, G, r, S_perp)
-    return _sparse_left(E, J), _sparse_vec(E, b[:, 0]), _sparse_left(E, GS), status
+    return _mm(E, J), _mv(E, b[:, 0]), _mm(E, GS), status
 
 
 @numba.njit(cache=True)
