@@ -166,7 +166,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     kin = _named("arm_kinematics", ArmKinematics(
         controller_plant, grasp.robot_contact_frames, types))
     sensor = _named("hand_wrench_sensor", HandWrenchSensor(
-        plant, world.bushings, types, scenario.sensor_noise, period))
+        plant, world.bushings, types, scenario.sensor_noise, period, controller_plant))
     p_OC, R_OC = object_grasp_model(plant, grasp)
     estimator = _named("object_state_estimator",
                                        ObjectStateEstimator(p_OC, R_OC, types))

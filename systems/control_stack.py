@@ -212,7 +212,9 @@ class ControlStack(LeafSystem):
 
     def _calc_tick(self, context, value):
         sensor = self._sensor
-        raw = sensor.raw(self._plant_scratch.Eval(context), context.get_time())
+        x_plant = check_finite("plant_state", context, self.plant_state_input.Eval(context))
+        raw = sensor.raw_at(x_plant, context.get_time(),
+                            lambda: self._plant_scratch.Eval(context))
         f = raw if self._y is None else sensor.filter_step(
             context.get_discrete_state(self._y).value(), raw)
         check_finite("hand_wrench_measured", context, f)
@@ -255,5 +257,7 @@ class ControlStack(LeafSystem):
             discrete_state.get_mutable_vector(self._y).SetFromVector(tick.f)
 
     def _init_filter(self, context, discrete_state):
-        raw = self._sensor.raw(self._plant_scratch.Eval(context), context.get_time())
+        x_plant = self.plant_state_input.Eval(context)
+        raw = self._sensor.raw_at(x_plant, context.get_time(),
+                                  lambda: self._plant_scratch.Eval(context))
         discrete_state.get_mutable_vector(self._y).SetFromVector(raw)

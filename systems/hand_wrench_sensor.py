@@ -65,7 +65,7 @@ def bushing_wrench_on_object(bushing, plant_context):
 
 class HandWrenchSensor(LeafSystem):
     def __init__(self, plant, bushings, contact_types, noise: SensorNoise | None = None,
-                 period_s: float = 5e-4):
+                 period_s: float = 5e-4, robot_plant=None):
         super().__init__()
         if len(bushings) != len(contact_types):
             raise ValueError(f"{len(bushings)} bushings for {len(contact_types)} contacts")
@@ -77,6 +77,21 @@ class HandWrenchSensor(LeafSystem):
         self._period = period_s
         self._m = num_constraints(self._types)
         self._pairs = [(b, b.frameA()) for b in self._bushings]
+        # The compiled bushing model (systems/bushing_model.py), given a robot-only plant
+        # built from the same files as the world's robot; checked against Drake's bushing
+        # forces when built. Without it (or if it refuses the world): Drake's calls.
+        self._model = None
+        self.unsupported_reason = None
+        if robot_plant is not None:
+            from systems.bushing_model import BushingWrenchModel
+            from systems.tree_kinematics import UnsupportedTree
+
+            try:
+                self._model = BushingWrenchModel.from_world(
+                    plant, self._bushings, robot_plant, [t == "hand" for t in self._types])
+            except UnsupportedTree as e:
+                self.unsupported_reason = str(e)
+        self.backend = "compiled" if self._model is not None else "drake"
         self._hands = np.array([t == "hand" for t in self._types])
         self._bias = self._stacked(self._noise.force_bias_N, self._noise.torque_bias_N_m)
         self._std = self._stacked([self._noise.force_std_N] * 3,
@@ -126,8 +141,20 @@ class HandWrenchSensor(LeafSystem):
         return self._noisy
 
     def raw(self, plant_context, time) -> np.ndarray:
-        """The sensor reading (true wrench plus bias and noise, unfiltered) at `time`."""
-        f = self.true_wrench(plant_context)
+        """The sensor reading (true wrench plus bias and noise, unfiltered) at `time`, from
+        a plant context."""
+        return self._with_noise(self.true_wrench(plant_context), time)
+
+    def raw_at(self, x, time, plant_context_at_x) -> np.ndarray:
+        """The same from the plant state x: the compiled model when there is one (and it
+        takes the sample), else Drake's calls on plant_context_at_x() (a callable, so the
+        scratch context is only set when needed)."""
+        f = self._model.wrenches(x) if self._model is not None else None
+        if f is None:
+            f = self.true_wrench(plant_context_at_x())
+        return self._with_noise(f, time)
+
+    def _with_noise(self, f, time):
         if self._noisy:
             tick = int(round(time / self._period))
             rng = np.random.default_rng((int(self._noise.seed), tick))
@@ -139,7 +166,8 @@ class HandWrenchSensor(LeafSystem):
         return y + self._alpha * (raw - y)
 
     def _raw(self, context):
-        return self.raw(self._scratch.Eval(context), context.get_time())
+        x = check_finite("plant_state", context, self.plant_state_input.Eval(context))
+        return self.raw_at(x, context.get_time(), lambda: self._scratch.Eval(context))
 
     def _filtered(self, context):
         return self.filter_step(context.get_discrete_state(self._filter).value(),

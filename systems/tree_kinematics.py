@@ -35,7 +35,7 @@ WELD, REVOLUTE, PRISMATIC = 0, 1, 2
 @numba.njit(cache=True)
 def tree_kinematics(q, v, parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis, mass, p_Bcm,
                     I_Bo, anc, frame_body, R_BQ, p_BQ, frame_hand, gravity,
-                    p_out, R_out, J_out, Jdv_out, M_out, c_out):
+                    p_out, R_out, J_out, Jdv_out, M_out, c_out, dynamics=True):
     """Fills p_out (k, 3), R_out (k, 3, 3), J_out (m, nv), Jdv_out (m,), M_out (nv, nv),
     c_out (nv,) for the k frames (body frame_body[i], pose R_BQ[i], p_BQ[i] in that body;
     frame_hand[i] nonzero: 6 rows, else 3). Bodies are in topological order (parent first;
@@ -143,9 +143,11 @@ def tree_kinematics(q, v, parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis, mas
             X[b, 1, i] = w[i]
             X[b, 3, i] = al[i]
 
-    # M, C qdot and gravity from each body's COM Jacobian.
+    # M, C qdot and gravity from each body's COM Jacobian (skipped when only the frames
+    # are wanted: the bushing model).
     M_out[:, :] = 0.0
     c_out[:] = 0.0
+    nb_dyn = nb if dynamics else 0
     Jc = np.zeros((3, nv))
     Jw = np.zeros((3, nv))
     IJw = np.zeros((3, nv))
@@ -156,7 +158,7 @@ def tree_kinematics(q, v, parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis, mas
     force = np.empty(3)
     moment = np.empty(3)
     cols = np.empty(nv, dtype=np.int64)
-    for b in range(nb):
+    for b in range(nb_dyn):
         m = mass[b]
         n = 0
         for j in range(nv):
@@ -268,7 +270,7 @@ def tree_kinematics(q, v, parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis, mas
 
 
 @numba.njit(cache=True)
-def tree_kinematics_packed(x, mi, mf, out):
+def tree_kinematics_packed(x, mi, mf, out, dynamics=True):
     """tree_kinematics with the model and the outputs packed in flat arrays (numba checks
     each argument's type on every call, about 0.2 us an array): x = [q; v];
     mi = [nb, nv, nf, parent, jtype, qidx, anc, frame_body, frame_hand];
@@ -326,7 +328,7 @@ def tree_kinematics_packed(x, mi, mf, out):
         out[j:j + 2 * nv] = x[:2 * nv]
     tree_kinematics(x[:nv], x[nv:2 * nv], parent, jtype, qidx, R_PF, p_PF, R_MB, p_MB, axis,
                     mass, p_Bcm, I_Bo, anc, frame_body, R_BQ, p_BQ, frame_hand, gravity,
-                    p_out, R_out, J_out, Jdv_out, M_out, c_out)
+                    p_out, R_out, J_out, Jdv_out, M_out, c_out, dynamics)
 
 
 def pack_outputs(buffer, nf, m, nv):

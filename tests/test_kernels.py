@@ -380,3 +380,53 @@ def test_buffer_backed_data_survive_an_abstract_value_copy(grasp):
     for a, b in ((data, clone), (data, copy.deepcopy(data))):
         np.testing.assert_array_equal(a.J, b.J)
         np.testing.assert_array_equal(a.buffer, b.buffer)
+
+
+@pytest.mark.parametrize("grasp_name", ["two_hands", "three_fingers"])
+def test_bushing_model_equals_drakes_bushing_force(grasp_name):
+    """The compiled bushing wrenches (systems/bushing_model.py) against Drake's
+    CalcBushingSpatialForceOnFrameA, rotated and negated as the sensor reports them, at
+    random postures with the first bushing stretched, twisted and moving, and with
+    non-uniform stiffness and damping on every axis."""
+    from diagrams.plant import BushingParams, add_plant
+    from pydrake.systems.framework import DiagramBuilder
+
+    from systems.bushing_model import BushingWrenchModel
+    from systems.hand_wrench_sensor import bushing_wrench_on_object
+
+    model = GRASP_MODELS[grasp_name]
+    params = BushingParams(force_stiffness_N_per_m=[1e4, 2e4, 3e4],
+                           force_damping_N_s_per_m=[150, 100, 50],
+                           torque_stiffness_N_m_per_rad=[100, 200, 300],
+                           torque_damping_N_m_s_per_rad=[1, 2, 3])
+    world = add_plant(DiagramBuilder(), model, params)
+    hands = [t == HAND for t in model.contact_types]
+    bm = BushingWrenchModel.from_world(world.plant, world.bushings,
+                                       make_controller_plant(model), hands, check_states=0)
+    bm._check(world.plant, world.bushings, world.object_body, 30, 1e-9)
+    # and one state by hand, with every bushing near its rest pose
+    from diagrams.plant import InitialState, set_initial_state
+
+    context = world.plant.CreateDefaultContext()
+    set_initial_state(world, context, InitialState() if grasp_name == "two_hands" else
+                      InitialState(joint_positions_deg=NOMINAL_DEG[grasp_name],
+                                   object_position_m=[0.0, 0.0, 0.11464101615137755],
+                                   object_rpy_deg=[0.0, 0.0, 0.0]))
+    world.plant.SetVelocities(context, np.random.default_rng(1).uniform(
+        -0.3, 0.3, world.plant.num_velocities()))
+    ours = bm.wrenches(world.plant.GetPositionsAndVelocities(context))
+    rows = []
+    for b, h in zip(world.bushings, hands):
+        force, moment = bushing_wrench_on_object(b, context)
+        rows += [force, moment] if h else [force]
+    np.testing.assert_allclose(ours, np.concatenate(rows), atol=1e-9)
+
+
+def test_experiment_sensor_uses_the_compiled_bushing_model():
+    from diagrams.experiment import build_diagram
+    from diagrams.scenario import load_scenario
+
+    exp = build_diagram(load_scenario("paper_position_only"))
+    assert exp.systems["hand_wrench_sensor"].backend == "compiled", \
+        exp.systems["hand_wrench_sensor"].unsupported_reason
+    assert exp.systems["arm_kinematics"].backend == "compiled"
