@@ -354,27 +354,40 @@ def _norm1(A):
 
 
 @numba.njit(cache=True)
+def _kin_parts(kin, n, m, nv):
+    """(p, R, J, Jdot_v, M, c, q, v): views of a kinematics buffer (layout above)."""
+    p = kin[0:3 * n].reshape((n, 3))
+    R = kin[3 * n:12 * n].reshape((n, 3, 3))
+    o = 12 * n
+    J = kin[o:o + m * nv].reshape((m, nv))
+    o += m * nv
+    Jdv = kin[o:o + m]
+    o += m
+    M = kin[o:o + nv * nv].reshape((nv, nv))
+    o += nv * nv
+    return p, R, J, Jdv, M, kin[o:o + nv], kin[o + nv:o + 2 * nv], kin[o + 2 * nv:o + 3 * nv]
+
+
+@numba.njit(cache=True)
+def _est_parts(est, n, m):
+    """(R_NO, p_NO, r, G, ydot, v_rel, w_rel, quaternion): views of an estimate buffer."""
+    k = 12 + 3 * n
+    G = est[k:k + 6 * m].reshape((m, 6))
+    k += 6 * m
+    return (est[0:9].reshape((3, 3)), est[9:12], est[12:12 + 3 * n].reshape((n, 3)), G,
+            est[k:k + 6], est[k + 6:k + 6 + 3 * n].reshape((n, 3)),
+            est[k + 6 + 3 * n:k + 6 + 6 * n].reshape((n, 3)),
+            est[k + 6 + 6 * n:k + 10 + 6 * n])
+
+
+@numba.njit(cache=True)
 def estimate_kernel(kin, est, dims, p_OC, R_OC):
     """ObjectStateEstimator.compute: pose from the contacts, eq. (19) and its residual.
     dims = [n, m, nv, hand flags (n)]."""
     n, m, nv = dims[0], dims[1], dims[2]
     hand = dims[3:3 + n] != 0
-    p = kin[0:3 * n].reshape((n, 3))
-    R = kin[3 * n:12 * n].reshape((n, 3, 3))
-    o = 12 * n
-    J = kin[o:o + m * nv].reshape((m, nv))
-    o += m * nv + m + nv * nv + nv
-    v = kin[o + nv:o + 2 * nv]
-    R_NO = est[0:9].reshape((3, 3))
-    p_NO = est[9:12]
-    r = est[12:12 + 3 * n].reshape((n, 3))
-    k = 12 + 3 * n
-    G = est[k:k + 6 * m].reshape((m, 6))
-    k += 6 * m
-    ydot = est[k:k + 6]
-    v_rel = est[k + 6:k + 6 + 3 * n].reshape((n, 3))
-    w_rel = est[k + 6 + 3 * n:k + 6 + 6 * n].reshape((n, 3))
-    quat = est[k + 6 + 6 * n:k + 10 + 6 * n]
+    p, R, J, _, _, _, _, v = _kin_parts(kin, n, m, nv)
+    R_NO, p_NO, r, G, ydot, v_rel, w_rel, quat = _est_parts(est, n, m)
     nh = 0
     for i in range(n):
         if hand[i]:
@@ -784,24 +797,8 @@ def control_kernel(kin, est, inputs, params, dims, out):
     has_Mj = dims[5 + n] != 0
     has_limit = dims[6 + n] != 0
     kperp = dims[7 + n]
-    o = 12 * n
-    J = kin[o:o + m * nv].reshape((m, nv))
-    o += m * nv
-    Jdv = kin[o:o + m]
-    o += m
-    M = kin[o:o + nv * nv].reshape((nv, nv))
-    o += nv * nv
-    c = kin[o:o + nv]
-    q = kin[o + nv:o + 2 * nv]
-    v = kin[o + 2 * nv:o + 3 * nv]
-    R_NO = est[0:9].reshape((3, 3))
-    p_NO = est[9:12]
-    r = est[12:12 + 3 * n].reshape((n, 3))
-    k = 12 + 3 * n
-    G = est[k:k + 6 * m].reshape((m, 6))
-    k += 6 * m
-    ydot = est[k:k + 6]
-    v_rel = est[k + 6:k + 6 + 3 * n].reshape((n, 3))
+    _, _, J, Jdv, M, c, q, v = _kin_parts(kin, n, m, nv)
+    R_NO, p_NO, r, G, ydot, v_rel, _, _ = _est_parts(est, n, m)
     F = inputs[0:6]
     f = inputs[6:6 + m]
     a_rel = inputs[6 + m:6 + m + 3 * n].reshape((n, 3))
