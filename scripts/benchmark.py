@@ -194,10 +194,15 @@ def closed_chain_math(repeats=2000):
              ("three_fingers", "position_only"): ck.E_FINGERS_POSITION,
              ("three_fingers", "orientation_only"): ck.E_FINGERS_ORIENTATION}
 
+    # Every case's two callables (compiled, numpy) are collected first, then timed in
+    # interleaved rounds, each keeping its best round: the machine's speed drifts over
+    # seconds, and timing one case after another would put that drift into the ratios.
+    timed = []
+
     def best(fn):
         fn()
-        t = timeit.repeat(fn, number=repeats // 10, repeat=10)
-        return 1e6 * min(t) / (repeats // 10)
+        timed.append([fn, np.inf])
+        return timed[-1]
 
     def case(grasp, types, task_name, method):
         n = len(types)
@@ -243,7 +248,15 @@ def closed_chain_math(repeats=2000):
     for n in [2, 3, 4, 6, 8]:
         scaling[str(n)], scaling_numpy[str(n)] = case(("hand",) * n, ("hand",) * n,
                                                       "position_only", "numerical")
-    return compiled, scaling, reference, scaling_numpy
+    rounds, number = 50, max(repeats // 10, 1)
+    for _ in range(rounds):
+        for entry in timed:
+            entry[1] = min(entry[1], timeit.timeit(entry[0], number=number) / number)
+
+    def us(tree):
+        return {k: (1e6 * v[1] if isinstance(v, list) else us(v)) for k, v in tree.items()}
+
+    return us(compiled), us(scaling), us(reference), us(scaling_numpy)
 
 
 def check_reference(summary, reference):

@@ -742,18 +742,44 @@ def _apply_explicit(mode, r, A):
 
 
 @numba.njit(cache=True)
+def _explicit_G_hat(mode, r):
+    """G^ = E G S^+ S in closed form for the explicit annihilators of IV A-C (E G's rows
+    are differences of G's rows, whose identity blocks cancel): two hands, position only:
+    [I 0; I 0; 0 0]; two hands, orientation only: [0 (r2 - r1)^x; 0 I; 0 I]; three
+    fingers, orientation only: [0 (r2 - r1)^x; 0 (r3 - r1)^x]. tests/test_kernels.py
+    compares them with E G S^+ S."""
+    if mode == E_TWO_HANDS_POSITION:
+        out = np.zeros((9, 6))
+        for i in range(3):
+            out[i, i] = 1.0
+            out[3 + i, i] = 1.0
+        return out
+    if mode == E_TWO_HANDS_ORIENTATION:
+        out = np.zeros((9, 6))
+        _skew_into(out, 0, 3, r[1] - r[0])
+        for i in range(3):
+            out[3 + i, 3 + i] = 1.0
+            out[6 + i, 3 + i] = 1.0
+        return out
+    out = np.zeros((6, 6))
+    _skew_into(out, 0, 3, r[1] - r[0])
+    _skew_into(out, 3, 3, r[2] - r[0])
+    return out
+
+
+@numba.njit(cache=True)
 def closed_chain_kernel(mode, J, Jdot_v, G, SpS, h, r, S_perp):
     """Eq. (10)-(11) as the controller uses them: (J^ = E J, E (h - Jdot qdot), G^ =
     E G S^+ S); the open chain (mode E_IDENTITY) without any product with E, the explicit
     forms of IV A-D (eq. 13 included) as row operations, the numerical E as a product."""
-    GS = _mm(G, SpS)
     b = (h - Jdot_v).reshape((-1, 1))
     if mode == E_IDENTITY:
-        return J, b[:, 0], GS, OK
+        return J, b[:, 0], _mm(G, SpS), OK
     if mode == E_TWO_HANDS_POSITION or mode == E_TWO_HANDS_ORIENTATION or \
             mode == E_FINGERS_ORIENTATION:
         return (_apply_explicit(mode, r, J), _apply_explicit(mode, r, b)[:, 0],
-                _apply_explicit(mode, r, GS), OK)
+                _explicit_G_hat(mode, r), OK)
+    GS = _mm(G, SpS)
     if mode == E_FINGERS_POSITION:
         order, r1, r2, al, be, ga, status = _fingers_position_params(r)
         if status != OK:
