@@ -25,6 +25,7 @@ import math
 import numba
 import numpy as np
 
+from systems.bushing_model import bushing_wrenches_kernel
 from systems.tree_kinematics import tree_kinematics_packed
 
 OK, NEEDS_REFERENCE = 0, 1
@@ -1001,3 +1002,37 @@ def pack_tick(mi, mf, est_dims, p_OC, R_OC, w_params, pi_dims, pi_params, ctrl_d
         o += size
     P_i = np.concatenate([np.array(header, np.int64)] + data)
     return P_i, np.concatenate(floats), o, slices
+
+
+@numba.njit(cache=True)
+def sensed_tick_kernel(x_plant, x_arm, pose_des, q_des, z, P_i, P_f, S_i, S_f, out, f, kin_s):
+    """tick_kernel preceded by the compiled bushing model (the noiseless, unfiltered hand
+    wrench sensor): f is measured from the plant state x_plant into `f`, then the tick runs
+    on it. S_i = [obj_q, obj_v, n, n_robot_state, n_mi, n_mf, robot_idx, mi, hand];
+    S_f = [mf, p_OC, R_OC, constants] (see pack_sensor)."""
+    obj_q, obj_v, n, nr, n_mi, n_mf = S_i[0], S_i[1], S_i[2], S_i[3], S_i[4], S_i[5]
+    robot_idx = S_i[6:6 + nr]
+    mi = S_i[6 + nr:6 + nr + n_mi]
+    hand = S_i[6 + nr + n_mi:6 + nr + n_mi + n]
+    mf = S_f[0:n_mf]
+    p_OC = S_f[n_mf:n_mf + 3 * n].reshape((n, 3))
+    R_OC = S_f[n_mf + 3 * n:n_mf + 12 * n].reshape((n, 3, 3))
+    constants = S_f[n_mf + 12 * n:n_mf + 24 * n].reshape((n, 12))
+    if not bushing_wrenches_kernel(x_plant, robot_idx, mi, mf, obj_q, obj_v, p_OC, R_OC,
+                                   constants, hand, kin_s, f):
+        return NEEDS_REFERENCE
+    for i in range(f.shape[0]):
+        if not np.isfinite(f[i]):
+            return NEEDS_REFERENCE
+    return tick_kernel(x_arm, f, pose_des, q_des, z, P_i, P_f, out)
+
+
+def pack_sensor(model):
+    """(S_i, S_f) for sensed_tick_kernel from a BushingWrenchModel."""
+    robot_idx, mi, mf, obj_q, obj_v, p_OC, R_OC, constants, hand = model.args
+    n = len(hand)
+    S_i = np.concatenate([[obj_q, obj_v, n, len(robot_idx), len(mi), len(mf)], robot_idx, mi,
+                          np.asarray(hand, np.int64)]).astype(np.int64)
+    S_f = np.concatenate([np.asarray(mf, float), np.ravel(p_OC), np.ravel(R_OC),
+                          np.ravel(constants)])
+    return S_i, S_f

@@ -106,6 +106,11 @@ class ControlStack(LeafSystem):
         if self.has_update:
             self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         self._packed = self._pack_tick_kernel()
+        self._m = m
+        self._sensed = None
+        if (self._packed is not None and sensor._model is not None
+                and not sensor.time_dependent and not sensor.filtered):
+            self._sensed = ck.pack_sensor(sensor._model) + (sensor._model.kin_size,)
         self._k = kinematics.contact_positions_output.size()
         self._tel_index = self._telemetry_index() if self._packed is not None else None
         self._tick = self.DeclareCacheEntry(
@@ -170,6 +175,10 @@ class ControlStack(LeafSystem):
         out = np.empty(size)
         if not ck.run(ck.tick_kernel, x, f, pose_des, q_des, z, P_i, P_f, out):
             return None
+        return self._wrap_tick(out, f, raw)
+
+    def _wrap_tick(self, out, f, raw):
+        P_i, P_f, size, slices, kin_layout, est_layout, n, n_pairs = self._packed
         (k0, k1), (e0, e1), (F0, F1), (p0, p1), (c0, c1) = slices
         p, R, J, Jdv, M, c, q, v = kin_layout
         kin = ArmKinematicsData.from_buffer(out[k0:k1], (q, v, p, R, J, Jdv, M, c))
@@ -211,6 +220,23 @@ class ControlStack(LeafSystem):
             [float(t.control.saturated)], t.kin.buffer[:self._k]]))
 
     def _calc_tick(self, context, value):
+        if self._sensed is not None:
+            # Noiseless, unfiltered sensor: sensing and the tick in one compiled call. A
+            # refusal (including a non-finite input, which reaches tau) takes the path below,
+            # which names the bad signal.
+            S_i, S_f, kin_size = self._sensed
+            z = (context.get_discrete_state(self._z).value() if self._z is not None
+                 else self._z0)
+            out = np.empty(self._packed[2])
+            f = np.empty(self._m)
+            if ck.run(ck.sensed_tick_kernel, self.plant_state_input.Eval(context),
+                      self.arm_state_input.Eval(context),
+                      self.object_pose_desired_input.Eval(context),
+                      self.joint_position_desired_input.Eval(context), z,
+                      self._packed[0], self._packed[1], S_i, S_f, out, f,
+                      np.empty(kin_size)):
+                value.set_value(self._wrap_tick(out, f, f))
+                return
         sensor = self._sensor
         x_plant = check_finite("plant_state", context, self.plant_state_input.Eval(context))
         raw = sensor.raw_at(x_plant, context.get_time(),
