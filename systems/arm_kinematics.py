@@ -31,7 +31,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
 from systems.closed_chain import HAND, num_constraints
-from systems.control_kernels import BufferBacked, kin_layout, kin_size, kin_views
+from systems.control_kernels import BufferBacked, kin_layout, kin_size
 from systems.faults import check_finite
 from systems.plant_scratch import declare_plant_scratch
 from systems.tree_kinematics import TreeKinematics, UnsupportedTree, drake_kinematics

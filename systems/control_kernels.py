@@ -52,12 +52,23 @@ def run(kernel, *args) -> bool:
         return False
 
 
+def kin_joints(n, m, size):
+    """The joint count nv with kin_size(n, m, nv) == size, or None (not such a buffer)."""
+    # size = nv^2 + (m + 3) nv + 12 n + m
+    b, c = m + 3, 12 * n + m - size
+    disc = b * b - 4 * c
+    if disc < 0:
+        return None
+    nv = (math.isqrt(disc) - b) // 2
+    return nv if nv > 0 and kin_size(n, m, nv) == size else None
+
+
 def kin_size(n, m, nv):
     return n * 12 + m * nv + m + nv * nv + 3 * nv
 
 
 def est_size(n, m):
-    return 12 + 9 * n + 6 * m + 6 + 4
+    return 22 + 9 * n + 6 * m  # R_NO, p_NO, r, G, ydot, v_rel, w_rel, quaternion
 
 
 def kin_layout(n, m, nv):
@@ -66,11 +77,6 @@ def kin_layout(n, m, nv):
 
 def est_layout(n, m):
     return _est_layout(n, m)
-
-
-def kin_views(buf, n, m, nv):
-    """(p, R, J, Jdot_v, M, c, q, v) views of a kinematics buffer."""
-    return [buf[a:b].reshape(shape) for a, b, shape in _kin_layout(n, m, nv)]
 
 
 def est_views(buf, n, m):
@@ -382,11 +388,11 @@ def _est_parts(est, n, m):
 
 
 @numba.njit(cache=True)
-def estimate_kernel(kin, est, dims, p_OC, R_OC):
+def estimate_kernel(kin, est, dims, nv, p_OC, R_OC):
     """ObjectStateEstimator.compute: pose from the contacts, eq. (19) and its residual.
-    dims = [n, m, nv, hand flags (n)]."""
-    n, m, nv = dims[0], dims[1], dims[2]
-    hand = dims[3:3 + n] != 0
+    dims = [n, m, hand flags (n)]; nv joints."""
+    n, m = dims[0], dims[1]
+    hand = dims[2:2 + n] != 0
     p, R, J, _, _, _, _, v = _kin_parts(kin, n, m, nv)
     R_NO, p_NO, r, G, ydot, v_rel, w_rel, quat = _est_parts(est, n, m)
     nh = 0
@@ -542,10 +548,12 @@ def wrench_on_object_kernel(F_A_A, R_NA, hand, f):
 
 
 @numba.njit(cache=True)
-def wrench_kernel(f, est, dims, params, out):
+def wrench_kernel(f, est, params, out):
     """WrenchEstimator's eq. (18), F = -G^T f - m [g; r_G x g], r_G = R_NO p_OG.
-    dims = [n, m]; params = [m, p_OG (3), g (3)]; out = F (6)."""
-    n, m = dims[0], dims[1]
+    params = [m, p_OG (3), g (3)]; out = F (6); the contact count follows from the
+    buffer sizes (est_size(n, m), m = len(f))."""
+    m = f.shape[0]
+    n = (est.shape[0] - 22 - 6 * m) // 9  # est_size(n, m) = 22 + 9 n + 6 m
     R = est[0:9].reshape((3, 3))
     G = est[12 + 3 * n:12 + 3 * n + 6 * m].reshape((m, 6))
     mass = params[0]
@@ -637,47 +645,16 @@ def _apply_fingers_position(order, r1, r2, al, be, ga, A):
 
 
 @numba.njit(cache=True)
-def annihilator_kernel(mode, G, r, S_perp):
-    """closed_chain.annihilator for the modes above; returns (E, status)."""
-    m = G.shape[0]
-    if mode == E_TWO_HANDS_ORIENTATION:
-        E = np.zeros((9, 12))
-        for k in range(3):
-            E[k, k], E[k, 6 + k] = 1.0, -1.0
-            E[3 + k, 3 + k] = 1.0
-            E[6 + k, 9 + k] = 1.0
-        return E, OK
-    if mode == E_TWO_HANDS_POSITION:
-        E = np.zeros((9, 12))
-        for k in range(3):
-            E[k, k] = 1.0
-            E[3 + k, 6 + k] = 1.0
-            E[6 + k, 3 + k], E[6 + k, 9 + k] = 1.0, -1.0
-        _skew_into(E, 0, 3, r[0])
-        _skew_into(E, 3, 9, r[1])
-        return E, OK
-    if mode == E_FINGERS_ORIENTATION:
-        E = np.zeros((6, 9))
-        for k in range(3):
-            E[k, k], E[k, 3 + k] = 1.0, -1.0
-            E[3 + k, k], E[3 + k, 6 + k] = 1.0, -1.0
-        return E, OK
-    if mode == E_NUMERICAL:
-        A = G @ S_perp
-        U, sv, _ = np.linalg.svd(A)
-        rank = 0
-        for s in sv:
-            if s > 1e-10 * max(sv[0], 1.0):
-                rank += 1
-        return U[:, rank:].T.copy(), OK
-    if mode == E_FINGERS_POSITION:
-        order, r1, r2, al, be, ga, status = _fingers_position_params(r)
-        E = np.zeros((6, 9))
-        if status != OK:
-            return E, status
-        E[:, :] = _apply_fingers_position(order, r1, r2, al, be, ga, np.eye(9))
-        return E, OK
-    return np.eye(m), OK
+def _numerical_annihilator(G, S_perp):
+    """closed_chain.annihilator_numerical: the rows of E are an orthonormal basis of the
+    left null space of G S_perp (the explicit forms are applied as row operations in
+    closed_chain_kernel, without forming E)."""
+    U, sv, _ = np.linalg.svd(G @ S_perp)
+    rank = 0
+    for s in sv:
+        if s > 1e-10 * max(sv[0], 1.0):
+            rank += 1
+    return U[:, rank:].T.copy()
 
 
 @numba.njit(cache=True)
@@ -788,8 +765,8 @@ def closed_chain_kernel(mode, J, Jdot_v, G, SpS, h, r, S_perp):
         return (_apply_fingers_position(order, r1, r2, al, be, ga, J),
                 _apply_fingers_position(order, r1, r2, al, be, ga, b)[:, 0],
                 _apply_fingers_position(order, r1, r2, al, be, ga, GS), OK)
-    E, status = annihilator_kernel(mode, G, r, S_perp)
-    return _mm(E, J), _mv(E, b[:, 0]), _mm(E, GS), status
+    E = _numerical_annihilator(G, S_perp)  # E_NUMERICAL
+    return _mm(E, J), _mv(E, b[:, 0]), _mm(E, GS), OK
 
 
 @numba.njit(cache=True)
@@ -958,11 +935,11 @@ def tick_kernel(x, f, pose_des, q_des, z, P_i, P_f, out):
     n = est_dims[0]
     p_OC = part_f(_TF_POC).reshape((n, 3))
     R_OC = part_f(_TF_ROC).reshape((n, 3, 3))
-    status = estimate_kernel(kin, est, est_dims, p_OC, R_OC)
+    status = estimate_kernel(kin, est, est_dims, q_des.shape[0], p_OC, R_OC)
     if status != OK:
         return status
     F = part_o(_TO_F)
-    wrench_kernel(f, est, est_dims[0:2], part_f(_TF_W), F)
+    wrench_kernel(f, est, part_f(_TF_W), F)
     pi_out = part_o(_TO_PI)
     status = interaction_kernel(f, est, part_i(_TI_PI), part_f(_TF_PI), z, pi_out)
     if status != OK:

@@ -111,7 +111,7 @@ class ControlStack(LeafSystem):
         if (self._packed is not None and sensor._model is not None
                 and not sensor.time_dependent and not sensor.filtered):
             self._sensed = ck.pack_sensor(sensor._model) + (sensor._model.kin_size,)
-        self._k = kinematics.contact_positions_output.size()
+        self._k = kinematics.contact_positions_output.size()  # contact positions, 3 n
         self._tel_index = self._telemetry_index() if self._packed is not None else None
         self._tick = self.DeclareCacheEntry(
             "one controller tick", ValueProducer(
@@ -136,8 +136,7 @@ class ControlStack(LeafSystem):
                                            lambda t: t.F)
         self.torque_saturated_output = port("torque_saturated", 1,
                                             lambda t: [float(t.control.saturated)])
-        k = kinematics.contact_positions_output.size()
-        self._k = k
+        k = self._k
         self.contact_positions_output = port("contact_positions", k,
                                              lambda t: t.kin.buffer[:k])
         # All of the above in one vector, for one logger instead of eight (each output
@@ -161,9 +160,7 @@ class ControlStack(LeafSystem):
         if kin._tree is None or not pi._use_kernel:
             return None
         n, m, nq = len(pi._types), est._m, self._nq
-        est_dims = est._dims.copy()
-        est_dims[2] = nq
-        packed = ck.pack_tick(kin._tree.mi, kin._tree.mf, est_dims, est._p_OC, est._R_OC,
+        packed = ck.pack_tick(kin._tree.mi, kin._tree.mf, est._dims, est._p_OC, est._R_OC,
                               w._params, pi._kernel_dims, pi._kernel_params,
                               ctrl._kernel_dims, ctrl._kernel_params, ck.kin_size(n, m, nq),
                               ck.est_size(n, m), len(pi.pairs), n, nq)

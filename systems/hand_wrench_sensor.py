@@ -140,15 +140,11 @@ class HandWrenchSensor(LeafSystem):
     def time_dependent(self) -> bool:
         return self._noisy
 
-    def raw(self, plant_context, time) -> np.ndarray:
-        """The sensor reading (true wrench plus bias and noise, unfiltered) at `time`, from
-        a plant context."""
-        return self._with_noise(self.true_wrench(plant_context), time)
-
     def raw_at(self, x, time, plant_context_at_x) -> np.ndarray:
-        """The same from the plant state x: the compiled model when there is one (and it
-        takes the sample), else Drake's calls on plant_context_at_x() (a callable, so the
-        scratch context is only set when needed)."""
+        """The sensor reading (true wrench plus bias and noise, unfiltered) at `time`, from
+        the plant state x: the compiled model when there is one (and it takes the sample),
+        else Drake's calls on plant_context_at_x() (a callable, so the scratch context is
+        only set when needed)."""
         f = self._model.wrenches(x) if self._model is not None else None
         if f is None:
             f = self.true_wrench(plant_context_at_x())

@@ -41,7 +41,7 @@ from systems.control_kernels import (
     est_size,
     est_views,
     estimate_kernel,
-    kin_size,
+    kin_joints,
     run,
 )
 from systems.rotations import midpoint_rotation
@@ -92,8 +92,7 @@ class ObjectStateEstimator(LeafSystem):
                 f"grasp model shapes p_OC {self._p_OC.shape}, R_OC {self._R_OC.shape}; "
                 f"expected ({n}, 3) and ({n}, 3, 3) for {n} contacts")
         self._m = num_constraints(self._types)
-        self._joint_counts = {}
-        self._dims = np.array([n, self._m, -1] + [t == HAND for t in self._types],
+        self._dims = np.array([n, self._m] + [t == HAND for t in self._types],
                               dtype=np.int64)
         self.arm_kinematics_input = self.DeclareAbstractInputPort(
             "arm_kinematics", AbstractValue.Make(ArmKinematicsData(*([None] * 8))))
@@ -122,22 +121,12 @@ class ObjectStateEstimator(LeafSystem):
         else (or when the kernel declines a sample) compute_reference."""
         buf = kin.buffer
         n = len(self._types)
-        if buf is not None and self._joints_of(buf.shape[0]) is not None:
+        nv = None if buf is None else kin_joints(n, self._m, buf.shape[0])
+        if nv is not None:
             est = np.empty(est_size(n, self._m))
-            self._dims[2] = self._joints_of(buf.shape[0])
-            if run(estimate_kernel, buf, est, self._dims, self._p_OC, self._R_OC):
+            if run(estimate_kernel, buf, est, self._dims, nv, self._p_OC, self._R_OC):
                 return GraspEstimate.from_buffer(est, est_layout(n, self._m))
         return self.compute_reference(kin)
-
-    def _joints_of(self, size):
-        """The joint count of a kinematics buffer of this size (None: not a kinematics
-        buffer for this grasp)."""
-        known = self._joint_counts
-        if size not in known:
-            n = len(self._types)
-            known[size] = next((nv for nv in range(1, 200)
-                                if kin_size(n, self._m, nv) == size), None)
-        return known[size]
 
     def compute_reference(self, kin: ArmKinematicsData) -> GraspEstimate:
         """The plain-numpy estimate (the readable reference the kernel is tested against)."""

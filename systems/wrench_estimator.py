@@ -20,7 +20,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from systems.control_kernels import est_size, wrench_kernel
+from systems.control_kernels import wrench_kernel
 from systems.object_state_estimator import GraspEstimate
 
 
@@ -40,8 +40,6 @@ class WrenchEstimator(LeafSystem):
         self._mass = float(object_mass_kg)
         self._p_OG = np.asarray(com_in_object_m, float)
         self._g = np.asarray(gravity, float)
-        self._n = None
-        self._m = int(num_constraints)
         self._params = np.concatenate([[self._mass], self._p_OG, self._g]).astype(float)
         self.hand_wrench_input = self.DeclareVectorInputPort(
             "hand_wrench_measured", num_constraints)
@@ -55,12 +53,8 @@ class WrenchEstimator(LeafSystem):
     def estimate(self, est, f) -> np.ndarray:
         """F of (18) for one sample (the kernel on a buffer-backed estimate)."""
         if est.buffer is not None:
-            if self._n is None:  # contacts, from the buffer size (est_size(n, m))
-                n = (est.buffer.shape[0] - est_size(0, self._m)) // 9
-                self._dims = np.array([n, self._m], dtype=np.int64)
-                self._n = n
             out = np.empty(6)
-            wrench_kernel(f, est.buffer, self._dims, self._params, out)
+            wrench_kernel(f, est.buffer, self._params, out)
             return out
         return external_wrench(est.G, f, self._mass, est.R_NO @ self._p_OG, self._g)
 
