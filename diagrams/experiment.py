@@ -315,7 +315,19 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
 
     diagram = builder.Build()
     diagram.set_name("object_impedance_experiment")
-    return Experiment(
+    exp = Experiment(
         diagram=diagram, world=world, controller_plant=controller_plant, loggers=loggers,
         systems=systems,
         scenario=scenario, q0=q0, q_target=q_target, joint_names=joint_names)
+    _warm_up(exp, signals["joint_torque_commanded"])
+    return exp
+
+
+def _warm_up(exp: Experiment, torque_port):
+    """Evaluates one tick at the initial state, so that the compiled kernels it calls are
+    compiled (the first time on a machine, about 30 s; loaded from numba's on-disk cache
+    afterwards) while the diagram is built, not inside the first simulated steps where
+    they would count as simulation wall time."""
+    context = exp.diagram.CreateDefaultContext()
+    exp.initialize(context)
+    torque_port.Eval(torque_port.get_system().GetMyContextFromRoot(context))
