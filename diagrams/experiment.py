@@ -1,4 +1,5 @@
-"""The whole experiment as one Drake diagram, built from a Scenario (STYLE pattern 8).
+"""The whole experiment as Drake systems added to a DiagramBuilder, from a Scenario
+(STYLE patterns 8 and 14).
 
     plant (arms + object + bushings) --state--> hand_wrench_sensor --f--+
           |                                                              |
@@ -11,16 +12,23 @@
 
 The controller side reads only the arm state and the hand wrenches; the object's true state
 goes to the loggers only.
+
+`add_experiment(builder, scenario)` adds all of it to a builder the caller owns and returns
+an `Experiment` with every system and every logged signal's output port, so a system of the
+caller's own can be connected to any signal (README "Use from Python"). `build_diagram`
+builds the experiment alone into its own diagram. Both are sequences of small `_add_...`
+steps, one per part of the diagram.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     LogVectorOutput,
@@ -29,93 +37,94 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from diagrams.controller import (
+    ADD_STACK,
+    LOGGED_SIGNALS,
+    Stack,
+    add_measured_arm_state,
+    impedance_gains,
+    make_controller_systems,
+)
 from diagrams.plant import (
-    GRAVITY,
+    WorldHandles,
     add_plant,
     grasp_model,
     joint_position_vector,
     make_controller_plant,
+    object_grasp_model,
+    robot_joint_names,
     set_initial_state,
 )
-from diagrams.scenario import Scenario, as_matrix
-from systems.arm_kinematics import ArmKinematics
-from systems.closed_chain import task_selection
-from systems.closed_chain_impedance_controller import (
-    ClosedChainImpedanceController,
-    ImpedanceGains,
-)
+from diagrams.scenario import Scenario
 from systems.external_wrench_source import ExternalWrenchSource
-from systems.hand_wrench_sensor import HandWrenchSensor
-from systems.interaction_force_pi import InteractionForcePI
-from systems.object_state_estimator import ObjectStateEstimator
+
+# impedance_gains, object_grasp_model and LOGGED_SIGNALS are re-exported (they lived here).
+__all__ = ["Experiment", "add_experiment", "build_diagram", "impedance_gains",
+           "object_grasp_model", "LOGGED_SIGNALS", "SlicedLogger"]
 
 
 @dataclass
 class Experiment:
-    diagram: object
-    world: object
+    """Handles to one experiment inside a diagram (returned by `add_experiment` and
+    `build_diagram`).
+
+    - ``systems``: name -> system. The controller's components ``arm_kinematics``,
+      ``hand_wrench_sensor``, ``estimator`` (the object state estimator),
+      ``wrench_estimator``, ``interaction_force_pi``, ``controller``; with
+      ``controller_stack: fused`` also ``control_stack``, the one system in the diagram that
+      runs those six computations (the six are then not in the diagram themselves). Also the
+      sources ``joint_position_desired``, ``object_pose_desired`` and, when the scenario has
+      them, ``joint_state_sensor``, ``torque_zero_order_hold``, ``external_wrench``.
+    - ``ports``: every logged signal's OutputPort, keyed exactly like log.npz (README "What
+      a run produces"; ``t`` and the derived ``internal_wrench_other`` are not ports).
+    - ``loggers``: the same keys -> the VectorLogSink (or its slice) that logs the signal;
+      `diagrams.run.collect_log(exp, root_context)` reads them all.
+    - ``world``: the simulated plant and its handles; ``controller_plant``: the controller's
+      own arm-only plant; ``q0``, ``q_target``: the initial and target joint positions
+      (rad); ``joint_names``: the robot's joints in that order.
+    - ``diagram``: the Diagram `build_diagram` built, or None after `add_experiment`
+      (the caller builds its own).
+    """
+
+    world: WorldHandles
     controller_plant: MultibodyPlant
-    loggers: dict
     systems: dict
+    ports: dict
+    loggers: dict
     scenario: Scenario
     q0: np.ndarray
     q_target: np.ndarray
     joint_names: list
+    diagram: Diagram | None = None
+    _warmed_up: bool = field(default=False, init=False, repr=False)
 
-    def initialize(self, context):
-        """Sets the true object mass and the initial state in a diagram context."""
+    def initialize(self, root_context):
+        """Sets the experiment's initial state in `root_context`, the context of the ROOT
+        diagram (whatever diagram the caller built around the experiment): the true object
+        mass (`object_mass_kg`) and the initial joint angles and object pose
+        (`initial_state`, zero velocities). Call it after creating the context and before
+        simulating: the default context has the object at the origin of the world, and the
+        run then fails within a few milliseconds with a non-finite signal.
+
+        The first call also evaluates one controller tick on a copy of the context, so that
+        the compiled kernels are compiled (the first time on a machine) or loaded from
+        numba's on-disk cache now rather than inside the first simulated steps, where they
+        would count as simulation wall time. `root_context` itself is left untouched by it.
+        """
         plant = self.world.plant
-        pc = plant.GetMyMutableContextFromRoot(context)
+        plant_context = plant.GetMyMutableContextFromRoot(root_context)
         if self.scenario.object_mass_kg is not None:
-            self.world.object_body.SetMass(pc, float(self.scenario.object_mass_kg))
-        set_initial_state(self.world, pc, self.scenario.initial_state)
+            self.world.object_body.SetMass(plant_context, float(self.scenario.object_mass_kg))
+        set_initial_state(self.world, plant_context, self.scenario.initial_state)
+        if not self._warmed_up:
+            self._warm_up(root_context)
 
-
-def object_grasp_model(plant: MultibodyPlant, grasp, context=None):
-    """(p_OC, R_OC): the object's contact frames in its body frame, from the object model.
-    This is the controller's model of where it holds the object."""
-    context = context or plant.CreateDefaultContext()
-    body = plant.GetBodyByName(grasp.object_body)
-    p, R = [], []
-    for name in grasp.object_contact_frames:
-        X_BC = plant.GetFrameByName(name).CalcPose(context, body.body_frame())
-        p.append(X_BC.translation())
-        R.append(X_BC.rotation().matrix())
-    return np.array(p), np.array(R)
-
-
-def impedance_gains(scenario: Scenario, joint_names) -> ImpedanceGains:
-    g = scenario.gains
-    n = len(joint_names)
-
-    def joint_diag(values: dict, default=0.0):
-        d = np.full(n, float(default))
-        for name, v in values.items():
-            if name not in joint_names:
-                raise ValueError(f"unknown joint {name!r}; the robot has joints {joint_names}")
-            d[joint_names.index(name)] = float(v)
-        return np.diag(d)
-
-    M_j = None if g.M_j == "M" else joint_diag(g.M_j_diagonal)
-    return ImpedanceGains(
-        M_o=as_matrix(g.M_o, "gains.M_o"), B_o=as_matrix(g.B_o, "gains.B_o"),
-        K_o=as_matrix(g.K_o, "gains.K_o"), F_star=np.asarray(g.F_star, float),
-        B_j=joint_diag(g.B_j, g.B_j_all), K_j=joint_diag(g.K_j), M_j=M_j)
-
-
-def _step_source(builder, name, before, after, t_step):
-    if t_step <= 0.0:
-        return builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(after, float)))
-    traj = PiecewisePolynomial.ZeroOrderHold(
-        [0.0, t_step, t_step + 1.0], np.column_stack([before, after, after]))
-    return builder.AddNamedSystem(name, TrajectorySource(traj))
-
-
-# The controller-side signals the experiment logs (port names of the systems that make
-# them, and of ControlStack).
-LOGGED_SIGNALS = ("object_pose_estimated", "object_velocity_estimated", "hand_wrench_measured",
-                  "interaction_force_measured", "object_external_wrench_estimated",
-                  "joint_torque_commanded", "torque_saturated", "contact_positions")
+    def _warm_up(self, root_context):
+        """One tick of the torque at the initial state, on a copy of `root_context`."""
+        context = root_context.Clone()
+        torque = self.ports["joint_torque_commanded"]
+        torque.Eval(torque.get_system().GetMyContextFromRoot(context))
+        self._warmed_up = True
 
 
 class SlicedLogger:
@@ -126,6 +135,7 @@ class SlicedLogger:
         self._logger, self._a, self._b = logger, a, b
 
     def FindLog(self, context):
+        """The slice of the sink's log in `context` (the root diagram's context)."""
         return _SlicedLog(self._logger.FindLog(context), self._a, self._b)
 
 
@@ -143,119 +153,56 @@ class _SlicedLog:
         return self._log.num_samples()
 
 
-def _named(name, system):
-    system.set_name(name)
-    return system
-
-
-def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
+def _add_world(builder, scenario: Scenario):
+    """The simulated plant (named "plant"), the controller's arm-only plant and the robot's
+    joint names."""
     grasp = grasp_model(scenario.grasp)
-    builder = DiagramBuilder()
     world = add_plant(builder, grasp, scenario.bushing, scenario.plant)
-    plant = world.plant
-    plant.set_name("plant")
+    world.plant.set_name("plant")
     controller_plant = make_controller_plant(grasp)
-    from diagrams.plant import robot_joint_names
+    robot = controller_plant.GetModelInstanceByName(
+        world.plant.GetModelInstanceName(world.robot))
+    return world, controller_plant, robot_joint_names(controller_plant, robot)
 
-    joint_names = robot_joint_names(controller_plant, controller_plant.GetModelInstanceByName(
-        plant.GetModelInstanceName(world.robot)))
-    nq = len(joint_names)
-    period = scenario.controller_period_s
-    types = grasp.contact_types
 
-    kin = _named("arm_kinematics", ArmKinematics(
-        controller_plant, grasp.robot_contact_frames, types))
-    sensor = _named("hand_wrench_sensor", HandWrenchSensor(
-        plant, world.bushings, types, scenario.sensor_noise, period, controller_plant))
-    p_OC, R_OC = object_grasp_model(plant, grasp)
-    estimator = _named("object_state_estimator",
-                                       ObjectStateEstimator(p_OC, R_OC, types))
-    true_mass = (scenario.object_mass_kg if scenario.object_mass_kg is not None
-                 else world.object_body.default_mass())
-    believed_mass = (scenario.controller_object_mass_kg
-                     if scenario.controller_object_mass_kg is not None else true_mass)
-    from systems.wrench_estimator import WrenchEstimator
+def _step_source(builder, name, before, after, t_step):
+    """A source of `before` until t_step, `after` from then on (constant if t_step <= 0)."""
+    if t_step <= 0.0:
+        return builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(after, float)))
+    traj = PiecewisePolynomial.ZeroOrderHold(
+        [0.0, t_step, t_step + 1.0], np.column_stack([before, after, after]))
+    return builder.AddNamedSystem(name, TrajectorySource(traj))
 
-    wrench_est = _named("wrench_estimator", WrenchEstimator(
-        sensor.hand_wrench_output.size(), believed_mass,
-        world.object_body.default_com(), GRAVITY))
-    g = scenario.gains
-    pi = _named("interaction_force_pi", InteractionForcePI(
-        types, scenario.interaction_force_target_N, g.k_P, g.k_I, g.integral_limit_N_s,
-        period, scenario.internal_wrench))
-    task = task_selection(scenario.task, scenario.selection_matrix or None)
-    controller = _named("controller", ClosedChainImpedanceController(
-        scenario.grasp, task, impedance_gains(scenario, joint_names), nq,
-        scenario.annihilator, scenario.projector, scenario.primary_damping,
-        scenario.torque_limit_N_m))
 
-    robot_state = plant.get_state_output_port(world.robot)
-    measured_state = robot_state
-    if scenario.sensor_noise.joint_velocity_std_rad_per_s > 0:
-        from systems.joint_state_sensor import JointStateSensor
-
-        joint_sensor = builder.AddNamedSystem("joint_state_sensor", JointStateSensor(
-            nq, scenario.sensor_noise.joint_velocity_std_rad_per_s,
-            scenario.sensor_noise.seed, period))
-        builder.Connect(robot_state, joint_sensor.arm_state_input)
-        measured_state = joint_sensor.arm_state_output
-    systems = dict(arm_kinematics=kin, hand_wrench_sensor=sensor, estimator=estimator,
-                   wrench_estimator=wrench_est, interaction_force_pi=pi, controller=controller)
-    if scenario.controller_stack == "fused":
-        from systems.control_stack import ControlStack
-
-        stack = builder.AddNamedSystem("control_stack", ControlStack(
-            plant, controller_plant, sensor, kin, estimator, wrench_est, pi, controller,
-            period))
-        systems["control_stack"] = stack
-        builder.Connect(plant.get_state_output_port(), stack.plant_state_input)
-        builder.Connect(measured_state, stack.arm_state_input)
-        signals = {name: stack.GetOutputPort(name) for name in LOGGED_SIGNALS}
-        joint_desired_input = stack.joint_position_desired_input
-        object_desired_input = stack.object_pose_desired_input
-    else:
-        for system in systems.values():
-            builder.AddSystem(system)
-        builder.Connect(measured_state, kin.arm_state_input)
-        builder.Connect(plant.get_state_output_port(), sensor.plant_state_input)
-        builder.Connect(kin.arm_kinematics_output, estimator.arm_kinematics_input)
-        builder.Connect(sensor.hand_wrench_output, wrench_est.hand_wrench_input)
-        builder.Connect(estimator.grasp_estimate_output, wrench_est.grasp_estimate_input)
-        builder.Connect(sensor.hand_wrench_output, pi.hand_wrench_input)
-        builder.Connect(estimator.grasp_estimate_output, pi.grasp_estimate_input)
-        builder.Connect(kin.arm_kinematics_output, controller.arm_kinematics_input)
-        builder.Connect(estimator.grasp_estimate_output, controller.grasp_estimate_input)
-        builder.Connect(wrench_est.external_wrench_output, controller.external_wrench_input)
-        builder.Connect(sensor.hand_wrench_output, controller.hand_wrench_input)
-        builder.Connect(pi.relative_acceleration_output,
-                        controller.relative_acceleration_input)
-        builder.Connect(pi.relative_angular_acceleration_output,
-                        controller.relative_angular_acceleration_input)
-        owner = dict(object_pose_estimated=estimator, object_velocity_estimated=estimator,
-                     hand_wrench_measured=sensor, interaction_force_measured=pi,
-                     object_external_wrench_estimated=wrench_est,
-                     joint_torque_commanded=controller, torque_saturated=controller,
-                     contact_positions=kin)
-        signals = {name: owner[name].GetOutputPort(name) for name in LOGGED_SIGNALS}
-        joint_desired_input = controller.joint_position_desired_input
-        object_desired_input = controller.object_pose_desired_input
-
-    # Targets. q* and y* start at the initial configuration and its estimated object pose
-    # (from the controller's model, not the true object) and step as the scenario says.
-    q0 = joint_position_vector(controller_plant, controller_plant.GetModelInstanceByName(
-        plant.GetModelInstanceName(world.robot)), scenario.initial_state.joint_positions_deg)
+def _joint_targets(scenario: Scenario, world: WorldHandles, controller_plant, joint_names):
+    """(q0, q*): the initial joint positions and the targets that step in (rad)."""
+    robot = controller_plant.GetModelInstanceByName(
+        world.plant.GetModelInstanceName(world.robot))
+    q0 = joint_position_vector(controller_plant, robot,
+                               scenario.initial_state.joint_positions_deg)
     q_target = q0.copy()
     for name, deg in scenario.joint_targets_deg.items():
         if name not in joint_names:
             raise ValueError(f"unknown joint {name!r} in joint_targets_deg; "
                              f"the robot has joints {joint_names}")
         q_target[joint_names.index(name)] = np.deg2rad(deg)
+    return q0, q_target
+
+
+def _add_joint_reference(builder, scenario: Scenario, q0, q_target, stack: Stack):
+    """q*: q0, stepping to the targets at joint_target_time_s."""
     joint_ref = _step_source(builder, "joint_position_desired", q0, q_target,
                              scenario.joint_target_time_s)
-    builder.Connect(joint_ref.get_output_port(), joint_desired_input)
+    builder.Connect(joint_ref.get_output_port(), stack.joint_position_desired)
+    return joint_ref
 
+
+def _add_object_reference(builder, scenario: Scenario, systems: dict, q0, stack: Stack):
+    """y*: the object pose the controller estimates at q0 (its model, not the true object),
+    stepping by object_reference_step if the scenario has one."""
+    kin, estimator = systems["arm_kinematics"], systems["estimator"]
     kin_context = kin.CreateDefaultContext()
-    kin.arm_state_input.FixValue(kin_context, np.concatenate([q0, np.zeros(nq)]))
+    kin.arm_state_input.FixValue(kin_context, np.concatenate([q0, np.zeros(len(q0))]))
     est0 = estimator.compute(kin.arm_kinematics_output.Eval(kin_context))
     pose0 = np.concatenate([est0.p_NO, RotationMatrix(est0.R_NO).ToQuaternion().wxyz()])
     pose1 = pose0.copy()
@@ -267,67 +214,125 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
                                 RotationMatrix(R1).ToQuaternion().wxyz()])
     object_ref = _step_source(builder, "object_pose_desired", pose0, pose1,
                               step.time_s if step is not None else 0.0)
-    builder.Connect(object_ref.get_output_port(), object_desired_input)
+    builder.Connect(object_ref.get_output_port(), stack.object_pose_desired)
+    return object_ref
 
-    # The controller samples at its own rate; a discrete plant whose step equals the
-    # controller period samples it exactly once per step, so no hold is needed then.
-    torque = signals["joint_torque_commanded"]
-    plant_step = scenario.plant.time_step
-    if not np.isclose(plant_step, period, rtol=1e-9, atol=0.0):
-        zoh = builder.AddNamedSystem("torque_zero_order_hold", ZeroOrderHold(period, nq))
+
+def _connect_torque(builder, scenario: Scenario, world: WorldHandles, torque: OutputPort,
+                    systems: dict):
+    """tau to the plant's actuation. The controller samples at its own rate; a discrete
+    plant whose step equals the controller period samples it exactly once per step, so a
+    zero-order hold is inserted only when the two differ."""
+    period = scenario.controller_period_s
+    if not np.isclose(scenario.plant.time_step, period, rtol=1e-9, atol=0.0):
+        zoh = builder.AddNamedSystem("torque_zero_order_hold",
+                                     ZeroOrderHold(period, torque.size()))
         builder.Connect(torque, zoh.get_input_port())
+        systems["torque_zero_order_hold"] = zoh
         torque = zoh.get_output_port()
-    builder.Connect(torque, plant.get_actuation_input_port(world.robot))
+    builder.Connect(torque, world.plant.get_actuation_input_port(world.robot))
 
-    if scenario.external_wrench is not None:
-        w = scenario.external_wrench
-        push = builder.AddNamedSystem("external_wrench", ExternalWrenchSource(
-            plant, world.object_body, w.wrench, w.start_time_s, w.duration_s, w.frame))
-        builder.Connect(plant.get_state_output_port(), push.plant_state_input)
-        builder.Connect(push.wrench_output, plant.get_applied_spatial_force_input_port())
 
-    log_period = scenario.output.log_period_s or period
-    loggers = {}
+def _add_external_wrench(builder, scenario: Scenario, world: WorldHandles, systems: dict):
+    """The scenario's push on the object (`external_wrench`), if any."""
+    w = scenario.external_wrench
+    if w is None:
+        return
+    plant = world.plant
+    push = builder.AddNamedSystem("external_wrench", ExternalWrenchSource(
+        plant, world.object_body, w.wrench, w.start_time_s, w.duration_s, w.frame))
+    builder.Connect(plant.get_state_output_port(), push.plant_state_input)
+    builder.Connect(push.wrench_output, plant.get_applied_spatial_force_input_port())
+    systems["external_wrench"] = push
+
+
+def _logged_ports(world: WorldHandles, joint_ref, object_ref, stack: Stack) -> dict:
+    """log.npz key -> the OutputPort whose value is logged under it."""
+    plant = world.plant
+    ports = {"arm_state": plant.get_state_output_port(world.robot),
+             "joint_position_desired": joint_ref.get_output_port(),
+             "object_state_true": plant.get_state_output_port(world.object_instance),
+             "object_pose_desired": object_ref.get_output_port()}
+    ports.update(stack.signals)
+    return ports
+
+
+def _add_loggers(builder, scenario: Scenario, ports: dict, stack: Stack) -> dict:
+    """A LogVectorOutput per logged signal, at the controller rate (or output.log_period_s);
+    the fused stack's signals through one logger of its telemetry vector, sliced."""
+    period = scenario.output.log_period_s or scenario.controller_period_s
 
     def log(name, port):
-        logger = LogVectorOutput(port, builder, log_period)
+        logger = LogVectorOutput(port, builder, period)
         logger.set_name(f"log_{name}")
-        loggers[name] = logger
+        return logger
 
-    log("arm_state", robot_state)
-    log("joint_position_desired", joint_ref.get_output_port())
-    log("object_state_true", plant.get_state_output_port(world.object_instance))
-    log("object_pose_desired", object_ref.get_output_port())
-    if scenario.controller_stack == "fused":
-        log("telemetry", stack.telemetry_output)
-        telemetry = loggers.pop("telemetry")
-        for name, (a, b) in stack.telemetry_slices.items():
+    own = [n for n in ports if n not in LOGGED_SIGNALS]
+    loggers = {name: log(name, ports[name]) for name in own}
+    if stack.telemetry is not None:
+        telemetry = log("telemetry", stack.telemetry.telemetry_output)
+        for name, (a, b) in stack.telemetry.telemetry_slices.items():
             loggers[name] = SlicedLogger(telemetry, a, b)
     else:
-        for name in LOGGED_SIGNALS:
-            log(name, signals[name])
+        loggers.update({name: log(name, ports[name]) for name in LOGGED_SIGNALS})
+    return loggers
 
-    if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
-        MeshcatVisualizer.AddToBuilder(builder, world.scene_graph, meshcat,
-                                       MeshcatVisualizerParams(publish_period=1 / 60))
+def _add_visualizer(builder, world: WorldHandles, meshcat):
+    """Meshcat at 60 Hz, if a Meshcat is given."""
+    if meshcat is None:
+        return
+    MeshcatVisualizer.AddToBuilder(builder, world.scene_graph, meshcat,
+                                   MeshcatVisualizerParams(publish_period=1 / 60))
 
-    diagram = builder.Build()
-    diagram.set_name("object_impedance_experiment")
-    exp = Experiment(
-        diagram=diagram, world=world, controller_plant=controller_plant, loggers=loggers,
-        systems=systems,
-        scenario=scenario, q0=q0, q_target=q_target, joint_names=joint_names)
-    _warm_up(exp, signals["joint_torque_commanded"])
+
+def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None) -> Experiment:
+    """Adds the experiment to `builder`, a DiagramBuilder the caller owns, without building
+    it: the plant (arms, object, bushings) and its scene graph, the controller systems
+    (`controller_stack`: modular or fused), the references q* and y*, the scenario's push
+    and torque hold, a logger per signal, and Meshcat if given.
+
+    Returns the Experiment: connect systems of your own to ``exp.ports[name]`` (the logged
+    signals, keyed like log.npz), build, create the root context and call
+    ``exp.initialize(root_context)`` before simulating. Every system is named, so two
+    experiments cannot share one builder. The scenario should have passed
+    `diagrams.validation.validate` (`load_runs` does it).
+    """
+    world, controller_plant, joint_names = _add_world(builder, scenario)
+    systems = make_controller_systems(scenario, world, controller_plant, joint_names)
+    measured_state = add_measured_arm_state(builder, scenario, world, len(joint_names),
+                                             systems)
+    stack = ADD_STACK[scenario.controller_stack](builder, scenario, world, controller_plant,
+                                                  systems, measured_state)
+    q0, q_target = _joint_targets(scenario, world, controller_plant, joint_names)
+    joint_ref = _add_joint_reference(builder, scenario, q0, q_target, stack)
+    object_ref = _add_object_reference(builder, scenario, systems, q0, stack)
+    systems.update(joint_position_desired=joint_ref, object_pose_desired=object_ref)
+    _connect_torque(builder, scenario, world, stack.signals["joint_torque_commanded"], systems)
+    _add_external_wrench(builder, scenario, world, systems)
+    ports = _logged_ports(world, joint_ref, object_ref, stack)
+    loggers = _add_loggers(builder, scenario, ports, stack)
+    _add_visualizer(builder, world, meshcat)
+    return Experiment(world=world, controller_plant=controller_plant, systems=systems,
+                      ports=ports, loggers=loggers, scenario=scenario, q0=q0,
+                      q_target=q_target, joint_names=joint_names)
+
+
+def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
+    """The experiment alone in a diagram of its own (`add_experiment` into a fresh builder,
+    built, named "object_impedance_experiment"), its kernels warmed up. Returns the
+    Experiment with ``diagram`` set; simulate it as
+
+        exp = build_diagram(scenario)
+        simulator = Simulator(exp.diagram)
+        exp.initialize(simulator.get_mutable_context())
+        simulator.AdvanceTo(1.0)
+
+    or run it with `diagrams.run.simulate(scenario)`, which also collects the logs and the
+    summary."""
+    builder = DiagramBuilder()
+    exp = add_experiment(builder, scenario, meshcat)
+    exp.diagram = builder.Build()
+    exp.diagram.set_name("object_impedance_experiment")
+    exp.initialize(exp.diagram.CreateDefaultContext())  # the warm-up tick, while building
     return exp
-
-
-def _warm_up(exp: Experiment, torque_port):
-    """Evaluates one tick at the initial state, so that the compiled kernels it calls are
-    compiled (the first time on a machine, about 30 s; loaded from numba's on-disk cache
-    afterwards) while the diagram is built, not inside the first simulated steps where
-    they would count as simulation wall time."""
-    context = exp.diagram.CreateDefaultContext()
-    exp.initialize(context)
-    torque_port.Eval(torque_port.get_system().GetMyContextFromRoot(context))

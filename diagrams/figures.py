@@ -12,8 +12,8 @@ import numpy as np  # noqa: E402
 from pydrake.math import RollPitchYaw  # noqa: E402
 
 from diagrams.response import response_axes, second_order_step  # noqa: E402
-from diagrams.run import internal_other  # noqa: E402
-from systems.rotations import quaternion_to_matrix  # noqa: E402
+from diagrams.metrics import internal_other  # noqa: E402
+from systems.math.so3 import quaternion_to_matrix  # noqa: E402
 
 
 def _euler_deg(quats):

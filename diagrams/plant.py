@@ -68,6 +68,7 @@ GRASP_MODELS = {TWO_HANDS.name: TWO_HANDS, THREE_FINGERS.name: THREE_FINGERS}
 
 
 def grasp_model(name: str) -> GraspModel:
+    """The GraspModel of a scenario's `grasp` name (`two_hands` or `three_fingers`)."""
     if name not in GRASP_MODELS:
         raise ValueError(f"unknown grasp {name!r}; expected one of {sorted(GRASP_MODELS)}")
     return GRASP_MODELS[name]
@@ -120,6 +121,19 @@ def add_plant(builder, grasp: GraspModel = TWO_HANDS, bushing: BushingParams | N
                         plant.GetBodyByName(grasp.object_body, obj), bushings)
 
 
+def object_grasp_model(plant: MultibodyPlant, grasp: GraspModel, context=None):
+    """(p_OC, R_OC): the object's contact frames in its body frame, from the object model.
+    This is the controller's model of where it holds the object."""
+    context = context or plant.CreateDefaultContext()
+    body = plant.GetBodyByName(grasp.object_body)
+    p, R = [], []
+    for name in grasp.object_contact_frames:
+        X_BC = plant.GetFrameByName(name).CalcPose(context, body.body_frame())
+        p.append(X_BC.translation())
+        R.append(X_BC.rotation().matrix())
+    return np.array(p), np.array(R)
+
+
 def object_model_mass(grasp_name: str) -> float:
     """The object's mass in its model file (kg)."""
     model = grasp_model(grasp_name)
@@ -166,12 +180,14 @@ def joint_position_vector(plant: MultibodyPlant, model_instance, values_deg: dic
 
 
 def robot_joint_names(plant: MultibodyPlant, model_instance) -> list[str]:
+    """The names of the robot's one-DOF joints, in the order of its positions."""
     joints = [plant.get_joint(j) for j in plant.GetJointIndices(model_instance)]
     joints = [j for j in joints if j.num_positions() == 1]
     return [j.name() for j in sorted(joints, key=lambda j: j.position_start())]
 
 
 def object_pose(initial: InitialState) -> RigidTransform:
+    """X_WO of the initial object pose (before the weight preload)."""
     return RigidTransform(
         RollPitchYaw(np.deg2rad(initial.object_rpy_deg)),
         np.asarray(initial.object_position_m, float),

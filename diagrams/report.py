@@ -3,6 +3,7 @@
 import pathlib
 import sys
 
+from diagrams.figures import fig_internal_comparison, fig_joint_angles
 from diagrams.files import atomic_path
 from diagrams.run import simulate, write_results
 
@@ -55,13 +56,9 @@ def run_many(runs, out: pathlib.Path, replay=True, progress=True) -> int:
             status = 1
     # The paper's Fig. 4 shows the full-pose comparison beside the position-only run.
     if "paper_position_only" in results and "paper_full_pose" in results:
-        from diagrams.figures import fig_joint_angles
-
         with atomic_path(out / "paper_position_only" / "fig4_joint_angles.png") as tmp:
             fig_joint_angles(results["paper_position_only"], tmp, results["paper_full_pose"])
     if "paper_position_only_60s" in results and "paper_position_only_internal_wrench" in results:
-        from diagrams.figures import fig_internal_comparison
-
         folder = out / "paper_position_only_internal_wrench"
         with atomic_path(folder / "fig_internal_wrench_comparison.png") as tmp:
             fig_internal_comparison(results["paper_position_only_60s"],

@@ -9,7 +9,6 @@ a folder that looks finished.
 from __future__ import annotations
 
 import json
-import math
 import os
 import pathlib
 import shutil
@@ -20,21 +19,12 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import Simulator
 
+from diagrams.figures import make_all as make_figures
 from diagrams.experiment import Experiment, build_diagram
-from diagrams.response import response_metrics
+from diagrams.metrics import internal_other_coordinates, speed_limit_violation, summarize
 from diagrams.scenario import Scenario
-from systems.rotations import quaternion_to_matrix
-from systems.closed_chain import (
-    contact_pairs,
-    grasp_matrix,
-    interaction_forces,
-    internal_other_basis,
-    split_contacts,
-    squeeze_directions,
-)
 
 LOG_KEYS_DOC = {
     "t": "controller-tick sample times (s), shared by every signal below",
@@ -150,140 +140,6 @@ def collect_log(exp: Experiment, context) -> dict:
     return out
 
 
-MAX_SPEED = 20.0  # rad/s: ten times anything these tasks command
-
-
-def speed_limit_violation(exp: Experiment, log: dict) -> str:
-    nq = len(exp.joint_names)
-    speeds = np.abs(log["arm_state"][:, nq:])
-    if speeds.size and speeds.max() > MAX_SPEED:
-        k = int(np.argmax(speeds.max(axis=1) > MAX_SPEED))
-        return (f"joint speed above {MAX_SPEED:g} rad/s at t = {log['t'][k]:.4f} s "
-                "(unstable: check the controller rate, time step and bushing parameters)")
-    return ""
-
-
-def internal_other(exp: Experiment, log: dict, stride: int = 1) -> np.ndarray:
-    """Per sample, the largest |component| (N or N m, per contact) of the internal wrench
-    other than the squeeze: closed_chain.internal_other_components, batched over samples."""
-    types = exp.world.grasp.contact_types
-    n = len(types)
-    pairs = contact_pairs(n)
-    idx = np.arange(0, len(log["t"]), stride)
-    p = log["contact_positions"][idx].reshape(len(idx), n, 3)
-    r = p - log["object_pose_estimated"][idx, None, :3]
-    f = log["hand_wrench_measured"][idx]
-    G = np.stack([grasp_matrix(ri, types) for ri in r])  # (N, m, 6)
-    Gt = np.swapaxes(G, 1, 2)
-    f_int = f - (G @ np.linalg.solve(Gt @ G, Gt @ f[..., None]))[..., 0]
-    i, j = np.array(pairs).T
-    u = p[:, j] - p[:, i]
-    u /= np.linalg.norm(u, axis=2, keepdims=True)
-    s = np.stack([squeeze_directions(uk, pairs, types) for uk in u])  # (N, pairs, m)
-    ss = s @ np.swapaxes(s, 1, 2)
-    coeff = np.linalg.solve(ss, (s @ f_int[..., None]))
-    other = f_int - (np.swapaxes(s, 1, 2) @ coeff)[..., 0]
-    return np.abs(other).max(axis=1)
-
-
-def internal_other_coordinates(exp: Experiment, log: dict):
-    """O^T f per sample (None when the grasp has no internal direction beside the
-    squeezes): what the internal-wrench PI regulates, computed from the logs so that runs
-    without the option pay nothing per tick."""
-    types = exp.world.grasp.contact_types
-    n = len(types)
-    pairs = contact_pairs(n)
-    m = sum(6 if t == "hand" else 3 for t in types)
-    k = max(m - 6 - len(pairs), 0)
-    if k == 0:
-        return None
-    out = np.zeros((len(log["t"]), k))
-    for i in range(len(log["t"])):
-        p = log["contact_positions"][i].reshape(n, 3)
-        G = grasp_matrix(p - log["object_pose_estimated"][i, :3], types)
-        f = log["hand_wrench_measured"][i]
-        _, u = interaction_forces(split_contacts(f, types)[0], p, pairs)
-        O = internal_other_basis(G, squeeze_directions(u, pairs, types), types)
-        out[i] = O.T @ f
-    return out
-
-
-def settling_time(t, y, target, band=0.02) -> float:
-    """First time after which |y - target| stays within band * |target| (nan if never)."""
-    tol = band * abs(target) if target != 0 else band
-    outside = np.nonzero(np.abs(y - target) > tol)[0]
-    if len(outside) == 0:
-        return float(t[0])
-    if outside[-1] == len(t) - 1:
-        return float("nan")
-    return float(t[outside[-1] + 1])
-
-
-def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason: str) -> dict:
-    sc = exp.scenario
-    names = exp.joint_names
-    nq = len(names)
-    t = log["t"]
-    if len(t) < 2:
-        nan = float("nan")
-        n_pairs = len(exp.systems["interaction_force_pi"].pairs)
-        return {"scenario": "", "task": sc.task, "grasp": sc.grasp, "sim_time_s": 0.0,
-                "wall_time_s": wall_s, "joints_final_deg": {}, "joint_targets_deg": {},
-                "joint_errors_final_deg": {}, "object_position_drift_max_m": nan,
-                "object_rotation_final_deg": nan, "interaction_force_final_N": [nan] * n_pairs,
-                "interaction_force_target_N": list(exp.systems["interaction_force_pi"].target_N),
-                "interaction_force_settling_s": [None] * n_pairs,
-                "internal_force_other_max_N": None, "response": [], "diverged": True,
-                "diverged_reason": reason or "no samples were logged"}
-    q = log["arm_state"][:, :nq]
-    obj = log["object_state_true"]
-    p_true = obj[:, 4:7]
-    drift = np.linalg.norm(p_true - p_true[0], axis=1)
-    R0, RT = quaternion_to_matrix(obj[0, :4]), quaternion_to_matrix(obj[-1, :4])
-    rot_final = math.degrees(RotationMatrix(R0.T @ RT).ToAngleAxis().angle())
-    f = log["interaction_force_measured"]
-    targets = list(exp.systems["interaction_force_pi"].target_N)
-    stiff = [names[i] for i in range(nq) if sc.gains.K_j.get(names[i], 0.0) != 0.0]
-    q_ref = np.rad2deg(exp.q_target)
-    finite = bool(np.all(np.isfinite(q))) and len(t) > 0
-    other = internal_other(exp, log) if finite else np.array([])
-    summary = {
-        "scenario": "",
-        "description": sc.description,
-        "task": sc.task,
-        "grasp": sc.grasp,
-        "projector": sc.projector,
-        "annihilator": sc.annihilator,
-        "sim_time_s": float(t[-1]) if len(t) else 0.0,
-        "wall_time_s": wall_s,
-        "realtime_factor": (float(t[-1]) / wall_s) if len(t) and wall_s > 0 else None,
-        "controller_rate_hz": sc.controller_rate_hz,
-        "plant_time_step_s": sc.plant.time_step,
-        "joints_final_deg": {n: float(np.rad2deg(q[-1, i])) for i, n in enumerate(names)},
-        "joint_targets_deg": {n: float(q_ref[names.index(n)]) for n in stiff},
-        "joint_errors_final_deg": {
-            n: float(np.rad2deg(q[-1, names.index(n)]) - q_ref[names.index(n)]) for n in stiff},
-        "object_position_drift_max_m": float(np.max(drift)),
-        "object_position_drift_final_m": float(drift[-1]),
-        "object_rotation_final_deg": rot_final,
-        "interaction_force_final_N": [float(v) for v in f[-1]],
-        "interaction_force_target_N": [float(v) for v in targets],
-        "interaction_force_settling_s": [
-            settling_time(t, f[:, k], targets[k]) for k in range(f.shape[1])],
-        "interaction_force_peak_N": [float(v) for v in np.max(f, axis=0)],
-        "internal_force_other_max_N": float(np.max(other)) if len(other) else None,
-        "internal_force_other_final_N": float(other[-1]) if len(other) else None,
-        "internal_force_other_max_after_1s_N": (
-            float(np.max(other[t[: len(other)] >= 1.0])) if np.any(t >= 1.0) and len(other)
-            else None),
-        "torque_saturated_ticks": int(np.sum(log["torque_saturated"][:, 0] > 0.5)),
-        "response": response_metrics(exp, log),
-        "diverged": bool(diverged or not finite),
-        "diverged_reason": reason,
-    }
-    return json.loads(json.dumps(summary, default=float).replace("NaN", "null"))
-
-
 def write_results(result: RunResult, out_dir: pathlib.Path, replay_html: str | None = None,
                   comparison: RunResult | None = None, figures: bool = True) -> pathlib.Path:
     """Writes everything into a temporary folder, then renames it to out_dir."""
@@ -305,9 +161,7 @@ def write_results(result: RunResult, out_dir: pathlib.Path, replay_html: str | N
         if replay_html is not None:
             (tmp / "replay.html").write_text(replay_html)
         if figures:
-            from diagrams import figures as fig
-
-            fig.make_all(result, tmp, comparison)
+            make_figures(result, tmp, comparison)
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2))
         tmp.chmod(0o755)
         if out_dir.exists():

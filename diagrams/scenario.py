@@ -84,6 +84,10 @@ class OutputOptions:
 
 @dataclass
 class Scenario:
+    """Everything one run needs (README "Scenario fields" documents every field). The string
+    options take the values listed in `diagrams/options.py`; `diagrams/validation.py`
+    checks a loaded scenario before anything runs."""
+
     description: str = "Section VII: two-hand grasp, position-only task, q1 -> 30, q9 -> -10"
     grasp: str = "two_hands"
     task: str = "position_only"
@@ -114,13 +118,23 @@ class Scenario:
     # "modular": one system per equation (the reference); "fused": the same computations
     # in one ControlStack system (faster; systems/control_stack.py).
     controller_stack: str = "modular"
+    # Which implementation of the arm kinematics (J, Jdot qdot, M, c, contact poses)
+    # ArmKinematics uses: "compiled" (systems/tree_kinematics.py) or "drake" (Drake's calls).
+    kinematics: str = "compiled"
+    # Which implementation of the bushing force law HandWrenchSensor uses: "compiled"
+    # (systems/bushing_model.py) or "drake" (CalcBushingSpatialForceOnFrameA).
+    bushing_model: str = "compiled"
 
     @property
     def controller_period_s(self) -> float:
+        """The controller's sampling period, 1 / controller_rate_hz (s)."""
         return 1.0 / self.controller_rate_hz
 
 
 def load_scenario_text(text: str, name: str | None = None) -> Scenario:
+    """The scenario `name` (a top-level key) of a YAML text, or, with name None, the text
+    as one scenario. Unknown keys fail; maps replace the defaults. Not validated: see
+    `diagrams.validation.validate`."""
     return yaml_load_typed(schema=Scenario, data=text, child_name=name,
                            retain_map_defaults=False)
 
@@ -131,12 +145,16 @@ def scenario_names(path: str | pathlib.Path = SCENARIOS_FILE) -> list[str]:
 
 
 def load_scenario(name: str | None = None, path: str | pathlib.Path | None = None) -> Scenario:
+    """The scenario `name` of a scenario file (default: the shipped scenarios/paper.yaml),
+    or, with name None, the whole file as one scenario. Unknown keys fail; maps replace the
+    defaults. Not validated: `diagrams.validation.load_runs` loads and validates."""
     path = pathlib.Path(path) if path is not None else SCENARIOS_FILE
     return yaml_load_typed(schema=Scenario, filename=str(path), child_name=name,
                            retain_map_defaults=False)
 
 
 def as_matrix(rows, name, shape=(6, 6)) -> np.ndarray:
+    """`rows` as a float array of `shape`, or a ValueError naming the field `name`."""
     A = np.asarray(rows, dtype=float)
     if A.shape != shape:
         raise ValueError(f"{name} must be {shape[0]} x {shape[1]}, got shape {A.shape}")

@@ -23,12 +23,17 @@ import pathlib
 import numpy as np
 
 from diagrams.files import atomic_path, write_text_atomic
+from diagrams.metrics import settling_time
+from diagrams.plant import object_model_mass
+from diagrams.run import simulate
+from diagrams.scenario import ExternalWrench, load_scenario_text
 
 PUSH_START_S = 1.0
 PUSH_DURATION_S = 1.0
 
 
 def draw_variant(seed: int, index: int) -> dict:
+    """Variant `index` of a sweep seeded `seed` (the same for the same pair, anywhere)."""
     rng = np.random.default_rng((int(seed), int(index)))
     direction = rng.normal(size=3)
     direction /= np.linalg.norm(direction)
@@ -46,8 +51,7 @@ def draw_variant(seed: int, index: int) -> dict:
 
 
 def apply_variant(scenario, v: dict, nominal_mass: float):
-    from diagrams.scenario import ExternalWrench
-
+    """Sets variant `v`'s masses, bushing stiffness, sensor noise and push in `scenario`."""
     sc = scenario
     sc.object_mass_kg = nominal_mass * v["mass_factor"]
     sc.controller_object_mass_kg = sc.object_mass_kg * v["believed_mass_factor"]
@@ -66,16 +70,9 @@ def apply_variant(scenario, v: dict, nominal_mass: float):
 
 def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration: float):
     """One run (executed on a Dask worker): returns its result row."""
-    from diagrams.run import simulate
-    from diagrams.scenario import load_scenario_text
-
-    from diagrams.plant import object_model_mass
-
     sc = load_scenario_text(scenario_yaml, scenario_name)
     nominal = sc.object_mass_kg if sc.object_mass_kg is not None else object_model_mass(sc.grasp)
     apply_variant(sc, v, nominal_mass=nominal)
-    from diagrams.run import settling_time
-
     result = simulate(sc, name=f"sweep_{v['index']:04d}", duration_s=duration, progress=False)
     s = result.summary
     errors = s.get("joint_errors_final_deg", {})

@@ -8,12 +8,30 @@ import math
 import pathlib
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump, yaml_load_file, yaml_load_typed
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
-from diagrams.plant import GRASP_MODELS, grasp_model, make_controller_plant, robot_joint_names
+from diagrams import plant as world_models
+from diagrams.options import STRING_OPTIONS, describe_choices
+from diagrams.plant import (
+    GRASP_MODELS,
+    grasp_model,
+    make_controller_plant,
+    object_grasp_model,
+    robot_joint_names,
+)
 from diagrams.scenario import Scenario, load_scenario, scenario_names, shipped_scenario_files
-from systems.closed_chain import TASK_TYPES, ClosedChainError, contact_pairs, task_selection
-from systems.closed_chain_impedance_controller import PROJECTORS
+from systems.closed_chain import (
+    FINGER,
+    TASK_TYPES,
+    ClosedChainError,
+    _check_not_collinear,
+    contact_pairs,
+    num_constraints,
+    task_selection,
+)
 from systems.external_wrench_source import FRAMES
 
 
@@ -25,6 +43,7 @@ _JOINT_NAMES = {}
 
 
 def joint_names_of(grasp: str):
+    """The robot's joint names for a grasp (cached)."""
     if grasp not in _JOINT_NAMES:
         plant = make_controller_plant(grasp_model(grasp))
         robot = [ModelInstanceIndex(i) for i in range(plant.num_model_instances())
@@ -83,18 +102,11 @@ class _Checker:
 def check_grasp_geometry(grasp: str):
     """Finger contacts must span a plane (three or more point contacts on a line cannot
     hold the object's rotation about that line, and eq. 12-13 needs r1 x r2 != 0)."""
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from diagrams.plant import MODELS
-    from diagrams.experiment import object_grasp_model
-    from systems.closed_chain import FINGER, _check_not_collinear
-
     model = grasp_model(grasp)
     if model.contact_types.count(FINGER) < 3:
         return
     plant = MultibodyPlant(0.0)
-    Parser(plant).AddModels(str(MODELS / model.object_file))
+    Parser(plant).AddModels(str(world_models.MODELS / model.object_file))  # read at call time
     plant.Finalize()
     p_OC, _ = object_grasp_model(plant, model)
     fingers = p_OC[[i for i, t in enumerate(model.contact_types) if t == FINGER]]
@@ -104,8 +116,15 @@ def check_grasp_geometry(grasp: str):
         raise ScenarioError(str(e)) from None
 
 
-def validate(sc: Scenario, name: str) -> Scenario:
-    c = _Checker(name)
+def _check_options(c: _Checker, sc: Scenario):
+    """The string options (diagrams/options.py), all in one place."""
+    for name, allowed in STRING_OPTIONS.items():
+        value = getattr(sc, name)
+        if value not in allowed:
+            c.fail(name, value, describe_choices(allowed))
+
+
+def _check_task(c: _Checker, sc: Scenario):
     if sc.grasp not in GRASP_MODELS:
         c.fail("grasp", sc.grasp, f"one of {sorted(GRASP_MODELS)}")
     check_grasp_geometry(sc.grasp)
@@ -123,14 +142,10 @@ def validate(sc: Scenario, name: str) -> Scenario:
             c.fail("selection_matrix", rows, str(e))
     elif sc.selection_matrix:
         c.fail("selection_matrix", sc.selection_matrix, "empty unless task is 'custom'")
-    if sc.annihilator not in ("explicit", "numerical"):
-        c.fail("annihilator", sc.annihilator, "'explicit' or 'numerical'")
-    if sc.projector not in PROJECTORS:
-        c.fail("projector", sc.projector, f"one of {list(PROJECTORS)}")
-    if sc.controller_stack not in ("modular", "fused"):
-        c.fail("controller_stack", sc.controller_stack, "'modular' or 'fused'")
     c.positive("primary_damping", sc.primary_damping, allow_zero=True)
-    names = joint_names_of(sc.grasp)
+
+
+def _check_gains(c: _Checker, sc: Scenario, names):
     g = sc.gains
     c.matrix("gains.M_o", g.M_o, definite=True)
     c.matrix("gains.B_o", g.B_o, definite=True)
@@ -152,9 +167,15 @@ def validate(sc: Scenario, name: str) -> Scenario:
     c.positive("gains.k_P", g.k_P, allow_zero=True)
     c.positive("gains.k_I", g.k_I, allow_zero=True)
     c.positive("gains.integral_limit_N_s", g.integral_limit_N_s, allow_inf=True)
+
+
+def _check_targets(c: _Checker, sc: Scenario, names):
+    """Joint and interaction-force targets, the internal-wrench option, reference steps,
+    pushes and the initial state."""
     c.joints("joint_targets_deg", sc.joint_targets_deg, names, nonneg=False)
     c.positive("joint_target_time_s", sc.joint_target_time_s, allow_zero=True)
-    n_pairs = len(contact_pairs(len(grasp_model(sc.grasp).contact_types)))
+    types = grasp_model(sc.grasp).contact_types
+    n_pairs = len(contact_pairs(len(types)))
     f_t = c.finite("interaction_force_target_N", sc.interaction_force_target_N)
     if f_t.ndim != 1 or len(f_t) not in (1, n_pairs):
         c.fail("interaction_force_target_N", sc.interaction_force_target_N,
@@ -162,8 +183,7 @@ def validate(sc: Scenario, name: str) -> Scenario:
     iw = sc.internal_wrench
     for field in ("k_P_force", "k_P_torque", "k_I_force", "k_I_torque"):
         c.positive(f"internal_wrench.{field}", getattr(iw, field), allow_zero=True)
-    n_constraints = sum(6 if t == "hand" else 3 for t in grasp_model(sc.grasp).contact_types)
-    n_other = max(n_constraints - 6 - n_pairs, 0)
+    n_other = max(num_constraints(types) - 6 - n_pairs, 0)
     if iw.other_target:
         c.finite("internal_wrench.other_target", iw.other_target, (n_other,))
     if sc.object_reference_step is not None:
@@ -182,6 +202,9 @@ def validate(sc: Scenario, name: str) -> Scenario:
     c.joints("initial_state.joint_positions_deg", ini.joint_positions_deg, names, nonneg=False)
     c.finite("initial_state.object_position_m", ini.object_position_m, (3,))
     c.finite("initial_state.object_rpy_deg", ini.object_rpy_deg, (3,))
+
+
+def _check_timing(c: _Checker, sc: Scenario):
     c.positive("duration_s", sc.duration_s)
     c.positive("controller_rate_hz", sc.controller_rate_hz)
     c.positive("plant.time_step", sc.plant.time_step)
@@ -190,6 +213,11 @@ def validate(sc: Scenario, name: str) -> Scenario:
         c.fail("controller_rate_hz", sc.controller_rate_hz,
                f"a rate whose period is a whole multiple of plant.time_step = "
                f"{sc.plant.time_step} s")
+    c.positive("output.log_period_s", sc.output.log_period_s, allow_zero=True)
+
+
+def _check_physics(c: _Checker, sc: Scenario):
+    """Bushings, sensor noise, masses and the torque limit."""
     b = sc.bushing
     for field in ("force_stiffness_N_per_m", "torque_stiffness_N_m_per_rad"):
         a = c.finite(f"bushing.{field}", getattr(b, field), (3,))
@@ -216,15 +244,25 @@ def validate(sc: Scenario, name: str) -> Scenario:
     for field in ("object_mass_kg", "controller_object_mass_kg", "torque_limit_N_m"):
         if getattr(sc, field) is not None:
             c.positive(field, getattr(sc, field))
-    c.positive("output.log_period_s", sc.output.log_period_s, allow_zero=True)
+
+
+def validate(sc: Scenario, name: str) -> Scenario:
+    """Checks every field of `sc` (README "Scenario fields"); raises ScenarioError naming
+    scenario `name`, the field, the bad value and what was expected; returns `sc`."""
+    c = _Checker(name)
+    _check_task(c, sc)
+    _check_options(c, sc)
+    names = joint_names_of(sc.grasp)
+    _check_gains(c, sc, names)
+    _check_targets(c, sc, names)
+    _check_timing(c, sc)
+    _check_physics(c, sc)
     return sc
 
 
 def _locate_bad_field(raw: dict, prefix=""):
     """The dotted name of the first field that does not load on its own (Drake's loader
     does not always name it, e.g. for a string where a number belongs)."""
-    from pydrake.common.yaml import yaml_dump, yaml_load_typed
-
     for key, value in raw.items():
         try:
             yaml_load_typed(schema=Scenario, data=yaml_dump(_nest(prefix, key, value)),
@@ -246,8 +284,6 @@ def _nest(prefix, key, value):
 
 
 def _load(path, name):
-    from pydrake.common.yaml import yaml_load_file
-
     try:
         return load_scenario(name, path)
     except (RuntimeError, ValueError, TypeError) as e:

@@ -43,6 +43,23 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np  # noqa: E402
+from pydrake.systems.analysis import Simulator  # noqa: E402
+from pydrake.systems.controllers import InverseDynamicsController  # noqa: E402
+from pydrake.systems.framework import DiagramBuilder, LeafSystem  # noqa: E402
+from pydrake.systems.primitives import ConstantVectorSource  # noqa: E402
+
+from diagrams.experiment import build_diagram  # noqa: E402
+from diagrams.files import write_text_atomic  # noqa: E402
+from diagrams.plant import (  # noqa: E402
+    add_plant,
+    grasp_model,
+    joint_position_vector,
+    make_controller_plant,
+    set_initial_state,
+)
+from diagrams.run import simulate  # noqa: E402
+from diagrams.scenario import load_scenario  # noqa: E402
+from diagrams.tick_probe import record_states, time_ticks  # noqa: E402
 
 CHECKED_KEYS = ["object_position_drift_max_m", "object_rotation_final_deg",
                 "interaction_force_final_N", "joints_final_deg", "interaction_force_settling_s"]
@@ -72,10 +89,6 @@ def _stats(values):
 
 
 def run_ours(scenario, duration):
-    from pydrake.systems.analysis import Simulator
-
-    from diagrams.experiment import build_diagram
-
     exp = build_diagram(scenario)
     sim = Simulator(exp.diagram)
     exp.initialize(sim.get_mutable_context())
@@ -86,8 +99,6 @@ def run_ours(scenario, duration):
 
 
 def _ConstantTorqueInPython(n_state, tau):
-    from pydrake.systems.framework import LeafSystem
-
     class ConstantTorqueInPython(LeafSystem):
         def __init__(self):
             super().__init__()
@@ -99,17 +110,6 @@ def _ConstantTorqueInPython(n_state, tau):
 
 
 def _plant_only(scenario, controller):
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    from diagrams.plant import (
-        add_plant,
-        grasp_model,
-        joint_position_vector,
-        make_controller_plant,
-        set_initial_state,
-    )
-
     grasp = grasp_model(scenario.grasp)
     builder = DiagramBuilder()
     world = add_plant(builder, grasp, scenario.bushing, scenario.plant)
@@ -117,8 +117,6 @@ def _plant_only(scenario, controller):
     nq = plant.num_actuated_dofs(world.robot)
     q0 = joint_position_vector(plant, world.robot, scenario.initial_state.joint_positions_deg)
     if controller is True:
-        from pydrake.systems.controllers import InverseDynamicsController
-
         cplant = make_controller_plant(grasp)
         kp, kd = np.full(nq, 600.0), np.full(nq, 50.0)
         idc = builder.AddSystem(InverseDynamicsController(cplant, kp, np.zeros(nq), kd, False))
@@ -147,8 +145,6 @@ def _plant_only(scenario, controller):
 
 
 def run_plant_only(scenario, duration, controller):
-    from pydrake.systems.analysis import Simulator
-
     diagram, world, set_initial_state = _plant_only(scenario, controller)
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
@@ -163,95 +159,104 @@ def run_plant_only(scenario, duration, controller):
 def controller_tick(scenario, duration=2.0, samples=400):
     """Times one tick of all custom systems at plant states recorded from a run."""
 
-    from diagrams.experiment import build_diagram
-    from diagrams.tick_probe import record_states, time_ticks
-
     exp = build_diagram(scenario)
     states = record_states(exp, duration, samples)
     return time_ticks(exp, states)
 
 
-def closed_chain_math(repeats=2000):
-    """Cost per call (us) of the closed-chain transformation, G and h included: as the
-    controller computes it (compiled, systems/control_kernels.closed_chain_transform) and
-    in the plain-numpy reference (systems/closed_chain.py)."""
+class _InterleavedTimer:
+    """Callables collected first, then timed in interleaved rounds, each keeping its best
+    round: the machine's speed drifts over seconds, and timing one case after another would
+    put that drift into the ratios."""
+
+    def __init__(self):
+        self.entries = []
+
+    def add(self, fn):
+        """Registers fn (called once now, to compile it); returns its [fn, best s] entry."""
+        fn()
+        self.entries.append([fn, np.inf])
+        return self.entries[-1]
+
+    def run(self, rounds, number):
+        for _ in range(rounds):
+            for entry in self.entries:
+                entry[1] = min(entry[1], timeit.timeit(entry[0], number=number) / number)
+
+
+def _closed_chain_case(timer, rng, grasp, types, task_name, method):
+    """Registers one closed-chain case (random r, J, Jdot v, w): the compiled transform and
+    the numpy reference; returns their two timer entries."""
     from systems import control_kernels as ck
     from systems.closed_chain import (
         HAND,
         annihilator,
         closed_chain,
-        contact_types_of,
         grasp_matrix,
         num_constraints,
         task_selection,
         velocity_product,
     )
 
-    rng = np.random.default_rng(0)
-    compiled, reference = {}, {}
     modes = {("two_hands", "position_only"): ck.E_TWO_HANDS_POSITION,
              ("two_hands", "orientation_only"): ck.E_TWO_HANDS_ORIENTATION,
              ("three_fingers", "position_only"): ck.E_FINGERS_POSITION,
              ("three_fingers", "orientation_only"): ck.E_FINGERS_ORIENTATION}
+    n, m = len(types), num_constraints(types)
+    r = rng.normal(size=(n, 3)) * 0.2
+    J = rng.normal(size=(m, 14))
+    Jdv = rng.normal(size=m)
+    w = rng.normal(size=3)
+    task = task_selection(task_name)
+    hand = np.array([t == HAND for t in types])
+    SpS = task.S_plus @ task.S
+    S_perp = np.ascontiguousarray(task.S_perp, dtype=float)
+    if task_name == "full_pose":
+        mode = ck.E_IDENTITY
+    elif method == "numerical" or isinstance(grasp, tuple):
+        mode = ck.E_NUMERICAL
+    else:
+        mode = modes[(grasp, task_name)]
 
-    # Every case's two callables (compiled, numpy) are collected first, then timed in
-    # interleaved rounds, each keeping its best round: the machine's speed drifts over
-    # seconds, and timing one case after another would put that drift into the ratios.
-    timed = []
+    def numpy_once():
+        G = grasp_matrix(r, types)
+        h = velocity_product(w, r, types)
+        E = annihilator(grasp, task, G, r, method)
+        return closed_chain(E, J, Jdv, G, task, h)
 
-    def best(fn):
-        fn()
-        timed.append([fn, np.inf])
-        return timed[-1]
+    return (timer.add(lambda: ck.closed_chain_transform(mode, r, hand, J, Jdv, w, SpS, S_perp)),
+            timer.add(numpy_once))
 
-    def case(grasp, types, task_name, method):
-        n = len(types)
-        m = num_constraints(types)
-        r = rng.normal(size=(n, 3)) * 0.2
-        J = rng.normal(size=(m, 14))
-        Jdv = rng.normal(size=m)
-        w = rng.normal(size=3)
-        task = task_selection(task_name)
-        hand = np.array([t == HAND for t in types])
-        SpS = task.S_plus @ task.S
-        S_perp = np.ascontiguousarray(task.S_perp, dtype=float)
-        if task_name == "full_pose":
-            mode = ck.E_IDENTITY
-        elif method == "numerical" or isinstance(grasp, tuple):
-            mode = ck.E_NUMERICAL
-        else:
-            mode = modes[(grasp, task_name)]
 
-        def numpy_once():
-            G = grasp_matrix(r, types)
-            h = velocity_product(w, r, types)
-            E = annihilator(grasp, task, G, r, method)
-            return closed_chain(E, J, Jdv, G, task, h)
+_CLOSED_CHAIN_CASES = {
+    "open_chain_full_pose_us": ("full_pose", "explicit"),
+    "explicit_position_only_us": ("position_only", "explicit"),
+    "numerical_position_only_us": ("position_only", "numerical"),
+    "explicit_orientation_only_us": ("orientation_only", "explicit"),
+    "numerical_orientation_only_us": ("orientation_only", "numerical"),
+}
 
-        return (best(lambda: ck.closed_chain_transform(mode, r, hand, J, Jdv, w, SpS, S_perp)),
-                best(numpy_once))
 
+def closed_chain_math(repeats=2000):
+    """Cost per call (us) of the closed-chain transformation, G and h included: as the
+    controller computes it (compiled, systems/control_kernels.closed_chain_transform) and
+    in the plain-numpy reference (systems/closed_chain.py)."""
+    from systems.closed_chain import contact_types_of
+
+    rng = np.random.default_rng(0)
+    timer = _InterleavedTimer()
+    compiled, reference = {}, {}
     for grasp in ["two_hands", "three_fingers"]:
         types = contact_types_of(grasp)
-        cases = {
-            "open_chain_full_pose_us": ("full_pose", "explicit"),
-            "explicit_position_only_us": ("position_only", "explicit"),
-            "numerical_position_only_us": ("position_only", "numerical"),
-            "explicit_orientation_only_us": ("orientation_only", "explicit"),
-            "numerical_orientation_only_us": ("orientation_only", "numerical"),
-        }
         compiled[grasp], reference[grasp] = {}, {}
-        for key, (task_name, method) in cases.items():
-            compiled[grasp][key], reference[grasp][key] = case(grasp, types, task_name,
-                                                               method)
+        for key, (task_name, method) in _CLOSED_CHAIN_CASES.items():
+            compiled[grasp][key], reference[grasp][key] = _closed_chain_case(
+                timer, rng, grasp, types, task_name, method)
     scaling, scaling_numpy = {}, {}
     for n in [2, 3, 4, 6, 8]:
-        scaling[str(n)], scaling_numpy[str(n)] = case(("hand",) * n, ("hand",) * n,
-                                                      "position_only", "numerical")
-    rounds, number = 50, max(repeats // 10, 1)
-    for _ in range(rounds):
-        for entry in timed:
-            entry[1] = min(entry[1], timeit.timeit(entry[0], number=number) / number)
+        scaling[str(n)], scaling_numpy[str(n)] = _closed_chain_case(
+            timer, rng, ("hand",) * n, ("hand",) * n, "position_only", "numerical")
+    timer.run(rounds=50, number=max(repeats // 10, 1))
 
     def us(tree):
         return {k: (1e6 * v[1] if isinstance(v, list) else us(v)) for k, v in tree.items()}
@@ -273,7 +278,7 @@ def check_reference(summary, reference):
     return worst
 
 
-def main(argv=None):
+def _parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds (10)")
@@ -284,32 +289,35 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.repeats < 3:
         p.error("--repeats must be at least 3")
-    from diagrams.run import simulate
-    from diagrams.scenario import load_scenario
+    return args
 
-    scenario = load_scenario("paper_position_only")
-    d = args.duration
-    print(f"benchmark: paper_position_only, {d:g} s simulated, controller "
-          f"{scenario.controller_rate_hz:g} Hz, plant step {scenario.plant.time_step:g} s, "
-          f"{args.repeats} repeats", flush=True)
-    fused_scenario = dataclasses.replace(scenario, controller_stack="fused")
-    ours, fused, baseline, floor, pyfloor = [], [], [], [], []
-    for k in range(args.repeats):
-        ours.append(run_ours(scenario, d)[0])
-        fused.append(run_ours(fused_scenario, d)[0])
-        baseline.append(run_plant_only(scenario, d, controller=True))
-        floor.append(run_plant_only(scenario, d, controller=False))
-        pyfloor.append(run_plant_only(scenario, d, controller="python"))
-        print(f"  repeat {k + 1}: ours {ours[-1]:.2f} s, ours fused {fused[-1]:.2f} s, "
-              f"baseline {baseline[-1]:.2f} s, floor {floor[-1]:.2f} s, "
-              f"python floor {pyfloor[-1]:.2f} s", flush=True)
-    tick = controller_tick(scenario)
-    tick_fused = controller_tick(fused_scenario)
-    math, scaling, math_numpy, scaling_numpy = closed_chain_math()
-    o, b, f = _stats(ours), _stats(baseline), _stats(floor)
-    fu = _stats(fused)
-    pf = _stats(pyfloor)
-    result = {
+
+def time_whole_runs(scenario, fused_scenario, d, repeats) -> dict:
+    """Wall times (s) of every whole-run case, repeated, interleaved case by case."""
+    walls = {"ours": [], "fused": [], "baseline": [], "floor": [], "python_floor": []}
+    for k in range(repeats):
+        walls["ours"].append(run_ours(scenario, d)[0])
+        walls["fused"].append(run_ours(fused_scenario, d)[0])
+        walls["baseline"].append(run_plant_only(scenario, d, controller=True))
+        walls["floor"].append(run_plant_only(scenario, d, controller=False))
+        walls["python_floor"].append(run_plant_only(scenario, d, controller="python"))
+        print(f"  repeat {k + 1}: ours {walls['ours'][-1]:.2f} s, "
+              f"ours fused {walls['fused'][-1]:.2f} s, "
+              f"baseline {walls['baseline'][-1]:.2f} s, floor {walls['floor'][-1]:.2f} s, "
+              f"python floor {walls['python_floor'][-1]:.2f} s", flush=True)
+    return {name: _stats(values) for name, values in walls.items()}
+
+
+def _ratio(math, grasp, key):
+    return math[grasp][key] / math[grasp]["open_chain_full_pose_us"]
+
+
+def make_result(scenario, d, walls, tick, tick_fused, math_results) -> dict:
+    """The JSON result (its keys are the benchmark's interface: keep them)."""
+    math, scaling, math_numpy, scaling_numpy = math_results
+    o, b, f = walls["ours"], walls["baseline"], walls["floor"]
+    fu, pf = walls["fused"], walls["python_floor"]
+    return {
         "scenario": "paper_position_only",
         "sim_time_s": d,
         "controller_rate_hz": scenario.controller_rate_hz,
@@ -334,18 +342,14 @@ def main(argv=None):
         "closed_chain_us": math,
         "closed_chain_numpy_us": math_numpy,
         "scaling_numpy": scaling_numpy,
-        "closed_chain_ratio_explicit_vs_open": (
-            math["two_hands"]["explicit_position_only_us"]
-            / math["two_hands"]["open_chain_full_pose_us"]),
-        "closed_chain_ratio_numeric_vs_open": (
-            math["two_hands"]["numerical_position_only_us"]
-            / math["two_hands"]["open_chain_full_pose_us"]),
-        "closed_chain_ratio_explicit_vs_open_three_fingers": (
-            math["three_fingers"]["explicit_position_only_us"]
-            / math["three_fingers"]["open_chain_full_pose_us"]),
-        "closed_chain_ratio_numeric_vs_open_three_fingers": (
-            math["three_fingers"]["numerical_position_only_us"]
-            / math["three_fingers"]["open_chain_full_pose_us"]),
+        "closed_chain_ratio_explicit_vs_open": _ratio(math, "two_hands",
+                                                      "explicit_position_only_us"),
+        "closed_chain_ratio_numeric_vs_open": _ratio(math, "two_hands",
+                                                     "numerical_position_only_us"),
+        "closed_chain_ratio_explicit_vs_open_three_fingers": _ratio(
+            math, "three_fingers", "explicit_position_only_us"),
+        "closed_chain_ratio_numeric_vs_open_three_fingers": _ratio(
+            math, "three_fingers", "numerical_position_only_us"),
         "scaling": scaling,
         "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "platform": platform.platform()},
         "versions": {"python": platform.python_version(), "drake": _version("drake"),
@@ -355,30 +359,36 @@ def main(argv=None):
                     "controller_tick_us_median": "<= 60", "controller_tick_us_p99": "<= 200",
                     "closed_chain_ratio_explicit_vs_open": "<= 1.1"},
     }
-    ref_path = args.reference or ROOT / "results" / "paper_position_only" / "summary.json"
-    if pathlib.Path(ref_path).is_file():
-        reference = json.loads(pathlib.Path(ref_path).read_text())
-        run = simulate(scenario, name="paper_position_only",
-                       duration_s=reference.get("sim_time_s", d) + 5e-4, progress=False)
-        diffs = check_reference(run.summary, reference)
-        result["physics_check"] = {"reference": str(ref_path), "max_relative_difference": diffs,
-                                   "unchanged": all(v <= 1e-6 for v in diffs.values())}
-    rows = [
-        ("ours (full diagram, loggers on)", f"{o['min']:.2f} / {o['median']:.2f} s",
-         f"{d / o['median']:.2f}x"),
-        ("ours, fused (controller_stack: fused)", f"{fu['min']:.2f} / {fu['median']:.2f} s",
-         f"{d / fu['median']:.2f}x"),
-        ("baseline (C++ InverseDynamicsController)", f"{b['min']:.2f} / {b['median']:.2f} s",
-         f"{d / b['median']:.2f}x"),
-        ("floor (plant, constant torque)", f"{f['min']:.2f} / {f['median']:.2f} s",
-         f"{d / f['median']:.2f}x"),
-        ("python floor (constant torque from Python)", f"{pf['min']:.2f} / {pf['median']:.2f} s",
-         f"{d / pf['median']:.2f}x"),
-    ]
+
+
+def physics_check(scenario, d, ref_path):
+    """Re-runs the paper's experiment and compares it with the summary.json at ref_path
+    (None if there is none)."""
+    if not pathlib.Path(ref_path).is_file():
+        return None
+    reference = json.loads(pathlib.Path(ref_path).read_text())
+    run = simulate(scenario, name="paper_position_only",
+                   duration_s=reference.get("sim_time_s", d) + 5e-4, progress=False)
+    diffs = check_reference(run.summary, reference)
+    return {"reference": str(ref_path), "max_relative_difference": diffs,
+            "unchanged": all(v <= 1e-6 for v in diffs.values())}
+
+
+def print_report(result, walls, tick, tick_fused, math_results, d):
+    """The console summary of the results."""
+    math, scaling, math_numpy, _ = math_results
+    rows = [("ours (full diagram, loggers on)", walls["ours"]),
+            ("ours, fused (controller_stack: fused)", walls["fused"]),
+            ("baseline (C++ InverseDynamicsController)", walls["baseline"]),
+            ("floor (plant, constant torque)", walls["floor"]),
+            ("python floor (constant torque from Python)", walls["python_floor"])]
     print(f"\n{'case':44s} {'wall min / median':>20s} {'real-time':>10s}")
-    for r in rows:
-        print(f"{r[0]:44s} {r[1]:>20s} {r[2]:>10s}")
-    print(f"wall ratio ours / baseline (median): {result['wall_ratio_vs_baseline']:.2f} (target <= 2)")
+    for label, w in rows:
+        wall = f"{w['min']:.2f} / {w['median']:.2f} s"
+        rtf = f"{d / w['median']:.2f}x"
+        print(f"{label:44s} {wall:>20s} {rtf:>10s}")
+    print(f"wall ratio ours / baseline (median): {result['wall_ratio_vs_baseline']:.2f} "
+          "(target <= 2)")
     print(f"wall ratio ours fused / baseline (median): "
           f"{result['fused_wall_ratio_vs_baseline']:.2f}")
     print(f"controller tick: median {tick['median_us']:.1f} us, p99 {tick['p99_us']:.1f} us "
@@ -394,12 +404,31 @@ def main(argv=None):
           f"{result['closed_chain_ratio_numeric_vs_open']:.2f}")
     print("numerical E scaling (contacts: us): "
           + ", ".join(f"{n}: {v:.1f}" for n, v in scaling.items()))
-    if "physics_check" in result:
-        print(f"physics unchanged vs {ref_path}: {result['physics_check']['unchanged']} "
-              f"{result['physics_check']['max_relative_difference']}")
-    if args.json:
-        from diagrams.files import write_text_atomic
+    check = result.get("physics_check")
+    if check is not None:
+        print(f"physics unchanged vs {check['reference']}: {check['unchanged']} "
+              f"{check['max_relative_difference']}")
 
+
+def main(argv=None):
+    args = _parse_args(argv)
+    scenario = load_scenario("paper_position_only")
+    d = args.duration
+    print(f"benchmark: paper_position_only, {d:g} s simulated, controller "
+          f"{scenario.controller_rate_hz:g} Hz, plant step {scenario.plant.time_step:g} s, "
+          f"{args.repeats} repeats", flush=True)
+    fused_scenario = dataclasses.replace(scenario, controller_stack="fused")
+    walls = time_whole_runs(scenario, fused_scenario, d, args.repeats)
+    tick = controller_tick(scenario)
+    tick_fused = controller_tick(fused_scenario)
+    math_results = closed_chain_math()
+    result = make_result(scenario, d, walls, tick, tick_fused, math_results)
+    ref_path = args.reference or ROOT / "results" / "paper_position_only" / "summary.json"
+    check = physics_check(scenario, d, ref_path)
+    if check is not None:
+        result["physics_check"] = check
+    print_report(result, walls, tick, tick_fused, math_results, d)
+    if args.json:
         write_text_atomic(args.json, json.dumps(result, indent=2))
         print(f"wrote {args.json}")
     return 0

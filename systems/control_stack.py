@@ -1,34 +1,27 @@
-"""ControlStack: every custom per-tick computation of the experiment in one LeafSystem, for
-speed (`controller_stack: fused` in a scenario).
+"""ControlStack: the controller's per-tick computations in one compiled call a tick, for
+speed (`controller_stack: fused` in a scenario). Same results as the modular diagram
+(tests/test_control_stack.py compares every logged signal).
 
-It runs, in this order and by calling the component systems' own methods (so the same
-compiled kernels and the same reference paths), what the modular diagram spreads over seven
-systems and about sixteen Python port callbacks a tick:
+It is a small Diagram, composed by wiring as Drake's InverseDynamicsController is:
 
-    HandWrenchSensor.raw (+ filter)    f, the measured contact wrenches
-    ArmKinematics.compute              J, Jdot qdot, M, c, contact poses (eq. 5, 16)
-    ObjectStateEstimator.compute       object pose and velocity (19)
-    WrenchEstimator.estimate           F (18)
-    InteractionForcePI.command         f_ij, a_rel, alpha_rel (15)
-    ClosedChainImpedanceController     tau (20)-(22)
+    [HandWrenchSensor] --f--> FusedControllerTick --> tau and the logged signals
 
-In pydrake each port callback costs several microseconds whatever it computes, so with
-sixteen of them the wiring costs more than the math; here one cache entry computes the
-tick and every output port reads it. The modular diagram stays the reference (the paper's
-structure, one system per equation, what `diagrams/experiment.py` builds by default);
-tests/test_control_stack.py checks that both give the same trajectories.
+FusedControllerTick runs systems.tick.controller_tick, which calls the same functions of
+systems/math and systems/multibody, in the same order, as the modular systems do. With a
+noiseless, unfiltered sensor and the compiled bushing law it measures f itself inside that
+call (no sensor system: the one-call fast path); otherwise a HandWrenchSensor (noise, bias,
+filter, or Drake's bushing calls) feeds it.
 
-State: the PI's integral (when it has integral gains) and the wrench filter's state (when
-the sensor filters), updated once per period exactly as in the component systems.
+State: the squeeze PI's integral z (when it has integral gains), updated once per period
+with SqueezeParams.integral_next exactly as InteractionForcePI does.
 
-Ports (same names, units and frames as the components'):
-- input ``plant_state`` (the simulated plant's [q; v], for the wrench sensor),
-  ``arm_state_measured``, ``object_pose_desired``, ``joint_position_desired``.
+Ports (names, units and frames as the component systems'):
+- input ``plant_state`` (the simulated plant's [q; v], for the wrench sensing),
+  ``arm_state_measured``, ``object_pose_desired``, ``joint_position_desired``;
 - output ``joint_torque_commanded``, ``hand_wrench_measured``, ``object_pose_estimated``,
   ``object_velocity_estimated``, ``interaction_force_measured``,
   ``object_external_wrench_estimated``, ``torque_saturated``, ``contact_positions``, and
-  ``telemetry``: those eight concatenated (slices in `telemetry_slices`), which the
-  experiment logs with one logger.
+  ``telemetry``: those eight concatenated in layout.TELEMETRY (`telemetry_slices`).
 """
 
 from __future__ import annotations
@@ -37,250 +30,283 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 
-from systems import control_kernels as ck
-from systems.arm_kinematics import ArmKinematicsData
-from systems.closed_chain_impedance_controller import ControlOutput
+from systems.closed_chain import closed_chain_error, coincident_contacts_error
+from systems.closed_chain_impedance_controller import ControlParams  # noqa: F401
 from systems.faults import check_finite
-from systems.object_state_estimator import GraspEstimate
-from systems.plant_scratch import declare_plant_scratch
+from systems.hand_wrench_sensor import HandWrenchSensor, SensorNoise
+from systems.interaction_force_pi import SqueezeParams
+from systems.math import layout as L
+from systems.math.status import (
+    BUSHING_OUT_OF_RANGE, COINCIDENT_CONTACTS, COLLINEAR_CONTACTS, MESSAGES, OK,
+    PARALLEL_CONTACT_VECTORS,
+)
+from systems.multibody.bushing_law import CompiledBushingLaw
+from systems.multibody.tree_kinematics import CompiledTreeKinematics
+from systems import tick as T
 
 
 @dataclass
-class Tick:
-    """One tick's signals."""
+class ControlStackConfig:
+    """What the fused stack needs: the arguments of the component systems."""
 
-    f: np.ndarray  # measured contact wrenches
-    kin: object  # ArmKinematicsData
-    est: object  # GraspEstimate
-    F: np.ndarray  # external wrench estimate (18)
-    f_ij: np.ndarray
-    a_rel: np.ndarray
-    alpha_rel: np.ndarray
-    control: object  # ControlOutput
-    raw: np.ndarray  # the unfiltered sensor reading (for the filter update)
-    out: np.ndarray | None = None  # tick_kernel's buffer, when it computed the tick
+    plant: object  # the simulated MultibodyPlant (robot + object + bushings)
+    bushings: list
+    controller_plant: object  # the arm-only plant (the controller's model)
+    contact_frame_names: list
+    contact_types: tuple
+    p_OC: np.ndarray
+    R_OC: np.ndarray
+    object_mass_kg: float  # believed
+    com_in_object_m: np.ndarray
+    gravity: np.ndarray
+    squeeze: SqueezeParams
+    control: ControlParams
+    period_s: float
+    noise: SensorNoise | None = None
+    bushing_backend: str = "compiled"
+    kinematics_backend: str = "compiled"
 
 
-class ControlStack(LeafSystem):
-    def __init__(self, plant, controller_plant, sensor, kinematics, estimator,
-                 wrench_estimator, pi, controller, period_s):
+def _flags(cfg: ControlStackConfig, sensed, law):
+    c, s = cfg.control, cfg.squeeze
+    values = dict(nv=c.nv, k=c.S_perp.shape[1], internal=s.internal,
+                  projector_only=s.projector_only, has_M_j=c.has_M_j, has_limit=c.has_limit,
+                  mode=c.mode, weighted=c.weighted, sensed=sensed,
+                  obj_q=law.obj_q if law else 0, obj_v=law.obj_v if law else 0)
+    return np.array([int(values[k]) for k in T.FLAGS], dtype=np.int64)
+
+
+def _pack(layout: L.Layout, values: dict, dims: dict):
+    bound = layout.bind(**dims)
+    buf = np.zeros(bound.size, dtype=np.int64 if values.get("_int") else float)
+    for name in layout.names:
+        bound.view(buf, name)[...] = values[name]
+    return buf, bound
+
+
+@dataclass(frozen=True)
+class TickModel:
+    """controller_tick's packed parameters and layouts."""
+
+    P_f: np.ndarray
+    fo: np.ndarray
+    P_i: np.ndarray
+    io: np.ndarray
+    out: L.BoundLayout
+    kin: L.BoundLayout
+    est: L.BoundLayout
+    ctrl: L.BoundLayout
+    telemetry: L.BoundLayout
+    telemetry_index: np.ndarray  # out's entries of each telemetry entry
+    sensed: bool
+    law: CompiledBushingLaw | None
+
+    @staticmethod
+    def pack(cfg: ControlStackConfig, tree: CompiledTreeKinematics, law) -> "TickModel":
+        c, s, types = cfg.control, cfg.squeeze, cfg.contact_types
+        n, m, nv = len(types), tree.m, c.nv
+        pairs = s.target.shape[0]
+        kin, est = tree.kinematics_layout, L.GRASP_ESTIMATE.bind(n=n, m=m)
+        ctrl = L.CONTROL_OUTPUT.bind(nv=nv)
+        other_used = s.other_target.shape[0] if s.internal and not s.projector_only else 0
+        z = np.zeros((0, 3))
+        lp = law.packed if law is not None else None
+        floats = dict(
+            tree_mf=tree.mf, p_OC=cfg.p_OC, R_OC=cfg.R_OC, mass=cfg.object_mass_kg,
+            p_OG=cfg.com_in_object_m, gravity=cfg.gravity, k_P=s.k_P, k_I=s.k_I,
+            target=s.target, row_P=s.row_P, row_I=s.row_I, other_target=s.other_target,
+            M_o_inv=c.M_o_inv, F_star=c.F_star, B_o=c.B_o, K_o=c.K_o, SpS=c.SpS,
+            S_perp=c.S_perp, B_j=c.B_j, K_j=c.K_j, M_j_inv=c.M_j_inv, limit=c.limit,
+            lambda2=c.lambda2, law_mf=lp[2] if lp else np.zeros(0),
+            law_p_OC=lp[5] if lp else z, law_R_OC=lp[6] if lp else np.zeros((0, 3, 3)),
+            law_constants=lp[7] if lp else np.zeros((0, 12)))
+        law_n = lp[5].shape[0] if lp else 0
+        P_f, fb = _pack(T.TICK_FLOATS, floats, dict(
+            tree_mf=tree.mf.size, n=n, pairs=pairs, m=m, other=s.other_target.size,
+            k=c.S_perp.shape[1], nv=nv, law_mf=floats["law_mf"].size, law_n=law_n))
+        ints = dict(_int=True, tree_mi=tree.mi, hand=c.hand, flags=_flags(cfg, law is not None, law),
+                    kin_offsets=kin.offsets, est_offsets=est.offsets, ctrl_offsets=ctrl.offsets,
+                    law_robot_idx=lp[0] if lp else np.zeros(0),
+                    law_mi=lp[1] if lp else np.zeros(0), law_hand=lp[8] if lp else np.zeros(0))
+        P_i, ib = _pack(T.TICK_INTS, ints, dict(
+            tree_mi=tree.mi.size, n=n, law_x=ints["law_robot_idx"].size,
+            law_mi=ints["law_mi"].size, law_n=law_n))
+        out = T.TICK_OUTPUT.bind(kin=kin.size, est=est.size, pairs=pairs, n=n,
+                                 other_used=other_used, ctrl=ctrl.size, m=m,
+                                 law_kin=law.kin_size if law is not None else 0)
+        telemetry = L.TELEMETRY.bind(m=m, pairs=pairs, nv=nv, n=n)
+        return TickModel(P_f, fb.offsets, P_i, ib.offsets, out, kin, est, ctrl, telemetry,
+                         _telemetry_index(out, kin, est, ctrl), law is not None, law)
+
+
+def _telemetry_index(out, kin, est, ctrl):
+    """For each entry of layout.TELEMETRY, its index in the tick output buffer."""
+    def at(outer, inner, name):
+        a = out.slices[outer][0]
+        s = inner.slices[inner.index(name)]
+        return np.arange(a + s[0], a + s[1])
+
+    def whole(k):
+        return np.arange(*out.slices[k])
+
+    p_NO, quat = at(T.O_EST, est, "p_NO"), at(T.O_EST, est, "quaternion")
+    return np.concatenate([
+        whole(T.O_WRENCH), p_NO, quat, at(T.O_EST, est, "ydot"), whole(T.O_FIJ), whole(T.O_F),
+        at(T.O_CTRL, ctrl, "tau"), at(T.O_CTRL, ctrl, "saturated"),
+        at(T.O_KIN, kin, "p_contacts")])
+
+
+class FusedControllerTick(LeafSystem):
+    """systems.tick.controller_tick as a LeafSystem: one cache entry computes the tick,
+    every output port reads it (ports: module docstring; ``hand_wrench_measured`` is an
+    input when the stack has a sensor system, else measured here from ``plant_state``)."""
+
+    def __init__(self, cfg: ControlStackConfig, model: TickModel):
         super().__init__()
-        self._sensor, self._kin, self._estimator = sensor, kinematics, estimator
-        self._wrench, self._pi, self._controller = wrench_estimator, pi, controller
-        nq = controller_plant.num_positions()
-        self._nq = nq
-        n = len(pi.pairs)
-        m = sensor.hand_wrench_output.size()
-        self.plant_state_input = self.DeclareVectorInputPort(
-            "plant_state", plant.num_multibody_states())
-        self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured",
-                                                           kinematics.arm_state_input.size())
+        self._model = model
+        self._cfg = cfg
+        nq = cfg.control.nv
+        if model.sensed:
+            self.plant_state_input = self.DeclareVectorInputPort(
+                "plant_state", cfg.plant.num_multibody_states())
+            self.hand_wrench_input = None
+        else:
+            self.hand_wrench_input = self.DeclareVectorInputPort(
+                "hand_wrench_measured", model.telemetry.shapes[0][0])
+        self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", 2 * nq)
         self.object_pose_desired_input = self.DeclareVectorInputPort("object_pose_desired", 7)
         self.joint_position_desired_input = self.DeclareVectorInputPort(
             "joint_position_desired", nq)
-        self._plant_scratch = declare_plant_scratch(self, plant, self.plant_state_input,
-                                                    "plant_state")
-        self._arm_scratch = (declare_plant_scratch(self, controller_plant,
-                                                   self.arm_state_input, "arm_state_measured")
-                             if kinematics.uses_scratch else None)
-        reads = {self._plant_scratch.ticket(), self.arm_state_input.ticket(),
-                 self.object_pose_desired_input.ticket(),
-                 self.joint_position_desired_input.ticket()}
-        if self._arm_scratch is not None:
-            reads.add(self._arm_scratch.ticket())
-        if sensor.time_dependent:
-            reads.add(self.time_ticket())
+        inputs = [self.arm_state_input, self.object_pose_desired_input,
+                  self.joint_position_desired_input,
+                  self.plant_state_input if model.sensed else self.hand_wrench_input]
+        reads = {p.ticket() for p in inputs}
+        s = cfg.squeeze
+        self._z0 = np.zeros(s.target.shape[0] + (s.other_target.shape[0] if s.internal else 0))
         self._z = None
-        self._z0 = pi.CreateDefaultContext().get_discrete_state(0).value().copy()
-        if pi.integrates:
+        if s.k_I != 0 or (s.internal and not s.projector_only):
             self._z = self.DeclareDiscreteState(self._z0.size)
+            self.DeclarePeriodicDiscreteUpdateEvent(cfg.period_s, 0.0, self._update)
             reads.add(self.discrete_state_ticket(self._z))
-        self._y = None
-        if sensor.filtered:
-            self._y = self.DeclareDiscreteState(m)
-            self.DeclareInitializationDiscreteUpdateEvent(self._init_filter)
-            reads.add(self.discrete_state_ticket(self._y))
-        self.has_update = self._z is not None or self._y is not None
-        if self.has_update:
-            self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
-        self._packed = self._pack_tick_kernel()
-        self._m = m
-        self._sensed = None
-        if (self._packed is not None and sensor._model is not None
-                and not sensor.time_dependent and not sensor.filtered):
-            self._sensed = ck.pack_sensor(sensor._model) + (sensor._model.kin_size,)
-        self._k = kinematics.contact_positions_output.size()  # contact positions, 3 n
-        self._tel_index = self._telemetry_index() if self._packed is not None else None
+        self.has_update = self._z is not None
         self._tick = self.DeclareCacheEntry(
             "one controller tick", ValueProducer(
                 allocate=lambda: AbstractValue.Make(None), calc=self._calc_tick), reads)
+        self._declare_outputs()
+
+    def _declare_outputs(self):
         deps = {self._tick.ticket()}
-
-        def port(name, size, get):
-            return self.DeclareVectorOutputPort(
-                name, size, lambda c, o: o.SetFromVector(get(self._tick.Eval(c))),
+        tel = self._model.telemetry
+        index = self._model.telemetry_index
+        self.telemetry_slices = {name: tel.slices[k] for k, name in enumerate(tel.names)}
+        for k, name in enumerate(tel.names):
+            a, b = tel.slices[k]
+            idx = index[a:b]
+            port = self.DeclareVectorOutputPort(
+                name, b - a, lambda c, o, idx=idx: o.SetFromVector(self._tick.Eval(c)[idx]),
                 prerequisites_of_calc=deps)
-
-        self.joint_torque_output = port("joint_torque_commanded", nq, lambda t: t.control.tau)
-        self.hand_wrench_output = port("hand_wrench_measured", m, lambda t: t.f)
-        self.object_pose_output = port(
-            "object_pose_estimated", 7,
-            lambda t: np.concatenate([t.est.p_NO, self._quaternion(t.est)]))
-        self.object_velocity_output = port("object_velocity_estimated", 6,
-                                           lambda t: t.est.ydot)
-        self.interaction_force_output = port("interaction_force_measured", n,
-                                             lambda t: t.f_ij)
-        self.external_wrench_output = port("object_external_wrench_estimated", 6,
-                                           lambda t: t.F)
-        self.torque_saturated_output = port("torque_saturated", 1,
-                                            lambda t: [float(t.control.saturated)])
-        k = self._k
-        self.contact_positions_output = port("contact_positions", k,
-                                             lambda t: t.kin.buffer[:k])
-        # All of the above in one vector, for one logger instead of eight (each output
-        # callback costs several microseconds a tick): TELEMETRY names its slices.
-        sizes = [("hand_wrench_measured", m), ("object_pose_estimated", 7),
-                 ("object_velocity_estimated", 6), ("interaction_force_measured", n),
-                 ("object_external_wrench_estimated", 6), ("joint_torque_commanded", nq),
-                 ("torque_saturated", 1), ("contact_positions", k)]
-        self.telemetry_slices, start = {}, 0
-        for name, size in sizes:
-            self.telemetry_slices[name] = (start, start + size)
-            start += size
+            setattr(self, f"{name}_output", port)
         self.telemetry_output = self.DeclareVectorOutputPort(
-            "telemetry", start, self._calc_telemetry, prerequisites_of_calc=deps)
+            "telemetry", tel.size,
+            lambda c, o: o.SetFromVector(self._tick.Eval(c)[index]),
+            prerequisites_of_calc=deps)
 
-    def _pack_tick_kernel(self):
-        """tick_kernel's packed parameters, or None if a component has no kernel here (a
-        robot the tree kinematics cannot model, the PI's basis path)."""
-        kin, est, w, pi, ctrl = (self._kin, self._estimator, self._wrench, self._pi,
-                                 self._controller)
-        if kin._tree is None or not pi._use_kernel:
-            return None
-        n, m, nq = len(pi._types), est._m, self._nq
-        packed = ck.pack_tick(kin._tree.mi, kin._tree.mf, est._dims, est._p_OC, est._R_OC,
-                              w._params, pi._kernel_dims, pi._kernel_params,
-                              ctrl._kernel_dims, ctrl._kernel_params, ck.kin_size(n, m, nq),
-                              ck.est_size(n, m), len(pi.pairs), n, nq)
-        return packed + (ck.kin_layout(n, m, nq), ck.est_layout(n, m), n, len(pi.pairs))
-
-    def _tick_compiled(self, x, f, pose_des, q_des, z, raw):
-        """The whole tick in one tick_kernel call, or None (then the component path)."""
-        P_i, P_f, size, slices, kin_layout, est_layout, n, n_pairs = self._packed
-        out = np.empty(size)
-        if not ck.run(ck.tick_kernel, x, f, pose_des, q_des, z, P_i, P_f, out):
-            return None
-        return self._wrap_tick(out, f, raw)
-
-    def _wrap_tick(self, out, f, raw):
-        P_i, P_f, size, slices, kin_layout, est_layout, n, n_pairs = self._packed
-        (k0, k1), (e0, e1), (F0, F1), (p0, p1), (c0, c1) = slices
-        p, R, J, Jdv, M, c, q, v = kin_layout
-        kin = ArmKinematicsData.from_buffer(out[k0:k1], (q, v, p, R, J, Jdv, M, c))
-        est = GraspEstimate.from_buffer(out[e0:e1], est_layout)
-        nq = self._nq
-        ctrl = out[c0:c1]
-        control = ControlOutput(ctrl[:nq], ctrl[nq:2 * nq], ctrl[2 * nq:2 * nq + 6],
-                                ctrl[2 * nq + 6:2 * nq + 12], bool(ctrl[-1]))
-        pi = out[p0:p1]
-        return Tick(f, kin, est, out[F0:F1], pi[:n_pairs], pi[n_pairs:n_pairs + 3 * n],
-                    pi[n_pairs + 3 * n:], control, raw, out)
-
-    @staticmethod
-    def _quaternion(est):
-        if est.quaternion is not None:
-            return est.quaternion
-        from pydrake.math import RotationMatrix
-
-        return RotationMatrix(est.R_NO).ToQuaternion().wxyz()
-
-    def _telemetry_index(self):
-        """Indices into tick_kernel's buffer of every telemetry entry after f."""
-        P_i, P_f, size, slices, kin_layout, est_layout, n, n_pairs = self._packed
-        (k0, _), (e0, _), (F0, F1), (p0, _), (c0, c1) = slices
-        est = {name: (e0 + a, e0 + b) for name, (a, b, _) in zip(GraspEstimate.FIELDS,
-                                                                  est_layout)}
-        nq = self._nq
-        parts = [est["p_NO"], est["quaternion"], est["ydot"], (p0, p0 + n_pairs), (F0, F1),
-                 (c0, c0 + nq), (c1 - 1, c1), (k0, k0 + self._k)]
-        return np.concatenate([np.arange(a, b) for a, b in parts])
-
-    def _calc_telemetry(self, context, output):
-        t = self._tick.Eval(context)
-        if t.out is not None:
-            output.SetFromVector(np.concatenate((t.f, t.out[self._tel_index])))
-            return
-        output.SetFromVector(np.concatenate([
-            t.f, t.est.p_NO, self._quaternion(t.est), t.est.ydot, t.f_ij, t.F, t.control.tau,
-            [float(t.control.saturated)], t.kin.buffer[:self._k]]))
+    def _integral(self, context):
+        return self._z0 if self._z is None else context.get_discrete_state(self._z).value()
 
     def _calc_tick(self, context, value):
-        if self._sensed is not None:
-            # Noiseless, unfiltered sensor: sensing and the tick in one compiled call. A
-            # refusal (including a non-finite input, which reaches tau) takes the path below,
-            # which names the bad signal.
-            S_i, S_f, kin_size = self._sensed
-            z = (context.get_discrete_state(self._z).value() if self._z is not None
-                 else self._z0)
-            out = np.empty(self._packed[2])
-            f = np.empty(self._m)
-            if ck.run(ck.sensed_tick_kernel, self.plant_state_input.Eval(context),
-                      self.arm_state_input.Eval(context),
-                      self.object_pose_desired_input.Eval(context),
-                      self.joint_position_desired_input.Eval(context), z,
-                      self._packed[0], self._packed[1], S_i, S_f, out, f,
-                      np.empty(kin_size)):
-                value.set_value(self._wrap_tick(out, f, f))
-                return
-        sensor = self._sensor
-        x_plant = check_finite("plant_state", context, self.plant_state_input.Eval(context))
-        raw = sensor.raw_at(x_plant, context.get_time(),
-                            lambda: self._plant_scratch.Eval(context))
-        f = raw if self._y is None else sensor.filter_step(
-            context.get_discrete_state(self._y).value(), raw)
-        check_finite("hand_wrench_measured", context, f)
-        x = check_finite("arm_state_measured", context, self.arm_state_input.Eval(context))
-        z = (context.get_discrete_state(self._z).value() if self._z is not None
-             else self._z0)
+        mdl = self._model
+        out = np.empty(mdl.out.size)
+        x_arm = self.arm_state_input.Eval(context)
+        if mdl.sensed:
+            x_plant = self.plant_state_input.Eval(context)
+        else:
+            x_plant = x_arm  # unused
+            out[mdl.out.slice("f")] = check_finite(
+                "hand_wrench_measured", context, self.hand_wrench_input.Eval(context))
         pose_des = self.object_pose_desired_input.Eval(context)
         q_des = self.joint_position_desired_input.Eval(context)
-        if self._packed is not None:
-            tick = self._tick_compiled(x, f, pose_des, q_des, z, raw)
-            if tick is not None:
-                check_finite("joint_torque_commanded", context, tick.control.tau)
-                value.set_value(tick)
-                return
-        kin = self._kin.compute(x, None if self._arm_scratch is None
-                                else self._arm_scratch.Eval(context))
-        est = self._estimator.compute(kin)
-        F = self._wrench.estimate(est, f)
-        f_ij, a_rel, alpha_rel = self._pi.command(f, est, z)
-        ctrl = self._controller
-        out = ctrl._compute_compiled(kin, est, F, f, a_rel, pose_des, q_des, alpha_rel)
-        if out is None:
-            for name, v in (("object_external_wrench_estimated", F),
-                            ("contact_relative_acceleration_commanded", a_rel),
-                            ("contact_relative_angular_acceleration_commanded", alpha_rel),
-                            ("object_pose_desired", pose_des),
-                            ("joint_position_desired", q_des)):
+        status = T.controller_tick(x_plant, x_arm, pose_des, q_des, self._integral(context),
+                                   mdl.P_f, mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
+        if status != OK:
+            raise self._error(status, out, x_plant)
+        tau = out[mdl.out.slice("ctrl")][mdl.ctrl.slice("tau")]
+        if not np.all(np.isfinite(tau)):
+            # NaN propagates to tau: name the input that carried it.
+            names = ["arm_state_measured", "object_pose_desired", "joint_position_desired"]
+            for name, v in zip(names, (x_arm, pose_des, q_des)):
                 check_finite(name, context, v)
-            out = ctrl.compute_reference(kin, est, F, f, a_rel, pose_des, q_des, alpha_rel)
-        check_finite("joint_torque_commanded", context, out.tau)
-        value.set_value(Tick(f, kin, est, F, f_ij, a_rel, alpha_rel, out, raw))
+            if mdl.sensed:
+                check_finite("plant_state", context, x_plant)
+                check_finite("hand_wrench_measured", context, out[mdl.out.slice("f")])
+            check_finite("joint_torque_commanded", context, tau)
+        value.set_value(out)
+
+    def _error(self, status, out, x_plant):
+        """The exception for a refusal of controller_tick (the modular systems' errors)."""
+        mdl = self._model
+        est = mdl.est.views(out[mdl.out.slice("est")])
+        if status == BUSHING_OUT_OF_RANGE:
+            f = out[mdl.out.slice("f")]
+            return RuntimeError(f"{mdl.law.bushing_names[mdl.law.failed_bushing(f)]}: "
+                                f"{MESSAGES[status]}; use bushing_model: drake")
+        if status == COINCIDENT_CONTACTS:
+            return coincident_contacts_error(est["p_NO"] + est["r"])
+        if status in (COLLINEAR_CONTACTS, PARALLEL_CONTACT_VECTORS):
+            return closed_chain_error(status, est["r"])
+        return ValueError(MESSAGES.get(status, f"controller tick status {status}"))
 
     def _update(self, context, discrete_state):
-        tick = self._tick.Eval(context)
-        if self._z is not None:
-            z = context.get_discrete_state(self._z).value()
-            discrete_state.get_mutable_vector(self._z).SetFromVector(
-                self._pi.integral_next(tick.f, tick.est, z, tick.f_ij))
-        if self._y is not None:
-            discrete_state.get_mutable_vector(self._y).SetFromVector(tick.f)
+        out = self._tick.Eval(context)
+        o = self._model.out
+        discrete_state.get_mutable_vector(self._z).SetFromVector(
+            self._cfg.squeeze.integral_next(self._integral(context), out[o.slice("f_ij")],
+                                            out[o.slice("c")]))
 
-    def _init_filter(self, context, discrete_state):
-        x_plant = self.plant_state_input.Eval(context)
-        raw = self._sensor.raw_at(x_plant, context.get_time(),
-                                  lambda: self._plant_scratch.Eval(context))
-        discrete_state.get_mutable_vector(self._y).SetFromVector(raw)
+
+class ControlStack(Diagram):
+    """The fused controller (module docstring): FusedControllerTick, fed by a
+    HandWrenchSensor unless the tick measures the wrenches itself."""
+
+    def __init__(self, cfg: ControlStackConfig):
+        super().__init__()
+        if cfg.kinematics_backend != "compiled":
+            raise ValueError(f"controller_stack: fused runs the compiled tree kinematics; "
+                             f"kinematics: {cfg.kinematics_backend!r} needs "
+                             "controller_stack: modular")
+        frames = [cfg.controller_plant.GetFrameByName(n) for n in cfg.contact_frame_names]
+        tree = CompiledTreeKinematics.from_plant(cfg.controller_plant, frames, cfg.control.hand)
+        noise = cfg.noise or SensorNoise()
+        sensed = (cfg.bushing_backend == "compiled" and not noise.enabled
+                  and noise.wrench_filter_cutoff_hz <= 0)
+        law = CompiledBushingLaw.from_world(cfg.plant, cfg.bushings, cfg.controller_plant,
+                                            cfg.control.hand) if sensed else None
+        self.model = TickModel.pack(cfg, tree, law)
+        builder = DiagramBuilder()
+        tick = builder.AddNamedSystem("fused_controller_tick", FusedControllerTick(cfg, self.model))
+        self.tick = tick
+        if sensed:
+            builder.ExportInput(tick.plant_state_input, "plant_state")
+        else:
+            sensor = builder.AddNamedSystem("hand_wrench_sensor", HandWrenchSensor(
+                cfg.plant, cfg.bushings, cfg.contact_types, cfg.noise, cfg.period_s,
+                cfg.controller_plant, backend=cfg.bushing_backend))
+            builder.ExportInput(sensor.plant_state_input, "plant_state")
+            builder.Connect(sensor.hand_wrench_output, tick.hand_wrench_input)
+        self.has_update = tick.has_update
+        self.telemetry_slices = tick.telemetry_slices
+        for name in ("arm_state_measured", "object_pose_desired", "joint_position_desired"):
+            builder.ExportInput(tick.GetInputPort(name), name)
+        outputs = list(tick.telemetry_slices) + ["telemetry"]
+        for name in outputs:
+            builder.ExportOutput(tick.GetOutputPort(name), name)
+        builder.BuildInto(self)
+        self.arm_state_input = self.GetInputPort("arm_state_measured")
+        self.object_pose_desired_input = self.GetInputPort("object_pose_desired")
+        self.joint_position_desired_input = self.GetInputPort("joint_position_desired")
+        self.plant_state_input = self.GetInputPort("plant_state")
+        for name in outputs:
+            setattr(self, f"{name}_output", self.GetOutputPort(name))
+        self.joint_torque_output = self.joint_torque_commanded_output

@@ -6,15 +6,17 @@ it first and raise NonFiniteSignal naming the signal and the time. The Simulator
 exception up to the caller, which saves the logs so far and reports the divergence.
 """
 
-import numpy as np
+import math
 
-from systems.control_kernels import all_finite
+import numpy as np
 
 
 def _all_finite(value) -> bool:
-    # Compiled for float arrays (this runs several times a tick); numpy otherwise.
-    if type(value) is np.ndarray and value.dtype == np.float64:
-        return all_finite(value)
+    # This runs several times a tick: one dot product (~0.5 us) is finite exactly when
+    # every entry is, except that entries beyond ~1e154 overflow it; only then count.
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1:
+        if math.isfinite(value @ value):
+            return True
     return bool(np.isfinite(value).all())
 
 

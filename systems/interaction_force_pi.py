@@ -49,23 +49,21 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.closed_chain import (
+    coincident_contacts_error,
     contact_pairs,
-    interaction_forces,
-    internal_other_basis,
-    internal_other_projector,
+    hand_flags,
     num_constraints,
-    pair_index,
-    split_contacts,
-    squeeze_directions,
     stack_contacts,
 )
-from systems.control_kernels import interaction_kernel, run
-from systems.object_state_estimator import GraspEstimate
+from systems.math.squeeze import integral_step, internal_other_basis, squeeze_command, \
+    squeeze_directions, interaction_forces
+from systems.math.status import OK
+from systems.signals import GraspEstimate
 
 
 @dataclass
 class InternalWrenchGains:
-    """The optional PI on the internal wrench other than the squeeze (issue 8)."""
+    """The optional PI on the internal wrench other than the squeeze."""
 
     enabled: bool = False
     k_P_force: float = 0.2  # (m/s^2)/N on force rows
@@ -75,107 +73,136 @@ class InternalWrenchGains:
     other_target: list[float] = field(default_factory=list)  # empty: all zero
 
 
+@dataclass(frozen=True)
+class SqueezeParams:
+    """Everything math.squeeze.squeeze_command needs besides the signals (public, so the
+    fused stack passes the same numbers)."""
+
+    hand: np.ndarray
+    k_P: float
+    k_I: float
+    target: np.ndarray
+    internal: bool
+    row_P: np.ndarray
+    row_I: np.ndarray
+    other_target: np.ndarray
+    projector_only: bool
+    period_s: float
+    integral_limit: float
+
+    def command(self, f, est: GraspEstimate, z):
+        """(f_ij, a_rel (n, 3), alpha_rel (n, 3), c) of one sample; raises on coinciding
+        contacts."""
+        f_ij, a, alpha, c, status = squeeze_command(
+            np.ascontiguousarray(f, float), est.buffer, est.layout.offsets, self.hand,
+            self.k_P, self.k_I, self.target, z, self.internal, self.row_P, self.row_I,
+            self.other_target, self.projector_only)
+        if status != OK:
+            raise coincident_contacts_error(est.p_NO + est.r)
+        return f_ij, a, alpha, c
+
+    def integral_next(self, z, f_ij, c):
+        """z after one period (forward Euler, clipped): the squeeze errors, then (basis
+        path only) the other components' errors."""
+        e = self.target - f_ij
+        n_other = z.shape[0] - e.shape[0]
+        if n_other:
+            e = np.concatenate([e, np.zeros(n_other) if self.projector_only
+                                else self.other_target - c])
+        return integral_step(z, e, self.period_s, self.integral_limit)
+
+
+def squeeze_params(contact_types, target_N, k_P, k_I=0.0, integral_limit_N_s=np.inf,
+                   period_s=5e-4, internal: InternalWrenchGains | None = None) -> SqueezeParams:
+    """The checked parameters of the squeeze servo (and of the internal-wrench PI)."""
+    types = tuple(contact_types)
+    n, m = len(types), num_constraints(types)
+    n_pairs = len(contact_pairs(n))
+    n_other = max(m - 6 - n_pairs, 0)
+    target = np.broadcast_to(np.asarray(target_N, float), (n_pairs,)).copy()
+    for name, value in (("k_P", k_P), ("k_I", k_I)):
+        if not np.isfinite(value) or value < 0:
+            raise ValueError(f"{name} must be finite and >= 0, got {value}")
+    if not integral_limit_N_s > 0:
+        raise ValueError(f"integral_limit_N_s must be > 0, got {integral_limit_N_s}")
+    if not period_s > 0:
+        raise ValueError(f"period_s must be > 0, got {period_s}")
+    internal = internal if internal is not None and internal.enabled else None
+    row_P = row_I = other = np.zeros(m)
+    projector_only = True
+    if internal is not None:
+        for name in ("k_P_force", "k_P_torque", "k_I_force", "k_I_torque"):
+            v = getattr(internal, name)
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"internal_wrench.{name} must be finite and >= 0, got {v}")
+        other = np.zeros(n_other) if not internal.other_target else np.asarray(
+            internal.other_target, float)
+        if other.shape != (n_other,):
+            raise ValueError(f"internal_wrench.other_target must hold {n_other} "
+                             f"values (one per other internal direction), got "
+                             f"{list(internal.other_target)}")
+        linear = stack_contacts(np.ones((n, 3)), np.zeros((n, 3)), types) > 0
+        row_P = np.where(linear, internal.k_P_force, internal.k_P_torque)
+        row_I = np.where(linear, internal.k_I_force, internal.k_I_torque)
+        projector_only = (not np.any(other) and internal.k_I_force == 0
+                          and internal.k_I_torque == 0)
+    return SqueezeParams(
+        hand=hand_flags(types), k_P=float(k_P), k_I=float(k_I), target=target,
+        internal=internal is not None and bool(n_other), row_P=row_P, row_I=row_I,
+        other_target=np.asarray(other, float), projector_only=projector_only,
+        period_s=float(period_s), integral_limit=float(integral_limit_N_s))
+
+
 class InteractionForcePI(LeafSystem):
+    """Eq. (15) per contact pair, plus the optional internal-wrench PI (module docstring)."""
+
     def __init__(self, contact_types, target_N, k_P, k_I=0.0, integral_limit_N_s=np.inf,
                  period_s=5e-4, internal: InternalWrenchGains | None = None):
         super().__init__()
         self._types = tuple(contact_types)
         self._pairs = contact_pairs(len(self._types))
-        self._pair_index = pair_index(self._pairs)
-        target = np.broadcast_to(np.asarray(target_N, float), (len(self._pairs),)).copy()
-        for name, value in (("k_P", k_P), ("k_I", k_I)):
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be finite and >= 0, got {value}")
-        if not integral_limit_N_s > 0:
-            raise ValueError(f"integral_limit_N_s must be > 0, got {integral_limit_N_s}")
-        if not period_s > 0:
-            raise ValueError(f"period_s must be > 0, got {period_s}")
-        self._target = target
-        self._kP, self._kI = float(k_P), float(k_I)
-        self._limit = float(integral_limit_N_s)
-        self._h = float(period_s)
-        n_pairs = len(self._pairs)
-        self.hand_wrench_input = self.DeclareVectorInputPort(
-            "hand_wrench_measured", num_constraints(self._types))
-        self.grasp_estimate_input = self.DeclareAbstractInputPort(
-            "grasp_estimate", AbstractValue.Make(GraspEstimate(*([None] * 7))))
-        self._internal = internal if internal is not None and internal.enabled else None
-        m = num_constraints(self._types)
+        n_pairs, m = len(self._pairs), num_constraints(self._types)
         # null(G^T) has m - 6 dimensions; the squeezes take n_pairs of them.
         self._n_other = max(m - 6 - n_pairs, 0)
-        if self._internal is not None:
-            g = self._internal
-            for name in ("k_P_force", "k_P_torque", "k_I_force", "k_I_torque"):
-                v = getattr(g, name)
-                if not np.isfinite(v) or v < 0:
-                    raise ValueError(f"internal_wrench.{name} must be finite and >= 0, got {v}")
-            target = np.zeros(self._n_other) if not g.other_target else np.asarray(
-                g.other_target, float)
-            if target.shape != (self._n_other,):
-                raise ValueError(f"internal_wrench.other_target must hold {self._n_other} "
-                                 f"values (one per other internal direction), got "
-                                 f"{list(g.other_target)}")
-            self._other_target = target
-            ones_lin = stack_contacts(np.ones((len(self._types), 3)),
-                                      np.zeros((len(self._types), 3)), self._types)
-            self._row_P = np.where(ones_lin > 0, g.k_P_force, g.k_P_torque)
-            self._row_I = np.where(ones_lin > 0, g.k_I_force, g.k_I_torque)
-            self._projector_only = (not np.any(target) and g.k_I_force == 0
-                                    and g.k_I_torque == 0)
-        n_state = n_pairs + (self._n_other if self._internal is not None else 0)
-        self._integral = self.DeclareDiscreteState(n_state)
-        # Without integral gains the command does not depend on the integral: then it is not
-        # integrated (it would stay unread) and the command does not depend on it, which saves
-        # a discrete update and a recomputation of the command every tick.
-        self._reads_integral = self._kI != 0 or (
-            self._internal is not None and bool(self._n_other) and not self._projector_only)
-        if self._reads_integral:
-            self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
-        # The compiled kernel covers the paper's law and the internal-wrench projector path;
-        # the basis path (targets or integral on the other components) is plain numpy.
+        self.params = squeeze_params(self._types, target_N, k_P, k_I, integral_limit_N_s,
+                                     period_s, internal)
+        self._declare_ports(n_pairs, m)
+
+    def _declare_ports(self, n_pairs, m):
+        p = self.params
         n = len(self._types)
-        self._use_kernel = self._internal is None or self._projector_only or not self._n_other
-        self._kernel_dims = np.array(
-            [n, m] + [t == "hand" for t in self._types]
-            + [self._internal is not None and bool(self._n_other)], dtype=np.int64)
-        self._kernel_params = np.concatenate([
-            [self._kP, self._kI], self._target,
-            self._row_P if self._internal is not None else np.zeros(m)]).astype(float)
-        # f_ij and u_ij (the reference path's), shared by its outputs and the update.
-        self._forces_cache = self.DeclareCacheEntry(
-            "interaction forces (15)",
-            ValueProducer(allocate=lambda: AbstractValue.Make((None, None)),
-                          calc=lambda c, v: v.set_value(self._compute_forces(c))),
-            {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket()})
-        reads = {self._forces_cache.ticket()}
-        self._other_cache = self.DeclareCacheEntry(
-            "internal wrench other than the squeeze",
-            ValueProducer(allocate=lambda: AbstractValue.Make((None, None)),
-                          calc=lambda c, v: v.set_value(self._compute_other(c))),
-            reads)
-        # (f_ij, a_rel, alpha_rel) of this sample: one cache entry for all three outputs.
+        self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured", m)
+        self.grasp_estimate_input = self.DeclareAbstractInputPort(
+            "grasp_estimate", AbstractValue.Make(GraspEstimate.empty(self._types)))
+        self._integral = self.DeclareDiscreteState(self.num_integral_states)
+        # Without integral gains the command does not read the integral: then it is not
+        # integrated, which saves a discrete update and a recomputation every tick.
+        self._reads_integral = p.k_I != 0 or (p.internal and not p.projector_only)
+        if self._reads_integral:
+            self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
+        # (f_ij, a_rel, alpha_rel, c) of this sample: one cache entry for every output.
         self._command = self.DeclareCacheEntry(
             "interaction forces (15) and relative accelerations",
-            ValueProducer(allocate=lambda: AbstractValue.Make((None, None, None)),
-                          calc=lambda c, v: v.set_value(self._compute_all(c))),
+            ValueProducer(allocate=lambda: AbstractValue.Make((None,) * 4),
+                          calc=lambda c, v: v.set_value(self._compute(c))),
             {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket()}
             | ({self.xd_ticket()} if self._reads_integral else set()))
-        self.interaction_force_output = self.DeclareVectorOutputPort(
-            "interaction_force_measured", n_pairs,
-            lambda c, o: o.SetFromVector(self._command.Eval(c)[0]),
-            prerequisites_of_calc={self._command.ticket()})
-        self.relative_acceleration_output = self.DeclareVectorOutputPort(
-            "contact_relative_acceleration_commanded", 3 * len(self._types),
-            lambda c, o: o.SetFromVector(self._command.Eval(c)[1]),
-            prerequisites_of_calc={self._command.ticket()})
-        self.relative_angular_acceleration_output = self.DeclareVectorOutputPort(
-            "contact_relative_angular_acceleration_commanded", 3 * len(self._types),
-            lambda c, o: o.SetFromVector(self._command.Eval(c)[2]),
-            prerequisites_of_calc={self._command.ticket()})
+        deps = {self._command.ticket()}
+
+        def port(name, size, k, reshape=False):
+            get = (lambda c, o: o.SetFromVector(self._command.Eval(c)[k].ravel())) if reshape \
+                else (lambda c, o: o.SetFromVector(self._command.Eval(c)[k]))
+            return self.DeclareVectorOutputPort(name, size, get, prerequisites_of_calc=deps)
+
+        self.interaction_force_output = port("interaction_force_measured", n_pairs, 0)
+        self.relative_acceleration_output = port(
+            "contact_relative_acceleration_commanded", 3 * n, 1, True)
+        self.relative_angular_acceleration_output = port(
+            "contact_relative_angular_acceleration_commanded", 3 * n, 2, True)
         self.internal_other_output = self.DeclareVectorOutputPort(
-            "internal_wrench_other_measured", self._n_other,
-            lambda c, o: o.SetFromVector(self._other_cache.Eval(c)[0]),
-            prerequisites_of_calc={self._other_cache.ticket()})
+            "internal_wrench_other_measured", self._n_other, self._calc_other,
+            prerequisites_of_calc={self.hand_wrench_input.ticket(),
+                                   self.grasp_estimate_input.ticket()})
 
     @property
     def integrates(self) -> bool:
@@ -188,89 +215,39 @@ class InteractionForcePI(LeafSystem):
 
     @property
     def target_N(self):
-        return self._target.copy()
+        return self.params.target.copy()
 
-    def _inputs(self, context):
-        return (self.hand_wrench_input.Eval(context), self.grasp_estimate_input.Eval(context),
-                context.get_discrete_state(self._integral).value())
+    @property
+    def num_integral_states(self) -> int:
+        """Size of the integral state (squeeze pairs, then the other components when the
+        internal-wrench PI is on); it starts at zero."""
+        return self.params.target.shape[0] + (self._n_other if self.params.internal else 0)
 
-    def _compute_forces(self, context):
-        f_all, est, _ = self._inputs(context)
-        return self.forces(f_all, est)
+    def _compute(self, context):
+        return self.params.command(self.hand_wrench_input.Eval(context),
+                                   self.grasp_estimate_input.Eval(context),
+                                   context.get_discrete_state(self._integral).value())
 
-    def _forces(self, context):
-        return self._forces_cache.Eval(context)
-
-    def forces(self, f_all, est):
-        """(f_ij, u_ij) of (15) from the measured wrenches and the estimated contacts."""
-        f_lin, _ = split_contacts(f_all, self._types)
-        return interaction_forces(f_lin, est.p_NO + est.r, self._pair_index)
-
-    def _compute_all(self, context):
-        return self.command(*self._inputs(context))
-
-    def command(self, f_all, est, z):
-        """(f_ij, a_rel, alpha_rel) for one sample: the kernel on a buffer-backed estimate,
-        else (or if the kernel declines the sample, e.g. coinciding contacts) the reference."""
-        if self._use_kernel and est.buffer is not None:
-            n_pairs, n = len(self._pairs), len(self._types)
-            out = np.empty(n_pairs + 6 * n)
-            if run(interaction_kernel, f_all, est.buffer, self._kernel_dims,
-                   self._kernel_params, z, out):
-                return out[:n_pairs], out[n_pairs:n_pairs + 3 * n], out[n_pairs + 3 * n:]
-        f, u = self.forces(f_all, est)
-        a, alpha = self.command_reference(f_all, est, z, f, u)
-        return f, a, alpha
-
-    def _compute_other(self, context):
-        f_all, est, _ = self._inputs(context)
-        return self.other_components(f_all, est, self._forces(context)[1])
-
-    def other_components(self, f_all, est, u):
-        """(c, O): the other internal components and their basis (empty if none)."""
+    def other_components(self, f_all, est):
+        """(c, O): the internal components other than the squeeze, c = O^T f, and their
+        basis O (m x k; empty if the grasp has none)."""
         if self._n_other == 0:
             return np.zeros(0), None
-        s = squeeze_directions(u, self._pairs, self._types)
-        O = internal_other_basis(est.G, s, self._types)
+        p = est.p_NO + est.r
+        _, u, status = interaction_forces(np.ascontiguousarray(f_all, float), p,
+                                          self.params.hand)
+        if status != OK:
+            raise coincident_contacts_error(p)
+        O = internal_other_basis(np.ascontiguousarray(est.G),
+                                 squeeze_directions(u, self.params.hand))
         return O.T @ f_all, O
 
-    def command_reference(self, f_all, est, z, f, u):
-        """(a_rel, alpha_rel) in plain numpy (the reference of interaction_kernel)."""
-        n_pairs = len(self._pairs)
-        gain = self._kP * (self._target - f) + self._kI * z[:n_pairs]
-        push = gain[:, None] * u
-        a = np.zeros((len(self._types), 3))
-        first, second = self._pair_index
-        np.add.at(a, first, push)
-        np.add.at(a, second, -push)
-        alpha = np.zeros((len(self._types), 3))
-        if self._internal is not None and self._n_other and self._projector_only:
-            # Zero targets and no integral: O (0 - O^T f) = -(O O^T) f, with the projector
-            # O O^T computed directly (same command, no basis construction per tick).
-            P = internal_other_projector(est.G, squeeze_directions(u, self._pairs, self._types))
-            x = -self._row_P * (P @ f_all)
-            lin, ang = split_contacts(x, self._types)
-            a += lin
-            alpha += ang
-        elif self._internal is not None and self._n_other:
-            c, O = self.other_components(f_all, est, u)
-            x = self._row_P * (O @ (self._other_target - c)) + self._row_I * (O @ z[n_pairs:])
-            lin, ang = split_contacts(x, self._types)
-            a += lin
-            alpha += ang
-        return a.ravel(), alpha.ravel()
-
-    def integral_next(self, f_all, est, z, f):
-        """z after one period (forward Euler, clipped), given this sample's f_ij."""
-        e = self._target - f
-        if self._internal is not None and self._n_other:
-            # The other components' integral only matters with k_I (basis path).
-            e = np.concatenate([e, np.zeros(self._n_other) if self._projector_only else
-                                self._other_target - self.other_components(
-                                    f_all, est, self.forces(f_all, est)[1])[0]])
-        return np.clip(z + self._h * e, -self._limit, self._limit)
+    def _calc_other(self, context, output):
+        output.SetFromVector(self.other_components(self.hand_wrench_input.Eval(context),
+                                                   self.grasp_estimate_input.Eval(context))[0])
 
     def _update(self, context, discrete_state):
-        f_all, est, z = self._inputs(context)
-        z_next = self.integral_next(f_all, est, z, self._command.Eval(context)[0])
-        discrete_state.get_mutable_vector(self._integral).SetFromVector(z_next)
+        f_ij, _, _, c = self._command.Eval(context)
+        z = context.get_discrete_state(self._integral).value()
+        discrete_state.get_mutable_vector(self._integral).SetFromVector(
+            self.params.integral_next(z, f_ij, c))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from diagrams.run import simulate
-from systems.rotations import quaternion_to_matrix
+from systems.math.so3 import quaternion_to_matrix
 from diagrams.scenario import load_scenario
 
 DURATION = 0.4

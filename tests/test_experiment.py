@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from diagrams.scenario import scenario_names, shipped_scenario_files
-from diagrams.run import LOG_KEYS_DOC, settling_time
+from diagrams.metrics import settling_time
+from diagrams.run import LOG_KEYS_DOC
 from scripts import run_experiment
 
 SUMMARY_KEYS = {

@@ -1,14 +1,18 @@
-"""The SO(3) helpers of the hot path against Drake's own conversions."""
+"""systems/math/so3.py (the one implementation of the SO(3) maps) against Drake's own
+conversions."""
 
 import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from systems.rotations import (
+from systems.math.so3 import (
+    half_rotation3,
     midpoint_rotation,
+    project_to_rotation,
     quaternion_to_matrix,
     rotation_matrix,
+    rotation_to_quaternion,
     rotation_vector,
 )
 
@@ -48,3 +52,24 @@ def test_quaternion_and_midpoint(rng):
         assert da == pytest.approx(db, abs=1e-12)
         U, _, Vt = np.linalg.svd(Ra + Rb)
         np.testing.assert_allclose(Rm, U @ Vt, atol=1e-12)
+
+
+def test_quaternion_of_a_matrix_matches_drake(rng):
+    """Every branch of the largest-component conversion (trace and each diagonal), w >= 0."""
+    angles = [0.1, np.pi - 1e-3, np.pi]
+    for angle in angles:
+        for axis in list(np.eye(3)) + [_random_axis(rng) for _ in range(3)]:
+            R = RotationMatrix(AngleAxis(angle, axis)).matrix()
+            q = rotation_to_quaternion(R)
+            ref = RotationMatrix(R).ToQuaternion().wxyz()
+            ref = ref if ref[0] >= 0 else -ref
+            if abs(ref[0]) < 1e-12:  # w = 0: q and -q are the same rotation
+                ref = ref * np.sign(ref @ q)
+            np.testing.assert_allclose(q, ref, atol=1e-12)
+
+
+def test_projection_and_half_rotation(rng):
+    R = RotationMatrix(RollPitchYaw(rng.uniform(-3, 3, 3))).matrix()
+    np.testing.assert_allclose(project_to_rotation(2.0 * R + 1e-9), R, atol=1e-8)
+    half = np.array(half_rotation3(tuple(R.ravel()))).reshape(3, 3)
+    np.testing.assert_allclose(half @ half, R, atol=1e-12)

@@ -75,6 +75,10 @@ CASES = [
     ("seed_negative", "sensor_noise: {seed: -1}", ["sensor_noise.seed", ">= 0"]),
     ("projector_unknown", "projector: oblique", ["projector", "oblique", "inertia_weighted"]),
     ("annihilator_unknown", "annihilator: symbolic", ["annihilator", "symbolic", "numerical"]),
+    ("kinematics_unknown", "kinematics: symbolic",
+     ["kinematics", "symbolic", "'compiled' or 'drake'"]),
+    ("bushing_model_unknown", "bushing_model: spring",
+     ["bushing_model", "spring", "'compiled' or 'drake'"]),
     ("noise_negative", "sensor_noise: {force_std_N: -0.1}", ["sensor_noise.force_std_N", ">= 0"]),
     ("reference_step_wrong_length", "object_reference_step: {position_offset_m: [0.1]}",
      ["object_reference_step.position_offset_m", "(3,)"]),
@@ -166,3 +170,41 @@ def test_collinear_finger_contacts_are_refused(tmp_path, capsys, monkeypatch):
     assert status == 2, err
     assert "collinear" in err and "finger contacts 1, 2, 3" in err
     assert not out.exists()
+
+
+# The string options: one table (diagrams/options.py), checked in one place.
+
+@pytest.mark.parametrize("field", ["controller_stack", "annihilator", "projector",
+                                   "kinematics", "bushing_model"])
+def test_every_string_option_is_checked_with_its_allowed_values(field):
+    from diagrams.options import STRING_OPTIONS
+    from diagrams.scenario import Scenario
+    from diagrams.validation import ScenarioError, validate
+
+    sc = Scenario()
+    assert getattr(sc, field) in STRING_OPTIONS[field], "the default must be allowed"
+    setattr(sc, field, "bogus")
+    with pytest.raises(ScenarioError) as e:
+        validate(sc, "mine")
+    message = str(e.value)
+    assert message.startswith("scenario 'mine': ") and f"{field} = 'bogus'" in message
+    for allowed in STRING_OPTIONS[field]:
+        assert repr(allowed) in message
+
+
+def test_string_options_match_what_the_systems_accept():
+    from diagrams.options import KINEMATICS_BACKENDS, PROJECTORS, STRING_OPTIONS
+    from diagrams.scenario import Scenario
+    from systems import closed_chain_impedance_controller as ctrl
+
+    assert set(PROJECTORS) == set(ctrl.PROJECTORS)
+    assert set(KINEMATICS_BACKENDS) == {"compiled", "drake"}
+    assert set(STRING_OPTIONS) <= set(Scenario.__dataclass_fields__)
+    assert Scenario().kinematics == "compiled" and Scenario().bushing_model == "compiled"
+
+
+def test_new_backend_fields_load_from_yaml():
+    from diagrams.scenario import load_scenario_text
+
+    sc = load_scenario_text("kinematics: drake\nbushing_model: drake\n")
+    assert (sc.kinematics, sc.bushing_model) == ("drake", "drake")

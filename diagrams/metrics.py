@@ -1,0 +1,178 @@
+"""What a run's logs say: the numbers of summary.json, computed after the run from log.npz's
+signals (README "What a run produces"), never inside a system.
+
+- `summarize`: every key of summary.json;
+- `settling_time`: the 2% settling time of a signal;
+- `speed_limit_violation`, `MAX_SPEED`: the joint-speed divergence check;
+- `internal_other`, `internal_other_coordinates`: the internal wrench other than the squeeze
+  per sample, through `systems/closed_chain.py`'s one implementation of the projection
+  (`internal_other_components`, `internal_other_basis`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+from pydrake.math import RotationMatrix
+
+from diagrams.experiment import Experiment
+from diagrams.response import response_metrics
+from systems.closed_chain import (
+    contact_pairs,
+    grasp_matrix,
+    internal_other_basis,
+    internal_other_components,
+    num_constraints,
+    squeeze_directions,
+)
+from systems.math.so3 import quaternion_to_matrix
+
+MAX_SPEED = 20.0  # rad/s: ten times anything these tasks command
+
+
+def settling_time(t, y, target, band=0.02) -> float:
+    """First time after which |y - target| stays within band * |target| (nan if never)."""
+    tol = band * abs(target) if target != 0 else band
+    outside = np.nonzero(np.abs(y - target) > tol)[0]
+    if len(outside) == 0:
+        return float(t[0])
+    if outside[-1] == len(t) - 1:
+        return float("nan")
+    return float(t[outside[-1] + 1])
+
+
+def speed_limit_violation(exp: Experiment, log: dict) -> str:
+    """Why the run counts as diverged because a joint moved faster than MAX_SPEED, or ""."""
+    nq = len(exp.joint_names)
+    speeds = np.abs(log["arm_state"][:, nq:])
+    if speeds.size and speeds.max() > MAX_SPEED:
+        k = int(np.argmax(speeds.max(axis=1) > MAX_SPEED))
+        return (f"joint speed above {MAX_SPEED:g} rad/s at t = {log['t'][k]:.4f} s "
+                "(unstable: check the controller rate, time step and bushing parameters)")
+    return ""
+
+
+def _grasp_at(exp: Experiment, log: dict, i: int):
+    """(G, f, u) of log sample i: the grasp matrix of eq. (4) at the logged contact points
+    about the estimated object point, the measured wrenches, and the unit vectors u_ij."""
+    types = exp.world.grasp.contact_types
+    n = len(types)
+    p = log["contact_positions"][i].reshape(n, 3)
+    G = grasp_matrix(p - log["object_pose_estimated"][i, :3], types)
+    a, b = np.array(contact_pairs(n)).T
+    u = p[b] - p[a]
+    u = u / np.sqrt(np.einsum("ij,ij->i", u, u))[:, None]  # as closed_chain.interaction_forces
+    return G, log["hand_wrench_measured"][i], u
+
+
+def internal_other(exp: Experiment, log: dict, stride: int = 1) -> np.ndarray:
+    """Per sample (every `stride`-th), the largest |component| (N or N m, per contact) of the
+    internal wrench other than the squeeze: closed_chain.internal_other_components."""
+    types = exp.world.grasp.contact_types
+    pairs = contact_pairs(len(types))
+    idx = range(0, len(log["t"]), stride)
+    out = np.empty(len(idx))
+    for k, i in enumerate(idx):
+        G, f, u = _grasp_at(exp, log, i)
+        out[k] = np.abs(internal_other_components(G, f, u, pairs, types)).max()
+    return out
+
+
+def internal_other_coordinates(exp: Experiment, log: dict):
+    """O^T f per sample (None when the grasp has no internal direction beside the
+    squeezes): what the internal-wrench PI regulates, computed from the logs so that runs
+    without the option pay nothing per tick."""
+    types = exp.world.grasp.contact_types
+    pairs = contact_pairs(len(types))
+    k = max(num_constraints(types) - 6 - len(pairs), 0)
+    if k == 0:
+        return None
+    out = np.zeros((len(log["t"]), k))
+    for i in range(len(log["t"])):
+        G, f, u = _grasp_at(exp, log, i)
+        O = internal_other_basis(G, squeeze_directions(u, pairs, types), types)
+        out[i] = O.T @ f
+    return out
+
+
+def _empty_summary(exp: Experiment, wall_s: float, reason: str) -> dict:
+    """The summary of a run that logged fewer than two samples."""
+    sc = exp.scenario
+    nan = float("nan")
+    pi = exp.systems["interaction_force_pi"]
+    n_pairs = len(pi.pairs)
+    return {"scenario": "", "task": sc.task, "grasp": sc.grasp, "sim_time_s": 0.0,
+            "wall_time_s": wall_s, "joints_final_deg": {}, "joint_targets_deg": {},
+            "joint_errors_final_deg": {}, "object_position_drift_max_m": nan,
+            "object_rotation_final_deg": nan, "interaction_force_final_N": [nan] * n_pairs,
+            "interaction_force_target_N": list(pi.target_N),
+            "interaction_force_settling_s": [None] * n_pairs,
+            "internal_force_other_max_N": None, "response": [], "diverged": True,
+            "diverged_reason": reason or "no samples were logged"}
+
+
+def _internal_metrics(t, other) -> dict:
+    """The internal_force_other_* keys from the per-sample largest component `other`."""
+    return {
+        "internal_force_other_max_N": float(np.max(other)) if len(other) else None,
+        "internal_force_other_final_N": float(other[-1]) if len(other) else None,
+        "internal_force_other_max_after_1s_N": (
+            float(np.max(other[t[: len(other)] >= 1.0])) if np.any(t >= 1.0) and len(other)
+            else None),
+    }
+
+
+def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason: str) -> dict:
+    """summary.json of a run (README "What a run produces" lists the keys); "scenario" is
+    left empty for the caller to fill; NaN becomes null."""
+    sc = exp.scenario
+    names = exp.joint_names
+    nq = len(names)
+    t = log["t"]
+    if len(t) < 2:
+        return _empty_summary(exp, wall_s, reason)
+    q = log["arm_state"][:, :nq]
+    obj = log["object_state_true"]
+    p_true = obj[:, 4:7]
+    drift = np.linalg.norm(p_true - p_true[0], axis=1)
+    R0, RT = quaternion_to_matrix(obj[0, :4]), quaternion_to_matrix(obj[-1, :4])
+    rot_final = math.degrees(RotationMatrix(R0.T @ RT).ToAngleAxis().angle())
+    f = log["interaction_force_measured"]
+    targets = list(exp.systems["interaction_force_pi"].target_N)
+    stiff = [names[i] for i in range(nq) if sc.gains.K_j.get(names[i], 0.0) != 0.0]
+    q_ref = np.rad2deg(exp.q_target)
+    finite = bool(np.all(np.isfinite(q))) and len(t) > 0
+    other = internal_other(exp, log) if finite else np.array([])
+    summary = {
+        "scenario": "",
+        "description": sc.description,
+        "task": sc.task,
+        "grasp": sc.grasp,
+        "projector": sc.projector,
+        "annihilator": sc.annihilator,
+        "sim_time_s": float(t[-1]) if len(t) else 0.0,
+        "wall_time_s": wall_s,
+        "realtime_factor": (float(t[-1]) / wall_s) if len(t) and wall_s > 0 else None,
+        "controller_rate_hz": sc.controller_rate_hz,
+        "plant_time_step_s": sc.plant.time_step,
+        "joints_final_deg": {n: float(np.rad2deg(q[-1, i])) for i, n in enumerate(names)},
+        "joint_targets_deg": {n: float(q_ref[names.index(n)]) for n in stiff},
+        "joint_errors_final_deg": {
+            n: float(np.rad2deg(q[-1, names.index(n)]) - q_ref[names.index(n)]) for n in stiff},
+        "object_position_drift_max_m": float(np.max(drift)),
+        "object_position_drift_final_m": float(drift[-1]),
+        "object_rotation_final_deg": rot_final,
+        "interaction_force_final_N": [float(v) for v in f[-1]],
+        "interaction_force_target_N": [float(v) for v in targets],
+        "interaction_force_settling_s": [
+            settling_time(t, f[:, k], targets[k]) for k in range(f.shape[1])],
+        "interaction_force_peak_N": [float(v) for v in np.max(f, axis=0)],
+        **_internal_metrics(t, other),
+        "torque_saturated_ticks": int(np.sum(log["torque_saturated"][:, 0] > 0.5)),
+        "response": response_metrics(exp, log),
+        "diverged": bool(diverged or not finite),
+        "diverged_reason": reason,
+    }
+    return json.loads(json.dumps(summary, default=float).replace("NaN", "null"))

@@ -1,0 +1,160 @@
+"""The multi-priority object impedance law, eqs. (20)-(22).
+
+    ydd* = M_o^-1 (F - F* - B_o ydot - K_o dy)                              (22a)
+    qdd* = J^# (G^ ydd* + h^ - (E Jdot) qdot) + N_j qdd_ns*                 (21)
+    qdd_ns* = M_j^-1 (tau_f - B_j qdot - K_j (q - q*))                      (22b)
+    tau = M qdd* + c - tau_f,   tau_f = -J^T f                              (20)
+
+dy = [p - p*; angle-axis(R R*^T)]. J^# = W J^T (J W J^T)^-1 and N_j = I - J^# J with W = I
+(the paper's plain projector) or W = M^-1 (inertia weighted, dynamically consistent).
+"""
+
+import numba
+import numpy as np
+
+from systems.math.annihilator import closed_chain_terms
+from systems.math.grasp import contact_rows, velocity_product
+from systems.math.layout import (
+    EST_G, EST_P, EST_R, EST_VREL, EST_YDOT, EST_r, KIN_C, KIN_J, KIN_JDV, KIN_M, KIN_Q,
+    KIN_V, field,
+)
+from systems.math.small_linalg import (
+    chol_inverse, chol_solve, chol_solve_rows, cholesky, mm, mtv, mv, norm1,
+)
+from systems.math.so3 import quaternion_to_matrix, rotation_vector
+from systems.math.status import INERTIA_NOT_SPD, OK
+
+# Above this 1-norm condition number of J W J^T, (21) uses the SVD of J^.
+CONDITION_LIMIT = 1e6
+
+
+@numba.njit(cache=True)
+def pose_error(p, R, pose_des):
+    """dy of eq. (1): [p - p*; angle-axis of R R*^T (from desired to actual, frame N)];
+    pose_des = [p*; quaternion wxyz]."""
+    dy = np.empty(6)
+    dy[0:3] = p - pose_des[0:3]
+    dy[3:6] = rotation_vector(mm(R, quaternion_to_matrix(pose_des[3:7]).T))
+    return dy
+
+
+@numba.njit(cache=True)
+def object_acceleration(M_o_inv, F, F_star, B_o, K_o, ydot, dy):
+    """Eq. (22a): ydd* = M_o^-1 (F - F* - B_o ydot - K_o dy)."""
+    return mv(M_o_inv, F - F_star - mv(B_o, ydot) - mv(K_o, dy))
+
+
+@numba.njit(cache=True)
+def null_space_acceleration(L_M, M_j_inv, has_M_j, tau_f, B_j, K_j, q, v, q_des):
+    """Eq. (22b): qdd_ns* = M_j^-1 (tau_f - B_j qdot - K_j (q - q*)); M_j = M (Cholesky
+    factor L_M) unless the gains give M_j."""
+    x = tau_f - mv(B_j, v) - mv(K_j, q - q_des)
+    return mv(M_j_inv, x) if has_M_j else chol_solve(L_M, x)
+
+
+@numba.njit(cache=True)
+def _priority_svd(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
+    """(21) near singular J^: the SVD of J^ (weighted: of J^ L^-T, M = L L^T); the primary
+    term with the damped pseudo-inverse s / (s^2 + lambda^2), N from the orthonormal right
+    singular vectors, so J^ N = 0 to rounding however ill-conditioned J^ is."""
+    if weighted:
+        Jt = np.linalg.solve(L_M, Jh.T.copy()).T.copy()  # J^ L^-T
+        y = L_M.T @ qdd_ns
+    else:
+        Jt = Jh.copy()
+        y = qdd_ns.copy()
+    U, sv, Vt = np.linalg.svd(Jt, full_matrices=False)
+    Utr = U.T @ rhs
+    primary = np.zeros(Jt.shape[1])
+    null = y.copy()
+    for i in range(sv.shape[0]):
+        if sv[i] > 1e-10 * sv[0]:
+            primary += (sv[i] / (sv[i] * sv[i] + lambda2) * Utr[i]) * Vt[i]
+            null -= (Vt[i] @ y) * Vt[i]
+    out = primary + null
+    if weighted:
+        return np.linalg.solve(L_M.T.copy(), out)
+    return out
+
+
+@numba.njit(cache=True)
+def task_priority_acceleration(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
+    """Eq. (21): qdd* = J^# rhs + (I - J^# J^) qdd_ns, rhs = G^ ydd* + h^ - (E Jdot) qdot;
+    with primary damping lambda the primary term uses (J W J^T + lambda^2 I)^-1 and N_j
+    stays exact (the undamped J^#), so the secondary task never disturbs the primary."""
+    W_JT = chol_solve_rows(L_M, Jh) if weighted else Jh.T.copy()
+    A = mm(Jh, W_JT)
+    L_A, ok = cholesky(A)
+    if not ok:
+        return _priority_svd(Jh, L_M, weighted, rhs, qdd_ns, lambda2)
+    A_inv = chol_inverse(L_A)
+    if not norm1(A) * norm1(A_inv) < CONDITION_LIMIT:
+        return _priority_svd(Jh, L_M, weighted, rhs, qdd_ns, lambda2)
+    if lambda2 == 0.0:
+        primary = mv(W_JT, mv(A_inv, rhs))
+    else:
+        Ad = A.copy()
+        for i in range(A.shape[0]):
+            Ad[i, i] += lambda2
+        L_d, _ = cholesky(Ad)  # A + lambda^2 I is positive definite
+        primary = mv(W_JT, chol_solve(L_d, rhs))
+    return primary + qdd_ns - mv(W_JT, mv(A_inv, mv(Jh, qdd_ns)))
+
+
+@numba.njit(cache=True)
+def joint_torque(M, qdd, c, tau_f, limit, has_limit):
+    """Eq. (20): tau = M qdd* + c - tau_f, then per-joint saturation at +-limit.
+    Returns (tau, saturated)."""
+    tau = mv(M, qdd) + c - tau_f
+    saturated = False
+    if has_limit:
+        for i in range(tau.shape[0]):
+            if tau[i] > limit[i]:
+                tau[i] = limit[i]
+                saturated = True
+            elif tau[i] < -limit[i]:
+                tau[i] = -limit[i]
+                saturated = True
+    return tau, saturated
+
+
+@numba.njit(cache=True)
+def impedance_control(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel,
+                      pose_des, q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j,
+                      M_j_inv, has_M_j, limit, has_limit, lambda2, mode, weighted, out,
+                      out_offsets):
+    """Eqs. (20)-(22) for one sample, from the kinematics and grasp estimate buffers, into
+    `out` (layout.CONTROL_OUTPUT: tau, qdd, ydd, dy, saturated). Returns a status."""
+    n = hand.shape[0]
+    _, m = contact_rows(hand)
+    J = field(kin, kin_offsets, KIN_J).reshape((m, nv))
+    M = field(kin, kin_offsets, KIN_M).reshape((nv, nv))
+    R_NO = field(est, est_offsets, EST_R).reshape((3, 3))
+    r = field(est, est_offsets, EST_r).reshape((n, 3))
+    G = field(est, est_offsets, EST_G).reshape((m, 6))
+    ydot = field(est, est_offsets, EST_YDOT)
+    dy = pose_error(field(est, est_offsets, EST_P), R_NO, pose_des)
+    ydd = object_acceleration(M_o_inv, F, F_star, B_o, K_o, ydot, dy)
+    h = velocity_product(ydot[3:6], r, field(est, est_offsets, EST_VREL).reshape((n, 3)),
+                         a_rel, alpha_rel, hand)
+    Jh, rhs0, G_hat, status = closed_chain_terms(
+        mode, J, field(kin, kin_offsets, KIN_JDV), G, SpS, h, r, S_perp)
+    if status != OK:
+        return status
+    L_M, ok = cholesky(M)
+    if not ok:
+        return INERTIA_NOT_SPD
+    tau_f = -mtv(J, f)
+    qdd_ns = null_space_acceleration(L_M, M_j_inv, has_M_j, tau_f, B_j, K_j,
+                                     field(kin, kin_offsets, KIN_Q),
+                                     field(kin, kin_offsets, KIN_V), q_des)
+    qdd = task_priority_acceleration(Jh, L_M, weighted, mv(G_hat, ydd) + rhs0, qdd_ns,
+                                     lambda2)
+    tau, saturated = joint_torque(M, qdd, field(kin, kin_offsets, KIN_C), tau_f, limit,
+                                  has_limit)
+    field(out, out_offsets, 0)[:] = tau
+    field(out, out_offsets, 1)[:] = qdd
+    field(out, out_offsets, 2)[:] = ydd
+    field(out, out_offsets, 3)[:] = dy
+    field(out, out_offsets, 4)[0] = 1.0 if saturated else 0.0
+    return OK

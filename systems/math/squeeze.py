@@ -1,0 +1,187 @@
+"""The squeeze servo of eq. (15) and, beyond the paper, the PI on the rest of the internal
+wrench (the derivation is in systems/interaction_force_pi.py).
+
+    f_ij = (f_i - f_j) . u_ij                                               (15)
+    a_rel_i += (k_P (f_ij* - f_ij) + k_I z_ij) u_ij,  a_rel_j -= the same
+
+u_ij the unit vector from contact i to contact j. The internal wrenches are null(G^T)
+(Section V); the squeeze directions s_ij = [u_ij at i; -u_ij at j] / sqrt(2) lie in it, and
+O (m x k) is an orthonormal basis of the rest, c = O^T f its coordinates.
+"""
+
+import numba
+import numpy as np
+
+from systems.math.grasp import contact_rows, split_contacts_into
+from systems.math.layout import EST_G, EST_P, EST_r, field
+from systems.math.status import COINCIDENT_CONTACTS, OK
+
+
+@numba.njit(cache=True)
+def pair_count(n):
+    return n * (n - 1) // 2
+
+
+@numba.njit(cache=True)
+def interaction_forces(f, p, hand):
+    """Eq. (15) for every pair i < j (in order (0, 1), (0, 2), ..., (1, 2), ...): (f_ij,
+    u_ij (pairs, 3), status). p (n, 3) the contact points, f the stacked measured contact
+    wrenches ON the object, so f_ij > 0 is squeeze. COINCIDENT_CONTACTS if two coincide."""
+    n = p.shape[0]
+    start, _ = contact_rows(hand)
+    npairs = pair_count(n)
+    f_ij = np.zeros(npairs)
+    u = np.zeros((npairs, 3))
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = p[j] - p[i]
+            norm = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            if norm <= 1e-9:
+                return f_ij, u, COINCIDENT_CONTACTS
+            u[k] = d / norm
+            a, b = start[i], start[j]
+            f_ij[k] = (f[a] - f[b]) * u[k, 0] + (f[a + 1] - f[b + 1]) * u[k, 1] + \
+                (f[a + 2] - f[b + 2]) * u[k, 2]
+            k += 1
+    return f_ij, u, OK
+
+
+@numba.njit(cache=True)
+def squeeze_accelerations(u, gain, n):
+    """a_rel (n, 3) of (15): each pair's gain pushes i along u_ij and j against it."""
+    a = np.zeros((n, 3))
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            a[i] += gain[k] * u[k]
+            a[j] -= gain[k] * u[k]
+            k += 1
+    return a
+
+
+@numba.njit(cache=True)
+def squeeze_directions(u, hand):
+    """The unit squeeze directions s_ij (pairs, m) in constraint (wrench) space:
+    f_ij = sqrt(2) s_ij . f."""
+    n = hand.shape[0]
+    start, m = contact_rows(hand)
+    s = np.zeros((u.shape[0], m))
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            for c in range(3):
+                s[k, start[i] + c] = u[k, c] / np.sqrt(2.0)
+                s[k, start[j] + c] = -u[k, c] / np.sqrt(2.0)
+            k += 1
+    return s
+
+
+@numba.njit(cache=True)
+def internal_projector(G):
+    """I - G (G^T G)^-1 G^T: the orthogonal projector onto null(G^T), the internal
+    wrenches (Section V)."""
+    return np.eye(G.shape[0]) - G @ np.linalg.solve(G.T @ G, G.T)
+
+
+@numba.njit(cache=True)
+def span_basis(vectors, tol=1e-9):
+    """An orthonormal basis (columns) of the span of the rows of `vectors`, rank-revealing
+    (SVD): dependent or nearly dependent rows do not inflate it."""
+    if vectors.shape[0] == 0:
+        return np.zeros((vectors.shape[1], 0))
+    U, sv, _ = np.linalg.svd(vectors.T, full_matrices=False)
+    keep = 0
+    for s in sv:
+        if s > tol * max(sv[0], 1.0):
+            keep += 1
+    return U[:, :keep].copy()
+
+
+@numba.njit(cache=True)
+def internal_other_projector(G, squeeze):
+    """O O^T = (I - G (G^T G)^-1 G^T) - Q Q^T, Q an orthonormal basis of the squeeze
+    directions re-projected onto null(G^T) (for nearly dependent directions the basis
+    carries rounding of order eps / (smallest kept singular value) outside it). It does
+    not depend on how O is chosen."""
+    P = internal_projector(G)
+    PQ = P @ span_basis(squeeze)
+    return P - PQ @ PQ.T
+
+
+@numba.njit(cache=True)
+def internal_other_basis(G, squeeze):
+    """O (m x k): Gram-Schmidt over the constraint-space unit vectors in order (contact 1's
+    force x, y, z, its torque x, y, z, contact 2's, ...), each first projected onto
+    null(G^T) minus span(squeeze), k = the projector's trace. Deterministic: for two hands
+    near the paper's pose, the shear forces along y and z, then twist and bending."""
+    m = G.shape[0]
+    P = internal_other_projector(G, squeeze)
+    k = int(np.round(np.trace(P)))
+    O = np.zeros((m, k))
+    found = 0
+    for e in range(m):
+        if found == k:
+            break
+        v = P[:, e].copy()
+        for b in range(found):
+            v -= (O[:, b] @ v) * O[:, b]
+        norm = np.sqrt(v @ v)
+        if norm > 1e-6:
+            O[:, found] = v / norm
+            found += 1
+    return O[:, :found].copy()
+
+
+@numba.njit(cache=True)
+def internal_other_command(G, u, hand, f, row_P, row_I, target, z_other, projector_only):
+    """x_rel = D_P O (c* - c) + D_I O integral(c* - c), the relative acceleration (m) of the
+    internal-wrench PI, and c = O^T f. With zero targets and no integral it is
+    -D_P (O O^T) f, computed from the projector (no basis needed; c is then empty)."""
+    s = squeeze_directions(u, hand)
+    if projector_only:
+        return -row_P * (internal_other_projector(G, s) @ f), np.zeros(0)
+    O = internal_other_basis(G, s)
+    c = O.T @ f
+    return row_P * (O @ (target - c)) + row_I * (O @ z_other), c
+
+
+@numba.njit(cache=True)
+def integral_step(z, error, period, limit):
+    """Forward Euler of the PI integral, clipped to +-limit."""
+    out = np.empty(z.shape[0])
+    for i in range(z.shape[0]):
+        out[i] = min(max(z[i] + period * error[i], -limit), limit)
+    return out
+
+
+@numba.njit(cache=True)
+def squeeze_command(f, est, est_offsets, hand, k_P, k_I, target, z, internal, row_P, row_I,
+                    other_target, projector_only):
+    """One sample of the squeeze servo from the grasp estimate buffer: (f_ij, a_rel (n, 3),
+    alpha_rel (n, 3), c (the other internal components; empty unless the basis is used),
+    status). z = [squeeze integrals; other components' integrals]."""
+    n = hand.shape[0]
+    p_NO = field(est, est_offsets, EST_P)
+    r = field(est, est_offsets, EST_r).reshape((n, 3))
+    p = np.empty((n, 3))
+    for i in range(n):
+        p[i] = p_NO + r[i]
+    f_ij, u, status = interaction_forces(f, p, hand)
+    alpha = np.zeros((n, 3))
+    if status != OK:
+        return f_ij, np.zeros((n, 3)), alpha, np.zeros(0), status
+    npairs = f_ij.shape[0]
+    gain = k_P * (target - f_ij) + k_I * z[:npairs]
+    a = squeeze_accelerations(u, gain, n)
+    c = np.zeros(0)
+    if internal:
+        _, m = contact_rows(hand)
+        G = field(est, est_offsets, EST_G).reshape((m, 6))
+        x, c = internal_other_command(G, u, hand, f, row_P, row_I, other_target,
+                                      z[npairs:], projector_only)
+        lin, ang = np.empty((n, 3)), np.empty((n, 3))
+        split_contacts_into(x, hand, lin, ang)
+        a += lin
+        alpha += ang
+    return f_ij, a, alpha, c, OK

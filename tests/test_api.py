@@ -1,0 +1,160 @@
+"""The open composition API (issue 12): add_experiment into a caller's builder, its ports
+and loggers, Experiment.initialize from the root context, and the README's example."""
+
+import contextlib
+import dataclasses
+import io
+import pathlib
+import re
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from diagrams.experiment import Experiment, add_experiment, build_diagram
+from diagrams.run import collect_log
+from diagrams.scenario import load_scenario
+
+README = pathlib.Path(__file__).resolve().parent.parent / "README.md"
+DERIVED = {"t", "internal_wrench_other"}  # log.npz keys that are not logged ports
+DURATION = 0.02
+
+
+def readme_example() -> str:
+    """The first ```python block of the README's section "Use from Python"."""
+    text = README.read_text()
+    section = text.split("\n## Use from Python\n", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert blocks, "README's 'Use from Python' has no python block"
+    return blocks[0]
+
+
+def test_readme_example_runs():
+    code = readme_example()
+    for word in ["add_experiment", "exp.ports", "LeafSystem", "exp.initialize",
+                 "Simulator", "AdvanceTo(0.2)"]:
+        assert word in code
+    out = io.StringIO()
+    namespace = {"__name__": "readme_example"}
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, f"{README}:Use from Python", "exec"), namespace)
+    printed = out.getvalue()
+    assert re.search(r"f12 = \d+\.\d\d N at 0\.2 s; outside 20 \+- 2 N on \d+ of \d+ ticks",
+                     printed), printed
+    # the user's monitor saw the squeeze that the experiment logged
+    context = namespace["context"]
+    f12 = namespace["exp"].loggers["interaction_force_measured"].FindLog(context).data()[0]
+    outside = namespace["monitor_log"].FindLog(context).data()[0]
+    np.testing.assert_array_equal(outside, (np.abs(f12 - 20.0) > 2.0).astype(float))
+    assert 0 < outside.sum() < len(outside)  # f12 rises from 0 and settles by 0.2 s
+
+
+class PassThrough(LeafSystem):
+    """A user's system: its output is its input."""
+
+    def __init__(self, size):
+        super().__init__()
+        u = self.DeclareVectorInputPort("u", size)
+        self.DeclareVectorOutputPort("y", size, lambda c, o: o.SetFromVector(u.Eval(c)))
+
+
+def _run_in_users_builder(scenario, duration=DURATION):
+    """The experiment in a builder of the test's own, a user system on every logged port,
+    each logged again after the user system."""
+    builder = DiagramBuilder()
+    exp = add_experiment(builder, scenario)
+    assert isinstance(exp, Experiment) and exp.diagram is None
+    mirrors = {}
+    for name, port in exp.ports.items():
+        user = builder.AddNamedSystem(f"user_{name}", PassThrough(port.size()))
+        builder.Connect(port, user.get_input_port())
+        mirrors[name] = LogVectorOutput(user.get_output_port(), builder,
+                                        scenario.controller_period_s)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    exp.initialize(context)
+    simulator.AdvanceTo(duration)
+    return exp, context, mirrors
+
+
+@pytest.fixture(scope="module", params=["modular", "fused"])
+def users_run(request):
+    scenario = dataclasses.replace(load_scenario("paper_position_only"),
+                                   controller_stack=request.param)
+    return _run_in_users_builder(scenario)
+
+
+def test_ports_are_the_log_keys(users_run):
+    exp, context, _ = users_run
+    log = collect_log(exp, context)
+    assert set(exp.ports) == set(exp.loggers)
+    assert set(exp.ports) == set(log) - DERIVED
+    for name, port in exp.ports.items():
+        assert port.size() == log[name].shape[1], name
+    assert len(log["t"]) > 0.9 * DURATION * exp.scenario.controller_rate_hz
+
+
+def test_a_users_system_receives_the_logged_values(users_run):
+    exp, context, mirrors = users_run
+    log = collect_log(exp, context)
+    for name, mirror in mirrors.items():
+        seen = mirror.FindLog(context)
+        n = len(log["t"])
+        np.testing.assert_array_equal(seen.sample_times()[:n], log["t"], err_msg=name)
+        np.testing.assert_array_equal(seen.data().T[:n], log[name], err_msg=name)
+
+
+def test_users_diagram_runs_like_build_diagram(users_run):
+    """Adding systems of one's own around the experiment changes nothing in it."""
+    exp, context, _ = users_run
+    mine = collect_log(exp, context)
+    alone = build_diagram(exp.scenario)
+    assert alone.diagram is not None and list(alone.ports) == list(exp.ports)
+    simulator = Simulator(alone.diagram)
+    alone.initialize(simulator.get_mutable_context())
+    simulator.AdvanceTo(DURATION)
+    theirs = collect_log(alone, simulator.get_context())
+    assert set(mine) == set(theirs)
+    for name in mine:
+        np.testing.assert_array_equal(mine[name], theirs[name], err_msg=name)
+
+
+def test_initialize_from_the_root_of_an_enclosing_diagram():
+    """The experiment built into a diagram that is itself a subsystem of the root."""
+    scenario = load_scenario("paper_position_only")
+    inner = DiagramBuilder()
+    exp = add_experiment(inner, scenario)
+    outer = DiagramBuilder()
+    experiment_diagram = outer.AddNamedSystem("experiment", inner.Build())
+    root = outer.Build()
+    simulator = Simulator(root)
+    context = simulator.get_mutable_context()
+    exp.initialize(context)
+    plant = exp.world.plant
+    q = plant.GetPositions(plant.GetMyContextFromRoot(context), exp.world.robot)
+    np.testing.assert_allclose(q, exp.q0)
+    assert experiment_diagram.GetSubsystemByName("plant") is plant
+    simulator.AdvanceTo(DURATION)
+    log = collect_log(exp, context)
+    assert np.all(np.isfinite(log["joint_torque_commanded"]))
+    assert len(log["t"]) > 0.9 * DURATION * scenario.controller_rate_hz
+
+
+def test_initialize_leaves_the_context_as_set():
+    """The warm-up tick runs on a copy: initialize's only effect is the initial state."""
+    scenario = load_scenario("paper_position_only")
+    builder = DiagramBuilder()
+    exp = add_experiment(builder, scenario)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    exp.initialize(context)
+    again = diagram.CreateDefaultContext()
+    exp.initialize(again)  # already warmed up: state only
+    np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(),
+                                  again.get_continuous_state_vector().CopyToVector())
+    for i in range(context.num_discrete_state_groups()):
+        np.testing.assert_array_equal(context.get_discrete_state(i).value(),
+                                      again.get_discrete_state(i).value())
