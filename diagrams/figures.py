@@ -23,6 +23,7 @@ def _euler_deg(quats):
 
 
 def fig_object_pose(result, path):
+    """Fig. 3: the object's position and xyz Euler angles, true and estimated."""
     log = result.log
     t = log["t"]
     true = log["object_state_true"]
@@ -51,6 +52,8 @@ def fig_object_pose(result, path):
 
 
 def fig_joint_angles(result, path, comparison=None):
+    """Fig. 4: every joint angle, the commanded ones bold with their references dotted;
+    a comparison run's commanded joints overlaid (dash-dot)."""
     log = result.log
     t = log["t"]
     names = result.experiment.joint_names
@@ -84,6 +87,7 @@ def fig_joint_angles(result, path, comparison=None):
 
 
 def fig_interaction_force(result, path):
+    """Fig. 5: each interaction force f_ij and its target."""
     log = result.log
     t = log["t"]
     f = log["interaction_force_measured"]
@@ -105,6 +109,7 @@ def fig_interaction_force(result, path):
 
 
 def fig_internal_forces(result, path):
+    """The largest internal wrench component other than the squeeze, over the run."""
     log = result.log
     t = log["t"]
     stride = max(1, len(t) // 2000)
@@ -185,6 +190,7 @@ def fig_response(result, path):
 
 
 def make_all(result, out_dir: pathlib.Path, comparison=None):
+    """Every figure of a run into out_dir (nothing for a run of fewer than two samples)."""
     out_dir = pathlib.Path(out_dir)
     if len(result.log["t"]) < 2:
         return

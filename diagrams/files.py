@@ -22,5 +22,6 @@ def atomic_path(path):
 
 
 def write_text_atomic(path, text: str):
+    """Writes `text` to `path` so that a reader sees the old file or the new one."""
     with atomic_path(path) as tmp:
         pathlib.Path(tmp).write_text(text)

@@ -29,6 +29,8 @@ def _row(name, s):
 
 
 def run_many(runs, out: pathlib.Path, replay=True, progress=True) -> int:
+    """Runs [(name, Scenario)], writes each folder under `out`, prints the results against
+    the paper; returns the exit status (0 done, 1 a run diverged)."""
     meshcat = None
     if replay:
         from pydrake.geometry import Meshcat

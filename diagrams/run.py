@@ -50,6 +50,9 @@ LOG_KEYS_DOC = {
 
 @dataclass
 class RunResult:
+    """One run: its Experiment, its logs (log.npz's arrays), its summary (summary.json),
+    the folder it was written to, and notes for the console."""
+
     experiment: Experiment
     log: dict
     summary: dict
@@ -68,7 +71,10 @@ def _progress(t, duration, wall, stream=sys.stderr):
 
 def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None,
              meshcat=None, progress: bool = True, chunk_s: float = 0.1) -> RunResult:
-    """Builds and runs the scenario; returns the logs and the summary (nothing written)."""
+    """Builds the scenario (`build_diagram`), simulates it for duration_s (default: the
+    scenario's) in chunks of chunk_s, stopping early on a non-finite or exploding state or a
+    NonFiniteSignal, and returns the logs and the summary (nothing is written: see
+    `write_results`). With a Meshcat, the run is recorded for replay."""
     duration = scenario.duration_s if duration_s is None else float(duration_s)
     exp = build_diagram(scenario, meshcat=meshcat)
     sim = Simulator(exp.diagram)
@@ -116,6 +122,9 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
 
 
 def collect_log(exp: Experiment, context) -> dict:
+    """Every logged signal of `exp` in `context` (the root diagram's) as log.npz holds it:
+    one (samples, size) array per key of exp.loggers and the sample times "t", cut at the
+    first non-finite sample."""
     out = {}
     t_ref = None
     for name, logger in exp.loggers.items():

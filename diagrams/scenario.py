@@ -77,6 +77,8 @@ class ExternalWrench:
 
 @dataclass
 class OutputOptions:
+    """What a run writes besides log.npz and summary.json, and how often it logs."""
+
     replay: bool = True
     figures: bool = True
     log_period_s: float = 0.0  # 0: log every controller tick

@@ -157,6 +157,7 @@ def _stat(rows, key):
 
 
 def write_outputs(rows, out: pathlib.Path):
+    """sweep.csv, sweep_summary.json and fig_sweep.png from the rows of every run."""
     keys = list(rows[0].keys()) if rows else []
     import io
 

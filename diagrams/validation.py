@@ -27,7 +27,7 @@ from systems.closed_chain import (
     FINGER,
     TASK_TYPES,
     ClosedChainError,
-    _check_not_collinear,
+    check_not_collinear,
     contact_pairs,
     num_constraints,
     task_selection,
@@ -111,7 +111,7 @@ def check_grasp_geometry(grasp: str):
     p_OC, _ = object_grasp_model(plant, model)
     fingers = p_OC[[i for i, t in enumerate(model.contact_types) if t == FINGER]]
     try:
-        _check_not_collinear(fingers, f"grasp {grasp!r} ({model.object_file})")
+        check_not_collinear(fingers, f"grasp {grasp!r} ({model.object_file})")
     except ClosedChainError as e:
         raise ScenarioError(str(e)) from None
 

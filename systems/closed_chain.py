@@ -193,6 +193,18 @@ def _collinear_error(r, what):
         "that span a plane")
 
 
+def check_not_collinear(r, what):
+    """Raises ClosedChainError if all the points r (n >= 3) lie on one line (a set-up check
+    of a finger grasp; the per-tick form is math.annihilator.fingers_position_params)."""
+    r = np.asarray(r, float)
+    d = r[1:] - r[0]
+    spans = [np.linalg.norm(np.cross(d[a], d[b])) / max(
+        np.linalg.norm(d[a]) * np.linalg.norm(d[b]), 1e-300)
+        for a in range(len(d)) for b in range(a + 1, len(d))]
+    if not spans or max(spans) <= 1e-9:
+        raise _collinear_error(r, what)
+
+
 def closed_chain_error(status: int, r, what: str = "three-finger position-only E (eq. 13)"):
     """The ClosedChainError for a status of the compiled closed-chain functions."""
     r = np.asarray(r)

@@ -19,7 +19,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from systems.plant_scratch import declare_plant_scratch
+from systems.multibody.plant_scratch import declare_plant_scratch
 
 FRAMES = ("world", "object")
 

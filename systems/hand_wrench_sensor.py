@@ -16,6 +16,22 @@ whose state y lives in the Context (initialised to the first sample).
 
 Ordering: the paper's, [f_1; t_1; f_2; t_2] for hands, [f_1; f_2; f_3] for fingers.
 
+Two implementations of the bushing law, chosen by `backend` (the scenario's
+`bushing_model` field):
+- "compiled": systems/multibody/bushing_law.py, from the plant state alone (needs
+  `robot_plant`, a robot-only plant built from the same files as the world's robot); a
+  world it cannot model is refused with UnsupportedPlant, a sample outside its range
+  (relative rotation near pi, pitch near +-90 deg) raises BushingOutOfRange naming the
+  bushing: never a silent switch to Drake;
+- "drake": Drake's CalcBushingSpatialForceOnFrameA on a scratch plant context held in a
+  cache entry (STYLE pattern 3).
+tests/test_multibody.py checks that both give the same outputs.
+
+Parameters: both backends use the bushing constants (stiffness, damping) of the plant's
+DEFAULT parameters, read when the system is built (the "drake" one's scratch context is
+created from the defaults). `check_plant_parameters(plant_context)` refuses a simulation
+context whose bushing constants differ.
+
 Ports:
 - input  ``plant_state``: the simulated plant's full state [q; v].
 - output ``hand_wrench_measured``: f, 6 per hand, 3 per finger (N, N m, frame N).
@@ -28,9 +44,23 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from systems.closed_chain import num_constraints, stack_contacts
-from systems.control_kernels import wrench_on_object_kernel
 from systems.faults import check_finite
-from systems.plant_scratch import declare_plant_scratch
+from systems.multibody import check_backend
+from systems.multibody.bushing_law import (
+    CONSTANTS,
+    BushingOutOfRange,
+    CompiledBushingLaw,
+    bushing_name,
+    default_constants,
+)
+from systems.multibody.drake_reference import bushing_wrenches_on_object
+from systems.multibody.plant_scratch import declare_plant_scratch
+
+# CONSTANTS' names -> the LinearBushingRollPitchYaw getters of a context's values.
+_GETTERS = {"torque_stiffness": "GetTorqueStiffnessConstants",
+            "torque_damping": "GetTorqueDampingConstants",
+            "force_stiffness": "GetForceStiffnessConstants",
+            "force_damping": "GetForceDampingConstants"}
 
 
 @dataclass
@@ -52,21 +82,21 @@ class SensorNoise:
                     or np.any(self.torque_bias_N_m))
 
 
-def bushing_wrench_on_object(bushing, plant_context):
-    """(force, moment about the hand frame origin Ao), both in N, on the object.
-
-    The bushing's forces on A and on C act at one point, so the wrench on the object about
-    Ao is minus Drake's F_A_A (the wrench on the hand about Ao), rotated to N: one call and
-    no shift. tests/test_systems.py checks it against F_C_C rotated and shifted to Ao."""
-    F_A_A = bushing.CalcBushingSpatialForceOnFrameA(plant_context)
-    R_NA = bushing.frameA().CalcPoseInWorld(plant_context).rotation().matrix()
-    return -(R_NA @ F_A_A.translational()), -(R_NA @ F_A_A.rotational())
-
-
 class HandWrenchSensor(LeafSystem):
+    """The wrench each bushing applies on the object, with optional sensor errors (module
+    docstring).
+
+    plant: the simulated MultibodyPlant; bushings: its LinearBushingRollPitchYaw elements,
+    one per contact (frame A on the robot, frame C on the object); contact_types: "hand" or
+    "finger" each; noise: SensorNoise; period_s: the sensor tick (noise and filter);
+    robot_plant: a robot-only plant from the same files (needed by "compiled"); backend:
+    "compiled" or "drake". The bushing constants are the plant's defaults, read here.
+    `bushing_law` is the CompiledBushingLaw (None for "drake")."""
+
     def __init__(self, plant, bushings, contact_types, noise: SensorNoise | None = None,
-                 period_s: float = 5e-4, robot_plant=None):
+                 period_s: float = 5e-4, robot_plant=None, backend: str = "compiled"):
         super().__init__()
+        self.backend = check_backend(backend, "HandWrenchSensor")
         if len(bushings) != len(contact_types):
             raise ValueError(f"{len(bushings)} bushings for {len(contact_types)} contacts")
         self._plant = plant
@@ -76,34 +106,26 @@ class HandWrenchSensor(LeafSystem):
         self._noisy = self._noise.enabled
         self._period = period_s
         self._m = num_constraints(self._types)
-        self._pairs = [(b, b.frameA()) for b in self._bushings]
-        # The compiled bushing model (systems/bushing_model.py), given a robot-only plant
-        # built from the same files as the world's robot; checked against Drake's bushing
-        # forces when built. Without it (or if it refuses the world): Drake's calls.
-        self._model = None
-        self.unsupported_reason = None
-        if robot_plant is not None:
-            from systems.bushing_model import BushingWrenchModel
-            from systems.tree_kinematics import UnsupportedTree
-
-            try:
-                self._model = BushingWrenchModel.from_world(
-                    plant, self._bushings, robot_plant, [t == "hand" for t in self._types])
-            except UnsupportedTree as e:
-                self.unsupported_reason = str(e)
-        self.backend = "compiled" if self._model is not None else "drake"
         self._hands = np.array([t == "hand" for t in self._types])
+        self.bushing_names = tuple(bushing_name(i, b) for i, b in enumerate(self._bushings))
+        self.bushing_law = (CompiledBushingLaw.from_world(plant, self._bushings, robot_plant,
+                                                          self._hands)
+                            if self.backend == "compiled" else None)
+        self._constants = np.array([default_constants(b) for b in self._bushings])
         self._bias = self._stacked(self._noise.force_bias_N, self._noise.torque_bias_N_m)
         self._std = self._stacked([self._noise.force_std_N] * 3,
                                   [self._noise.torque_std_N_m] * 3)
         self.plant_state_input = self.DeclareVectorInputPort(
             "plant_state", plant.num_multibody_states())
-        self._scratch = declare_plant_scratch(self, plant, self.plant_state_input,
-                                              "plant_state")
+        self._scratch = None
+        reads = {self.plant_state_input.ticket()}
+        if self.backend == "drake":
+            self._scratch = declare_plant_scratch(self, plant, self.plant_state_input,
+                                                  "plant_state")
+            reads = {self._scratch.ticket()}
         # Only noise depends on time; without it the output must not, or every sample
         # would be computed twice (once when the loggers publish after the plant's
         # update, again when the clock advances to the next step).
-        reads = {self._scratch.ticket()}
         if self._noisy:
             reads.add(self.time_ticket())
         self._filter = None
@@ -116,21 +138,29 @@ class HandWrenchSensor(LeafSystem):
         self.hand_wrench_output = self.DeclareVectorOutputPort(
             "hand_wrench_measured", self._m, self._calc_wrench, prerequisites_of_calc=reads)
 
+    def check_plant_parameters(self, plant_context):
+        """Raises ValueError naming the bushing and the constant if a bushing's stiffness
+        or damping in plant_context (a context of the simulated plant) differs from the
+        value this sensor uses (the plant's default when the sensor was built)."""
+        for i, bushing in enumerate(self._bushings):
+            for k, name in enumerate(CONSTANTS):
+                value = np.asarray(getattr(bushing, _GETTERS[name])(plant_context))
+                used = self._constants[i, 3 * k:3 * k + 3]
+                if not np.array_equal(value, used):
+                    raise ValueError(
+                        f"HandWrenchSensor: {self.bushing_names[i]}: {name} is "
+                        f"{value.tolist()} in the plant context but the sensor uses "
+                        f"{used.tolist()} (the plant's default when the sensor was built); "
+                        "set the default on the plant before building the sensor")
+
     def _stacked(self, lin, ang):
         n = len(self._types)
         return stack_contacts(np.tile(lin, (n, 1)), np.tile(ang, (n, 1)), self._types)
 
     def true_wrench(self, plant_context) -> np.ndarray:
-        # Each pydrake call returns a new object; gather the raw numbers, then rotate and
-        # stack them in one compiled call (this runs every tick).
-        n = len(self._pairs)
-        coeffs, R_NA = np.empty((n, 6)), np.empty((n, 3, 3))
-        for i, (bushing, frame_a) in enumerate(self._pairs):
-            coeffs[i] = bushing.CalcBushingSpatialForceOnFrameA(plant_context).get_coeffs()
-            R_NA[i] = frame_a.CalcRotationMatrixInWorld(plant_context).matrix()
-        f = np.empty(self._m)
-        wrench_on_object_kernel(coeffs, R_NA, self._hands, f)
-        return f
+        """The noiseless wrenches from Drake's bushing calls at plant_context (a context of
+        the simulated plant), whatever the backend."""
+        return bushing_wrenches_on_object(self._bushings, self._hands, plant_context)
 
     @property
     def filtered(self) -> bool:
@@ -142,12 +172,15 @@ class HandWrenchSensor(LeafSystem):
 
     def raw_at(self, x, time, plant_context_at_x) -> np.ndarray:
         """The sensor reading (true wrench plus bias and noise, unfiltered) at `time`, from
-        the plant state x: the compiled model when there is one (and it takes the sample),
-        else Drake's calls on plant_context_at_x() (a callable, so the scratch context is
-        only set when needed)."""
-        f = self._model.wrenches(x) if self._model is not None else None
-        if f is None:
-            f = self.true_wrench(plant_context_at_x())
+        the plant state x: the compiled bushing law ("compiled"; BushingOutOfRange if it
+        cannot take the sample), or Drake's calls on plant_context_at_x() ("drake"; a
+        callable, so the scratch context is only evaluated when needed)."""
+        if self.bushing_law is None:
+            return self._with_noise(self.true_wrench(plant_context_at_x()), time)
+        try:
+            f = self.bushing_law.wrenches(x)
+        except BushingOutOfRange as e:
+            raise BushingOutOfRange(e.bushing, e.code, time) from None
         return self._with_noise(f, time)
 
     def _with_noise(self, f, time):
@@ -162,8 +195,10 @@ class HandWrenchSensor(LeafSystem):
         return y + self._alpha * (raw - y)
 
     def _raw(self, context):
+        if self._scratch is not None:  # its calc checks the state finite
+            return self.raw_at(None, context.get_time(), lambda: self._scratch.Eval(context))
         x = check_finite("plant_state", context, self.plant_state_input.Eval(context))
-        return self.raw_at(x, context.get_time(), lambda: self._scratch.Eval(context))
+        return self.raw_at(x, context.get_time(), None)
 
     def _filtered(self, context):
         return self.filter_step(context.get_discrete_state(self._filter).value(),

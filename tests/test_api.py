@@ -158,3 +158,22 @@ def test_initialize_leaves_the_context_as_set():
     for i in range(context.num_discrete_state_groups()):
         np.testing.assert_array_equal(context.get_discrete_state(i).value(),
                                       again.get_discrete_state(i).value())
+
+
+def test_backend_options_pick_the_implementation():
+    """`kinematics` and `bushing_model` choose Drake's own calls; the run agrees with the
+    compiled implementations."""
+    compiled = load_scenario("paper_position_only")
+    drake = dataclasses.replace(compiled, kinematics="drake", bushing_model="drake")
+    logs = {}
+    for label, scenario in [("compiled", compiled), ("drake", drake)]:
+        exp = build_diagram(scenario)
+        assert exp.systems["arm_kinematics"].backend == scenario.kinematics
+        assert exp.systems["hand_wrench_sensor"].backend == scenario.bushing_model
+        simulator = Simulator(exp.diagram)
+        exp.initialize(simulator.get_mutable_context())
+        simulator.AdvanceTo(DURATION)
+        logs[label] = collect_log(exp, simulator.get_context())
+    for name, values in logs["compiled"].items():
+        np.testing.assert_allclose(logs["drake"][name], values, rtol=1e-7, atol=1e-9,
+                                   err_msg=name)

@@ -96,7 +96,7 @@ def test_wrench_low_pass_filter_one_step(world_context):
     world, pc = world_context
     h, fc = 5e-4, 50.0
     noise = SensorNoise(wrench_filter_cutoff_hz=fc)
-    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES, noise, h)
+    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES, noise, h, backend="drake")
     ctx = sensor.CreateDefaultContext()
     X = world.plant.EvalBodyPoseInWorld(pc, world.object_body)
     from pydrake.math import RigidTransform
@@ -104,7 +104,8 @@ def test_wrench_low_pass_filter_one_step(world_context):
     world.plant.SetFreeBodyPose(pc, world.object_body,
                                 RigidTransform(X.rotation(), X.translation() + [1e-3, 0, 0]))
     sensor.plant_state_input.FixValue(ctx, world.plant.GetPositionsAndVelocities(pc))
-    raw = HandWrenchSensor(world.plant, world.bushings, TYPES).true_wrench(pc)
+    raw = HandWrenchSensor(world.plant, world.bushings, TYPES,
+                           backend="drake").true_wrench(pc)
     y0 = np.zeros(12)
     ctx.SetDiscreteState(y0)
     a = 1 - np.exp(-2 * np.pi * fc * h)

@@ -1,6 +1,5 @@
-"""The compiled hot path (issue 5) against its references: systems/tree_kinematics.py
-against Drake's own multibody calls, and each kernel of systems/control_kernels.py against
-the plain-numpy function or method it replaces, at random samples and in the cases where a
+"""The compiled hot path (issue 5) against its references: each kernel of
+systems/control_kernels.py against the plain-numpy function or method it replaces, at random samples and in the cases where a
 kernel must decline and hand the sample to the reference."""
 
 import zlib
@@ -10,8 +9,6 @@ import pytest
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
 from diagrams.experiment import object_grasp_model
 from diagrams.plant import GRASP_MODELS, make_controller_plant
@@ -33,7 +30,6 @@ from systems.closed_chain_impedance_controller import (
 )
 from systems.interaction_force_pi import InteractionForcePI, InternalWrenchGains
 from systems.object_state_estimator import GraspEstimate, ObjectStateEstimator
-from systems.tree_kinematics import TreeKinematics, UnsupportedTree, drake_kinematics
 from systems.wrench_estimator import WrenchEstimator, external_wrench
 
 
@@ -71,79 +67,6 @@ def _random_state(plant, rng, spread=np.pi, grasp_name=None):
             plant.GetModelInstanceName(plant.get_joint(
                 plant.GetJointIndices()[1]).model_instance())), NOMINAL_DEG[grasp_name])
     return q0 + rng.uniform(-spread, spread, n), rng.uniform(-2.0, 2.0, n)
-
-
-def test_tree_kinematics_equals_drake(grasp):
-    """Every output (contact poses, J, Jdot v, M, c = Cv - tau_g) equals Drake's own
-    computation at random states, to rounding."""
-    model, plant, kin, _ = grasp
-    assert kin.backend == "compiled", kin.unsupported_reason
-    frames = [plant.GetFrameByName(n) for n in model.robot_contact_frames]
-    hands = [t == HAND for t in model.contact_types]
-    tree = TreeKinematics.from_plant(plant, frames, hands, check_states=0)
-    rng = np.random.default_rng(7)
-    context = plant.CreateDefaultContext()
-    for _ in range(20):
-        q, v = _random_state(plant, rng)
-        plant.SetPositionsAndVelocities(context, np.concatenate([q, v]))
-        ours = tree.compute(q, v)
-        drake = drake_kinematics(plant, context, frames, hands)
-        for name, a, b in zip(["p", "R", "J", "Jdot v", "M", "c"], ours, drake):
-            np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * max(1, np.abs(b).max()),
-                                       err_msg=name)
-
-
-def test_tree_kinematics_prismatic_joint_equals_drake():
-    """A prismatic joint between two revolute ones (not in the shipped robots)."""
-    from pydrake.math import RigidTransform
-    from pydrake.multibody.tree import (
-        FixedOffsetFrame,
-        PrismaticJoint,
-        RevoluteJoint,
-        RotationalInertia,
-    )
-
-    plant = MultibodyPlant(0.0)
-    inertia = SpatialInertia.MakeFromCentralInertia(1.3, [0.05, 0.02, -0.1],
-                                                    RotationalInertia(0.02, 0.03, 0.04))
-    bodies = [plant.AddRigidBody(f"b{i}", inertia) for i in range(3)]
-    X = RigidTransform(RotationMatrix(AngleAxis(0.4, [0.3, 0.5, 0.8] / np.linalg.norm(
-        [0.3, 0.5, 0.8]))), [0.1, -0.2, 0.3])
-    plant.AddJoint(RevoluteJoint("j0", plant.world_frame(), bodies[0].body_frame(),
-                                 [0, 0, 1]))
-    offset = plant.AddFrame(FixedOffsetFrame("f1", bodies[0].body_frame(), X))
-    plant.AddJoint(PrismaticJoint("j1", offset, bodies[1].body_frame(), [1, 0, 0]))
-    plant.AddJoint(RevoluteJoint("j2", bodies[1].body_frame(), bodies[2].body_frame(),
-                                 [0, 1, 0]))
-    plant.Finalize()
-    frames = [bodies[2].body_frame()]
-    tree = TreeKinematics.from_plant(plant, frames, [True], check_states=5, rtol=1e-10)
-    assert tree.nq == 3
-
-
-def test_tree_kinematics_refuses_a_floating_body():
-    plant = MultibodyPlant(0.0)
-    body = plant.AddRigidBody("free", SpatialInertia(1.0, [0, 0, 0], UnitInertia(1, 1, 1)))
-    plant.Finalize()
-    with pytest.raises(UnsupportedTree, match="num_positions 7 != num_velocities 6"):
-        TreeKinematics.from_plant(plant, [body.body_frame()], [True])
-
-
-def test_arm_kinematics_drake_backend_gives_the_same_data(grasp):
-    model, plant, kin, _ = grasp
-    slow = ArmKinematics(plant, model.robot_contact_frames, model.contact_types,
-                         backend="drake")
-    assert slow.backend == "drake"
-    rng = np.random.default_rng(3)
-    for system in (kin, slow):
-        system._ctx = system.CreateDefaultContext()
-    for _ in range(5):
-        x = np.concatenate(_random_state(plant, rng))
-        out = []
-        for system in (kin, slow):
-            system.arm_state_input.FixValue(system._ctx, x)
-            out.append(system.arm_kinematics_output.Eval(system._ctx))
-        np.testing.assert_allclose(out[0].buffer, out[1].buffer, atol=1e-10)
 
 
 def _kin(kin, x):
@@ -380,53 +303,3 @@ def test_buffer_backed_data_survive_an_abstract_value_copy(grasp):
     for a, b in ((data, clone), (data, copy.deepcopy(data))):
         np.testing.assert_array_equal(a.J, b.J)
         np.testing.assert_array_equal(a.buffer, b.buffer)
-
-
-@pytest.mark.parametrize("grasp_name", ["two_hands", "three_fingers"])
-def test_bushing_model_equals_drakes_bushing_force(grasp_name):
-    """The compiled bushing wrenches (systems/bushing_model.py) against Drake's
-    CalcBushingSpatialForceOnFrameA, rotated and negated as the sensor reports them, at
-    random postures with the first bushing stretched, twisted and moving, and with
-    non-uniform stiffness and damping on every axis."""
-    from diagrams.plant import BushingParams, add_plant
-    from pydrake.systems.framework import DiagramBuilder
-
-    from systems.bushing_model import BushingWrenchModel
-    from systems.hand_wrench_sensor import bushing_wrench_on_object
-
-    model = GRASP_MODELS[grasp_name]
-    params = BushingParams(force_stiffness_N_per_m=[1e4, 2e4, 3e4],
-                           force_damping_N_s_per_m=[150, 100, 50],
-                           torque_stiffness_N_m_per_rad=[100, 200, 300],
-                           torque_damping_N_m_s_per_rad=[1, 2, 3])
-    world = add_plant(DiagramBuilder(), model, params)
-    hands = [t == HAND for t in model.contact_types]
-    bm = BushingWrenchModel.from_world(world.plant, world.bushings,
-                                       make_controller_plant(model), hands, check_states=0)
-    bm._check(world.plant, world.bushings, world.object_body, 30, 1e-9)
-    # and one state by hand, with every bushing near its rest pose
-    from diagrams.plant import InitialState, set_initial_state
-
-    context = world.plant.CreateDefaultContext()
-    set_initial_state(world, context, InitialState() if grasp_name == "two_hands" else
-                      InitialState(joint_positions_deg=NOMINAL_DEG[grasp_name],
-                                   object_position_m=[0.0, 0.0, 0.11464101615137755],
-                                   object_rpy_deg=[0.0, 0.0, 0.0]))
-    world.plant.SetVelocities(context, np.random.default_rng(1).uniform(
-        -0.3, 0.3, world.plant.num_velocities()))
-    ours = bm.wrenches(world.plant.GetPositionsAndVelocities(context))
-    rows = []
-    for b, h in zip(world.bushings, hands):
-        force, moment = bushing_wrench_on_object(b, context)
-        rows += [force, moment] if h else [force]
-    np.testing.assert_allclose(ours, np.concatenate(rows), atol=1e-9)
-
-
-def test_experiment_sensor_uses_the_compiled_bushing_model():
-    from diagrams.experiment import build_diagram
-    from diagrams.scenario import load_scenario
-
-    exp = build_diagram(load_scenario("paper_position_only"))
-    assert exp.systems["hand_wrench_sensor"].backend == "compiled", \
-        exp.systems["hand_wrench_sensor"].unsupported_reason
-    assert exp.systems["arm_kinematics"].backend == "compiled"

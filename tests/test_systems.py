@@ -43,7 +43,7 @@ K_TORQUE = BushingParams().torque_stiffness_N_m_per_rad[0]
 @pytest.fixture
 def sensor_and_context(world_context):
     world, pc = world_context
-    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES)
+    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES, backend="drake")
     return world, pc, sensor, sensor.CreateDefaultContext()
 
 
@@ -102,7 +102,8 @@ def test_sensor_equals_the_bushing_wrench_on_the_object(sensor_and_context, rng)
 def test_sensor_noise_and_bias_are_seeded(world_context):
     world, pc = world_context
     noise = SensorNoise(force_std_N=0.5, torque_std_N_m=0.05, force_bias_N=[1.0, 0, 0], seed=7)
-    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES, noise, period_s=1e-3)
+    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES, noise, period_s=1e-3,
+                              backend="drake")
     ctx = sensor.CreateDefaultContext()
     sensor.plant_state_input.FixValue(ctx, world.plant.GetPositionsAndVelocities(pc))
     samples = []
@@ -240,7 +241,7 @@ def test_wrench_estimate_at_static_equilibrium(world_context, F_ext):
     """Eq. (18): held still in gravity the estimate is zero; with an external wrench it is
     that wrench. The equilibrium comes from Drake's bushing forces, not from (18)."""
     world, pc = world_context
-    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES)
+    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES, backend="drake")
     sctx = sensor.CreateDefaultContext()
     _static_equilibrium(world, pc, sensor, sctx, F_ext)
     estimator = WrenchEstimator(12, world.object_body.default_mass())
@@ -253,7 +254,7 @@ def test_wrench_estimate_at_static_equilibrium(world_context, F_ext):
 def test_wrench_estimate_with_wrong_believed_mass(world_context):
     """A controller that believes 3 kg for a 2 kg object sees -1 kg of weight as a push up."""
     world, pc = world_context
-    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES)
+    sensor = HandWrenchSensor(world.plant, world.bushings, TYPES, backend="drake")
     sctx = sensor.CreateDefaultContext()
     _static_equilibrium(world, pc, sensor, sctx, np.zeros(6))
     estimator = WrenchEstimator(12, 3.0)

@@ -64,13 +64,14 @@ def _priority_svd(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
         Jt = Jh.copy()
         y = qdd_ns.copy()
     U, sv, Vt = np.linalg.svd(Jt, full_matrices=False)
-    Utr = U.T @ rhs
+    Utr = U.T @ np.ascontiguousarray(rhs)
     primary = np.zeros(Jt.shape[1])
     null = y.copy()
     for i in range(sv.shape[0]):
         if sv[i] > 1e-10 * sv[0]:
-            primary += (sv[i] / (sv[i] * sv[i] + lambda2) * Utr[i]) * Vt[i]
-            null -= (Vt[i] @ y) * Vt[i]
+            row = np.ascontiguousarray(Vt[i])
+            primary += (sv[i] / (sv[i] * sv[i] + lambda2) * Utr[i]) * row
+            null -= (row @ y) * row
     out = primary + null
     if weighted:
         return np.linalg.solve(L_M.T.copy(), out)

@@ -66,9 +66,12 @@ NEAR_GIMBAL_LOCK = 1e-3  # |cos(pitch)|
 class BushingOutOfRange(RuntimeError):
     """A sample the compiled bushing law cannot take (status.BUSHING_OUT_OF_RANGE)."""
 
-    def __init__(self, bushing: str, code: int):
-        super().__init__(f"{bushing}: {status.MESSAGES.get(code, f'status {code}')}")
-        self.bushing, self.code = bushing, code
+    def __init__(self, bushing: str, code: int, time: float | None = None):
+        when = "" if time is None else f" at t = {time:.4f} s"
+        super().__init__(f"{bushing}{when}: {status.MESSAGES.get(code, f'status {code}')} "
+                         "(Drake's own law, backend 'drake', takes rotations near pi; at "
+                         "pitch +-90 deg it fails as well)")
+        self.bushing, self.code, self.time = bushing, code, time
 
 
 @numba.njit(cache=True)
@@ -194,11 +197,9 @@ class CompiledBushingLaw:
         return (self.robot_idx, self.tree.mi, self.tree.mf, self.obj_q, self.obj_v,
                 self.p_OC, self.R_OC, self.constants, self.hand)
 
-    # TODO(issue 12): drop once control_kernels.pack_sensor / ControlStack read `packed`.
-    args = packed
-
     @property
     def kin_size(self) -> int:
+        """The size of bushing_wrenches_kernel's `kin` buffer."""
         return self.tree.kinematics_layout.size
 
     @staticmethod
