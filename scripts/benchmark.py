@@ -187,7 +187,7 @@ class _InterleavedTimer:
 def _closed_chain_case(timer, rng, grasp, types, task_name, method):
     """Registers one closed-chain case (random r, J, Jdot v, w): the compiled transform and
     the numpy reference; returns their two timer entries."""
-    from systems import control_kernels as ck
+    from systems.math import annihilator as ann
     from systems.closed_chain import (
         HAND,
         annihilator,
@@ -198,10 +198,6 @@ def _closed_chain_case(timer, rng, grasp, types, task_name, method):
         velocity_product,
     )
 
-    modes = {("two_hands", "position_only"): ck.E_TWO_HANDS_POSITION,
-             ("two_hands", "orientation_only"): ck.E_TWO_HANDS_ORIENTATION,
-             ("three_fingers", "position_only"): ck.E_FINGERS_POSITION,
-             ("three_fingers", "orientation_only"): ck.E_FINGERS_ORIENTATION}
     n, m = len(types), num_constraints(types)
     r = rng.normal(size=(n, 3)) * 0.2
     J = rng.normal(size=(m, 14))
@@ -211,12 +207,7 @@ def _closed_chain_case(timer, rng, grasp, types, task_name, method):
     hand = np.array([t == HAND for t in types])
     SpS = task.S_plus @ task.S
     S_perp = np.ascontiguousarray(task.S_perp, dtype=float)
-    if task_name == "full_pose":
-        mode = ck.E_IDENTITY
-    elif method == "numerical" or isinstance(grasp, tuple):
-        mode = ck.E_NUMERICAL
-    else:
-        mode = modes[(grasp, task_name)]
+    mode = ann.annihilator_mode(types, task_name, task.S_perp.shape[1], method)
 
     def numpy_once():
         G = grasp_matrix(r, types)
@@ -224,7 +215,7 @@ def _closed_chain_case(timer, rng, grasp, types, task_name, method):
         E = annihilator(grasp, task, G, r, method)
         return closed_chain(E, J, Jdv, G, task, h)
 
-    return (timer.add(lambda: ck.closed_chain_transform(mode, r, hand, J, Jdv, w, SpS, S_perp)),
+    return (timer.add(lambda: ann.closed_chain_transform(mode, r, hand, J, Jdv, w, SpS, S_perp)),
             timer.add(numpy_once))
 
 
@@ -239,8 +230,9 @@ _CLOSED_CHAIN_CASES = {
 
 def closed_chain_math(repeats=2000):
     """Cost per call (us) of the closed-chain transformation, G and h included: as the
-    controller computes it (compiled, systems/control_kernels.closed_chain_transform) and
-    in the plain-numpy reference (systems/closed_chain.py)."""
+    controller computes it (compiled, systems/math/annihilator.closed_chain_transform) and
+    through the matrix-form API of systems/closed_chain.py (E formed, products with E; the
+    `*_numpy_us` keys, kept for the JSON interface)."""
     from systems.closed_chain import contact_types_of
 
     rng = np.random.default_rng(0)

@@ -12,10 +12,10 @@ import numpy as np
 
 
 def _all_finite(value) -> bool:
-    # This runs several times a tick: one dot product (~0.5 us) is finite exactly when
-    # every entry is, except that entries beyond ~1e154 overflow it; only then count.
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1:
-        if math.isfinite(value @ value):
+    # This runs several times a tick: a sum is finite when every entry is (a NaN or an
+    # infinity makes it non-finite); only a non-finite sum needs the entry-wise check.
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        if math.isfinite(value.sum()):
             return True
     return bool(np.isfinite(value).all())
 

@@ -47,21 +47,14 @@ from systems.closed_chain import num_constraints, stack_contacts
 from systems.faults import check_finite
 from systems.multibody import check_backend
 from systems.multibody.bushing_law import (
-    CONSTANTS,
     BushingOutOfRange,
     CompiledBushingLaw,
     bushing_name,
+    check_bushing_constants,
     default_constants,
 )
 from systems.multibody.drake_reference import bushing_wrenches_on_object
 from systems.multibody.plant_scratch import declare_plant_scratch
-
-# CONSTANTS' names -> the LinearBushingRollPitchYaw getters of a context's values.
-_GETTERS = {"torque_stiffness": "GetTorqueStiffnessConstants",
-            "torque_damping": "GetTorqueDampingConstants",
-            "force_stiffness": "GetForceStiffnessConstants",
-            "force_damping": "GetForceDampingConstants"}
-
 
 @dataclass
 class SensorNoise:
@@ -142,16 +135,8 @@ class HandWrenchSensor(LeafSystem):
         """Raises ValueError naming the bushing and the constant if a bushing's stiffness
         or damping in plant_context (a context of the simulated plant) differs from the
         value this sensor uses (the plant's default when the sensor was built)."""
-        for i, bushing in enumerate(self._bushings):
-            for k, name in enumerate(CONSTANTS):
-                value = np.asarray(getattr(bushing, _GETTERS[name])(plant_context))
-                used = self._constants[i, 3 * k:3 * k + 3]
-                if not np.array_equal(value, used):
-                    raise ValueError(
-                        f"HandWrenchSensor: {self.bushing_names[i]}: {name} is "
-                        f"{value.tolist()} in the plant context but the sensor uses "
-                        f"{used.tolist()} (the plant's default when the sensor was built); "
-                        "set the default on the plant before building the sensor")
+        check_bushing_constants(self._bushings, self._constants, plant_context,
+                                "HandWrenchSensor")
 
     def _stacked(self, lin, ang):
         n = len(self._types)

@@ -11,6 +11,8 @@ from diagrams.run import simulate
 from diagrams.scenario import load_scenario
 from scripts import run_experiment
 from systems.closed_chain import annihilator
+from systems.closed_chain_impedance_controller import ClosedChainImpedanceController
+from tests.test_systems import _gains
 from systems.faults import NonFiniteSignal
 from systems.hand_wrench_sensor import HandWrenchSensor, SensorNoise
 from systems.joint_state_sensor import JointStateSensor
@@ -67,7 +69,9 @@ def test_singular_arm_stays_bounded_with_exact_null_space(kinematics, estimator,
     rng = np.random.default_rng(3)
     b = Bench(kinematics, estimator, rng, q=q, v=np.zeros(14), projector=projector)
     undamped = b.out("joint_acceleration_output").copy()
-    b.ctrl._lambda2 = 0.05 ** 2
+    b.ctrl = ClosedChainImpedanceController("two_hands", b.task, _gains(), 14,
+                                            projector=projector, primary_damping=0.05)
+    b.ctx = b.ctrl.CreateDefaultContext()
     b.fix()
     qdd1 = b.out("joint_acceleration_output").copy()
     assert np.all(np.isfinite(qdd1)) and np.linalg.norm(qdd1) < 1e4

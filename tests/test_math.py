@@ -136,3 +136,24 @@ def test_coincident_contacts_are_refused_with_a_status():
     p = np.zeros((2, 3))
     _, _, status = interaction_forces(np.zeros(12), p, HANDS)
     assert status == COINCIDENT_CONTACTS
+
+
+def test_layout_data_survive_an_abstract_value_copy(rng):
+    """Drake clones abstract values (deepcopy): the copy reads the same numbers, and the
+    fields are views of the one buffer, in layout.GRASP_ESTIMATE's order."""
+    import copy
+
+    from pydrake.common.value import AbstractValue
+
+    from systems.signals import GraspEstimate
+
+    r = rng.normal(size=(2, 3))
+    est = GraspEstimate(np.eye(3), rng.normal(size=3), r, grasp_matrix(r, HANDS),
+                        rng.normal(size=6), np.zeros((2, 3)), np.zeros((2, 3)))
+    np.testing.assert_array_equal(est.quaternion, [1, 0, 0, 0])
+    clone = AbstractValue.Make(est).Clone().get_value()
+    for a, b in ((est, clone), (est, copy.deepcopy(est))):
+        np.testing.assert_array_equal(a.G, b.G)
+        np.testing.assert_array_equal(a.buffer, b.buffer)
+    est.ydot[0] = 123.0
+    assert est.buffer[est.layout.slice("ydot")][0] == 123.0

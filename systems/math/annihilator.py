@@ -14,6 +14,7 @@ so that (11) reads J^ qdd + (E Jdot) qdot = G^ ydd + h^.
 import numba
 import numpy as np
 
+from systems.math.grasp import grasp_matrix, velocity_product
 from systems.math.small_linalg import cross3, mm, mv, skew_into
 from systems.math.status import COLLINEAR_CONTACTS, OK, PARALLEL_CONTACT_VECTORS
 
@@ -228,3 +229,14 @@ def closed_chain_terms(mode, J, Jdot_v, G, SpS, h, r, S_perp):
                 _fingers_position(r, order, al, be, ga, GS), OK)
     E = numerical_annihilator(G, S_perp)
     return mm(E, J), mv(E, b[:, 0]), mm(E, GS), OK
+
+
+@numba.njit(cache=True)
+def closed_chain_transform(mode, r, hand, J, Jdot_v, w, SpS, S_perp):
+    """The whole closed-chain transformation of one sample as the controller computes it
+    (the benchmark times this): G (4), h (4) with v_rel = a_rel = alpha_rel = 0, then
+    closed_chain_terms (10)."""
+    G = grasp_matrix(r, hand)
+    zeros = np.zeros((r.shape[0], 3))
+    h = velocity_product(w, r, zeros, zeros, zeros, hand)
+    return closed_chain_terms(mode, J, Jdot_v, G, SpS, h, r, S_perp)

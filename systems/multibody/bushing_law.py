@@ -243,6 +243,28 @@ def default_constants(bushing) -> np.ndarray:
                            bushing.force_damping_constants()])
 
 
+# CONSTANTS' names -> the LinearBushingRollPitchYaw getters of a context's values.
+_GETTERS = {"torque_stiffness": "GetTorqueStiffnessConstants",
+            "torque_damping": "GetTorqueDampingConstants",
+            "force_stiffness": "GetForceStiffnessConstants",
+            "force_damping": "GetForceDampingConstants"}
+
+
+def check_bushing_constants(bushings, constants, plant_context, user: str):
+    """Raises ValueError naming the bushing and the constant where a bushing's value in
+    plant_context differs from `constants` (n, 12; CONSTANTS' order), the values `user`
+    (a system's name, for the message) read from the plant's defaults when it was built."""
+    for i, bushing in enumerate(bushings):
+        for k, name in enumerate(CONSTANTS):
+            value = np.asarray(getattr(bushing, _GETTERS[name])(plant_context))
+            used = constants[i, 3 * k:3 * k + 3]
+            if not np.array_equal(value, used):
+                raise ValueError(
+                    f"{user}: {bushing_name(i, bushing)}: {name} is {value.tolist()} in the "
+                    f"plant context but {user} uses {used.tolist()} (the plant's default "
+                    "when it was built); set the default on the plant before building it")
+
+
 def _refuse(reason):
     return UnsupportedPlant("compiled bushing law", reason, "bushing_model")
 

@@ -39,20 +39,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from systems.math.layout import (
-    ARM_KINEMATICS,
-    KIN_C,
-    KIN_J,
-    KIN_JDV,
-    KIN_M,
-    KIN_P,
-    KIN_Q,
-    KIN_R,
-    KIN_V,
-    BoundLayout,
-    Layout,
-    field,
-)
+from systems.math.layout import (ARM_KINEMATICS, KIN_C, KIN_J, KIN_JDV, KIN_M, KIN_P, KIN_Q,
+                                  KIN_R, KIN_V, BoundLayout, Layout, field)
 from systems.math.small_linalg import add3, cross3, m33, mm3, mv3, scale3, sub3, v3
 from systems.multibody import UnsupportedPlant
 
