@@ -116,6 +116,11 @@ class Experiment:
         if self.scenario.object_mass_kg is not None:
             self.world.object_body.SetMass(plant_context, float(self.scenario.object_mass_kg))
         set_initial_state(self.world, plant_context, self.scenario.initial_state)
+        # The wrench sensing models the bushings as built: a constant changed in this
+        # context would not be seen, so it is refused here.
+        sensor = self.systems.get("hand_wrench_sensor")
+        if sensor is not None:
+            sensor.check_plant_parameters(plant_context)
         if not self._warmed_up:
             self._warm_up(root_context)
 
