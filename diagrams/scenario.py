@@ -121,10 +121,10 @@ class Scenario:
     # in one ControlStack system (faster; systems/control_stack.py).
     controller_stack: str = "modular"
     # Which implementation of the arm kinematics (J, Jdot qdot, M, c, contact poses)
-    # ArmKinematics uses: "compiled" (systems/tree_kinematics.py) or "drake" (Drake's calls).
+    # ArmKinematics uses: "compiled" (systems/multibody/tree_kinematics.py) or "drake" (Drake's calls).
     kinematics: str = "compiled"
     # Which implementation of the bushing force law HandWrenchSensor uses: "compiled"
-    # (systems/bushing_model.py) or "drake" (CalcBushingSpatialForceOnFrameA).
+    # (systems/multibody/bushing_law.py) or "drake" (CalcBushingSpatialForceOnFrameA).
     bushing_model: str = "compiled"
 
     @property

@@ -20,7 +20,7 @@ Two implementations, chosen by `backend` (the scenario's `kinematics` field):
 - "compiled": systems/multibody/tree_kinematics.py, one compiled call; a plant it cannot
   model is refused with UnsupportedPlant (never silently replaced);
 - "drake": Drake's own calls (systems/multibody/drake_reference.py) on a scratch context of
-  the controller plant held in a cache entry (STYLE pattern 3).
+  the controller plant held in a cache entry  (the pattern of Drake's JointStiffnessController).
 tests/test_multibody.py checks that both give the same outputs.
 
 Parameters: the controller plant is private to the controller, so its DEFAULT parameters

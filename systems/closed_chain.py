@@ -194,15 +194,15 @@ def _collinear_error(r, what):
 
 
 def check_not_collinear(r, what):
-    """Raises ClosedChainError if all the points r (n >= 3) lie on one line (a set-up check
-    of a finger grasp; the per-tick form is math.annihilator.fingers_position_params)."""
-    r = np.asarray(r, float)
-    d = r[1:] - r[0]
-    spans = [np.linalg.norm(np.cross(d[a], d[b])) / max(
-        np.linalg.norm(d[a]) * np.linalg.norm(d[b]), 1e-300)
-        for a in range(len(d)) for b in range(a + 1, len(d))]
-    if not spans or max(spans) <= 1e-9:
-        raise _collinear_error(r, what)
+    """Raises ClosedChainError if all the points r (n >= 3) lie on one line: the test of
+    eq. (13)'s math.annihilator.fingers_position_params, on every triple (0, j, k)."""
+    r = np.ascontiguousarray(r, float)
+    for j in range(1, len(r)):
+        for k in range(j + 1, len(r)):
+            status = _ann.fingers_position_params(r[[0, j, k]])[-1]
+            if status != _ann.COLLINEAR_CONTACTS:
+                return
+    raise _collinear_error(r, what)
 
 
 def closed_chain_error(status: int, r, what: str = "three-finger position-only E (eq. 13)"):

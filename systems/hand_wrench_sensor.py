@@ -24,7 +24,7 @@ Two implementations of the bushing law, chosen by `backend` (the scenario's
   (relative rotation near pi, pitch near +-90 deg) raises BushingOutOfRange naming the
   bushing: never a silent switch to Drake;
 - "drake": Drake's CalcBushingSpatialForceOnFrameA on a scratch plant context held in a
-  cache entry (STYLE pattern 3).
+  cache entry  (the pattern of Drake's JointStiffnessController).
 tests/test_multibody.py checks that both give the same outputs.
 
 Parameters: both backends use the bushing constants (stiffness, damping) of the plant's

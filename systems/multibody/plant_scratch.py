@@ -1,4 +1,4 @@
-"""A scratch plant context held in a cache entry (STYLE pattern 3), for the systems that
+"""A scratch plant context held in a cache entry  (the pattern of Drake's JointStiffnessController), for the systems that
 evaluate MultibodyPlant quantities at a state read from one of their input ports.
 
 The pattern of Drake's JointStiffnessController (systems/controllers/
