@@ -55,6 +55,7 @@ Ports (all in N, SI units; spatial vectors [linear; angular]):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -167,16 +168,14 @@ def control_params(grasp, task: TaskSelection, gains: ImpedanceGains, num_joints
 
 def control_law(p: ControlParams, kin: ArmKinematicsData, est: GraspEstimate, F, f, a_rel,
                 alpha_rel, pose_des, q_des):
-    """(status, out): eqs. (20)-(22) for one sample into a CONTROL_OUTPUT buffer."""
+    """(status, out): eqs. (20)-(22) for one sample into a CONTROL_OUTPUT buffer. The
+    vectors are float64 arrays (port values are; compute() converts other input)."""
     n = p.hand.shape[0]
     out_layout = p.output_layout
     out = np.empty(out_layout.size)
     status = impedance_control(
         kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, p.nv,
-        np.ascontiguousarray(F, float), np.ascontiguousarray(f, float),
-        np.ascontiguousarray(a_rel, float).reshape((n, 3)),
-        np.ascontiguousarray(alpha_rel, float).reshape((n, 3)),
-        np.ascontiguousarray(pose_des, float), np.ascontiguousarray(q_des, float),
+        F, f, a_rel.reshape((n, 3)), alpha_rel.reshape((n, 3)), pose_des, q_des,
         p.M_o_inv, p.F_star, p.B_o, p.K_o, p.SpS, p.S_perp, p.B_j, p.K_j, p.M_j_inv, p.has_M_j,
         p.limit, p.has_limit, p.lambda2, p.mode, p.weighted, out, out_layout.offsets)
     return status, out
@@ -231,6 +230,7 @@ class ClosedChainImpedanceController(LeafSystem):
             "control law (20)-(22)",
             ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_control),
             {p.ticket() for p in inputs})
+        self._tau = self.params.output_layout.slice("tau")
         self._declare_outputs(nq)
 
     def _declare_outputs(self, nq):
@@ -258,8 +258,9 @@ class ClosedChainImpedanceController(LeafSystem):
         """The control law for one sample (what the LeafSystem computes); tests call it."""
         if alpha_rel is None:
             alpha_rel = np.zeros(3 * len(self._types))
-        status, out = control_law(self.params, kin, est, F, f, a_rel, alpha_rel, pose_des,
-                                  q_des)
+        vectors = [np.ascontiguousarray(v, float) for v in (F, f, a_rel, alpha_rel, pose_des,
+                                                             q_des)]
+        status, out = control_law(self.params, kin, est, *vectors)
         if status != OK:
             raise control_error(status, est)
         return as_control_output(out, self._nq)
@@ -271,8 +272,8 @@ class ClosedChainImpedanceController(LeafSystem):
                                   *vectors)
         if status != OK:
             raise control_error(status, est)
-        tau = out[self.params.output_layout.slice("tau")]
-        if not np.all(np.isfinite(tau)):
+        tau = out[self._tau]
+        if not math.isfinite(tau.sum()):
             # NaN propagates to tau: name the input that carried it, if any.
             for port, v in zip(self._vector_inputs, vectors):
                 check_finite(port.get_name(), context, v)

@@ -26,6 +26,7 @@ Ports (names, units and frames as the component systems'):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -167,6 +168,9 @@ class FusedControllerTick(LeafSystem):
         super().__init__()
         self._model = model
         self._cfg = cfg
+        a = model.out.slices[T.O_CTRL][0]
+        t = model.ctrl.slices[model.ctrl.index("tau")]
+        self._tau = slice(a + t[0], a + t[1])
         nq = cfg.control.nv
         if model.sensed:
             self.plant_state_input = self.DeclareVectorInputPort(
@@ -232,8 +236,8 @@ class FusedControllerTick(LeafSystem):
                                    mdl.P_f, mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
         if status != OK:
             raise self._error(status, out, x_plant)
-        tau = out[mdl.out.slice("ctrl")][mdl.ctrl.slice("tau")]
-        if not np.all(np.isfinite(tau)):
+        tau = out[self._tau]
+        if not math.isfinite(tau.sum()):
             # NaN propagates to tau: name the input that carried it.
             names = ["arm_state_measured", "object_pose_desired", "joint_position_desired"]
             for name, v in zip(names, (x_arm, pose_des, q_des)):

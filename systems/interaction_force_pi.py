@@ -94,7 +94,7 @@ class SqueezeParams:
         """(f_ij, a_rel (n, 3), alpha_rel (n, 3), c) of one sample; raises on coinciding
         contacts."""
         f_ij, a, alpha, c, status = squeeze_command(
-            np.ascontiguousarray(f, float), est.buffer, est.layout.offsets, self.hand,
+            f, est.buffer, est.layout.offsets, self.hand,
             self.k_P, self.k_I, self.target, z, self.internal, self.row_P, self.row_I,
             self.other_target, self.projector_only)
         if status != OK:

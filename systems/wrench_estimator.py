@@ -49,8 +49,7 @@ class WrenchEstimator(LeafSystem):
 
     def estimate(self, est: GraspEstimate, f) -> np.ndarray:
         """F of (18) for one sample."""
-        return estimate_external_wrench(est.buffer, est.layout.offsets,
-                                        np.ascontiguousarray(f, float), self._mass,
+        return estimate_external_wrench(est.buffer, est.layout.offsets, f, self._mass,
                                         self._p_OG, self._g)
 
     def _calc(self, context, output):
