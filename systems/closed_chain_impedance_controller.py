@@ -55,6 +55,7 @@ Ports (all in N, SI units; spatial vectors [linear; angular]):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -123,7 +124,7 @@ class ControlParams:
     mode: int
     weighted: bool
 
-    @property
+    @functools.cached_property
     def output_layout(self):
         return CONTROL_OUTPUT.bind(nv=self.nv)
 
@@ -273,7 +274,7 @@ class ClosedChainImpedanceController(LeafSystem):
         if status != OK:
             raise control_error(status, est)
         tau = out[self._tau]
-        if not math.isfinite(tau.sum()):
+        if not math.isfinite(np.add.reduce(tau)):
             # NaN propagates to tau: name the input that carried it, if any.
             for port, v in zip(self._vector_inputs, vectors):
                 check_finite(port.get_name(), context, v)

@@ -99,6 +99,7 @@ class TickModel:
     kin: L.BoundLayout
     est: L.BoundLayout
     ctrl: L.BoundLayout
+    squeeze: L.BoundLayout
     telemetry: L.BoundLayout
     telemetry_index: np.ndarray  # out's entries of each telemetry entry
     sensed: bool
@@ -111,7 +112,7 @@ class TickModel:
         pairs = s.target.shape[0]
         kin, est = tree.kinematics_layout, L.GRASP_ESTIMATE.bind(n=n, m=m)
         ctrl = L.CONTROL_OUTPUT.bind(nv=nv)
-        other_used = s.other_target.shape[0] if s.internal and not s.projector_only else 0
+        squeeze = s.command_layout
         z = np.zeros((0, 3))
         lp = law.packed if law is not None else None
         floats = dict(
@@ -129,20 +130,22 @@ class TickModel:
             k=c.S_perp.shape[1], nv=nv, law_mf=floats["law_mf"].size, law_n=law_n))
         ints = dict(_int=True, tree_mi=tree.mi, hand=c.hand, flags=_flags(cfg, law is not None, law),
                     kin_offsets=kin.offsets, est_offsets=est.offsets, ctrl_offsets=ctrl.offsets,
+                    squeeze_offsets=squeeze.offsets,
                     law_robot_idx=lp[0] if lp else np.zeros(0),
                     law_mi=lp[1] if lp else np.zeros(0), law_hand=lp[8] if lp else np.zeros(0))
         P_i, ib = _pack(T.TICK_INTS, ints, dict(
             tree_mi=tree.mi.size, n=n, law_x=ints["law_robot_idx"].size,
             law_mi=ints["law_mi"].size, law_n=law_n))
-        out = T.TICK_OUTPUT.bind(kin=kin.size, est=est.size, pairs=pairs, n=n,
-                                 other_used=other_used, ctrl=ctrl.size, m=m,
+        out = T.TICK_OUTPUT.bind(kin=kin.size, est=est.size, squeeze=squeeze.size,
+                                 ctrl=ctrl.size, m=m,
                                  law_kin=law.kin_size if law is not None else 0)
         telemetry = L.TELEMETRY.bind(m=m, pairs=pairs, nv=nv, n=n)
-        return TickModel(P_f, fb.offsets, P_i, ib.offsets, out, kin, est, ctrl, telemetry,
-                         _telemetry_index(out, kin, est, ctrl), law is not None, law)
+        return TickModel(P_f, fb.offsets, P_i, ib.offsets, out, kin, est, ctrl, squeeze,
+                         telemetry, _telemetry_index(out, kin, est, ctrl, squeeze),
+                         law is not None, law)
 
 
-def _telemetry_index(out, kin, est, ctrl):
+def _telemetry_index(out, kin, est, ctrl, squeeze):
     """For each entry of layout.TELEMETRY, its index in the tick output buffer."""
     def at(outer, inner, name):
         a = out.slices[outer][0]
@@ -154,7 +157,8 @@ def _telemetry_index(out, kin, est, ctrl):
 
     p_NO, quat = at(T.O_EST, est, "p_NO"), at(T.O_EST, est, "quaternion")
     return np.concatenate([
-        whole(T.O_WRENCH), p_NO, quat, at(T.O_EST, est, "ydot"), whole(T.O_FIJ), whole(T.O_F),
+        whole(T.O_WRENCH), p_NO, quat, at(T.O_EST, est, "ydot"),
+        at(T.O_SQ, squeeze, "f_ij"), whole(T.O_F),
         at(T.O_CTRL, ctrl, "tau"), at(T.O_CTRL, ctrl, "saturated"),
         at(T.O_KIN, kin, "p_contacts")])
 
@@ -237,7 +241,7 @@ class FusedControllerTick(LeafSystem):
         if status != OK:
             raise self._error(status, out, x_plant)
         tau = out[self._tau]
-        if not math.isfinite(tau.sum()):
+        if not math.isfinite(np.add.reduce(tau)):
             # NaN propagates to tau: name the input that carried it.
             names = ["arm_state_measured", "object_pose_desired", "joint_position_desired"]
             for name, v in zip(names, (x_arm, pose_des, q_des)):
@@ -263,11 +267,9 @@ class FusedControllerTick(LeafSystem):
         return ValueError(MESSAGES.get(status, f"controller tick status {status}"))
 
     def _update(self, context, discrete_state):
-        out = self._tick.Eval(context)
-        o = self._model.out
+        sq = self._model.squeeze.views(self._tick.Eval(context)[self._model.out.slice("squeeze")])
         discrete_state.get_mutable_vector(self._z).SetFromVector(
-            self._cfg.squeeze.integral_next(self._integral(context), out[o.slice("f_ij")],
-                                            out[o.slice("c")]))
+            self._cfg.squeeze.integral_next(self._integral(context), sq["f_ij"], sq["c"]))
 
 
 class ControlStack(Diagram):

@@ -15,7 +15,7 @@ def _all_finite(value) -> bool:
     # This runs several times a tick: a sum is finite when every entry is (a NaN or an
     # infinity makes it non-finite); only a non-finite sum needs the entry-wise check.
     if type(value) is np.ndarray and value.dtype == np.float64:
-        if math.isfinite(value.sum()):
+        if math.isfinite(np.add.reduce(value, axis=None)):
             return True
     return bool(np.isfinite(value).all())
 

@@ -42,6 +42,7 @@ Ports:
   the squeeze (N or N m; empty when the grasp has none).
 """
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,6 +58,7 @@ from systems.closed_chain import (
 )
 from systems.math.squeeze import integral_step, internal_other_basis, squeeze_command, \
     squeeze_directions, interaction_forces
+from systems.math.layout import SQUEEZE_COMMAND, BoundLayout
 from systems.math.status import OK
 from systems.signals import GraspEstimate
 
@@ -90,16 +92,30 @@ class SqueezeParams:
     period_s: float
     integral_limit: float
 
-    def command(self, f, est: GraspEstimate, z):
-        """(f_ij, a_rel (n, 3), alpha_rel (n, 3), c) of one sample; raises on coinciding
-        contacts."""
-        f_ij, a, alpha, c, status = squeeze_command(
-            f, est.buffer, est.layout.offsets, self.hand,
-            self.k_P, self.k_I, self.target, z, self.internal, self.row_P, self.row_I,
-            self.other_target, self.projector_only)
+    @functools.cached_property
+    def command_layout(self) -> BoundLayout:
+        n_other = self.other_target.shape[0] if self.internal and not self.projector_only \
+            else 0
+        return SQUEEZE_COMMAND.bind(pairs=self.target.shape[0], n=self.hand.shape[0],
+                                    other_used=n_other)
+
+    def command_into(self, f, est: GraspEstimate, z, out, layout: BoundLayout):
+        """One sample into out (layout: command_layout); raises on coinciding contacts."""
+        status = squeeze_command(
+            f, est.buffer, est.layout.offsets, self.hand, self.k_P, self.k_I, self.target, z,
+            self.internal, self.row_P, self.row_I, self.other_target, self.projector_only,
+            out, layout.offsets)
         if status != OK:
             raise coincident_contacts_error(est.p_NO + est.r)
-        return f_ij, a, alpha, c
+
+    def command(self, f, est: GraspEstimate, z):
+        """(f_ij, a_rel (n, 3), alpha_rel (n, 3), c) of one sample."""
+        layout = self.command_layout
+        out = layout.new()
+        self.command_into(np.ascontiguousarray(f, float), est, np.asarray(z, float), out,
+                          layout)
+        v = layout.views(out)
+        return v["f_ij"], v["a_rel"], v["alpha_rel"], v["c"]
 
     def integral_next(self, z, f_ij, c):
         """z after one period (forward Euler, clipped): the squeeze errors, then (basis
@@ -180,25 +196,28 @@ class InteractionForcePI(LeafSystem):
         self._reads_integral = p.k_I != 0 or (p.internal and not p.projector_only)
         if self._reads_integral:
             self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
-        # (f_ij, a_rel, alpha_rel, c) of this sample: one cache entry for every output.
+        # f_ij, a_rel, alpha_rel, c of this sample (layout.SQUEEZE_COMMAND): one cache
+        # entry for every output.
+        self._layout = p.command_layout
         self._command = self.DeclareCacheEntry(
             "interaction forces (15) and relative accelerations",
-            ValueProducer(allocate=lambda: AbstractValue.Make((None,) * 4),
-                          calc=lambda c, v: v.set_value(self._compute(c))),
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._compute),
             {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket()}
             | ({self.xd_ticket()} if self._reads_integral else set()))
         deps = {self._command.ticket()}
 
-        def port(name, size, k, reshape=False):
-            get = (lambda c, o: o.SetFromVector(self._command.Eval(c)[k].ravel())) if reshape \
-                else (lambda c, o: o.SetFromVector(self._command.Eval(c)[k]))
-            return self.DeclareVectorOutputPort(name, size, get, prerequisites_of_calc=deps)
+        def port(name, field):
+            sl = self._layout.slice(field)
+            return self.DeclareVectorOutputPort(
+                name, sl.stop - sl.start,
+                lambda c, o: o.SetFromVector(self._command.Eval(c)[sl]),
+                prerequisites_of_calc=deps)
 
-        self.interaction_force_output = port("interaction_force_measured", n_pairs, 0)
+        self.interaction_force_output = port("interaction_force_measured", "f_ij")
         self.relative_acceleration_output = port(
-            "contact_relative_acceleration_commanded", 3 * n, 1, True)
+            "contact_relative_acceleration_commanded", "a_rel")
         self.relative_angular_acceleration_output = port(
-            "contact_relative_angular_acceleration_commanded", 3 * n, 2, True)
+            "contact_relative_angular_acceleration_commanded", "alpha_rel")
         self.internal_other_output = self.DeclareVectorOutputPort(
             "internal_wrench_other_measured", self._n_other, self._calc_other,
             prerequisites_of_calc={self.hand_wrench_input.ticket(),
@@ -223,10 +242,13 @@ class InteractionForcePI(LeafSystem):
         internal-wrench PI is on); it starts at zero."""
         return self.params.target.shape[0] + (self._n_other if self.params.internal else 0)
 
-    def _compute(self, context):
-        return self.params.command(self.hand_wrench_input.Eval(context),
-                                   self.grasp_estimate_input.Eval(context),
-                                   context.get_discrete_state(self._integral).value())
+    def _compute(self, context, value):
+        out = np.empty(self._layout.size)
+        self.params.command_into(self.hand_wrench_input.Eval(context),
+                                 self.grasp_estimate_input.Eval(context),
+                                 context.get_discrete_state(self._integral).value(), out,
+                                 self._layout)
+        value.set_value(out)
 
     def other_components(self, f_all, est):
         """(c, O): the internal components other than the squeeze, c = O^T f, and their
@@ -247,7 +269,8 @@ class InteractionForcePI(LeafSystem):
                                                    self.grasp_estimate_input.Eval(context))[0])
 
     def _update(self, context, discrete_state):
-        f_ij, _, _, c = self._command.Eval(context)
+        out = self._command.Eval(context)
+        f_ij, c = out[self._layout.slice("f_ij")], out[self._layout.slice("c")]
         z = context.get_discrete_state(self._integral).value()
         discrete_state.get_mutable_vector(self._integral).SetFromVector(
             self.params.integral_next(z, f_ij, c))

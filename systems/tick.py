@@ -49,17 +49,18 @@ FLAGS = ("nv", "k", "internal", "projector_only", "has_M_j", "has_limit", "mode"
 TICK_INTS = L.Layout("tick parameters (int)", [
     ("tree_mi", ("tree_mi",)), ("hand", ("n",)), ("flags", (len(FLAGS),)),
     ("kin_offsets", (16,)), ("est_offsets", (16,)), ("ctrl_offsets", (10,)),
+    ("squeeze_offsets", (8,)),
     ("law_robot_idx", ("law_x",)), ("law_mi", ("law_mi",)),
     ("law_hand", ("law_n",))])
-(I_TREE_MI, I_HAND, I_FLAGS, I_KIN, I_EST, I_CTRL, I_LAW_IDX, I_LAW_MI, I_LAW_HAND) = range(9)
+(I_TREE_MI, I_HAND, I_FLAGS, I_KIN, I_EST, I_CTRL, I_SQ, I_LAW_IDX, I_LAW_MI,
+ I_LAW_HAND) = range(10)
 (FL_NV, FL_K, FL_INTERNAL, FL_PROJ, FL_HAS_MJ, FL_HAS_LIMIT, FL_MODE, FL_WEIGHTED,
  FL_SENSED, FL_OBJ_Q, FL_OBJ_V) = range(len(FLAGS))
 
 TICK_OUTPUT = L.Layout("tick output", [
-    ("kin", ("kin",)), ("est", ("est",)), ("F", (6,)), ("f_ij", ("pairs",)),
-    ("a_rel", ("n", 3)), ("alpha_rel", ("n", 3)), ("c", ("other_used",)), ("ctrl", ("ctrl",)),
-    ("f", ("m",)), ("law_kin", ("law_kin",))])
-O_KIN, O_EST, O_F, O_FIJ, O_AREL, O_ALPHA, O_C, O_CTRL, O_WRENCH, O_LAW_KIN = range(10)
+    ("kin", ("kin",)), ("est", ("est",)), ("F", (6,)), ("squeeze", ("squeeze",)),
+    ("ctrl", ("ctrl",)), ("f", ("m",)), ("law_kin", ("law_kin",))])
+O_KIN, O_EST, O_F, O_SQ, O_CTRL, O_WRENCH, O_LAW_KIN = range(7)
 
 
 @numba.njit(cache=True)
@@ -92,22 +93,19 @@ def controller_tick(x_plant, x_arm, pose_des, q_des, z, P_f, fo, P_i, io, out, o
                    L.field(P_f, fo, F_P_OC).reshape((n, 3)),
                    L.field(P_f, fo, F_R_OC).reshape((n, 3, 3)))
     F = L.field(out, oo, O_F)
-    F[:] = estimate_external_wrench(est, eo, f, L.field(P_f, fo, F_MASS)[0],
-                                    L.field(P_f, fo, F_P_OG),
-                                    L.field(P_f, fo, F_GRAVITY))
-    f_ij, a_rel, alpha_rel, c, code = squeeze_command(
+    estimate_external_wrench(est, eo, f, L.field(P_f, fo, F_MASS)[0],
+                             L.field(P_f, fo, F_P_OG), L.field(P_f, fo, F_GRAVITY), F)
+    sq, so = L.field(out, oo, O_SQ), L.field(P_i, io, I_SQ)
+    code = squeeze_command(
         f, est, eo, hand, L.field(P_f, fo, F_KP)[0], L.field(P_f, fo, F_KI)[0],
         L.field(P_f, fo, F_TARGET), z, fl[FL_INTERNAL] != 0,
         L.field(P_f, fo, F_ROW_P), L.field(P_f, fo, F_ROW_I),
-        L.field(P_f, fo, F_OTHER), fl[FL_PROJ] != 0)
+        L.field(P_f, fo, F_OTHER), fl[FL_PROJ] != 0, sq, so)
     if code != OK:
         return code
-    L.field(out, oo, O_FIJ)[:] = f_ij
-    L.field(out, oo, O_AREL)[:] = a_rel.ravel()
-    L.field(out, oo, O_ALPHA)[:] = alpha_rel.ravel()
-    L.field(out, oo, O_C)[:] = c
     return impedance_control(
-        kin, ko, est, eo, hand, nv, F, f, a_rel, alpha_rel, pose_des, q_des,
+        kin, ko, est, eo, hand, nv, F, f, L.field(sq, so, L.SQ_A).reshape((n, 3)),
+        L.field(sq, so, L.SQ_ALPHA).reshape((n, 3)), pose_des, q_des,
         L.field(P_f, fo, F_MOINV).reshape((6, 6)), L.field(P_f, fo, F_FSTAR),
         L.field(P_f, fo, F_BO).reshape((6, 6)),
         L.field(P_f, fo, F_KO).reshape((6, 6)),

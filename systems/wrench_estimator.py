@@ -49,8 +49,10 @@ class WrenchEstimator(LeafSystem):
 
     def estimate(self, est: GraspEstimate, f) -> np.ndarray:
         """F of (18) for one sample."""
-        return estimate_external_wrench(est.buffer, est.layout.offsets, f, self._mass,
-                                        self._p_OG, self._g)
+        F = np.empty(6)
+        estimate_external_wrench(est.buffer, est.layout.offsets, f, self._mass, self._p_OG,
+                                 self._g, F)
+        return F
 
     def _calc(self, context, output):
         output.SetFromVector(self.estimate(self.grasp_estimate_input.Eval(context),

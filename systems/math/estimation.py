@@ -110,8 +110,8 @@ def estimate_grasp(kin, kin_offsets, est, est_offsets, hand, nv, p_OC, R_OC):
 
 
 @numba.njit(cache=True)
-def estimate_external_wrench(est, est_offsets, f, mass, p_OG, gravity):
-    """Eq. (18) from the grasp estimate buffer: r_G = R_NO p_OG."""
+def estimate_external_wrench(est, est_offsets, f, mass, p_OG, gravity, F):
+    """Eq. (18) from the grasp estimate buffer, r_G = R_NO p_OG, into F (6)."""
     R_NO = field(est, est_offsets, EST_R).reshape((3, 3))
     G = field(est, est_offsets, EST_G).reshape((f.shape[0], 6))
-    return external_wrench(G, f, mass, mv(R_NO, p_OG), gravity)
+    F[:] = external_wrench(G, f, mass, mv(R_NO, p_OG), gravity)

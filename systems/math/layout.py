@@ -107,8 +107,9 @@ EST_R, EST_P, EST_r, EST_G, EST_YDOT, EST_VREL, EST_WREL, EST_QUAT = range(8)
 
 # The squeeze command (systems/interaction_force_pi.py, eq. 15).
 SQUEEZE_COMMAND = Layout("squeeze command", [
-    ("f_ij", ("pairs",)), ("a_rel", ("n", 3)), ("alpha_rel", ("n", 3))])
-SQ_F, SQ_A, SQ_ALPHA = range(3)
+    ("f_ij", ("pairs",)), ("a_rel", ("n", 3)), ("alpha_rel", ("n", 3)),
+    ("c", ("other_used",))])  # c: the other internal components, when the basis is used
+SQ_F, SQ_A, SQ_ALPHA, SQ_C = range(4)
 
 # The control law's outputs (systems/closed_chain_impedance_controller.py, eqs. 20-22).
 CONTROL_OUTPUT = Layout("control output", [

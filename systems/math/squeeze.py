@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from systems.math.grasp import contact_rows, split_contacts_into
-from systems.math.layout import EST_G, EST_P, EST_r, field
+from systems.math.layout import EST_G, EST_P, EST_r, SQ_A, SQ_ALPHA, SQ_C, SQ_F, field
 from systems.math.status import COINCIDENT_CONTACTS, OK
 
 
@@ -157,10 +157,11 @@ def integral_step(z, error, period, limit):
 
 @numba.njit(cache=True)
 def squeeze_command(f, est, est_offsets, hand, k_P, k_I, target, z, internal, row_P, row_I,
-                    other_target, projector_only):
-    """One sample of the squeeze servo from the grasp estimate buffer: (f_ij, a_rel (n, 3),
-    alpha_rel (n, 3), c (the other internal components; empty unless the basis is used),
-    status). z = [squeeze integrals; other components' integrals]."""
+                    other_target, projector_only, out, out_offsets):
+    """One sample of the squeeze servo from the grasp estimate buffer, into `out`
+    (layout.SQUEEZE_COMMAND: f_ij, a_rel, alpha_rel, and c, the other internal components
+    when the basis is used); returns a status. z = [squeeze integrals; the other
+    components' integrals]."""
     n = hand.shape[0]
     p_NO = field(est, est_offsets, EST_P)
     r = field(est, est_offsets, EST_r).reshape((n, 3))
@@ -170,7 +171,7 @@ def squeeze_command(f, est, est_offsets, hand, k_P, k_I, target, z, internal, ro
     f_ij, u, status = interaction_forces(f, p, hand)
     alpha = np.zeros((n, 3))
     if status != OK:
-        return f_ij, np.zeros((n, 3)), alpha, np.zeros(0), status
+        return status
     npairs = f_ij.shape[0]
     gain = k_P * (target - f_ij) + k_I * z[:npairs]
     a = squeeze_accelerations(u, gain, n)
@@ -184,4 +185,8 @@ def squeeze_command(f, est, est_offsets, hand, k_P, k_I, target, z, internal, ro
         split_contacts_into(x, hand, lin, ang)
         a += lin
         alpha += ang
-    return f_ij, a, alpha, c, OK
+    field(out, out_offsets, SQ_F)[:] = f_ij
+    field(out, out_offsets, SQ_A)[:] = a.ravel()
+    field(out, out_offsets, SQ_ALPHA)[:] = alpha.ravel()
+    field(out, out_offsets, SQ_C)[:] = c
+    return OK
