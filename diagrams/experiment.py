@@ -22,8 +22,12 @@ steps, one per part of the diagram.
 
 from __future__ import annotations
 
+import pathlib
+import sys
+import time
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RollPitchYaw, RotationMatrix
@@ -56,6 +60,7 @@ from diagrams.plant import (
     set_initial_state,
 )
 from diagrams.scenario import Scenario
+import systems
 from systems.external_wrench_source import ExternalWrenchSource
 
 # impedance_gains, object_grasp_model and LOGGED_SIGNALS are re-exported (they lived here).
@@ -125,11 +130,33 @@ class Experiment:
             self._warm_up(root_context)
 
     def _warm_up(self, root_context):
-        """One tick of the torque at the initial state, on a copy of `root_context`."""
+        """One tick of the torque at the initial state, on a copy of `root_context`; says so
+        on stderr when numba has no cache of the kernels yet (the first run on a machine)."""
+        cold = kernel_cache_is_cold()
+        if cold:
+            print(f"compiling the controller's numba kernels: a one-time step on this machine "
+                  f"(about {FIRST_COMPILE_S} s here; cached for later runs) ...",
+                  file=sys.stderr, flush=True)
+        start = time.perf_counter()
         context = root_context.Clone()
         torque = self.ports["joint_torque_commanded"]
         torque.Eval(torque.get_system().GetMyContextFromRoot(context))
+        if cold:
+            print(f"compiled in {time.perf_counter() - start:.0f} s", file=sys.stderr,
+                  flush=True)
         self._warmed_up = True
+
+
+# The first run's compilation of the modular stack's kernels, measured on a fresh clone on
+# the 2-core reference machine (README "Performance").
+FIRST_COMPILE_S = 40
+
+
+def kernel_cache_is_cold() -> bool:
+    """True when numba's on-disk cache holds no compiled control law yet (a fresh clone, or
+    a changed kernel): the next warm-up compiles."""
+    root = pathlib.Path(numba.config.CACHE_DIR or pathlib.Path(systems.__file__).parent)
+    return not any(root.glob("**/impedance.impedance_control-*.nbi"))
 
 
 class SlicedLogger:
