@@ -79,9 +79,10 @@ def _flags(cfg: ControlStackConfig, sensed, law):
     return np.array([int(values[k]) for k in T.FLAGS], dtype=np.int64)
 
 
-def _pack(layout: L.Layout, values: dict, dims: dict):
+def _pack(layout: L.Layout, values: dict, dims: dict, dtype=float):
+    """One flat array holding `values` in `layout` (bound to dims), and the bound layout."""
     bound = layout.bind(**dims)
-    buf = np.zeros(bound.size, dtype=np.int64 if values.get("_int") else float)
+    buf = np.zeros(bound.size, dtype=dtype)
     for name in layout.names:
         bound.view(buf, name)[...] = values[name]
     return buf, bound
@@ -128,14 +129,14 @@ class TickModel:
         P_f, fb = _pack(T.TICK_FLOATS, floats, dict(
             tree_mf=tree.mf.size, n=n, pairs=pairs, m=m, other=s.other_target.size,
             k=c.S_perp.shape[1], nv=nv, law_mf=floats["law_mf"].size, law_n=law_n))
-        ints = dict(_int=True, tree_mi=tree.mi, hand=c.hand, flags=_flags(cfg, law is not None, law),
+        ints = dict(tree_mi=tree.mi, hand=c.hand, flags=_flags(cfg, law is not None, law),
                     kin_offsets=kin.offsets, est_offsets=est.offsets, ctrl_offsets=ctrl.offsets,
                     squeeze_offsets=squeeze.offsets,
                     law_robot_idx=lp[0] if lp else np.zeros(0),
                     law_mi=lp[1] if lp else np.zeros(0), law_hand=lp[8] if lp else np.zeros(0))
         P_i, ib = _pack(T.TICK_INTS, ints, dict(
             tree_mi=tree.mi.size, n=n, law_x=ints["law_robot_idx"].size,
-            law_mi=ints["law_mi"].size, law_n=law_n))
+            law_mi=ints["law_mi"].size, law_n=law_n), dtype=np.int64)
         out = T.TICK_OUTPUT.bind(kin=kin.size, est=est.size, squeeze=squeeze.size,
                                  ctrl=ctrl.size, m=m,
                                  law_kin=law.kin_size if law is not None else 0)
