@@ -1,6 +1,6 @@
 """The controller side of the experiment: its six systems, one per equation, and the two
-ways of putting them into a diagram (STYLE pattern 14: the option `controller_stack`
-dispatched in one place, `ADD_STACK`).
+ways of putting them into a diagram (the option `controller_stack`, dispatched in one
+place, `ADD_STACK`, like every string option of diagrams/options.py).
 
 - `make_controller_systems`: the six LeafSystems (not yet in a builder);
 - `add_measured_arm_state`: the arm state they read (with joint-velocity noise if asked);

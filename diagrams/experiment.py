@@ -1,5 +1,5 @@
 """The whole experiment as Drake systems added to a DiagramBuilder, from a Scenario
-(STYLE patterns 8 and 14).
+(each string option dispatched in one place; the options are listed in diagrams/options.py).
 
     plant (arms + object + bushings) --state--> hand_wrench_sensor --f--+
           |                                                              |
@@ -64,8 +64,8 @@ import systems
 from systems.external_wrench_source import ExternalWrenchSource
 
 # impedance_gains, object_grasp_model and LOGGED_SIGNALS are re-exported (they lived here).
-__all__ = ["Experiment", "add_experiment", "build_diagram", "impedance_gains",
-           "object_grasp_model", "LOGGED_SIGNALS", "SlicedLogger"]
+__all__ = ["Experiment", "add_experiment", "build_diagram", "connect_references",
+           "impedance_gains", "object_grasp_model", "LOGGED_SIGNALS", "SlicedLogger"]
 
 
 @dataclass
@@ -89,6 +89,9 @@ class Experiment:
       (rad); ``joint_names``: the robot's joints in that order.
     - ``diagram``: the Diagram `build_diagram` built, or None after `add_experiment`
       (the caller builds its own).
+    - ``object_pose0``: y* at the start, the object pose [p; quat wxyz] the controller
+      estimates at q0; ``reference_inputs``: the controller's q* and y* InputPorts while
+      they are unconnected (`add_experiment(..., reference_sources=False)`), else empty.
     """
 
     world: WorldHandles
@@ -101,6 +104,8 @@ class Experiment:
     q_target: np.ndarray
     joint_names: list
     diagram: Diagram | None = None
+    object_pose0: np.ndarray | None = None
+    reference_inputs: dict = field(default_factory=dict)
     _warmed_up: bool = field(default=False, init=False, repr=False)
 
     def initialize(self, root_context):
@@ -229,9 +234,10 @@ def _add_joint_reference(builder, scenario: Scenario, q0, q_target, stack: Stack
     return joint_ref
 
 
-def _add_object_reference(builder, scenario: Scenario, systems: dict, q0, stack: Stack):
-    """y*: the object pose the controller estimates at q0 (its model, not the true object),
-    stepping by object_reference_step if the scenario has one."""
+def _object_reference_poses(scenario: Scenario, systems: dict, q0):
+    """(y*(0), y* after object_reference_step): the object pose [p; quat wxyz] the
+    controller estimates at q0 (its model, not the true object), and that pose stepped by
+    the scenario's object_reference_step (the same pose if it has none)."""
     kin, estimator = systems["arm_kinematics"], systems["estimator"]
     kin_context = kin.CreateDefaultContext()
     kin.arm_state_input.FixValue(kin_context, np.concatenate([q0, np.zeros(len(q0))]))
@@ -244,6 +250,12 @@ def _add_object_reference(builder, scenario: Scenario, systems: dict, q0, stack:
             @ est0.R_NO
         pose1 = np.concatenate([est0.p_NO + np.asarray(step.position_offset_m, float),
                                 RotationMatrix(R1).ToQuaternion().wxyz()])
+    return pose0, pose1
+
+
+def _add_object_reference(builder, scenario: Scenario, pose0, pose1, stack: Stack):
+    """y*: pose0, stepping to pose1 at object_reference_step's time if there is one."""
+    step = scenario.object_reference_step
     object_ref = _step_source(builder, "object_pose_desired", pose0, pose1,
                               step.time_s if step is not None else 0.0)
     builder.Connect(object_ref.get_output_port(), stack.object_pose_desired)
@@ -282,9 +294,10 @@ def _logged_ports(world: WorldHandles, joint_ref, object_ref, stack: Stack) -> d
     """log.npz key -> the OutputPort whose value is logged under it."""
     plant = world.plant
     ports = {"arm_state": plant.get_state_output_port(world.robot),
-             "joint_position_desired": joint_ref.get_output_port(),
+             "joint_position_desired": joint_ref.get_output_port() if joint_ref else None,
              "object_state_true": plant.get_state_output_port(world.object_instance),
-             "object_pose_desired": object_ref.get_output_port()}
+             "object_pose_desired": object_ref.get_output_port() if object_ref else None}
+    ports = {name: port for name, port in ports.items() if port is not None}
     ports.update(stack.signals)
     return ports
 
@@ -318,7 +331,8 @@ def _add_visualizer(builder, world: WorldHandles, meshcat):
                                    MeshcatVisualizerParams(publish_period=1 / 60))
 
 
-def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None) -> Experiment:
+def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
+                   reference_sources: bool = True) -> Experiment:
     """Adds the experiment to `builder`, a DiagramBuilder the caller owns, without building
     it: the plant (arms, object, bushings) and its scene graph, the controller systems
     (`controller_stack`: modular or fused), the references q* and y*, the scenario's push
@@ -329,6 +343,12 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None) ->
     ``exp.initialize(root_context)`` before simulating. Every system is named, so two
     experiments cannot share one builder. The scenario should have passed
     `diagrams.validation.validate` (`load_runs` does it).
+
+    With ``reference_sources=False`` the scenario's sources of q* and y* are not added:
+    the controller's two reference inputs are left unconnected, in
+    ``exp.reference_inputs`` (``joint_position_desired``, ``object_pose_desired``), for
+    references of the caller's own; connect them with `connect_references`, which also
+    logs them (diagrams/live.py does this with Meshcat sliders).
     """
     world, controller_plant, joint_names = _add_world(builder, scenario)
     systems = make_controller_systems(scenario, world, controller_plant, joint_names)
@@ -337,17 +357,45 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None) ->
     stack = ADD_STACK[scenario.controller_stack](builder, scenario, world, controller_plant,
                                                   systems, measured_state)
     q0, q_target = _joint_targets(scenario, world, controller_plant, joint_names)
-    joint_ref = _add_joint_reference(builder, scenario, q0, q_target, stack)
-    object_ref = _add_object_reference(builder, scenario, systems, q0, stack)
-    systems.update(joint_position_desired=joint_ref, object_pose_desired=object_ref)
+    pose0, pose1 = _object_reference_poses(scenario, systems, q0)
+    joint_ref = object_ref = None
+    if reference_sources:
+        joint_ref = _add_joint_reference(builder, scenario, q0, q_target, stack)
+        object_ref = _add_object_reference(builder, scenario, pose0, pose1, stack)
+        systems.update(joint_position_desired=joint_ref, object_pose_desired=object_ref)
     _connect_torque(builder, scenario, world, stack.signals["joint_torque_commanded"], systems)
     _add_external_wrench(builder, scenario, world, systems)
     ports = _logged_ports(world, joint_ref, object_ref, stack)
     loggers = _add_loggers(builder, scenario, ports, stack)
     _add_visualizer(builder, world, meshcat)
+    reference_inputs = {} if reference_sources else {
+        "joint_position_desired": stack.joint_position_desired,
+        "object_pose_desired": stack.object_pose_desired}
     return Experiment(world=world, controller_plant=controller_plant, systems=systems,
                       ports=ports, loggers=loggers, scenario=scenario, q0=q0,
-                      q_target=q_target, joint_names=joint_names)
+                      q_target=q_target, joint_names=joint_names, object_pose0=pose0,
+                      reference_inputs=reference_inputs)
+
+
+def connect_references(builder: DiagramBuilder, exp: Experiment, joint_position_desired,
+                       object_pose_desired) -> None:
+    """Connects OutputPorts of the caller's own to the reference inputs that
+    `add_experiment(..., reference_sources=False)` left open (q*: one angle per joint, rad;
+    y*: [p (m); quat wxyz]), and logs them like the scenario's sources (log.npz keys
+    ``joint_position_desired``, ``object_pose_desired``; also in ``exp.ports``)."""
+    if not exp.reference_inputs:
+        raise ValueError("connect_references needs add_experiment(..., "
+                         "reference_sources=False): this experiment has its own sources")
+    period = exp.scenario.output.log_period_s or exp.scenario.controller_period_s
+    sources = {"joint_position_desired": joint_position_desired,
+               "object_pose_desired": object_pose_desired}
+    for name, port in sources.items():
+        builder.Connect(port, exp.reference_inputs[name])
+        logger = LogVectorOutput(port, builder, period)
+        logger.set_name(f"log_{name}")
+        exp.ports[name], exp.loggers[name] = port, logger
+        exp.systems[name] = port.get_system()
+    exp.reference_inputs = {}
 
 
 def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:

@@ -6,13 +6,31 @@ import pathlib
 import tempfile
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where Linux allows (/proc), else by
+    setting and restoring it."""
+    try:
+        for line in pathlib.Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(path):
-    """Yields a temporary path beside `path` (same suffix); on success it replaces `path`,
-    on failure it is removed."""
+    """Yields a temporary path beside `path` (same suffix, the mode a plain open() would
+    give: 0666 minus the umask); on success it replaces `path`, on failure it is removed."""
     path = pathlib.Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
+    try:
+        # mkstemp creates the file 0600; give it the mode open() would (0666 & ~umask).
+        os.fchmod(fd, 0o666 & ~current_umask())
+    finally:
+        os.close(fd)
     try:
         yield tmp
         os.replace(tmp, path)

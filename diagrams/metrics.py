@@ -4,9 +4,9 @@ signals (README "What a run produces"), never inside a system.
 - `summarize`: every key of summary.json;
 - `settling_time`: the 2% settling time of a signal;
 - `speed_limit_violation`, `MAX_SPEED`: the joint-speed divergence check;
-- `internal_other`, `internal_other_coordinates`: the internal wrench other than the squeeze
-  per sample, through `systems/closed_chain.py`'s one implementation of the projection
-  (`internal_other_components`, `internal_other_basis`).
+- `internal_other`, `internal_other_wrench`, `internal_other_coordinates`: the internal
+  wrench other than the squeeze per sample, through `systems/closed_chain.py`'s one
+  implementation of the projection (`internal_other_components`, `internal_other_basis`).
 """
 
 from __future__ import annotations
@@ -54,10 +54,10 @@ def speed_limit_violation(exp: Experiment, log: dict) -> str:
     return ""
 
 
-def _grasp_at(exp: Experiment, log: dict, i: int):
-    """(G, f, u) of log sample i: the grasp matrix of eq. (4) at the logged contact points
-    about the estimated object point, the measured wrenches, and the unit vectors u_ij."""
-    types = exp.world.grasp.contact_types
+def _grasp_at(types, log: dict, i: int):
+    """(G, f, u) of log sample i for contacts of `types`: the grasp matrix of eq. (4) at the
+    logged contact points about the estimated object point, the measured wrenches, and the
+    unit vectors u_ij."""
     n = len(types)
     p = log["contact_positions"][i].reshape(n, 3)
     G = grasp_matrix(p - log["object_pose_estimated"][i, :3], types)
@@ -67,17 +67,26 @@ def _grasp_at(exp: Experiment, log: dict, i: int):
     return G, log["hand_wrench_measured"][i], u
 
 
+def internal_other_wrench(contact_types, log: dict, stride: int = 1) -> np.ndarray:
+    """Per sample (every `stride`-th), the internal wrench other than the squeeze,
+    per-contact [force (N); torque (N m)] stacked (closed_chain.internal_other_components):
+    (samples, constraints). Needs only the log and the contact types, so that figures can
+    be redrawn from log.npz."""
+    types = tuple(contact_types)
+    pairs = contact_pairs(len(types))
+    idx = range(0, len(log["t"]), stride)
+    out = np.empty((len(idx), num_constraints(types)))
+    for k, i in enumerate(idx):
+        G, f, u = _grasp_at(types, log, i)
+        out[k] = internal_other_components(G, f, u, pairs, types)
+    return out
+
+
 def internal_other(exp: Experiment, log: dict, stride: int = 1) -> np.ndarray:
     """Per sample (every `stride`-th), the largest |component| (N or N m, per contact) of the
     internal wrench other than the squeeze: closed_chain.internal_other_components."""
-    types = exp.world.grasp.contact_types
-    pairs = contact_pairs(len(types))
-    idx = range(0, len(log["t"]), stride)
-    out = np.empty(len(idx))
-    for k, i in enumerate(idx):
-        G, f, u = _grasp_at(exp, log, i)
-        out[k] = np.abs(internal_other_components(G, f, u, pairs, types)).max()
-    return out
+    w = internal_other_wrench(exp.world.grasp.contact_types, log, stride)
+    return np.abs(w).max(axis=1) if w.size else np.empty(len(w))
 
 
 def internal_other_coordinates(exp: Experiment, log: dict):
@@ -91,7 +100,7 @@ def internal_other_coordinates(exp: Experiment, log: dict):
         return None
     out = np.zeros((len(log["t"]), k))
     for i in range(len(log["t"])):
-        G, f, u = _grasp_at(exp, log, i)
+        G, f, u = _grasp_at(types, log, i)
         O = internal_other_basis(G, squeeze_directions(u, pairs, types), types)
         out[i] = O.T @ f
     return out
@@ -103,7 +112,9 @@ def _empty_summary(exp: Experiment, wall_s: float, reason: str) -> dict:
     nan = float("nan")
     pi = exp.systems["interaction_force_pi"]
     n_pairs = len(pi.pairs)
-    return {"scenario": "", "task": sc.task, "grasp": sc.grasp, "sim_time_s": 0.0,
+    return {"scenario": "", "task": sc.task, "grasp": sc.grasp,
+            "contact_types": list(exp.world.grasp.contact_types),
+            "joint_names": list(exp.joint_names), "sim_time_s": 0.0,
             "wall_time_s": wall_s, "joints_final_deg": {}, "joint_targets_deg": {},
             "joint_errors_final_deg": {}, "object_position_drift_max_m": nan,
             "object_rotation_final_deg": nan, "interaction_force_final_N": [nan] * n_pairs,
@@ -150,6 +161,8 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
         "description": sc.description,
         "task": sc.task,
         "grasp": sc.grasp,
+        "contact_types": list(exp.world.grasp.contact_types),
+        "joint_names": list(names),
         "projector": sc.projector,
         "annihilator": sc.annihilator,
         "sim_time_s": float(t[-1]) if len(t) else 0.0,

@@ -1,4 +1,4 @@
-"""The scenario's string options, each a closed set of values, written once (STYLE pattern 14).
+"""The scenario's string options, each a closed set of values, written once.
 
 Every choice a scenario makes by name is listed here as a `typing.Literal` type and the tuple
 of its values; `diagrams/validation.py` checks a scenario against `STRING_OPTIONS` in one

@@ -6,6 +6,7 @@ arm-only model from the same files, as a real robot controller would hold.
 """
 
 
+import importlib.resources
 import pathlib
 from dataclasses import dataclass, field
 
@@ -20,7 +21,9 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.tree import LinearBushingRollPitchYaw
 
-MODELS = pathlib.Path(__file__).resolve().parent.parent / "models"
+# The SDFormat files: the package `models` (package data of an installed copy, the folder
+# models/ of a checkout), found through the import system, not relative to this file.
+MODELS = pathlib.Path(str(importlib.resources.files("models")))
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
 

@@ -1,7 +1,8 @@
 """Running a scenario: simulate, then write the results folder atomically.
 
-A run's folder holds log.npz, summary.json, the figures, diagram.dot (+ .svg when Graphviz's
-``dot`` is installed) and replay.html. Everything is written into a temporary sibling folder
+A run's folder holds log.npz, summary.json, the figures, diagram.dot and
+diagram_controller.dot (the same without the loggers; each + .svg when Graphviz's ``dot`` is
+installed) and replay.html. Everything is written into a temporary sibling folder
 that is renamed into place only when complete, so an interrupted or failed run never leaves
 a folder that looks finished.
 """
@@ -9,6 +10,7 @@ a folder that looks finished.
 from __future__ import annotations
 
 import json
+import math
 import os
 import pathlib
 import shutil
@@ -22,9 +24,12 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from diagrams.figures import make_all as make_figures
+from diagrams.files import current_umask
 from diagrams.experiment import Experiment, build_diagram
 from diagrams.metrics import internal_other_coordinates, speed_limit_violation, summarize
 from diagrams.scenario import Scenario
+from diagrams.diagram_graph import controller_graphviz
+from diagrams.view import frame_camera
 
 LOG_KEYS_DOC = {
     "t": "controller-tick sample times (s), shared by every signal below",
@@ -60,13 +65,56 @@ class RunResult:
     notes: list = field(default_factory=list)
 
 
-def _progress(t, duration, wall, stream=sys.stderr):
-    frac = min(t / duration, 1.0) if duration > 0 else 1.0
-    bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-    rtf = t / wall if wall > 0 else float("nan")
-    stream.write(f"\r  [{bar}] sim {t:6.2f}/{duration:.2f} s  wall {wall:6.1f} s  "
-                 f"real-time factor {rtf:5.2f}")
-    stream.flush()
+class Progress:
+    """The run's progress on `stream` (default stderr). On a terminal: one bar redrawn in
+    place with \\r. Otherwise (a log file, a pipe): a plain line at most every interval_s of
+    wall time, and a final line from close()."""
+
+    def __init__(self, duration, stream=None, interval_s=5.0, clock=time.perf_counter):
+        self.duration, self.interval_s, self.clock = duration, interval_s, clock
+        self.stream = sys.stderr if stream is None else stream
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self.wall0 = clock()
+        self.last_line = self.wall0
+        self.t = 0.0
+
+    def _text(self, t, wall):
+        frac = min(t / self.duration, 1.0) if self.duration > 0 else 1.0
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        rtf = t / wall if wall > 0 else float("nan")
+        return (f"  [{bar}] sim {t:6.2f}/{self.duration:.2f} s  wall {wall:6.1f} s  "
+                f"real-time factor {rtf:5.2f}")
+
+    def update(self, t):
+        self.t = t
+        now = self.clock()
+        if self.tty:
+            self.stream.write("\r" + self._text(t, now - self.wall0))
+        elif now - self.last_line >= self.interval_s:
+            self.stream.write(self._text(t, now - self.wall0) + "\n")
+            self.last_line = now
+        else:
+            return
+        self.stream.flush()
+
+    def close(self):
+        if self.tty:
+            self.stream.write("\n")
+        else:
+            self.stream.write(self._text(self.t, self.clock() - self.wall0) + "\n")
+        self.stream.flush()
+
+
+def chunk_boundaries(duration: float, chunk_s: float) -> list[float]:
+    """The times simulate() advances to: k * chunk_s for k = 1, 2, ... counted in integers
+    (no accumulated rounding), the last one `duration` exactly. Summing chunk_s in floating
+    point instead ends 1e-16 short of `duration`, and Drake then stops one controller tick
+    early (a 10 s run logged its last sample at 9.9995 s)."""
+    if duration <= 0:
+        return []
+    n = max(1, math.ceil(duration / chunk_s - 1e-9))
+    return [k * chunk_s for k in range(1, n)] + [float(duration)]
 
 
 def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None,
@@ -81,22 +129,23 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
     context = sim.get_mutable_context()
     exp.initialize(context)
     if meshcat is not None:
+        frame_camera(meshcat, exp, context)  # the robot and object in view, floor below
         meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=False)
     diverged, reason = False, ""
     wall0 = time.perf_counter()
+    bar = Progress(duration) if progress else None
     t = 0.0
     try:
         sim.Initialize()
-        while t < duration - 1e-12:
-            t = min(t + chunk_s, duration)
+        for t in chunk_boundaries(duration, chunk_s):
             sim.AdvanceTo(t)
             state = exp.world.plant.GetPositionsAndVelocities(
                 exp.world.plant.GetMyContextFromRoot(context))
             if not np.all(np.isfinite(state)) or np.max(np.abs(state)) > 1e6:
                 diverged, reason = True, f"plant state non-finite or above 1e6 at t = {t:.3f} s"
                 break
-            if progress:
-                _progress(t, duration, time.perf_counter() - wall0)
+            if bar is not None:
+                bar.update(t)
     except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
         # NonFiniteSignal, a degenerate grasp (ClosedChainError), a singular matrix, or
         # Drake's own errors (bushing gimbal lock): stop, keep the logs so far, report.
@@ -104,8 +153,8 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
         reason = (f"simulation stopped at t = {context.get_time():.4f} s: "
                   f"{type(e).__name__}: {e}")
     wall = time.perf_counter() - wall0
-    if progress:
-        sys.stderr.write("\n")
+    if bar is not None:
+        bar.close()
     if meshcat is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()
@@ -161,18 +210,23 @@ def write_results(result: RunResult, out_dir: pathlib.Path, replay_html: str | N
             {k: v for k, v in LOG_KEYS_DOC.items() if k in result.log}, indent=2))
         dot = result.experiment.diagram.GetGraphvizString(max_depth=1)
         (tmp / "diagram.dot").write_text(dot)
+        # The same diagram without its loggers, readable on one screen.
+        (tmp / "diagram_controller.dot").write_text(
+            controller_graphviz(result.experiment.diagram))
         if shutil.which("dot"):
-            subprocess.run(["dot", "-Tsvg", str(tmp / "diagram.dot"), "-o",
-                            str(tmp / "diagram.svg")], check=True, capture_output=True)
+            for stem in ("diagram", "diagram_controller"):
+                subprocess.run(["dot", "-Tsvg", str(tmp / f"{stem}.dot"), "-o",
+                                str(tmp / f"{stem}.svg")], check=True, capture_output=True)
         else:
-            result.notes.append("Graphviz 'dot' is not installed: wrote diagram.dot only "
-                                "(apt-get install graphviz for diagram.svg)")
+            result.notes.append("Graphviz 'dot' is not installed: wrote diagram.dot and "
+                                "diagram_controller.dot only (apt-get install graphviz for "
+                                "the .svg files)")
         if replay_html is not None:
             (tmp / "replay.html").write_text(replay_html)
         if figures:
             make_figures(result, tmp, comparison)
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2))
-        tmp.chmod(0o755)
+        tmp.chmod(0o777 & ~current_umask())  # mkdtemp makes it 0700; as mkdir would
         if out_dir.exists():
             old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
             out_dir.rename(old)

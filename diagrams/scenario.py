@@ -1,4 +1,4 @@
-"""Scenario: one dataclass describes a whole run (STYLE pattern 7).
+"""Scenario: one dataclass describes a whole run.
 
 Loaded from YAML with Drake's ``yaml_load_typed``; unknown keys fail loudly; maps (joint
 dictionaries) replace the defaults instead of merging with them. The defaults are the
@@ -7,6 +7,7 @@ paper's experiment (Table II, Section VII). Every field is documented in the REA
 """
 
 
+import importlib.resources
 import math
 import pathlib
 from dataclasses import dataclass, field
@@ -20,7 +21,9 @@ from diagrams.plant import BushingParams, InitialState
 from systems.hand_wrench_sensor import SensorNoise
 from systems.interaction_force_pi import InternalWrenchGains
 
-SCENARIOS_DIR = pathlib.Path(__file__).resolve().parent.parent / "scenarios"
+# The shipped scenario files: the package `scenarios` (package data of an installed copy, the
+# folder scenarios/ of a checkout), found through the import system.
+SCENARIOS_DIR = pathlib.Path(str(importlib.resources.files("scenarios")))
 SCENARIOS_FILE = SCENARIOS_DIR / "paper.yaml"
 
 

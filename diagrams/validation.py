@@ -4,8 +4,11 @@ Every check raises ScenarioError with one message naming the scenario, the field
 value and what was expected. `run_experiment.py` prints it and exits with status 2.
 """
 
+import dataclasses
+import difflib
 import math
 import pathlib
+import typing
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_load_file, yaml_load_typed
@@ -283,6 +286,45 @@ def _nest(prefix, key, value):
     return out
 
 
+def known_fields(dotted_parent: str = "") -> list[str]:
+    """The field names a scenario accepts under `dotted_parent` ("" for the top level,
+    "gains", "external_wrench", ...); [] where that is not a structure."""
+    schema = Scenario
+    for part in [p for p in dotted_parent.split(".") if p]:
+        schema = _field_types(schema).get(part)
+        if schema is None:
+            return []
+    return list(_field_types(schema))
+
+
+def _field_types(schema) -> dict:
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        out = {}
+        for f in dataclasses.fields(schema):
+            t = hints.get(f.name, f.type)
+            args = [a for a in typing.get_args(t) if a is not type(None)]
+            out[f.name] = args[0] if typing.get_origin(t) is typing.Union and len(args) == 1 \
+                else t
+        return out
+    if hasattr(schema, "__fields__"):  # Drake's bound config structs (MultibodyPlantConfig)
+        return {f.name: f.type for f in schema.__fields__}
+    return {}
+
+
+def unknown_field_hint(dotted: str) -> str:
+    """'' when `dotted` (e.g. "gains.k_Q") is a known field, else "unknown field X" plus
+    the closest known field at its level, if one is close."""
+    parent, _, key = dotted.rpartition(".")
+    known = known_fields(parent)
+    if not known or key in known:
+        return ""
+    close = difflib.get_close_matches(key, known, n=1)
+    where = f" under {parent}" if parent else ""
+    hint = f"did you mean {close[0]!r}?" if close else f"the known fields{where} are {known}"
+    return f" unknown field {dotted!r}; {hint}"
+
+
 def _load(path, name):
     try:
         return load_scenario(name, path)
@@ -295,7 +337,16 @@ def _load(path, name):
         except Exception:
             found = None
         where = f" field {found[0]} = {found[1]!r}:" if found else ""
-        raise ScenarioError(f"scenario {name or path.stem!r} in {path}:{where} {e}") from None
+        hint = unknown_field_hint(found[0]) if found else ""
+        detail = f"{hint} (Drake: {e})" if hint else f" {e}"
+        raise ScenarioError(f"scenario {name or path.stem!r} in {path}:{where}{detail}"
+                            ) from None
+
+
+def did_you_mean(word, choices) -> str:
+    """" did you mean 'X'?" for the closest of `choices` to `word` (difflib), else ''."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.5)
+    return f" did you mean {close[0]!r}?" if close else ""
 
 
 def load_runs(config=None, names=None, duration=None):
@@ -312,8 +363,8 @@ def load_runs(config=None, names=None, duration=None):
         wanted = list(index) if "all" in names else names
         for n in wanted:
             if n not in index:
-                raise ScenarioError(f"unknown scenario {n!r}; the shipped scenarios are "
-                                    f"{list(index)}")
+                raise ScenarioError(f"unknown scenario {n!r};{did_you_mean(n, index)} the "
+                                    f"shipped scenarios are {list(index)}")
         runs = []
         for n in wanted:
             runs += load_runs(index[n], [n], duration)
@@ -330,7 +381,12 @@ def load_runs(config=None, names=None, duration=None):
     except Exception as e:
         raise ScenarioError(f"scenario file {str(path)!r}: malformed YAML: {e}") from None
     fields = set(Scenario.__dataclass_fields__)
-    single = bool(available) and set(available) <= fields
+    raw = yaml_load_file(str(path), private=True)
+    # One scenario at the top level when any top-level key is a scenario field or holds
+    # something other than a mapping (a named scenario is always a mapping): a typo such as
+    # `durration_s: 3.0` beside known fields is then reported as an unknown field.
+    single = bool(available) and (bool(set(available) & fields) or any(
+        not isinstance(raw[k], dict) for k in available))
     if not available:
         raise ScenarioError(f"scenario file {str(path)!r} holds no scenario")
     if single:
@@ -344,7 +400,8 @@ def load_runs(config=None, names=None, duration=None):
             names = available
         for n in names:
             if n not in available:
-                raise ScenarioError(f"unknown scenario {n!r}; {path.name} has {available}")
+                raise ScenarioError(f"unknown scenario {n!r};{did_you_mean(n, available)} "
+                                    f"{path.name} has {available}")
         runs = [(n, _load(path, n)) for n in names]
     if duration is not None:
         for _, sc in runs:

@@ -8,6 +8,9 @@ paper_position_only:
   description: "Section VII: two-hand grasp, position-only task, q1 -> 30 deg, q9 -> -10 deg, f12* = 20 N"
 
 # The paper's comparison: the same step with full-pose control.
+# The paper reports q1 = 1, q9 = -6 deg (stalled) here, on its own arms, whose kinematics
+# (its Fig. 2) it does not show; our reconstruction reaches 30 / -10 under full pose too:
+# README "The robot (Fig. 2 is missing from the paper)" and "Faithful where it can be".
 paper_full_pose:
   description: "Section VII comparison: the same step with full-pose control"
   task: full_pose
@@ -25,7 +28,7 @@ orientation_only:
 
 # A 10 N push along x on the position-only task; q1 and q9 held at their initial angles.
 push_position_only:
-  description: "10 N step push along x at t = 0.5 s on the position-only task; compare with eq. (1)"
+  description: "10 N step push along x at t = 0.5 s on the position-only task; follows eq. (23) (M_o + m), not eq. (1) (M_o)"
   duration_s: 3.0
   joint_targets_deg: {}
   external_wrench:
@@ -44,8 +47,9 @@ reference_step_full_pose:
     position_offset_m: [0.05, 0.0, 0.0]
     rotation_offset_deg: [0.0, 0.0, 0.0]
 
-# Beyond the paper (issue 8): the paper's experiment for 60 s, without and with the PI on
-# the whole internal wrench (squeeze plus the five shear/twist directions, targets zero).
+# Beyond the paper (README "Beyond the paper: regulating the whole internal wrench"):
+# the paper's experiment for 60 s, without and with the PI on the whole internal wrench
+# (squeeze plus the five shear/twist directions, targets zero).
 paper_position_only_60s:
   description: "The paper's experiment for 60 s (only the squeeze regulated, as in the paper)"
   duration_s: 60.0

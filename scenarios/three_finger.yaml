@@ -1,5 +1,6 @@
-# Beyond the paper (issue 7): a three-finger point-contact grasp of a 0.3 kg sphere, for all
-# three task types. Each finger is a yaw joint and three flexion joints (models/, README).
+# Beyond the paper (README "Beyond the paper: three fingers"): a three-finger point-contact
+# grasp of a 0.3 kg sphere, for all three task types. Each finger is a yaw joint and three
+# flexion joints (models/, README).
 # The secondary task commands finger 1's yaw f1_q1 -> 10 deg: with its fingertip held in
 # place the finger cannot yaw, so the command is reachable only through object DOFs the
 # primary task leaves free (rotation about z for position only, translation for orientation

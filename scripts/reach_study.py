@@ -28,11 +28,11 @@ ROTATION_MAX_DEG = 1.0
 
 
 def one_run(args):
-    task, q1_cmd, duration = args
+    task, q1_cmd, duration, *base = args
     from diagrams.run import simulate
-    from diagrams.scenario import load_scenario
+    from diagrams.validation import load_runs
 
-    sc = load_scenario("paper_position_only")
+    sc = load_runs(None, base or ["paper_position_only"])[0][1]
     sc.task = task
     sc.joint_targets_deg = {"q1": float(q1_cmd), "q9": -10.0}
     s = simulate(sc, name=f"reach_{task}_{q1_cmd}", duration_s=duration, progress=False).summary
@@ -51,11 +51,17 @@ def one_run(args):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default=str(ROOT / "results" / "reach"))
+    p.add_argument("--out", metavar="DIR", default=str(ROOT / "results" / "reach"),
+                   help="output folder for reach.json and fig_reach.png "
+                        "(default: results/reach/)")
+    p.add_argument("--scenario", metavar="NAME", default="paper_position_only",
+                   help="the shipped scenario each run starts from; its task and q1/q9 "
+                        "targets are replaced (default: %(default)s)")
     p.add_argument("--duration", type=float, default=6.0, help="simulated s per run (6)")
     p.add_argument("--step", type=float, default=5.0, help="q1 command step, deg (5)")
     p.add_argument("--max", type=float, default=90.0, help="largest q1 command, deg (90)")
-    p.add_argument("--workers", type=int, default=os.cpu_count())
+    p.add_argument("--workers", metavar="N", type=int, default=os.cpu_count(),
+                   help="parallel processes, one run each (default: all %(default)s cores)")
     p.add_argument("--plot-only", action="store_true",
                    help="redraw fig_reach.png from an existing reach.json in --out")
     args = p.parse_args(argv)
@@ -63,12 +69,19 @@ def main(argv=None):
 
     from diagrams.files import atomic_path, write_text_atomic
 
+    from diagrams.validation import ScenarioError, load_runs
+
+    try:
+        load_runs(None, [args.scenario])
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     out = pathlib.Path(args.out)
     if args.plot_only:
         report = json.loads((out / "reach.json").read_text())
     else:
         commands = [float(c) for c in np.arange(args.step, args.max + 1e-9, args.step)]
-        jobs = [(task, c, args.duration) for task in TASKS for c in commands]
+        jobs = [(task, c, args.duration, args.scenario) for task in TASKS for c in commands]
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             rows = list(pool.map(one_run, jobs))
         report = {}

@@ -23,16 +23,29 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", default="paper_position_only", help="scenario name")
-    p.add_argument("--config", metavar="FILE.yaml", help="scenario file (default scenarios/paper.yaml)")
+    p.add_argument("--scenario", metavar="NAME", default="paper_position_only",
+                   help="scenario name, in the shipped scenarios or --config (default: "
+                        "%(default)s)")
+    p.add_argument("--config", metavar="FILE.yaml",
+                   help="scenario file (default: the shipped scenarios/*.yaml); a file "
+                        "holding one scenario at its top level is swept as that scenario")
     p.add_argument("--n", type=int, default=200, help="number of runs (200)")
     p.add_argument("--seed", type=int, default=0, help="sweep seed (0)")
     p.add_argument("--duration", type=float, default=4.0, help="simulated s per run (4)")
-    p.add_argument("--out", default=str(ROOT / "results" / "sweep"))
+    p.add_argument("--out", metavar="DIR", default=str(ROOT / "results" / "sweep"),
+                   help="output folder: runs/, sweep.csv, sweep_summary.json, fig_sweep.png "
+                        "(default: results/sweep/)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     p.add_argument("--workers", type=int, default=None, help="local workers (all cores)")
     p.add_argument("--resume", action="store_true", help="keep finished runs, do the rest")
     args = p.parse_args(argv)
+    try:  # the [sweep] extra, checked before any work
+        import dask.distributed  # noqa: F401
+    except ImportError as e:
+        print(f"error: the sweep runs on Dask, which is not installed ({e}); install the "
+              f"[sweep] extra: pip install -e \".[sweep]\" (from the repository's root)",
+              file=sys.stderr)
+        return 2
 
     from diagrams.scenario import scenario_names, shipped_scenario_files
     from diagrams.sweep import run_sweep

@@ -59,6 +59,8 @@ class ObjectStateEstimator(LeafSystem):
                 f"expected ({n}, 3) and ({n}, 3, 3) for {n} contacts")
         self._hand = hand_flags(self._types)
         self._layout = GRASP_ESTIMATE.bind(n=n, m=num_constraints(self._types))
+        self._pose = slice(self._layout.slice("p_NO").start, self._layout.slice("quaternion").stop)
+        self._ydot = self._layout.slice("ydot")
         self.arm_kinematics_input = self.DeclareAbstractInputPort(
             "arm_kinematics", AbstractValue.Make(ArmKinematicsData.empty(self._types, 1)))
         # The output port's own cache holds the estimate (one Python callback a tick).
@@ -88,8 +90,7 @@ class ObjectStateEstimator(LeafSystem):
         value.set_value(self.compute(self.arm_kinematics_input.Eval(context)))
 
     def _calc_pose(self, context, output):
-        est = self.grasp_estimate_output.Eval(context)
-        output.SetFromVector(np.concatenate([est.p_NO, est.quaternion]))
+        output.SetFromVector(self.grasp_estimate_output.Eval(context).buffer[self._pose])
 
     def _calc_velocity(self, context, output):
-        output.SetFromVector(self.grasp_estimate_output.Eval(context).ydot)
+        output.SetFromVector(self.grasp_estimate_output.Eval(context).buffer[self._ydot])

@@ -19,6 +19,7 @@ class ArmKinematicsData(LayoutData):
     M (nv, nv), kg m^2; c (nv,), N m. `buffer`: all of them in layout.ARM_KINEMATICS."""
 
     LAYOUT = ARM_KINEMATICS
+    POSITIONAL = ("q", "v", "p_contacts", "R_contacts", "J", "Jdot_v", "M", "c")
 
     @staticmethod
     def dims_of(fields):
@@ -43,6 +44,7 @@ class GraspEstimate(LayoutData):
     from R_NO when built from fields without it). `buffer`: layout.GRASP_ESTIMATE."""
 
     LAYOUT = GRASP_ESTIMATE
+    POSITIONAL = ("R_NO", "p_NO", "r", "G", "ydot", "v_rel", "w_rel", "quaternion")
 
     @staticmethod
     def dims_of(fields):

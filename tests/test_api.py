@@ -1,5 +1,6 @@
-"""The open composition API (issue 12): add_experiment into a caller's builder, its ports
-and loggers, Experiment.initialize from the root context, and the README's example."""
+"""The open composition API (README "Use from Python"): add_experiment into a caller's
+builder, its ports and loggers, Experiment.initialize from the root context, and the
+README's example."""
 
 import contextlib
 import dataclasses

@@ -181,7 +181,8 @@ def check_annihilator(E, G, task):
 @given(data=st.data())
 def test_annihilator_named_grasp_and_task(grasp, task_name, data):
     """Eq. (8): both the explicit (Section IV) and the numerical E satisfy E G S_perp = 0,
-    have full row rank and (constraints - (6 - p)) rows (READING-NOTES row count)."""
+    have full row rank and (constraints - (6 - p)) rows, one per constraint the task leaves
+    free."""
     types, r = data.draw(named_grasps(grasp))
     G = grasp_matrix(r, types)
     task = task_selection(task_name)
@@ -355,8 +356,8 @@ def test_explicit_three_finger_position_only_coefficients(r):
         ("two_hands", "full_pose", (12, 12)),
     ],
 )
-def test_row_counts_from_reading_notes(grasp, task_name, shape):
-    """READING-NOTES: E has (constraints) - (6 - p) rows; full pose E is the identity of the
+def test_annihilator_row_counts(grasp, task_name, shape):
+    """Eq. (8): E has (constraints) - (6 - p) rows; full pose E is the identity of the
     constraint size (12 for two hands, 9 for three fingers), not I6."""
     r = np.array([[0.3, 0.1, -0.2], [-0.4, 0.5, 0.1], [0.2, -0.6, 0.4]])[: len(NAMED_GRASPS[grasp])]
     task = task_selection(task_name)

@@ -1,4 +1,4 @@
-"""The closed loop on the two-arm diagram, one short run per task type (issue 3): the
+"""The closed loop on the two-arm diagram, one short run per task type: the
 selected object DOFs hold their impedance while the free ones move."""
 
 import numpy as np

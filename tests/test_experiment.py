@@ -1,4 +1,5 @@
-"""End to end (issue 4): every shipped scenario runs briefly and writes a complete folder."""
+"""End to end (README "What a run produces"): every shipped scenario runs briefly and writes
+a complete folder."""
 
 import json
 import subprocess

@@ -1,6 +1,6 @@
-"""Faults during a run (issue 6): non-finite signals are caught and reported with the logs so
-far, singular configurations stay bounded with an exact null space, torque limits are
-counted, and the sensor-realism options behave as specified."""
+"""Faults during a run (README "Robustness"): non-finite signals are caught and reported
+with the logs so far, singular configurations stay bounded with an exact null space, torque
+limits are counted, and the sensor-realism options behave as specified."""
 
 import json
 

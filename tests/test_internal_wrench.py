@@ -1,4 +1,5 @@
-"""Regulating the whole internal wrench (issue 8): the projection, and the closed loop."""
+"""Regulating the whole internal wrench (README "Beyond the paper: regulating the whole
+internal wrench"): the projection, and the closed loop."""
 
 import numpy as np
 import pytest

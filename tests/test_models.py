@@ -1,4 +1,5 @@
-"""The robot and object models (issue 2 section 2): Table I, the initial state, joint signs."""
+"""The robot and object models (README "The robot (Fig. 2 is missing from the paper)"):
+Table I, the initial state, joint signs."""
 
 
 import numpy as np

@@ -1,4 +1,5 @@
-"""The robustness sweep on a local Dask cluster (issue 6): results per run, atomic, resumable."""
+"""The robustness sweep on a local Dask cluster (README "Robustness"): results per run,
+atomic, resumable."""
 
 import json
 

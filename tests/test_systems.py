@@ -1,5 +1,5 @@
 """Each LeafSystem alone: build its context, fix its inputs, compare its outputs with an
-independent computation (issue 3)."""
+independent computation."""
 
 import numpy as np
 import pytest

@@ -1,5 +1,5 @@
-"""The three-finger point-contact grasp (issue 7): model, initial state, and the same
-systems serving it through their grasp-type parameter."""
+"""The three-finger point-contact grasp (README "Beyond the paper: three fingers"): model,
+initial state, and the same systems serving it through their grasp-type parameter."""
 
 import numpy as np
 import pytest

@@ -1,6 +1,6 @@
-"""Bad input (issue 6): every case gets one clear message naming the field, the bad value
-and what was expected; run_experiment.py exits with status 2, prints no traceback and
-writes nothing."""
+"""Bad input (README "Scenarios: configure a run without touching code"): every case gets
+one clear message naming the field, the bad value and what was expected; run_experiment.py
+exits with status 2, prints no traceback and writes nothing."""
 
 import subprocess
 import sys
@@ -208,3 +208,52 @@ def test_new_backend_fields_load_from_yaml():
 
     sc = load_scenario_text("kinematics: drake\nbushing_model: drake\n")
     assert (sc.kinematics, sc.bushing_model) == ("drake", "drake")
+
+
+# A typo in a file holding one scenario at its top level names the field and the closest
+# known one, as in a file of named scenarios.
+
+@pytest.mark.parametrize("text, named, words", [
+    ("description: mine\ndurration_s: 3.0\n", False,
+     ["'durration_s'", "unknown field", "did you mean 'duration_s'?"]),
+    ("durration_s: 3.0\n", False, ["'durration_s'", "did you mean 'duration_s'?"]),
+    ("description: mine\ngains: {k_Q: 1.0}\n", False,
+     ["'gains.k_Q'", "unknown field", "did you mean 'k_P'?"]),
+    ("external_wrench: {wrenhc: [1, 0, 0, 0, 0, 0]}\n", False,
+     ["'external_wrench.wrenhc'", "did you mean 'wrench'?"]),
+    ("plant: {time_stepp: 0.001}\n", False, ["'plant.time_stepp'", "did you mean 'time_step'?"]),
+    ("mine:\n  durration_s: 3.0\n", True, ["'durration_s'", "did you mean 'duration_s'?"]),
+], ids=["top_level", "top_level_alone", "nested", "optional_struct", "drake_struct", "named"])
+def test_typo_names_the_field_and_the_closest_known_one(tmp_path, capsys, text, named, words):
+    config = tmp_path / "task.yaml"
+    config.write_text(text)
+    status, err, out = _run(tmp_path, ["--config", str(config)], capsys)
+    assert status == 2, err
+    assert err.startswith("error: scenario 'mine'" if named else "error: scenario 'task'"), err
+    assert "YAML root" not in err and "Traceback" not in err
+    for w in words:
+        assert w in err, f"{w!r} not in {err!r}"
+    assert not out.exists()
+
+
+def test_a_file_of_named_scenarios_is_still_read_as_named(tmp_path):
+    from diagrams.validation import load_runs
+
+    config = tmp_path / "two.yaml"
+    config.write_text("a: {duration_s: 1.0}\nb: {task: full_pose}\n")
+    runs = load_runs(config)
+    assert [n for n, _ in runs] == ["a", "b"] and runs[1][1].task == "full_pose"
+
+
+@pytest.mark.parametrize("argv, suggestion", [
+    (["--scenario", "paper_ful_pose"], "did you mean 'paper_full_pose'?"),
+    (["--config", "PAPER_YAML", "--scenario", "paper_positon_only"],
+     "did you mean 'paper_position_only'?"),
+])
+def test_unknown_scenario_name_suggests_the_closest(tmp_path, capsys, argv, suggestion):
+    from diagrams.scenario import SCENARIOS_FILE
+
+    argv = [str(SCENARIOS_FILE) if a == "PAPER_YAML" else a for a in argv]
+    status, err, out = _run(tmp_path, argv, capsys)
+    assert status == 2 and suggestion in err, err
+    assert not out.exists()

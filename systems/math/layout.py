@@ -6,6 +6,10 @@ BoundLayout of one grasp and robot: sizes, slices, views of a buffer, and `offse
 int64 array [start_0, stop_0, start_1, ...] that compiled code receives to cut the same
 views (`field(buf, offsets, k)`). Nothing recovers a size by arithmetic on a buffer length.
 
+numba's on-disk cache keys a compiled function on its own source file only: the field
+indices below are compile-time constants of the functions that use them, so after editing
+this file delete the caches (`find . -name "*.nb[ic]" -delete`) or they keep the old layout.
+
 Dimensions: n contacts, m constraint rows (6 per hand, 3 per finger), nv joints, pairs
 contact pairs, k columns of S_perp.
 """
@@ -100,10 +104,11 @@ ARM_KINEMATICS = Layout("arm kinematics", [
 KIN_P, KIN_R, KIN_J, KIN_JDV, KIN_M, KIN_C, KIN_Q, KIN_V = range(8)
 
 # The grasp estimate (systems/object_state_estimator.py, eq. 19).
+# p_NO and the quaternion side by side: the estimated pose [p; q] is one slice.
 GRASP_ESTIMATE = Layout("grasp estimate", [
-    ("R_NO", (3, 3)), ("p_NO", (3,)), ("r", ("n", 3)), ("G", ("m", 6)), ("ydot", (6,)),
-    ("v_rel", ("n", 3)), ("w_rel", ("n", 3)), ("quaternion", (4,))])
-EST_R, EST_P, EST_r, EST_G, EST_YDOT, EST_VREL, EST_WREL, EST_QUAT = range(8)
+    ("R_NO", (3, 3)), ("p_NO", (3,)), ("quaternion", (4,)), ("ydot", (6,)), ("r", ("n", 3)),
+    ("G", ("m", 6)), ("v_rel", ("n", 3)), ("w_rel", ("n", 3))])
+EST_R, EST_P, EST_QUAT, EST_YDOT, EST_r, EST_G, EST_VREL, EST_WREL = range(8)
 
 # The squeeze command (systems/interaction_force_pi.py, eq. 15).
 SQUEEZE_COMMAND = Layout("squeeze command", [
@@ -132,9 +137,10 @@ class LayoutData:
     `complete_fields` may fill derived ones."""
 
     LAYOUT: Layout = None
+    POSITIONAL: tuple = ()  # the order of positional construction (default: the layout's)
 
     def __init__(self, *values, **named):
-        fields = dict(zip(self.LAYOUT.names, values))
+        fields = dict(zip(self.POSITIONAL or self.LAYOUT.names, values))
         fields.update(named)
         fields = {k: np.asarray(v, float) for k, v in fields.items() if v is not None}
         bound = self.LAYOUT.bind(**self.dims_of(fields))

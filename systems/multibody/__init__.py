@@ -7,8 +7,8 @@ two implementations: the compiled form (numba) and Drake's own calls.
   law compiled (`CompiledBushingLaw`, `bushing_wrenches_kernel`);
 - drake_reference: the same quantities from Drake's own calls (the "drake" backend, and the
   oracle of tests/test_multibody.py);
-- plant_scratch: a plant context held in a cache entry, set from an input port (STYLE
-  pattern 3), for the systems that call Drake.
+- plant_scratch: a plant context held in a cache entry, set from an input port (the
+  pattern of Drake's JointStiffnessController), for the systems that call Drake.
 
 A system picks its implementation by an explicit `backend` ("compiled" or "drake", the
 scenario's `kinematics` and `bushing_model` fields); a plant the compiled form cannot model

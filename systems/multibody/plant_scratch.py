@@ -6,7 +6,8 @@ joint_stiffness_controller.cc): the cache entry's value is a context of the plan
 once per system context from the plant's defaults; its calc sets that context's positions
 and velocities from the input port, and its prerequisite is the port's ticket, so the state
 is set once per new input and every Eval after that returns the same context. Never a
-member context (not thread-safe, Drake issue 13131), never a context created in a calc.
+member context (not thread-safe: https://github.com/RobotLocomotion/drake/issues/13131),
+never a context created in a calc.
 """
 
 from pydrake.common.value import AbstractValue
