@@ -23,7 +23,8 @@ import html
 # Systems that are not part of the picture of the controller (by their C++/Python type).
 HIDDEN_TYPES = ("VectorLogSink", "MeshcatVisualizer", "SceneGraph")
 WORLD = ("plant", "external_wrench")
-REFERENCES = ("joint_position_desired", "object_pose_desired")
+REFERENCES = ("joint_position_desired", "object_pose_desired",  # the scenario's sources,
+              "joint_target_sliders", "object_pose_sliders")  # or the live view's
 CLUSTERS = (("world", "simulated world", "#f4f4f4"),
             ("references", "references (q*, y*)", "#eef4fb"),
             ("controller", "controller", "#fdf5e6"))
@@ -83,9 +84,10 @@ def controller_graphviz(diagram) -> str:
              "  rankdir=LR; ranksep=0.3; nodesep=0.15;", "  newrank=true;",
              '  node [fontname="Helvetica", fontsize=11];',
              '  edge [color="#555555", arrowsize=0.7];',
-             '  label="the experiment\'s diagram without its loggers, visualizer and scene graph '
-             '(connected ports only; diagram.svg has every system and port)"; labelloc=t; '
-             'fontname="Helvetica";']
+             "  // The experiment's diagram without its loggers, visualizer and scene graph,",
+             "  // connected ports only (diagram.dot has every system and port).",
+             '  label="without loggers, connected ports only (diagram.svg: every system and '
+             'port)"; labelloc=t; fontname="Helvetica";']
     for cluster, label, colour in CLUSTERS:
         members = [s for s in systems if _cluster(s) == cluster]
         if not members:

@@ -15,11 +15,12 @@ sources, two slider-driven systems feed the controller's inputs
 
 Each samples its sliders at 50 Hz into its discrete state, so the controller (2 kHz) reads a
 plain vector. The simulator runs at real time (`Simulator.set_target_realtime_rate`); the
-live view uses the fused stack (`controller_stack: fused`, the same physics in one system),
-since the modular one runs at about 1 x real time on its own and falls behind once Meshcat
-draws. Ctrl-C stops the run after the current 0.05 s chunk and writes the results of the
-run so far (log.npz, summary.json, figures, replay.html) like any run; a second Ctrl-C
-aborts at once. The Meshcat server binds to localhost unless a host is given.
+live view uses the fused stack (`controller_stack: fused`, the same physics in one system):
+unthrottled, with Meshcat drawing and 100 Hz loggers, it runs at about 4 x real time on the
+2-core reference machine, the modular stack at about 1.4 x, which keeps up only while
+nothing else loads the machine. Ctrl-C stops the run after the current 0.05 s chunk and
+writes the results of the run so far (log.npz, summary.json, figures, replay.html) like any
+run; a second Ctrl-C aborts at once. The Meshcat server binds to localhost unless a host is given.
 """
 
 from __future__ import annotations
@@ -231,12 +232,13 @@ class _StopOnSigint:
 
 
 def run_live(live: LiveView, name: str = "", duration_s: float | None = None,
-             stream=sys.stderr, report_period_s: float = 2.0) -> RunResult:
+             stream=None, report_period_s: float = 2.0) -> RunResult:
     """Runs the live view until Ctrl-C (or `duration_s` of simulated time, or a diverged
     state), printing the real-time factor every `report_period_s` of wall time, and
     returns the run so far as a RunResult (logs and summary, as `simulate` does; the
     summary's ``live`` entry says how it ran and how it ended)."""
     exp, sim, meshcat = live.experiment, live.simulator, live.meshcat
+    stream = stream or sys.stderr
     context = sim.get_mutable_context()
     meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=True)
     diverged, reason, stopped_by = False, "", "duration"
@@ -309,17 +311,19 @@ def run_live(live: LiveView, name: str = "", duration_s: float | None = None,
 
 def main_live(scenario: Scenario, name: str, out_dir, host: str = "localhost",
               port: int | None = None, duration_s: float | None = None,
-              stream=sys.stderr) -> int:
+              stream=None) -> int:
     """`run_experiment.py --meshcat`: the live view of one scenario until Ctrl-C, then its
     results in `out_dir`. Returns the exit status (0 done, 1 diverged)."""
     from diagrams.run import write_results
 
+    stream = stream or sys.stderr
     meshcat = make_meshcat(host, port)
     print(f"{name}: {scenario.description}", file=stream)
-    print(f"live view: open {meshcat.web_url()} ; controller_stack: fused (the modular stack "
-          f"runs at about 1 x real time alone and falls behind with Meshcat drawing); "
-          f"sliders in the Meshcat controls panel; Ctrl-C ends the run and writes "
-          f"{out_dir}", file=stream, flush=True)
+    print(f"live view: open {meshcat.web_url()} in a browser; sliders under 'Open Controls'.\n"
+          f"  controller_stack: fused (unthrottled about 4 x real time here; the modular "
+          f"stack about 1.4 x, too little margin on a shared machine with a browser "
+          f"drawing), at real time; Ctrl-C ends the run and writes {out_dir}",
+          file=stream, flush=True)
     live = build_live(scenario, meshcat, realtime_rate=1.0)
     result = run_live(live, name=name, duration_s=duration_s, stream=stream)
     meshcat.DeleteAddedControls()  # the sliders would not work in the static replay

@@ -36,9 +36,9 @@ def run_many(runs, out: pathlib.Path, replay=True, progress=True) -> int:
     the paper; returns the exit status (0 done, 1 a run diverged)."""
     meshcat = None
     if replay:
-        from pydrake.geometry import Meshcat
+        from pydrake.geometry import Meshcat, MeshcatParams
 
-        meshcat = Meshcat()
+        meshcat = Meshcat(MeshcatParams(host="localhost"))  # only records: no outside access
     results = {}
     status = 0
     for name, scenario in runs:

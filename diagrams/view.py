@@ -5,10 +5,11 @@ Meshcat's default camera looks at the world origin from a few metres away, and i
 grid lies in the plane z = 0. Our robot's torso is welded at the origin and its arms hang
 below it (the object is at z = -0.4 m), so by default the robot is small and the grid cuts
 through the arms. `frame_camera` puts the camera on a three-quarter view of the bounding
-box of the robot's bodies and the object at the current state, and draws a floor (a plate
-with grid lines) just below the lowest of them. Both are scene properties, so they are also in the
-`Meshcat.StaticHtml()` of a recording (replay.html). (Meshcat's own grid is hidden rather
-than moved: moved to the robot's feet, headless Chromium drew only its far half.)
+box of the robot's bodies and the object at the current state, and draws a floor (a
+plate with grid lines) just below the lowest of them. Both are scene properties, so they
+are also in the `Meshcat.StaticHtml()` of a recording (replay.html). (Meshcat's own grid
+is hidden rather than moved: moved to the robot's feet, headless Chromium drew only its
+far half.)
 """
 
 from __future__ import annotations
@@ -74,9 +75,10 @@ def draw_floor(meshcat, lower, upper, floor_z, path="/floor"):
     ticks = np.arange(-np.floor(size / 2 / step), np.floor(size / 2 / step) + 1) * step
     half = size / 2
     starts, ends = [], []
-    for t in ticks:
-        starts += [[centre[0] + t, centre[1] - half, floor_z], [centre[0] - half, centre[1] + t, floor_z]]
-        ends += [[centre[0] + t, centre[1] + half, floor_z], [centre[0] + half, centre[1] + t, floor_z]]
+    cx, cy = centre[0], centre[1]
+    for t in ticks:  # one line along y and one along x per tick
+        starts += [[cx + t, cy - half, floor_z], [cx - half, cy + t, floor_z]]
+        ends += [[cx + t, cy + half, floor_z], [cx + half, cy + t, floor_z]]
     meshcat.SetLineSegments(f"{path}/grid", np.array(starts).T, np.array(ends).T, 1.0,
                             Rgba(0.55, 0.55, 0.55, 1.0))
     return step
@@ -85,8 +87,8 @@ def draw_floor(meshcat, lower, upper, floor_z, path="/floor"):
 def frame_camera(meshcat, exp, root_context, floor_margin_m=None) -> dict:
     """Frames Meshcat's camera on the robot and the object of `exp` at the state in
     `root_context` (three-quarter view), hides Meshcat's ground grid (the plane z = 0,
-    which cuts through the arms) and world axes, and draws a floor just below the robot and the object.
-    Returns what it set (camera, target, floor_z), for the console or a test."""
+    which cuts through the arms) and world axes, and draws a floor just below the robot
+    and the object. Returns what it set (camera, target, floor_z), for the console or a test."""
     lower, upper = scene_bounds(exp, root_context)
     camera, target = camera_pose(lower, upper)
     if floor_margin_m is None:
@@ -94,6 +96,6 @@ def frame_camera(meshcat, exp, root_context, floor_margin_m=None) -> dict:
     floor_z = float(lower[2] - floor_margin_m)
     meshcat.SetCameraPose(camera, target)
     meshcat.SetProperty("/Grid", "visible", False)
-    meshcat.SetProperty("/Axes", "visible", False)  # the world triad would stick out of the torso
+    meshcat.SetProperty("/Axes", "visible", False)  # the world triad sticks out of the torso
     draw_floor(meshcat, lower, upper, floor_z)
     return {"camera": camera, "target": target, "floor_z": floor_z}

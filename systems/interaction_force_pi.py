@@ -56,8 +56,14 @@ from systems.closed_chain import (
     num_constraints,
     stack_contacts,
 )
-from systems.math.squeeze import integral_step, internal_other_basis, squeeze_command, \
-    squeeze_directions, interaction_forces
+from systems.math.squeeze import (
+    integral_step,
+    interaction_forces,
+    internal_other_basis,
+    internal_wrench_command,
+    squeeze_command,
+    squeeze_directions,
+)
 from systems.math.layout import SQUEEZE_COMMAND, BoundLayout
 from systems.math.status import OK
 from systems.signals import GraspEstimate
@@ -101,10 +107,12 @@ class SqueezeParams:
 
     def command_into(self, f, est: GraspEstimate, z, out, layout: BoundLayout):
         """One sample into out (layout: command_layout); raises on coinciding contacts."""
-        status = squeeze_command(
-            f, est.buffer, est.layout.offsets, self.hand, self.k_P, self.k_I, self.target, z,
-            self.internal, self.row_P, self.row_I, self.other_target, self.projector_only,
-            out, layout.offsets)
+        status = squeeze_command(f, est.buffer, est.layout.offsets, self.hand, self.k_P,
+                                 self.k_I, self.target, z, out, layout.offsets)
+        if status == OK and self.internal:
+            status = internal_wrench_command(
+                f, est.buffer, est.layout.offsets, self.hand, self.row_P, self.row_I,
+                self.other_target, z, self.projector_only, out, layout.offsets)
         if status != OK:
             raise coincident_contacts_error(est.p_NO + est.r)
 

@@ -6,7 +6,8 @@ in one compiled call, in the order the modular diagram runs them:
     tree_kinematics_packed       J, Jdot qdot, M, c, contact poses (eqs. 5, 16)
     estimate_grasp               object pose and twist (19)
     estimate_external_wrench     F (18)
-    squeeze_command              f_ij, a_rel, alpha_rel (15)
+    squeeze_command              f_ij, a_rel (15)
+    internal_wrench_command      + the internal-wrench PI (when enabled)
     impedance_control            tau (20)-(22)
 
 Why one call: a numba call checks every argument's type (about 0.1 us an array), and the
@@ -26,7 +27,7 @@ import numpy as np
 from systems.math import layout as L
 from systems.math.estimation import estimate_external_wrench, estimate_grasp
 from systems.math.impedance import impedance_control
-from systems.math.squeeze import squeeze_command
+from systems.math.squeeze import internal_wrench_command, squeeze_command
 from systems.math.status import OK
 from systems.multibody.bushing_law import bushing_wrenches_kernel
 from systems.multibody.tree_kinematics import tree_kinematics_packed
@@ -96,11 +97,12 @@ def controller_tick(x_plant, x_arm, pose_des, q_des, z, P_f, fo, P_i, io, out, o
     estimate_external_wrench(est, eo, f, L.field(P_f, fo, F_MASS)[0],
                              L.field(P_f, fo, F_P_OG), L.field(P_f, fo, F_GRAVITY), F)
     sq, so = L.field(out, oo, O_SQ), L.field(P_i, io, I_SQ)
-    code = squeeze_command(
-        f, est, eo, hand, L.field(P_f, fo, F_KP)[0], L.field(P_f, fo, F_KI)[0],
-        L.field(P_f, fo, F_TARGET), z, fl[FL_INTERNAL] != 0,
-        L.field(P_f, fo, F_ROW_P), L.field(P_f, fo, F_ROW_I),
-        L.field(P_f, fo, F_OTHER), fl[FL_PROJ] != 0, sq, so)
+    code = squeeze_command(f, est, eo, hand, L.field(P_f, fo, F_KP)[0],
+                           L.field(P_f, fo, F_KI)[0], L.field(P_f, fo, F_TARGET), z, sq, so)
+    if code == OK and fl[FL_INTERNAL] != 0:
+        code = internal_wrench_command(
+            f, est, eo, hand, L.field(P_f, fo, F_ROW_P), L.field(P_f, fo, F_ROW_I),
+            L.field(P_f, fo, F_OTHER), z, fl[FL_PROJ] != 0, sq, so)
     if code != OK:
         return code
     return impedance_control(

@@ -59,7 +59,9 @@ def object_pose_from_contacts(p, R, p_OC, R_OC, hand):
         cb /= n
         B = np.zeros((3, 3))
         for i in range(n):
-            B += np.outer(p[i] - cb, p_OC[i] - ca)
+            for j in range(3):
+                for k in range(3):
+                    B[j, k] += (p[i, j] - cb[j]) * (p_OC[i, k] - ca[k])
         R_NO = project_to_rotation(B)
     s = np.zeros(3)
     for i in range(n):

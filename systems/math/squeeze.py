@@ -156,37 +156,49 @@ def integral_step(z, error, period, limit):
 
 
 @numba.njit(cache=True)
-def squeeze_command(f, est, est_offsets, hand, k_P, k_I, target, z, internal, row_P, row_I,
-                    other_target, projector_only, out, out_offsets):
-    """One sample of the squeeze servo from the grasp estimate buffer, into `out`
-    (layout.SQUEEZE_COMMAND: f_ij, a_rel, alpha_rel, and c, the other internal components
-    when the basis is used); returns a status. z = [squeeze integrals; the other
-    components' integrals]."""
-    n = hand.shape[0]
+def _contact_points(est, est_offsets, n):
     p_NO = field(est, est_offsets, EST_P)
     r = field(est, est_offsets, EST_r).reshape((n, 3))
     p = np.empty((n, 3))
     for i in range(n):
         p[i] = p_NO + r[i]
-    f_ij, u, status = interaction_forces(f, p, hand)
-    alpha = np.zeros((n, 3))
+    return p
+
+
+@numba.njit(cache=True)
+def squeeze_command(f, est, est_offsets, hand, k_P, k_I, target, z, out, out_offsets):
+    """Eq. (15) for one sample from the grasp estimate buffer, into `out`
+    (layout.SQUEEZE_COMMAND: f_ij, a_rel; alpha_rel zero, c untouched); returns a status.
+    z[:pairs] are the squeeze integrals."""
+    n = hand.shape[0]
+    f_ij, u, status = interaction_forces(f, _contact_points(est, est_offsets, n), hand)
     if status != OK:
         return status
-    npairs = f_ij.shape[0]
-    gain = k_P * (target - f_ij) + k_I * z[:npairs]
-    a = squeeze_accelerations(u, gain, n)
-    c = np.zeros(0)
-    if internal:
-        _, m = contact_rows(hand)
-        G = field(est, est_offsets, EST_G).reshape((m, 6))
-        x, c = internal_other_command(G, u, hand, f, row_P, row_I, other_target,
-                                      z[npairs:], projector_only)
-        lin, ang = np.empty((n, 3)), np.empty((n, 3))
-        split_contacts_into(x, hand, lin, ang)
-        a += lin
-        alpha += ang
+    gain = k_P * (target - f_ij) + k_I * z[:f_ij.shape[0]]
     field(out, out_offsets, SQ_F)[:] = f_ij
-    field(out, out_offsets, SQ_A)[:] = a.ravel()
-    field(out, out_offsets, SQ_ALPHA)[:] = alpha.ravel()
+    field(out, out_offsets, SQ_A)[:] = squeeze_accelerations(u, gain, n).ravel()
+    field(out, out_offsets, SQ_ALPHA)[:] = 0.0
+    return OK
+
+
+@numba.njit(cache=True)
+def internal_wrench_command(f, est, est_offsets, hand, row_P, row_I, other_target, z,
+                            projector_only, out, out_offsets):
+    """The internal-wrench PI on top of squeeze_command's output: adds x_rel's linear rows
+    to a_rel and its angular rows to alpha_rel, and writes c (basis path). z[pairs:] are
+    the other components' integrals. A separate function so that the paper's law alone
+    does not compile the projector's linear algebra."""
+    n = hand.shape[0]
+    _, u, status = interaction_forces(f, _contact_points(est, est_offsets, n), hand)
+    if status != OK:
+        return status
+    _, m = contact_rows(hand)
+    G = field(est, est_offsets, EST_G).reshape((m, 6))
+    x, c = internal_other_command(G, u, hand, f, row_P, row_I, other_target,
+                                  z[u.shape[0]:], projector_only)
+    lin, ang = np.empty((n, 3)), np.empty((n, 3))
+    split_contacts_into(x, hand, lin, ang)
+    field(out, out_offsets, SQ_A)[:] += lin.ravel()
+    field(out, out_offsets, SQ_ALPHA)[:] += ang.ravel()
     field(out, out_offsets, SQ_C)[:] = c
     return OK
