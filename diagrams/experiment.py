@@ -152,9 +152,9 @@ class Experiment:
         self._warmed_up = True
 
 
-# The first run's compilation of the modular stack's kernels, measured on a fresh clone on
+# The warm-up compilation of the modular stack's kernels on a fresh clone, measured on
 # the 2-core reference machine (README "Performance").
-FIRST_COMPILE_S = 40
+FIRST_COMPILE_S = 30
 
 
 def kernel_cache_is_cold() -> bool:

@@ -65,7 +65,7 @@ from systems.math.squeeze import (
     squeeze_directions,
 )
 from systems.math.layout import SQUEEZE_COMMAND, BoundLayout
-from systems.math.status import OK
+from systems.math.status import MESSAGES, OK, SINGULAR_GRASP
 from systems.signals import GraspEstimate
 
 
@@ -113,6 +113,8 @@ class SqueezeParams:
             status = internal_wrench_command(
                 f, est.buffer, est.layout.offsets, self.hand, self.row_P, self.row_I,
                 self.other_target, z, self.projector_only, out, layout.offsets)
+        if status == SINGULAR_GRASP:
+            raise ValueError(MESSAGES[status])
         if status != OK:
             raise coincident_contacts_error(est.p_NO + est.r)
 

@@ -88,8 +88,9 @@ def controller_tick(x_plant, x_arm, pose_des, q_des, z, P_f, fo, P_i, io, out, o
             return code
     kin, ko = L.field(out, oo, O_KIN), L.field(P_i, io, I_KIN)
     est, eo = L.field(out, oo, O_EST), L.field(P_i, io, I_EST)
+    # dynamics on, as a runtime bool (a literal True is a numba specialization of its own)
     tree_kinematics_packed(x_arm, L.field(P_i, io, I_TREE_MI),
-                           L.field(P_f, fo, F_TREE_MF), kin, True)
+                           L.field(P_f, fo, F_TREE_MF), kin, nv > 0)
     estimate_grasp(kin, ko, est, eo, hand, nv,
                    L.field(P_f, fo, F_P_OC).reshape((n, 3)),
                    L.field(P_f, fo, F_R_OC).reshape((n, 3, 3)))

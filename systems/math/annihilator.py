@@ -153,7 +153,7 @@ def _fingers_position(r, order, al, be, ga, A):
 @numba.njit(cache=True)
 def numerical_annihilator(G, S_perp):
     """The rows of E: an orthonormal basis of the left null space of G S_perp (SVD)."""
-    U, sv, _ = np.linalg.svd(G @ S_perp)
+    U, sv, _ = np.linalg.svd(mm(G, S_perp))
     rank = 0
     for s in sv:
         if s > 1e-10 * max(sv[0], 1.0):

@@ -87,8 +87,13 @@ def rigid_body_fit(G, xdot):
     L, ok = cholesky(mm(G.T, G))
     if ok:
         ydot = chol_solve(L, mtv(G, xdot))
-    else:
-        ydot = np.linalg.pinv(G) @ xdot
+    else:  # minimum-norm least squares from the SVD (rank-revealing, as pinv)
+        U, sv, Vt = np.linalg.svd(np.ascontiguousarray(G), full_matrices=False)
+        Utx = mtv(U, xdot)
+        ydot = np.zeros(G.shape[1])
+        for i in range(sv.shape[0]):
+            if sv[i] > 1e-15 * max(G.shape[0], G.shape[1]) * sv[0]:
+                ydot += (Utx[i] / sv[i]) * Vt[i]
     return ydot, xdot - mv(G, ydot)
 
 

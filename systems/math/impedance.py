@@ -19,7 +19,8 @@ from systems.math.layout import (
     KIN_V, field,
 )
 from systems.math.small_linalg import (
-    chol_inverse, chol_solve, chol_solve_rows, cholesky, mm, mtv, mv, norm1,
+    back_substitution_transposed, chol_inverse, chol_solve, chol_solve_rows, cholesky, dot,
+    forward_substitution, mm, mtv, mv, norm1,
 )
 from systems.math.so3 import quaternion_to_matrix, rotation_vector
 from systems.math.status import INERTIA_NOT_SPD, OK
@@ -58,23 +59,24 @@ def _priority_svd(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
     term with the damped pseudo-inverse s / (s^2 + lambda^2), N from the orthonormal right
     singular vectors, so J^ N = 0 to rounding however ill-conditioned J^ is."""
     if weighted:
-        Jt = np.linalg.solve(L_M, Jh.T.copy()).T.copy()  # J^ L^-T
-        y = L_M.T @ qdd_ns
+        Jt = np.empty_like(Jh)  # J^ L^-T: row i solves L x = J^_i
+        for i in range(Jh.shape[0]):
+            Jt[i] = forward_substitution(L_M, Jh[i])
+        y = mtv(L_M, qdd_ns)
     else:
         Jt = Jh.copy()
         y = qdd_ns.copy()
     U, sv, Vt = np.linalg.svd(Jt, full_matrices=False)
-    Utr = U.T @ np.ascontiguousarray(rhs)
+    Utr = mtv(U, rhs)
     primary = np.zeros(Jt.shape[1])
     null = y.copy()
     for i in range(sv.shape[0]):
         if sv[i] > 1e-10 * sv[0]:
-            row = np.ascontiguousarray(Vt[i])
-            primary += (sv[i] / (sv[i] * sv[i] + lambda2) * Utr[i]) * row
-            null -= (row @ y) * row
+            primary += (sv[i] / (sv[i] * sv[i] + lambda2) * Utr[i]) * Vt[i]
+            null -= dot(Vt[i], y) * Vt[i]
     out = primary + null
     if weighted:
-        return np.linalg.solve(L_M.T.copy(), out)
+        return back_substitution_transposed(L_M, out)
     return out
 
 

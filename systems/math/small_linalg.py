@@ -68,8 +68,8 @@ def cholesky(A):
 
 
 @numba.njit(cache=True)
-def chol_solve(L, b):
-    """x with L L^T x = b."""
+def forward_substitution(L, b):
+    """y with L y = b, L lower triangular."""
     n = L.shape[0]
     y = np.empty(n)
     for i in range(n):
@@ -77,6 +77,13 @@ def chol_solve(L, b):
         for k in range(i):
             s -= L[i, k] * y[k]
         y[i] = s / L[i, i]
+    return y
+
+
+@numba.njit(cache=True)
+def back_substitution_transposed(L, y):
+    """x with L^T x = y, L lower triangular."""
+    n = L.shape[0]
     x = np.empty(n)
     for i in range(n - 1, -1, -1):
         s = y[i]
@@ -84,6 +91,12 @@ def chol_solve(L, b):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
     return x
+
+
+@numba.njit(cache=True)
+def chol_solve(L, b):
+    """x with L L^T x = b."""
+    return back_substitution_transposed(L, forward_substitution(L, b))
 
 
 @numba.njit(cache=True)
@@ -110,6 +123,35 @@ def chol_solve_rows(L, B):
 def chol_inverse(L):
     """(L L^T)^-1."""
     return chol_solve_rows(L, np.eye(L.shape[0]))
+
+
+@numba.njit(cache=True)
+def mmt(A, B):
+    """A B^T."""
+    out = np.zeros((A.shape[0], B.shape[0]))
+    for i in range(A.shape[0]):
+        for j in range(B.shape[0]):
+            s = 0.0
+            for k in range(A.shape[1]):
+                s += A[i, k] * B[j, k]
+            out[i, j] = s
+    return out
+
+
+@numba.njit(cache=True)
+def dot(a, b):
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
+@numba.njit(cache=True)
+def det3(A):
+    """The determinant of a 3 x 3 matrix."""
+    return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+            - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
+            + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
 
 
 @numba.njit(cache=True)

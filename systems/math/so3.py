@@ -8,7 +8,7 @@ Quaternion.
 import numba
 import numpy as np
 
-from systems.math.small_linalg import mm, mtm3
+from systems.math.small_linalg import det3, mm, mtm3
 
 # Below this angle the log map uses its series; within this distance of pi, the axis comes
 # from the symmetric part of R (the antisymmetric part vanishes there).
@@ -168,10 +168,13 @@ def rotation_to_quaternion(R):
 @numba.njit(cache=True)
 def project_to_rotation(A):
     """The rotation matrix nearest to A in the Frobenius norm (SVD, det fixed to +1)."""
-    U, _, Vt = np.linalg.svd(A)
-    D = np.eye(3)
-    D[2, 2] = np.sign(np.linalg.det(U @ Vt))
-    return U @ D @ Vt
+    U, _, Vt = np.linalg.svd(np.ascontiguousarray(A))
+    R = mm(U, Vt)
+    if det3(R) < 0.0:  # the nearest rotation, not a reflection: flip the last axis
+        for i in range(3):
+            U[i, 2] = -U[i, 2]
+        R = mm(U, Vt)
+    return R
 
 
 @numba.njit(cache=True)

@@ -14,7 +14,8 @@ import numpy as np
 
 from systems.math.grasp import contact_rows, split_contacts_into
 from systems.math.layout import EST_G, EST_P, EST_r, SQ_A, SQ_ALPHA, SQ_C, SQ_F, field
-from systems.math.status import COINCIDENT_CONTACTS, OK
+from systems.math.small_linalg import chol_solve_rows, cholesky, dot, mm, mmt, mtv, mv
+from systems.math.status import COINCIDENT_CONTACTS, OK, SINGULAR_GRASP
 
 
 @numba.njit(cache=True)
@@ -80,8 +81,15 @@ def squeeze_directions(u, hand):
 @numba.njit(cache=True)
 def internal_projector(G):
     """I - G (G^T G)^-1 G^T: the orthogonal projector onto null(G^T), the internal
-    wrenches (Section V)."""
-    return np.eye(G.shape[0]) - G @ np.linalg.solve(G.T @ G, G.T)
+    wrenches (Section V). NaN where G^T G is singular (a grasp that does not fix the
+    object: callers report SINGULAR_GRASP)."""
+    L, ok = cholesky(mm(G.T, G))
+    if not ok:
+        return np.full((G.shape[0], G.shape[0]), np.nan)
+    P = -mm(G, chol_solve_rows(L, G))  # G (G^T G)^-1 G^T
+    for i in range(G.shape[0]):
+        P[i, i] += 1.0
+    return P
 
 
 @numba.njit(cache=True)
@@ -90,7 +98,7 @@ def span_basis(vectors, tol=1e-9):
     (SVD): dependent or nearly dependent rows do not inflate it."""
     if vectors.shape[0] == 0:
         return np.zeros((vectors.shape[1], 0))
-    U, sv, _ = np.linalg.svd(vectors.T, full_matrices=False)
+    U, sv, _ = np.linalg.svd(np.ascontiguousarray(vectors.T), full_matrices=False)
     keep = 0
     for s in sv:
         if s > tol * max(sv[0], 1.0):
@@ -105,8 +113,8 @@ def internal_other_projector(G, squeeze):
     carries rounding of order eps / (smallest kept singular value) outside it). It does
     not depend on how O is chosen."""
     P = internal_projector(G)
-    PQ = P @ span_basis(squeeze)
-    return P - PQ @ PQ.T
+    PQ = mm(P, span_basis(squeeze))
+    return P - mmt(PQ, PQ)
 
 
 @numba.njit(cache=True)
@@ -125,8 +133,8 @@ def internal_other_basis(G, squeeze):
             break
         v = P[:, e].copy()
         for b in range(found):
-            v -= (O[:, b] @ v) * O[:, b]
-        norm = np.sqrt(v @ v)
+            v -= dot(O[:, b], v) * O[:, b]
+        norm = np.sqrt(dot(v, v))
         if norm > 1e-6:
             O[:, found] = v / norm
             found += 1
@@ -140,10 +148,10 @@ def internal_other_command(G, u, hand, f, row_P, row_I, target, z_other, project
     -D_P (O O^T) f, computed from the projector (no basis needed; c is then empty)."""
     s = squeeze_directions(u, hand)
     if projector_only:
-        return -row_P * (internal_other_projector(G, s) @ f), np.zeros(0)
+        return -row_P * mv(internal_other_projector(G, s), f), np.zeros(0)
     O = internal_other_basis(G, s)
-    c = O.T @ f
-    return row_P * (O @ (target - c)) + row_I * (O @ z_other), c
+    c = mtv(O, f)
+    return row_P * mv(O, target - c) + row_I * mv(O, z_other), c
 
 
 @numba.njit(cache=True)
@@ -194,6 +202,8 @@ def internal_wrench_command(f, est, est_offsets, hand, row_P, row_I, other_targe
         return status
     _, m = contact_rows(hand)
     G = field(est, est_offsets, EST_G).reshape((m, 6))
+    if not cholesky(mm(G.T, G))[1]:
+        return SINGULAR_GRASP
     x, c = internal_other_command(G, u, hand, f, row_P, row_I, other_target,
                                   z[u.shape[0]:], projector_only)
     lin, ang = np.empty((n, 3)), np.empty((n, 3))

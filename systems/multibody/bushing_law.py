@@ -142,7 +142,9 @@ def bushing_wrenches_kernel(x, robot_idx, mi, mf, obj_q, obj_v, p_OC, R_OC, cons
     xr = np.empty(nr)
     for i in range(nr):
         xr[i] = x[robot_idx[i]]
-    tree_kinematics_packed(xr, mi, mf, kin, False)
+    # dynamics off, as a runtime bool: a literal False would make numba compile a second
+    # specialization of the tree kinematics (a few seconds on the first run)
+    tree_kinematics_packed(xr, mi, mf, kin, nr < 0)
     nv, n = nr // 2, p_OC.shape[0]
     ko = kinematics_offsets(mi)
     p_WA = field(kin, ko, KIN_P).reshape((n, 3))
