@@ -32,17 +32,18 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
 from diagrams.experiment import Experiment, add_experiment, connect_references
-from diagrams.metrics import internal_other_coordinates, speed_limit_violation, summarize
 from diagrams.options import FUSED
-from diagrams.run import RunResult, collect_log
+from diagrams.run import RunResult, finish_run, write_results
 from diagrams.scenario import Scenario
 from diagrams.view import frame_camera
+from systems.closed_chain import task_selection
 
 SLIDER_PERIOD_S = 0.02  # how often the reference systems read their sliders
 CHUNK_S = 0.05  # simulated time between checks for Ctrl-C
@@ -133,7 +134,6 @@ class ObjectPoseSliders(_SliderReference):
 
 
 def _quaternion(wxyz):
-    from pydrake.common.eigen_geometry import Quaternion
 
     q = np.asarray(wxyz, float)
     return Quaternion(q / np.linalg.norm(q))
@@ -197,7 +197,6 @@ def build_live(scenario: Scenario, meshcat: Meshcat, realtime_rate: float = 1.0,
 
 
 def _task_rows(scenario: Scenario) -> np.ndarray:
-    from systems.closed_chain import task_selection
 
     return task_selection(scenario.task, scenario.selection_matrix or None).S
 
@@ -286,15 +285,8 @@ def run_live(live: LiveView, name: str = "", duration_s: float | None = None,
           file=stream, flush=True)
     # The final slider targets are the run's targets (summary joint_targets_deg, errors).
     exp.q_target = live.joint_sliders.value(live.joint_sliders.slider_values())
-    log = collect_log(exp, context)
-    other = internal_other_coordinates(exp, log)
-    if other is not None:
-        log["internal_wrench_other"] = other
-    if not diverged:
-        reason = speed_limit_violation(exp, log)
-        diverged = bool(reason)
-    summary = summarize(exp, log, wall, diverged, reason)
-    summary["scenario"] = name
+    result = finish_run(exp, context, name, wall, diverged, reason)
+    summary, log = result.summary, result.log
     summary["live"] = {
         "controller_stack": exp.scenario.controller_stack,
         "target_realtime_rate": sim.get_target_realtime_rate(),
@@ -314,8 +306,6 @@ def main_live(scenario: Scenario, name: str, out_dir, host: str = "localhost",
               stream=None) -> int:
     """`run_experiment.py --meshcat`: the live view of one scenario until Ctrl-C, then its
     results in `out_dir`. Returns the exit status (0 done, 1 diverged)."""
-    from diagrams.run import write_results
-
     stream = stream or sys.stderr
     meshcat = make_meshcat(host, port)
     print(f"{name}: {scenario.description}", file=stream)

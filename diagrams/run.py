@@ -158,6 +158,14 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
     if meshcat is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()
+    return finish_run(exp, context, name, wall, diverged, reason)
+
+
+def finish_run(exp: Experiment, context, name: str, wall_s: float, diverged: bool,
+               reason: str) -> RunResult:
+    """The RunResult of a run that has stopped: the logs, the derived internal-wrench
+    coordinates, the speed-limit check (a run that did not diverge may still have blown
+    up) and the summary."""
     log = collect_log(exp, context)
     other = internal_other_coordinates(exp, log)
     if other is not None:
@@ -165,7 +173,7 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
     if not diverged:
         reason = speed_limit_violation(exp, log)
         diverged = bool(reason)
-    summary = summarize(exp, log, wall, diverged, reason)
+    summary = summarize(exp, log, wall_s, diverged, reason)
     summary["scenario"] = name
     return RunResult(exp, log, summary)
 
