@@ -64,6 +64,7 @@ def contact_types_of(grasp: str | tuple) -> tuple:
 
 
 def num_constraints(contact_types) -> int:
+    """m: 6 constraint rows per hand, 3 per finger."""
     return sum(CONTACT_SIZE[t] for t in contact_types)
 
 

@@ -95,6 +95,9 @@ class ImpedanceGains:
 
 @dataclass
 class ControlOutput:
+    """One sample of the control law: tau (N m), qdd* (rad/s^2), ydd* and dy of (22a),
+    and whether any joint saturated."""
+
     tau: np.ndarray
     qdd: np.ndarray
     ydd: np.ndarray
@@ -190,6 +193,7 @@ def control_error(status, est: GraspEstimate):
 
 
 def as_control_output(out, nv) -> ControlOutput:
+    """The ControlOutput view of a CONTROL_OUTPUT buffer."""
     v = CONTROL_OUTPUT.bind(nv=nv).views(out)
     return ControlOutput(v["tau"], v["qdd"], v["ydd"], v["dy"], bool(v["saturated"][0]))
 

@@ -25,6 +25,8 @@ FRAMES = ("world", "object")
 
 
 class ExternalWrenchSource(LeafSystem):
+    """A scripted external wrench on a body over a time window (module docstring)."""
+
     def __init__(self, plant, body, wrench, start_time_s, duration_s=np.inf, frame="world"):
         super().__init__()
         wrench = np.asarray(wrench, float)

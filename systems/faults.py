@@ -21,6 +21,8 @@ def _all_finite(value) -> bool:
 
 
 class NonFiniteSignal(RuntimeError):
+    """A NaN or infinity in a named signal at a time (the run stops and reports it)."""
+
     def __init__(self, signal: str, time: float, value):
         value = np.asarray(value, float)
         bad = np.nonzero(~np.isfinite(value))[0]

@@ -17,6 +17,8 @@ from systems.faults import check_finite
 
 
 class JointStateSensor(LeafSystem):
+    """Joint encoders with optional velocity noise (module docstring)."""
+
     def __init__(self, num_joints, velocity_std_rad_per_s, seed=0, period_s=5e-4):
         super().__init__()
         if not (np.isfinite(velocity_std_rad_per_s) and velocity_std_rad_per_s >= 0):

@@ -140,6 +140,7 @@ def mmt(A, B):
 
 @numba.njit(cache=True)
 def dot(a, b):
+    """a . b for 1-D arrays."""
     s = 0.0
     for i in range(a.shape[0]):
         s += a[i] * b[i]

@@ -20,6 +20,7 @@ from systems.math.status import COINCIDENT_CONTACTS, OK, SINGULAR_GRASP
 
 @numba.njit(cache=True)
 def pair_count(n):
+    """The number of contact pairs i < j of n contacts."""
     return n * (n - 1) // 2
 
 

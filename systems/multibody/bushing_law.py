@@ -232,6 +232,7 @@ class CompiledBushingLaw:
 
 
 def bushing_name(i, bushing) -> str:
+    """How errors name bushing i: its frames and bodies."""
     return (f"bushing {i} ({bushing.frameA().name()!r} on "
             f"{bushing.frameA().body().name()!r} to {bushing.frameC().name()!r} on "
             f"{bushing.frameC().body().name()!r})")
