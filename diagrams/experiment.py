@@ -137,7 +137,7 @@ class Experiment:
     def _warm_up(self, root_context):
         """One tick of the torque at the initial state, on a copy of `root_context`; says so
         on stderr when numba has no cache of the kernels yet (the first run on a machine)."""
-        cold = kernel_cache_is_cold()
+        cold = kernel_cache_is_cold(self.scenario.controller_stack)
         if cold:
             print(f"compiling the controller's numba kernels: a one-time step on this machine "
                   f"(about {FIRST_COMPILE_S} s here; cached for later runs) ...",
@@ -157,11 +157,16 @@ class Experiment:
 FIRST_COMPILE_S = 30
 
 
-def kernel_cache_is_cold() -> bool:
-    """True when numba's on-disk cache holds no compiled control law yet (a fresh clone, or
-    a changed kernel): the next warm-up compiles."""
+# The top-level compiled function of each controller stack: its cache index tells whether
+# the stack was compiled on this machine.
+_TOP_KERNEL = {"modular": "impedance.impedance_control", "fused": "tick.controller_tick"}
+
+
+def kernel_cache_is_cold(controller_stack: str = "modular") -> bool:
+    """True when numba's on-disk cache holds no compiled top-level kernel of this
+    controller stack yet (a fresh clone, or a changed kernel): the next warm-up compiles."""
     root = pathlib.Path(numba.config.CACHE_DIR or pathlib.Path(systems.__file__).parent)
-    return not any(root.glob("**/impedance.impedance_control-*.nbi"))
+    return not any(root.glob(f"**/{_TOP_KERNEL[controller_stack]}-*.nbi"))
 
 
 class SlicedLogger:

@@ -20,13 +20,15 @@ from pydrake.math import RotationMatrix
 from diagrams.experiment import Experiment
 from diagrams.response import response_metrics
 from systems.closed_chain import (
+    ClosedChainError,
     contact_pairs,
     grasp_matrix,
-    internal_other_basis,
+    interaction_forces,
     internal_other_components,
     num_constraints,
-    squeeze_directions,
+    split_contacts,
 )
+from systems.closed_chain import internal_other_coordinates as closed_chain_internal_other_coordinates
 from systems.math.so3 import quaternion_to_matrix
 
 MAX_SPEED = 20.0  # rad/s: ten times anything these tasks command
@@ -61,10 +63,9 @@ def _grasp_at(types, log: dict, i: int):
     n = len(types)
     p = log["contact_positions"][i].reshape(n, 3)
     G = grasp_matrix(p - log["object_pose_estimated"][i, :3], types)
-    a, b = np.array(contact_pairs(n)).T
-    u = p[b] - p[a]
-    u = u / np.sqrt(np.einsum("ij,ij->i", u, u))[:, None]  # as closed_chain.interaction_forces
-    return G, log["hand_wrench_measured"][i], u
+    f = log["hand_wrench_measured"][i]
+    _, u = interaction_forces(split_contacts(f, types)[0], p)
+    return G, f, u
 
 
 def internal_other_wrench(contact_types, log: dict, stride: int = 1) -> np.ndarray:
@@ -77,9 +78,18 @@ def internal_other_wrench(contact_types, log: dict, stride: int = 1) -> np.ndarr
     idx = range(0, len(log["t"]), stride)
     out = np.empty((len(idx), num_constraints(types)))
     for k, i in enumerate(idx):
-        G, f, u = _grasp_at(types, log, i)
-        out[k] = internal_other_components(G, f, u, pairs, types)
+        out[k] = _per_sample(lambda G, f, u: internal_other_components(G, f, u, pairs, types),
+                             types, log, i, out.shape[1])
     return out
+
+
+def _per_sample(fn, types, log, i, size):
+    """fn(G, f, u) at log sample i, or NaN where the sample has no grasp (contacts that
+    coincide or a non-finite log entry of a diverged run): a summary never fails on it."""
+    try:
+        return fn(*_grasp_at(types, log, i))
+    except (ClosedChainError, np.linalg.LinAlgError, ValueError):
+        return np.full(size, np.nan)
 
 
 def internal_other(exp: Experiment, log: dict, stride: int = 1) -> np.ndarray:
@@ -100,9 +110,8 @@ def internal_other_coordinates(exp: Experiment, log: dict):
         return None
     out = np.zeros((len(log["t"]), k))
     for i in range(len(log["t"])):
-        G, f, u = _grasp_at(types, log, i)
-        O = internal_other_basis(G, squeeze_directions(u, pairs, types), types)
-        out[i] = O.T @ f
+        out[i] = _per_sample(lambda G, f, u: closed_chain_internal_other_coordinates(
+            G, f, u, types), types, log, i, k)
     return out
 
 

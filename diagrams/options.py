@@ -1,7 +1,8 @@
 """The scenario's string options, each a closed set of values, written once.
 
-Every choice a scenario makes by name is listed here as a `typing.Literal` type and the tuple
-of its values; `diagrams/validation.py` checks a scenario against `STRING_OPTIONS` in one
+The controller's choices a scenario makes by name are listed here as `typing.Literal` types
+and the tuples of their values (the grasp and task names are the library's own,
+`systems.closed_chain.GRASP_TYPES` and `TASK_TYPES`, checked with the grasp geometry); `diagrams/validation.py` checks a scenario against `STRING_OPTIONS` in one
 loop, and the code that dispatches on a choice compares against these names only.
 
 =================== ==================================== ==========================================
@@ -22,6 +23,10 @@ field               values                               what it picks
 
 from typing import Literal, get_args
 
+from systems import closed_chain_impedance_controller as _controller
+from systems import multibody as _multibody
+from systems.math import annihilator as _annihilator
+
 ControllerStack = Literal["modular", "fused"]
 Annihilator = Literal["explicit", "numerical"]
 Projector = Literal["plain", "inertia_weighted"]
@@ -34,6 +39,15 @@ KINEMATICS_BACKENDS: tuple[str, ...] = get_args(Backend)
 BUSHING_MODELS: tuple[str, ...] = get_args(Backend)
 
 MODULAR, FUSED = CONTROLLER_STACKS
+
+# The systems that take these options define them too; they must be the same values (an
+# import-time check, so the two cannot drift apart).
+for _ours, _theirs, _what in ((ANNIHILATORS, _annihilator.METHODS, "annihilator"),
+                              (PROJECTORS, _controller.PROJECTORS, "projector"),
+                              (KINEMATICS_BACKENDS, _multibody.BACKENDS, "kinematics")):
+    if tuple(_ours) != tuple(_theirs):
+        raise ImportError(f"diagrams/options.py lists {_what} values {_ours}, the systems "
+                          f"take {_theirs}")
 
 # Scenario field -> its allowed values: the one table validation.py checks.
 STRING_OPTIONS: dict[str, tuple[str, ...]] = {

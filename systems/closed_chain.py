@@ -9,7 +9,7 @@ Conventions (the paper's, kept throughout the math):
 - xdot stacks, contact by contact, the constrained velocities: [v_i; w_i] for a hand
   (6 constraints), v_i for a finger (point contact, 3 constraints).
 Drake's spatial vectors are [angular; linear]; conversion happens at the Drake boundary
-(systems/arm_kinematics.py, systems/hand_wrench_sensor.py), never here.
+(systems/multibody/), never here.
 
 Nothing here knows about Drake. The per-tick equations are implemented once, compiled, in
 systems/math/; the functions here take and check numpy arrays (shapes, contact counts,
@@ -85,6 +85,21 @@ def _as_contacts(r, n_expected=None, name="r") -> np.ndarray:
     return r
 
 
+def _as_vector(x, n, name) -> np.ndarray:
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.shape != (n,):
+        raise ClosedChainError(f"{name} must have shape ({n},), got {x.shape}")
+    return x
+
+
+def _as_shaped(A, shape, name) -> np.ndarray:
+    A = np.ascontiguousarray(A, dtype=float)
+    if A.ndim != len(shape) or any(s is not None and a != s for a, s in zip(A.shape, shape)):
+        want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+        raise ClosedChainError(f"{name} must have shape {want}, got {A.shape}")
+    return A
+
+
 def hand_flags(contact_types) -> np.ndarray:
     """One boolean per contact: True for a hand (6 constraints), False for a finger (3)."""
     return np.array([t == HAND for t in contact_types], dtype=np.bool_)
@@ -113,9 +128,9 @@ def velocity_product(w, r, contact_types, v_rel=None, a_rel=None, alpha_rel=None
     types = tuple(contact_types)
     n = len(types)
     r = _as_contacts(r, n)
-    w = np.asarray(w, dtype=float)
+    w = _as_vector(w, 3, "w")
     return _grasp.velocity_product(
-        np.ascontiguousarray(w), np.ascontiguousarray(r), _vectors(v_rel, n, "v_rel"),
+        w, np.ascontiguousarray(r), _vectors(v_rel, n, "v_rel"),
         _vectors(a_rel, n, "a_rel"), _vectors(alpha_rel, n, "alpha_rel"), hand_flags(types))
 
 
@@ -181,7 +196,8 @@ def annihilator_numerical(G, S_perp) -> np.ndarray:
     Rows are an orthonormal basis of the left null space of G S_perp. For full pose
     (S_perp empty) E is the identity of the constraint size.
     """
-    G, S_perp = _as_matrix(G), _as_matrix(S_perp)
+    G = _as_shaped(G, (None, 6), "G")
+    S_perp = _as_shaped(S_perp, (6, None), "S_perp")
     if S_perp.shape[1] == 0:
         return np.eye(G.shape[0])
     return _ann.numerical_annihilator(G, S_perp)
@@ -284,7 +300,8 @@ def closed_chain(E, J, Jdot_v, G, task: TaskSelection, h) -> ClosedChain:
 def rigid_body_fit(G, xdot):
     """Least-squares object twist of eq. (19), ydot = G^+ xdot, and the residual
     xdot - G ydot (the contacts' velocities relative to a rigid object)."""
-    return _grasp.rigid_body_fit(_as_matrix(G), np.ascontiguousarray(xdot, dtype=float))
+    G = _as_shaped(G, (None, 6), "G")
+    return _grasp.rigid_body_fit(G, _as_vector(xdot, G.shape[0], "xdot"))
 
 
 def split_contacts(x, contact_types):
@@ -349,27 +366,31 @@ def squeeze_directions(u, pairs, contact_types):
     types = tuple(contact_types)
     if [tuple(q) for q in pairs] != contact_pairs(len(types)):
         raise ClosedChainError(f"pairs must be contact_pairs({len(types)})")
-    return _squeeze.squeeze_directions(_as_matrix(u), hand_flags(types))
+    u = _as_shaped(u, (len(pairs), 3), "u")
+    return _squeeze.squeeze_directions(u, hand_flags(types))
 
 
 def internal_wrench(G, f):
     """The internal part of the contact wrenches f: its projection onto the null space of
     G^T (Section V), f_int = (I - G (G^T G)^-1 G^T) f, so that G^T f_int = 0."""
-    return _squeeze.internal_projector(_as_matrix(G)) @ np.asarray(f, float)
+    G = _as_shaped(G, (None, 6), "G")
+    return _squeeze.internal_projector(G) @ _as_vector(f, G.shape[0], "f")
 
 
 def internal_other_projector(G, squeeze):
     """The orthogonal projector O O^T onto the internal directions other than the squeezes
     (independent of how the basis O is chosen)."""
-    squeeze = _as_matrix(squeeze).reshape(-1, np.shape(G)[0])
-    return _squeeze.internal_other_projector(_as_matrix(G), squeeze)
+    G = _as_shaped(G, (None, 6), "G")
+    squeeze = _as_shaped(squeeze, (None, G.shape[0]), "squeeze")
+    return _squeeze.internal_other_projector(G, squeeze)
 
 
 def internal_other_components(G, f, u, pairs, contact_types):
     """The internal wrench with its squeeze components (15) removed: what (15) leaves
     unregulated (shear and twist between hands). Per-contact [force; torque] stacked."""
     s = squeeze_directions(u, pairs, contact_types)
-    return internal_other_projector(G, s) @ np.asarray(f, float)
+    G = _as_shaped(G, (num_constraints(contact_types), 6), "G")
+    return internal_other_projector(G, s) @ _as_vector(f, G.shape[0], "f")
 
 
 def span_basis(vectors, tol=1e-9) -> np.ndarray:
@@ -383,5 +404,16 @@ def internal_other_basis(G, squeeze, contact_types):
     null(G^T) minus span(squeeze directions), k = m - 6 - (number of independent squeezes),
     by Gram-Schmidt over the constraint-space unit vectors in order (deterministic)."""
     m = num_constraints(contact_types)
-    squeeze = _as_matrix(squeeze).reshape(-1, m)
-    return _squeeze.internal_other_basis(_as_matrix(G), squeeze)
+    G = _as_shaped(G, (m, 6), "G")
+    squeeze = _as_shaped(squeeze, (None, m), "squeeze")
+    return _squeeze.internal_other_basis(G, squeeze)
+
+
+def internal_other_coordinates(G, f, u, contact_types) -> np.ndarray:
+    """c = O^T f: the coordinates of the measured wrenches on internal_other_basis, what the
+    internal-wrench PI regulates (the compiled math.squeeze.internal_other_coordinates)."""
+    types = tuple(contact_types)
+    m = num_constraints(types)
+    G = _as_shaped(G, (m, 6), "G")
+    u = _as_shaped(u, (len(contact_pairs(len(types))), 3), "u")
+    return _squeeze.internal_other_coordinates(G, u, hand_flags(types), _as_vector(f, m, "f"))

@@ -33,19 +33,19 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 
-from systems.closed_chain import closed_chain_error, coincident_contacts_error
-from systems.closed_chain_impedance_controller import ControlParams  # noqa: F401
+from systems.closed_chain import coincident_contacts_error
+from systems.closed_chain_impedance_controller import ControlParams, control_error
 from systems.faults import check_finite
 from systems.hand_wrench_sensor import HandWrenchSensor, SensorNoise
 from systems.interaction_force_pi import SqueezeParams
 from systems.math import layout as L
 from systems.math.status import (
-    BUSHING_OUT_OF_RANGE, COINCIDENT_CONTACTS, COLLINEAR_CONTACTS, MESSAGES, OK,
-    PARALLEL_CONTACT_VECTORS,
+    BUSHING_OUT_OF_RANGE, COINCIDENT_CONTACTS, MESSAGES, OK, SINGULAR_GRASP,
 )
-from systems.multibody.bushing_law import CompiledBushingLaw
+from systems.multibody.bushing_law import BushingOutOfRange, CompiledBushingLaw
 from systems.multibody.tree_kinematics import CompiledTreeKinematics
 from systems import tick as T
+from systems.signals import GraspEstimate
 
 
 @dataclass
@@ -114,26 +114,27 @@ class TickModel:
         kin, est = tree.kinematics_layout, L.GRASP_ESTIMATE.bind(n=n, m=m)
         ctrl = L.CONTROL_OUTPUT.bind(nv=nv)
         squeeze = s.command_layout
-        z = np.zeros((0, 3))
-        lp = law.packed if law is not None else None
+        none = law is None
         floats = dict(
             tree_mf=tree.mf, p_OC=cfg.p_OC, R_OC=cfg.R_OC, mass=cfg.object_mass_kg,
             p_OG=cfg.com_in_object_m, gravity=cfg.gravity, k_P=s.k_P, k_I=s.k_I,
             target=s.target, row_P=s.row_P, row_I=s.row_I, other_target=s.other_target,
             M_o_inv=c.M_o_inv, F_star=c.F_star, B_o=c.B_o, K_o=c.K_o, SpS=c.SpS,
             S_perp=c.S_perp, B_j=c.B_j, K_j=c.K_j, M_j_inv=c.M_j_inv, limit=c.limit,
-            lambda2=c.lambda2, law_mf=lp[2] if lp else np.zeros(0),
-            law_p_OC=lp[5] if lp else z, law_R_OC=lp[6] if lp else np.zeros((0, 3, 3)),
-            law_constants=lp[7] if lp else np.zeros((0, 12)))
-        law_n = lp[5].shape[0] if lp else 0
+            lambda2=c.lambda2, law_mf=np.zeros(0) if none else law.tree.mf,
+            law_p_OC=np.zeros((0, 3)) if none else law.p_OC,
+            law_R_OC=np.zeros((0, 3, 3)) if none else law.R_OC,
+            law_constants=np.zeros((0, 12)) if none else law.constants)
+        law_n = 0 if none else law.p_OC.shape[0]
         P_f, fb = _pack(T.TICK_FLOATS, floats, dict(
             tree_mf=tree.mf.size, n=n, pairs=pairs, m=m, other=s.other_target.size,
             k=c.S_perp.shape[1], nv=nv, law_mf=floats["law_mf"].size, law_n=law_n))
         ints = dict(tree_mi=tree.mi, hand=c.hand, flags=_flags(cfg, law is not None, law),
                     kin_offsets=kin.offsets, est_offsets=est.offsets, ctrl_offsets=ctrl.offsets,
                     squeeze_offsets=squeeze.offsets,
-                    law_robot_idx=lp[0] if lp else np.zeros(0),
-                    law_mi=lp[1] if lp else np.zeros(0), law_hand=lp[8] if lp else np.zeros(0))
+                    law_robot_idx=np.zeros(0) if none else law.robot_idx,
+                    law_mi=np.zeros(0) if none else law.tree.mi,
+                    law_hand=np.zeros(0) if none else law.hand)
         P_i, ib = _pack(T.TICK_INTS, ints, dict(
             tree_mi=tree.mi.size, n=n, law_x=ints["law_robot_idx"].size,
             law_mi=ints["law_mi"].size, law_n=law_n), dtype=np.int64)
@@ -147,21 +148,26 @@ class TickModel:
 
 
 def _telemetry_index(out, kin, est, ctrl, squeeze):
-    """For each entry of layout.TELEMETRY, its index in the tick output buffer."""
-    def at(outer, inner, name):
-        a = out.slices[outer][0]
-        s = inner.slices[inner.index(name)]
-        return np.arange(a + s[0], a + s[1])
-
-    def whole(k):
-        return np.arange(*out.slices[k])
-
-    p_NO, quat = at(T.O_EST, est, "p_NO"), at(T.O_EST, est, "quaternion")
-    return np.concatenate([
-        whole(T.O_WRENCH), p_NO, quat, at(T.O_EST, est, "ydot"),
-        at(T.O_SQ, squeeze, "f_ij"), whole(T.O_F),
-        at(T.O_CTRL, ctrl, "tau"), at(T.O_CTRL, ctrl, "saturated"),
-        at(T.O_KIN, kin, "p_contacts")])
+    """For each entry of layout.TELEMETRY, its index in the tick output buffer: each
+    telemetry field by name -> (its field of the tick output, the sub-field there)."""
+    source = {
+        "hand_wrench_measured": (T.O_WRENCH, None, None),
+        "object_pose_estimated": (T.O_EST, est, ("p_NO", "quaternion")),
+        "object_velocity_estimated": (T.O_EST, est, ("ydot",)),
+        "interaction_force_measured": (T.O_SQ, squeeze, ("f_ij",)),
+        "object_external_wrench_estimated": (T.O_F, None, None),
+        "joint_torque_commanded": (T.O_CTRL, ctrl, ("tau",)),
+        "torque_saturated": (T.O_CTRL, ctrl, ("saturated",)),
+        "contact_positions": (T.O_KIN, kin, ("p_contacts",))}
+    parts = []
+    for name in L.TELEMETRY.names:
+        outer, inner, fields = source[name]
+        a, b = out.slices[outer]
+        if inner is None:
+            parts.append(np.arange(a, b))
+        else:
+            parts += [a + np.arange(*inner.slices[inner.index(f)]) for f in fields]
+    return np.concatenate(parts)
 
 
 class FusedControllerTick(LeafSystem):
@@ -183,7 +189,8 @@ class FusedControllerTick(LeafSystem):
             self.hand_wrench_input = None
         else:
             self.hand_wrench_input = self.DeclareVectorInputPort(
-                "hand_wrench_measured", model.telemetry.shapes[0][0])
+                "hand_wrench_measured",
+                model.telemetry.shapes[model.telemetry.index("hand_wrench_measured")][0])
         self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", 2 * nq)
         self.object_pose_desired_input = self.DeclareVectorInputPort("object_pose_desired", 7)
         self.joint_position_desired_input = self.DeclareVectorInputPort(
@@ -240,7 +247,7 @@ class FusedControllerTick(LeafSystem):
         status = T.controller_tick(x_plant, x_arm, pose_des, q_des, self._integral(context),
                                    mdl.P_f, mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
         if status != OK:
-            raise self._error(status, out, x_plant)
+            raise self._error(status, out, context.get_time())
         tau = out[self._tau]
         if not math.isfinite(np.add.reduce(tau)):
             # NaN propagates to tau: name the input that carried it.
@@ -253,19 +260,19 @@ class FusedControllerTick(LeafSystem):
             check_finite("joint_torque_commanded", context, tau)
         value.set_value(out)
 
-    def _error(self, status, out, x_plant):
+    def _error(self, status, out, time):
         """The exception for a refusal of controller_tick (the modular systems' errors)."""
         mdl = self._model
         est = mdl.est.views(out[mdl.out.slice("est")])
         if status == BUSHING_OUT_OF_RANGE:
             f = out[mdl.out.slice("f")]
-            return RuntimeError(f"{mdl.law.bushing_names[mdl.law.failed_bushing(f)]}: "
-                                f"{MESSAGES[status]}; use bushing_model: drake")
+            return BushingOutOfRange(mdl.law.bushing_names[mdl.law.failed_bushing(f)],
+                                     status, time)
         if status == COINCIDENT_CONTACTS:
             return coincident_contacts_error(est["p_NO"] + est["r"])
-        if status in (COLLINEAR_CONTACTS, PARALLEL_CONTACT_VECTORS):
-            return closed_chain_error(status, est["r"])
-        return ValueError(MESSAGES.get(status, f"controller tick status {status}"))
+        if status == SINGULAR_GRASP:
+            return ValueError(MESSAGES[status])
+        return control_error(status, GraspEstimate.wrap(out[mdl.out.slice("est")], mdl.est))
 
     def _update(self, context, discrete_state):
         sq = self._model.squeeze.views(self._tick.Eval(context)[self._model.out.slice("squeeze")])

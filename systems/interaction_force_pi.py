@@ -59,10 +59,9 @@ from systems.closed_chain import (
 from systems.math.squeeze import (
     integral_step,
     interaction_forces,
-    internal_other_basis,
+    internal_other_coordinates,
     internal_wrench_command,
     squeeze_command,
-    squeeze_directions,
 )
 from systems.math.layout import SQUEEZE_COMMAND, BoundLayout
 from systems.math.status import MESSAGES, OK, SINGULAR_GRASP
@@ -260,23 +259,22 @@ class InteractionForcePI(LeafSystem):
                                  self._layout)
         value.set_value(out)
 
-    def other_components(self, f_all, est):
-        """(c, O): the internal components other than the squeeze, c = O^T f, and their
-        basis O (m x k; empty if the grasp has none)."""
+    def other_components(self, f_all, est) -> np.ndarray:
+        """c = O^T f: the internal components other than the squeeze (empty if the grasp
+        has none); math.squeeze.internal_other_coordinates."""
         if self._n_other == 0:
-            return np.zeros(0), None
+            return np.zeros(0)
         p = est.p_NO + est.r
-        _, u, status = interaction_forces(np.ascontiguousarray(f_all, float), p,
-                                          self.params.hand)
+        f_all = np.ascontiguousarray(f_all, float)
+        _, u, status = interaction_forces(f_all, p, self.params.hand)
         if status != OK:
             raise coincident_contacts_error(p)
-        O = internal_other_basis(np.ascontiguousarray(est.G),
-                                 squeeze_directions(u, self.params.hand))
-        return O.T @ f_all, O
+        return internal_other_coordinates(np.ascontiguousarray(est.G), u, self.params.hand,
+                                          f_all)
 
     def _calc_other(self, context, output):
         output.SetFromVector(self.other_components(self.hand_wrench_input.Eval(context),
-                                                   self.grasp_estimate_input.Eval(context))[0])
+                                                   self.grasp_estimate_input.Eval(context)))
 
     def _update(self, context, discrete_state):
         out = self._command.Eval(context)

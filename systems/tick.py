@@ -49,8 +49,10 @@ FLAGS = ("nv", "k", "internal", "projector_only", "has_M_j", "has_limit", "mode"
          "sensed", "obj_q", "obj_v")
 TICK_INTS = L.Layout("tick parameters (int)", [
     ("tree_mi", ("tree_mi",)), ("hand", ("n",)), ("flags", (len(FLAGS),)),
-    ("kin_offsets", (16,)), ("est_offsets", (16,)), ("ctrl_offsets", (10,)),
-    ("squeeze_offsets", (8,)),
+    ("kin_offsets", (2 * len(L.ARM_KINEMATICS.names),)),
+    ("est_offsets", (2 * len(L.GRASP_ESTIMATE.names),)),
+    ("ctrl_offsets", (2 * len(L.CONTROL_OUTPUT.names),)),
+    ("squeeze_offsets", (2 * len(L.SQUEEZE_COMMAND.names),)),
     ("law_robot_idx", ("law_x",)), ("law_mi", ("law_mi",)),
     ("law_hand", ("law_n",))])
 (I_TREE_MI, I_HAND, I_FLAGS, I_KIN, I_EST, I_CTRL, I_SQ, I_LAW_IDX, I_LAW_MI,

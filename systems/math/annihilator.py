@@ -233,9 +233,9 @@ def closed_chain_terms(mode, J, Jdot_v, G, SpS, h, r, S_perp):
 
 @numba.njit(cache=True)
 def closed_chain_transform(mode, r, hand, J, Jdot_v, w, SpS, S_perp):
-    """The whole closed-chain transformation of one sample as the controller computes it
-    (the benchmark times this): G (4), h (4) with v_rel = a_rel = alpha_rel = 0, then
-    closed_chain_terms (10)."""
+    """G (4), h (4) with v_rel = a_rel = alpha_rel = 0, then closed_chain_terms (10), for
+    one sample: what scripts/benchmark.py times (the controller gets G from
+    estimate_grasp and calls closed_chain_terms inside impedance_control)."""
     G = grasp_matrix(r, hand)
     zeros = np.zeros((r.shape[0], 3))
     h = velocity_product(w, r, zeros, zeros, zeros, hand)

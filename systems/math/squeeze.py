@@ -143,6 +143,12 @@ def internal_other_basis(G, squeeze):
 
 
 @numba.njit(cache=True)
+def internal_other_coordinates(G, u, hand, f):
+    """c = O^T f, O = internal_other_basis of the squeeze directions of u."""
+    return mtv(internal_other_basis(G, squeeze_directions(u, hand)), f)
+
+
+@numba.njit(cache=True)
 def internal_other_command(G, u, hand, f, row_P, row_I, target, z_other, projector_only):
     """x_rel = D_P O (c* - c) + D_I O integral(c* - c), the relative acceleration (m) of the
     internal-wrench PI, and c = O^T f. With zero targets and no integral it is

@@ -1,8 +1,9 @@
 """Status codes of the compiled functions, and the errors they stand for.
 
 Compiled code cannot raise a descriptive exception, so a function that meets an input it
-cannot use returns one of these codes and the Python caller raises `error(code, ...)`, whose
-message names the bad value. Free of numba so that error helpers sit at the bottom of the
+cannot use returns one of these codes and the Python caller raises the matching exception, whose
+message names the bad value (`MESSAGES`; `closed_chain.closed_chain_error`,
+`closed_chain_impedance_controller.control_error`). Free of numba so that error helpers sit at the bottom of the
 import graph.
 """
 
