@@ -42,6 +42,7 @@ import numpy as np
 from systems.math.layout import (ARM_KINEMATICS, KIN_C, KIN_J, KIN_JDV, KIN_M, KIN_P, KIN_Q,
                                   KIN_R, KIN_V, BoundLayout, Layout, field)
 from systems.math.small_linalg import add3, cross3, m33, mm3, mv3, scale3, sub3, v3
+from systems.math.so3 import exp3
 from systems.multibody import UnsupportedPlant
 
 WELD, REVOLUTE, PRISMATIC = 0, 1, 2
@@ -80,14 +81,9 @@ def _store33(A, i, T):
 
 @numba.njit(cache=True, inline="always")
 def axis_rotation(a, angle):
-    """R_FM of a revolute joint: the rotation by `angle` about the unit axis a (Rodrigues),
-    a row-major 9-tuple."""
-    x, y, z = a[0], a[1], a[2]
-    c, s = np.cos(angle), np.sin(angle)
-    u = 1.0 - c
-    return (c + u * x * x, u * x * y - s * z, u * x * z + s * y,
-            u * x * y + s * z, c + u * y * y, u * y * z - s * x,
-            u * x * z - s * y, u * y * z + s * x, c + u * z * z)
+    """R_FM of a revolute joint: the rotation by `angle` about the unit axis a, a row-major
+    9-tuple (so3.exp3 of angle * a: the one Rodrigues formula)."""
+    return exp3((angle * a[0], angle * a[1], angle * a[2]))
 
 
 @numba.njit(cache=True)
