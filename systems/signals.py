@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from systems.math.grasp import contact_rows
 from systems.math.layout import ARM_KINEMATICS, GRASP_ESTIMATE, LayoutData
 from systems.math.so3 import rotation_to_quaternion
 
 
 def _constraint_rows(contact_types) -> int:
-    return sum(6 if t == "hand" else 3 for t in contact_types)
+    return contact_rows(np.array([t == "hand" for t in contact_types], dtype=np.bool_))[1]
 
 
 class ArmKinematicsData(LayoutData):

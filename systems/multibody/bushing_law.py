@@ -35,6 +35,7 @@ import numba
 import numpy as np
 
 from systems.math import status
+from systems.math.grasp import contact_rows
 from systems.math.layout import KIN_J, KIN_P, KIN_R, field
 from systems.math.small_linalg import (
     add3,
@@ -336,5 +337,5 @@ def _read_world(plant, bushings, robot_plant, hand_flags) -> CompiledBushingLaw:
         p_OC=np.array([X.translation() for X in X_OC]),
         R_OC=np.array([X.rotation().matrix() for X in X_OC]),
         constants=np.array([default_constants(b) for b in bushings]),
-        hand=np.array(hand_flags), tree=tree, m=int(sum(6 if h else 3 for h in hand_flags)),
+        hand=np.array(hand_flags), tree=tree, m=int(contact_rows(np.array(hand_flags, dtype=np.bool_))[1]),
         bushing_names=tuple(bushing_name(i, b) for i, b in enumerate(bushings)))

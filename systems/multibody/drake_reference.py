@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
+from systems.math.grasp import contact_rows
+
 
 def arm_kinematics(plant, plant_context, frames, hand_flags):
     """(p (n, 3), R (n, 3, 3), J (m, nv), Jdot_v (m,), M (nv, nv), c (nv,)) of the contact
@@ -21,7 +23,7 @@ def arm_kinematics(plant, plant_context, frames, hand_flags):
     world = plant.world_frame()
     zero = np.zeros(3)
     nv = plant.num_velocities()
-    m = sum(6 if h else 3 for h in hand_flags)
+    m = int(contact_rows(np.array(hand_flags, dtype=np.bool_))[1])
     p, R = np.zeros((len(frames), 3)), np.zeros((len(frames), 3, 3))
     J, Jdv = np.zeros((m, nv)), np.zeros(m)
     row = 0

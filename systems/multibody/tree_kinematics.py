@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from systems.math.grasp import contact_rows
 from systems.math.layout import (ARM_KINEMATICS, KIN_C, KIN_J, KIN_JDV, KIN_M, KIN_P, KIN_Q,
                                   KIN_R, KIN_V, BoundLayout, Layout, field)
 from systems.math.small_linalg import add3, cross3, m33, mm3, mv3, scale3, sub3, v3
@@ -470,7 +471,7 @@ def _read_tree(plant, frames, hand_flags) -> CompiledTreeKinematics:
     a["R_BQ"] = np.array([f.GetFixedPoseInBodyFrame().rotation().matrix() for f in frames])
     a["p_BQ"] = np.array([f.GetFixedPoseInBodyFrame().translation() for f in frames])
     a["gravity"] = np.array(plant.gravity_field().gravity_vector(), float)
-    m = int(sum(6 if h else 3 for h in hand_flags))
+    m = int(contact_rows(np.array(hand_flags, dtype=np.bool_))[1])
     ints = TREE_INTS.bind(nb=nb, nv=nv, nf=nf)
     floats = TREE_FLOATS.bind(nb=nb, nf=nf)
     kin = ARM_KINEMATICS.bind(n=nf, m=m, nv=nv)
