@@ -57,26 +57,18 @@ def velocity_product(w, r, v_rel, a_rel, alpha_rel, hand):
     """h of eq. (4), the terms of (3) that do not multiply ydd: linear rows
     w x (w x r_i) + 2 w x v_rel_i + a_rel_i, angular rows alpha_rel_i (all (n, 3))."""
     n = r.shape[0]
-    _, m = contact_rows(hand)
-    h = np.zeros(m)
     ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
-    row = 0
+    lin = np.empty((n, 3))
     for i in range(n):
         wr = w[0] * r[i, 0] + w[1] * r[i, 1] + w[2] * r[i, 2]
         vr = v_rel[i]
         wv0 = w[1] * vr[2] - w[2] * vr[1]
         wv1 = w[2] * vr[0] - w[0] * vr[2]
         wv2 = w[0] * vr[1] - w[1] * vr[0]
-        h[row] = wr * w[0] - ww * r[i, 0] + 2.0 * wv0 + a_rel[i, 0]
-        h[row + 1] = wr * w[1] - ww * r[i, 1] + 2.0 * wv1 + a_rel[i, 1]
-        h[row + 2] = wr * w[2] - ww * r[i, 2] + 2.0 * wv2 + a_rel[i, 2]
-        if hand[i]:
-            for k in range(3):
-                h[row + 3 + k] = alpha_rel[i, k]
-            row += 6
-        else:
-            row += 3
-    return h
+        lin[i, 0] = wr * w[0] - ww * r[i, 0] + 2.0 * wv0 + a_rel[i, 0]
+        lin[i, 1] = wr * w[1] - ww * r[i, 1] + 2.0 * wv1 + a_rel[i, 1]
+        lin[i, 2] = wr * w[2] - ww * r[i, 2] + 2.0 * wv2 + a_rel[i, 2]
+    return stack_contacts(lin, alpha_rel, hand)
 
 
 @numba.njit(cache=True)
