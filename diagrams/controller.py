@@ -133,7 +133,7 @@ def add_measured_arm_state(builder, scenario: Scenario, world: WorldHandles, nq:
 
 
 def add_modular_stack(builder, scenario: Scenario, world: WorldHandles,
-                      controller_plant: MultibodyPlant, systems: dict,
+                      controller_plant: MultibodyPlant, joint_names, systems: dict,
                       measured_state: OutputPort) -> Stack:
     """The six controller systems in the diagram, wired as diagrams/experiment.py draws."""
     kin, sensor, estimator = (systems["arm_kinematics"], systems["hand_wrench_sensor"],
@@ -195,15 +195,11 @@ def control_stack_config(scenario: Scenario, world: WorldHandles,
 
 
 def add_fused_stack(builder, scenario: Scenario, world: WorldHandles,
-                    controller_plant: MultibodyPlant, systems: dict,
+                    controller_plant: MultibodyPlant, joint_names, systems: dict,
                     measured_state: OutputPort) -> Stack:
     """The same computations in one ControlStack (`controller_stack: fused`); the six
     component systems stay out of the diagram."""
     plant = world.plant
-    joint_names = [controller_plant.get_joint(j).name()
-                   for j in controller_plant.GetJointIndices()
-                   if controller_plant.get_joint(j).num_positions() == 1]
-    joint_names.sort(key=lambda name: controller_plant.GetJointByName(name).position_start())
     stack = builder.AddNamedSystem("control_stack", ControlStack(control_stack_config(
         scenario, world, controller_plant, joint_names)))
     systems["control_stack"] = stack

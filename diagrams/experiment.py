@@ -360,7 +360,7 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
     measured_state = add_measured_arm_state(builder, scenario, world, len(joint_names),
                                              systems)
     stack = ADD_STACK[scenario.controller_stack](builder, scenario, world, controller_plant,
-                                                  systems, measured_state)
+                                                  joint_names, systems, measured_state)
     q0, q_target = _joint_targets(scenario, world, controller_plant, joint_names)
     pose0, pose1 = _object_reference_poses(scenario, systems, q0)
     joint_ref = object_ref = None

@@ -116,7 +116,7 @@ def response_metrics(exp, log) -> list:
     M = np.diag(np.asarray(sc.gains.M_o, float))
     B = np.diag(np.asarray(sc.gains.B_o, float))
     K = np.diag(np.asarray(sc.gains.K_o, float))
-    m_obj = exp.systems["wrench_estimator"]._mass
+    m_obj = exp.systems["wrench_estimator"].object_mass_kg
     t = log["t"]
     return [response_entry(t, log["object_pose_estimated"][:, k], k, amp, t0, dur,
                            M[k], B[k], K[k], m_obj, kind)

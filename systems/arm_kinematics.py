@@ -34,7 +34,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from systems.closed_chain import HAND, num_constraints
+from systems.closed_chain import hand_flags, num_constraints
 from systems.faults import check_finite
 from systems.math.layout import ARM_KINEMATICS
 from systems.multibody import check_backend
@@ -68,7 +68,7 @@ class ArmKinematics(LeafSystem):
         self._plant = controller_plant
         self._frames = [controller_plant.GetFrameByName(n) for n in contact_frame_names]
         self._types = tuple(contact_types)
-        self._hands = tuple(t == HAND for t in self._types)
+        self._hands = hand_flags(self._types)
         self.kinematics_layout = ARM_KINEMATICS.bind(
             n=len(self._types), m=num_constraints(self._types), nv=nv)
         L = self.kinematics_layout
@@ -117,6 +117,9 @@ class ArmKinematics(LeafSystem):
         if self.tree is not None:
             self.tree.compute_into(x, buf)  # also copies x to q, v
             return self._wrap(buf)
+        if plant_context is None:
+            raise ValueError("ArmKinematics.compute with backend 'drake' needs plant_context, "
+                             "a context of the controller plant at x")
         views = self.kinematics_layout.views(buf)
         (views["p_contacts"][:], views["R_contacts"][:], views["J"][:], views["Jdot_v"][:],
          views["M"][:], views["c"][:]) = arm_kinematics(self._plant, plant_context,

@@ -351,6 +351,16 @@ def interaction_forces(f_lin, p, pairs=None):
     return f_ij, u
 
 
+def status_error(status: int, r, p) -> ValueError:
+    """The exception for a refusal of the compiled per-tick functions (the one mapping
+    from systems/math/status.py's codes): r the contact vectors, p the contact points."""
+    if status == _squeeze.COINCIDENT_CONTACTS:
+        return coincident_contacts_error(p)
+    if status in (_ann.COLLINEAR_CONTACTS, _ann.PARALLEL_CONTACT_VECTORS):
+        return closed_chain_error(status, r)
+    return ValueError(MESSAGES.get(status, f"status {status}"))
+
+
 def coincident_contacts_error(p) -> ClosedChainError:
     """The error for two contact points that coincide (no u_ij in eq. 15)."""
     p = np.asarray(p)

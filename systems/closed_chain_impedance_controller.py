@@ -65,16 +65,16 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.closed_chain import (
     TaskSelection,
-    closed_chain_error,
     contact_types_of,
     hand_flags,
     num_constraints,
+    status_error,
 )
 from systems.faults import check_finite
 from systems.math.annihilator import annihilator_mode
 from systems.math.impedance import impedance_control
 from systems.math.layout import CONTROL_OUTPUT
-from systems.math.status import INERTIA_NOT_SPD, MESSAGES, OK
+from systems.math.status import OK
 from systems.signals import ArmKinematicsData, GraspEstimate
 
 PROJECTORS = ("plain", "inertia_weighted")
@@ -185,13 +185,6 @@ def control_law(p: ControlParams, kin: ArmKinematicsData, est: GraspEstimate, F,
     return status, out
 
 
-def control_error(status, est: GraspEstimate):
-    """The exception for a status of impedance_control."""
-    if status == INERTIA_NOT_SPD:
-        return ValueError(MESSAGES[status])
-    return closed_chain_error(status, est.r)
-
-
 def as_control_output(out, nv) -> ControlOutput:
     """The ControlOutput view of a CONTROL_OUTPUT buffer."""
     v = CONTROL_OUTPUT.bind(nv=nv).views(out)
@@ -267,7 +260,7 @@ class ClosedChainImpedanceController(LeafSystem):
                                                              q_des)]
         status, out = control_law(self.params, kin, est, *vectors)
         if status != OK:
-            raise control_error(status, est)
+            raise status_error(status, est.r, est.p_NO + est.r)
         return as_control_output(out, self._nq)
 
     def _calc_control(self, context, value):
@@ -276,7 +269,7 @@ class ClosedChainImpedanceController(LeafSystem):
         status, out = control_law(self.params, self.arm_kinematics_input.Eval(context), est,
                                   *vectors)
         if status != OK:
-            raise control_error(status, est)
+            raise status_error(status, est.r, est.p_NO + est.r)
         tau = out[self._tau]
         if not math.isfinite(np.add.reduce(tau)):
             # NaN propagates to tau: name the input that carried it, if any.

@@ -33,15 +33,13 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 
-from systems.closed_chain import coincident_contacts_error
-from systems.closed_chain_impedance_controller import ControlParams, control_error
+from systems.closed_chain import status_error
+from systems.closed_chain_impedance_controller import ControlParams
 from systems.faults import check_finite
 from systems.hand_wrench_sensor import HandWrenchSensor, SensorNoise
 from systems.interaction_force_pi import SqueezeParams
 from systems.math import layout as L
-from systems.math.status import (
-    BUSHING_OUT_OF_RANGE, COINCIDENT_CONTACTS, MESSAGES, OK, SINGULAR_GRASP,
-)
+from systems.math.status import BUSHING_OUT_OF_RANGE, OK
 from systems.multibody.bushing_law import BushingOutOfRange, CompiledBushingLaw
 from systems.multibody.tree_kinematics import CompiledTreeKinematics
 from systems import tick as T
@@ -200,9 +198,9 @@ class FusedControllerTick(LeafSystem):
                   self.plant_state_input if model.sensed else self.hand_wrench_input]
         reads = {p.ticket() for p in inputs}
         s = cfg.squeeze
-        self._z0 = np.zeros(s.target.shape[0] + (s.other_target.shape[0] if s.internal else 0))
+        self._z0 = np.zeros(s.num_integral_states)
         self._z = None
-        if s.k_I != 0 or (s.internal and not s.projector_only):
+        if s.integrates:
             self._z = self.DeclareDiscreteState(self._z0.size)
             self.DeclarePeriodicDiscreteUpdateEvent(cfg.period_s, 0.0, self._update)
             reads.add(self.discrete_state_ticket(self._z))
@@ -263,16 +261,12 @@ class FusedControllerTick(LeafSystem):
     def _error(self, status, out, time):
         """The exception for a refusal of controller_tick (the modular systems' errors)."""
         mdl = self._model
-        est = mdl.est.views(out[mdl.out.slice("est")])
         if status == BUSHING_OUT_OF_RANGE:
             f = out[mdl.out.slice("f")]
             return BushingOutOfRange(mdl.law.bushing_names[mdl.law.failed_bushing(f)],
                                      status, time)
-        if status == COINCIDENT_CONTACTS:
-            return coincident_contacts_error(est["p_NO"] + est["r"])
-        if status == SINGULAR_GRASP:
-            return ValueError(MESSAGES[status])
-        return control_error(status, GraspEstimate.wrap(out[mdl.out.slice("est")], mdl.est))
+        est = GraspEstimate.wrap(out[mdl.out.slice("est")], mdl.est)
+        return status_error(status, est.r, est.p_NO + est.r)
 
     def _update(self, context, discrete_state):
         sq = self._model.squeeze.views(self._tick.Eval(context)[self._model.out.slice("squeeze")])

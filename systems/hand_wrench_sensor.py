@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from systems.closed_chain import num_constraints, stack_contacts
+from systems.closed_chain import hand_flags, num_constraints, stack_contacts
 from systems.faults import check_finite
 from systems.multibody import check_backend
 from systems.multibody.bushing_law import (
@@ -99,7 +99,7 @@ class HandWrenchSensor(LeafSystem):
         self._noisy = self._noise.enabled
         self._period = period_s
         self._m = num_constraints(self._types)
-        self._hands = np.array([t == "hand" for t in self._types])
+        self._hands = hand_flags(self._types)
         self.bushing_names = tuple(bushing_name(i, b) for i, b in enumerate(self._bushings))
         self.bushing_law = (CompiledBushingLaw.from_world(plant, self._bushings, robot_plant,
                                                           self._hands)

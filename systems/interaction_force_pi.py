@@ -50,11 +50,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.closed_chain import (
-    coincident_contacts_error,
     contact_pairs,
     hand_flags,
     num_constraints,
     stack_contacts,
+    status_error,
 )
 from systems.math.squeeze import (
     integral_step,
@@ -64,7 +64,7 @@ from systems.math.squeeze import (
     squeeze_command,
 )
 from systems.math.layout import SQUEEZE_COMMAND, BoundLayout
-from systems.math.status import MESSAGES, OK, SINGULAR_GRASP
+from systems.math.status import OK
 from systems.signals import GraspEstimate
 
 
@@ -97,6 +97,18 @@ class SqueezeParams:
     period_s: float
     integral_limit: float
 
+    @property
+    def integrates(self) -> bool:
+        """Whether the command reads the integral state (integral gains, or targets or
+        integral gains on the other internal components): only then is it updated."""
+        return self.k_I != 0 or (self.internal and not self.projector_only)
+
+    @property
+    def num_integral_states(self) -> int:
+        """Size of the integral state: the squeeze pairs, then the other internal
+        components when the internal-wrench PI is on. It starts at zero."""
+        return self.target.shape[0] + (self.other_target.shape[0] if self.internal else 0)
+
     @functools.cached_property
     def command_layout(self) -> BoundLayout:
         n_other = self.other_target.shape[0] if self.internal and not self.projector_only \
@@ -112,10 +124,8 @@ class SqueezeParams:
             status = internal_wrench_command(
                 f, est.buffer, est.layout.offsets, self.hand, self.row_P, self.row_I,
                 self.other_target, z, self.projector_only, out, layout.offsets)
-        if status == SINGULAR_GRASP:
-            raise ValueError(MESSAGES[status])
         if status != OK:
-            raise coincident_contacts_error(est.p_NO + est.r)
+            raise status_error(status, est.r, est.p_NO + est.r)
 
     def command(self, f, est: GraspEstimate, z):
         """(f_ij, a_rel (n, 3), alpha_rel (n, 3), c) of one sample."""
@@ -191,19 +201,17 @@ class InteractionForcePI(LeafSystem):
         self._n_other = max(m - 6 - n_pairs, 0)
         self.params = squeeze_params(self._types, target_N, k_P, k_I, integral_limit_N_s,
                                      period_s, internal)
-        self._declare_ports(n_pairs, m)
+        self._declare_ports(m)
 
-    def _declare_ports(self, n_pairs, m):
+    def _declare_ports(self, m):
         p = self.params
-        n = len(self._types)
         self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured", m)
         self.grasp_estimate_input = self.DeclareAbstractInputPort(
             "grasp_estimate", AbstractValue.Make(GraspEstimate.empty(self._types)))
-        self._integral = self.DeclareDiscreteState(self.num_integral_states)
+        self._integral = self.DeclareDiscreteState(p.num_integral_states)
         # Without integral gains the command does not read the integral: then it is not
         # integrated, which saves a discrete update and a recomputation every tick.
-        self._reads_integral = p.k_I != 0 or (p.internal and not p.projector_only)
-        if self._reads_integral:
+        if p.integrates:
             self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
         # f_ij, a_rel, alpha_rel, c of this sample (layout.SQUEEZE_COMMAND): one cache
         # entry for every output.
@@ -212,7 +220,7 @@ class InteractionForcePI(LeafSystem):
             "interaction forces (15) and relative accelerations",
             ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._compute),
             {self.hand_wrench_input.ticket(), self.grasp_estimate_input.ticket()}
-            | ({self.xd_ticket()} if self._reads_integral else set()))
+            | ({self.xd_ticket()} if p.integrates else set()))
         deps = {self._command.ticket()}
 
         def port(name, field):
@@ -235,7 +243,7 @@ class InteractionForcePI(LeafSystem):
     @property
     def integrates(self) -> bool:
         """Whether the integral state is updated (only with integral gains)."""
-        return self._reads_integral
+        return self.params.integrates
 
     @property
     def pairs(self):
@@ -247,9 +255,8 @@ class InteractionForcePI(LeafSystem):
 
     @property
     def num_integral_states(self) -> int:
-        """Size of the integral state (squeeze pairs, then the other components when the
-        internal-wrench PI is on); it starts at zero."""
-        return self.params.target.shape[0] + (self._n_other if self.params.internal else 0)
+        """Size of the integral state (SqueezeParams.num_integral_states)."""
+        return self.params.num_integral_states
 
     def _compute(self, context, value):
         out = np.empty(self._layout.size)
@@ -268,7 +275,7 @@ class InteractionForcePI(LeafSystem):
         f_all = np.ascontiguousarray(f_all, float)
         _, u, status = interaction_forces(f_all, p, self.params.hand)
         if status != OK:
-            raise coincident_contacts_error(p)
+            raise status_error(status, est.r, p)
         return internal_other_coordinates(np.ascontiguousarray(est.G), u, self.params.hand,
                                           f_all)
 

@@ -5,13 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from systems.math.grasp import contact_rows
+from systems.closed_chain import num_constraints
 from systems.math.layout import ARM_KINEMATICS, GRASP_ESTIMATE, LayoutData
 from systems.math.so3 import rotation_to_quaternion
-
-
-def _constraint_rows(contact_types) -> int:
-    return contact_rows(np.array([t == "hand" for t in contact_types], dtype=np.bool_))[1]
 
 
 class ArmKinematicsData(LayoutData):
@@ -30,7 +26,7 @@ class ArmKinematicsData(LayoutData):
 
     @classmethod
     def empty(cls, contact_types, nv: int) -> "ArmKinematicsData":
-        bound = ARM_KINEMATICS.bind(n=len(contact_types), m=_constraint_rows(contact_types),
+        bound = ARM_KINEMATICS.bind(n=len(contact_types), m=num_constraints(contact_types),
                                     nv=nv)
         return cls.wrap(bound.new(), bound)
 
@@ -57,7 +53,7 @@ class GraspEstimate(LayoutData):
 
     @classmethod
     def empty(cls, contact_types) -> "GraspEstimate":
-        bound = GRASP_ESTIMATE.bind(n=len(contact_types), m=_constraint_rows(contact_types))
+        bound = GRASP_ESTIMATE.bind(n=len(contact_types), m=num_constraints(contact_types))
         est = cls.wrap(bound.new(), bound)
         est.R_NO[:] = np.eye(3)
         est.quaternion[0] = 1.0

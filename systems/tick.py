@@ -19,10 +19,7 @@ TickModel.pack builds them from the same parameter objects the modular systems u
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numba
-import numpy as np
 
 from systems.math import layout as L
 from systems.math.estimation import estimate_external_wrench, estimate_grasp

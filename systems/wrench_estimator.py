@@ -47,6 +47,11 @@ class WrenchEstimator(LeafSystem):
             prerequisites_of_calc={self.hand_wrench_input.ticket(),
                                    self.grasp_estimate_input.ticket()})
 
+    @property
+    def object_mass_kg(self) -> float:
+        """The object mass this estimator believes (the m of eq. 18)."""
+        return self._mass
+
     def estimate(self, est: GraspEstimate, f) -> np.ndarray:
         """F of (18) for one sample."""
         F = np.empty(6)

@@ -2,8 +2,8 @@
 
 Compiled code cannot raise a descriptive exception, so a function that meets an input it
 cannot use returns one of these codes and the Python caller raises the matching exception, whose
-message names the bad value (`MESSAGES`; `closed_chain.closed_chain_error`,
-`closed_chain_impedance_controller.control_error`). Free of numba so that error helpers sit at the bottom of the
+message names the bad value (`MESSAGES`; the one mapping is
+`closed_chain.status_error`). Free of numba so that error helpers sit at the bottom of the
 import graph.
 """
 
