@@ -64,6 +64,22 @@ def impedance_gains(scenario: Scenario, joint_names) -> ImpedanceGains:
         B_j=joint_diag(g.B_j, g.B_j_all), K_j=joint_diag(g.K_j), M_j=M_j)
 
 
+def torque_limits(scenario: Scenario, joint_names):
+    """The per-joint torque limit vector (N m) of `torque_limit_N_m` (all joints) and
+    `torque_limits_N_m` (per joint; the smaller applies), or None when neither is set."""
+    if scenario.torque_limit_N_m is None and not scenario.torque_limits_N_m:
+        return None
+    limit = np.full(len(joint_names), np.inf if scenario.torque_limit_N_m is None
+                    else float(scenario.torque_limit_N_m))
+    for name, value in scenario.torque_limits_N_m.items():
+        if name not in joint_names:
+            raise ValueError(f"unknown joint {name!r} in torque_limits_N_m; the robot has "
+                             f"joints {joint_names}")
+        i = joint_names.index(name)
+        limit[i] = min(limit[i], float(value))
+    return limit
+
+
 def _named(name, system):
     system.set_name(name)
     return system
@@ -110,9 +126,9 @@ def make_controller_systems(scenario: Scenario, world: WorldHandles,
         period, scenario.internal_wrench))
     task = task_selection(scenario.task, scenario.selection_matrix or None)
     controller = _named("controller", ClosedChainImpedanceController(
-        scenario.grasp, task, impedance_gains(scenario, joint_names), len(joint_names),
+        types, task, impedance_gains(scenario, joint_names), len(joint_names),
         scenario.annihilator, scenario.projector, scenario.primary_damping,
-        scenario.torque_limit_N_m))
+        torque_limits(scenario, joint_names)))
     return dict(arm_kinematics=kin, hand_wrench_sensor=sensor, estimator=estimator,
                 wrench_estimator=wrench_est, interaction_force_pi=pi, controller=controller)
 
@@ -121,7 +137,7 @@ def add_measured_arm_state(builder, scenario: Scenario, world: WorldHandles, nq:
                            systems: dict) -> OutputPort:
     """The arm state the controller reads: the plant's, or through a JointStateSensor that
     adds velocity noise when the scenario asks for it."""
-    robot_state = world.plant.get_state_output_port(world.robot)
+    robot_state = world.robot_state_output
     noise = scenario.sensor_noise
     if noise.joint_velocity_std_rad_per_s <= 0:
         return robot_state
@@ -187,9 +203,9 @@ def control_stack_config(scenario: Scenario, world: WorldHandles,
         gravity=np.ascontiguousarray(GRAVITY, float),
         squeeze=squeeze_params(types, scenario.interaction_force_target_N, g.k_P, g.k_I,
                                g.integral_limit_N_s, period, scenario.internal_wrench),
-        control=control_params(scenario.grasp, task, impedance_gains(scenario, joint_names),
+        control=control_params(types, task, impedance_gains(scenario, joint_names),
                                len(joint_names), scenario.annihilator, scenario.projector,
-                               scenario.primary_damping, scenario.torque_limit_N_m),
+                               scenario.primary_damping, torque_limits(scenario, joint_names)),
         period_s=period, noise=scenario.sensor_noise, bushing_backend=scenario.bushing_model,
         kinematics_backend=scenario.kinematics)
 

@@ -52,14 +52,13 @@ from diagrams.controller import (
 from diagrams.plant import (
     WorldHandles,
     add_plant,
-    grasp_model,
-    joint_position_vector,
+    controller_joint_names,
+    joint_positions,
     make_controller_plant,
     object_grasp_model,
-    robot_joint_names,
     set_initial_state,
 )
-from diagrams.scenario import Scenario
+from diagrams.scenario import Scenario, robot_of
 import systems
 from systems.external_wrench_source import ExternalWrenchSource
 
@@ -198,13 +197,15 @@ class _SlicedLog:
 def _add_world(builder, scenario: Scenario):
     """The simulated plant (named "plant"), the controller's arm-only plant and the robot's
     joint names."""
-    grasp = grasp_model(scenario.grasp)
-    world = add_plant(builder, grasp, scenario.bushing, scenario.plant)
+    description = robot_of(scenario)
+    world = add_plant(builder, description, scenario.bushing, scenario.plant)
     world.plant.set_name("plant")
-    controller_plant = make_controller_plant(grasp)
-    robot = controller_plant.GetModelInstanceByName(
-        world.plant.GetModelInstanceName(world.robot))
-    return world, controller_plant, robot_joint_names(controller_plant, robot)
+    controller_plant = make_controller_plant(description)
+    names = controller_joint_names(controller_plant, description)
+    if names != world.joint_names:  # the same files and code build both
+        raise RuntimeError(f"controller plant joints {names} != the world's "
+                           f"{world.joint_names}")
+    return world, controller_plant, names
 
 
 def _step_source(builder, name, before, after, t_step):
@@ -218,16 +219,14 @@ def _step_source(builder, name, before, after, t_step):
 
 def _joint_targets(scenario: Scenario, world: WorldHandles, controller_plant, joint_names):
     """(q0, q*): the initial joint positions and the targets that step in (rad)."""
-    robot = controller_plant.GetModelInstanceByName(
-        world.plant.GetModelInstanceName(world.robot))
-    q0 = joint_position_vector(controller_plant, robot,
-                               scenario.initial_state.joint_positions_deg)
+    q0 = joint_positions(joint_names, world.joints, scenario.initial_state.joint_positions_deg,
+                         "initial_state.joint_positions_deg")
     q_target = q0.copy()
-    for name, deg in scenario.joint_targets_deg.items():
-        if name not in joint_names:
-            raise ValueError(f"unknown joint {name!r} in joint_targets_deg; "
-                             f"the robot has joints {joint_names}")
-        q_target[joint_names.index(name)] = np.deg2rad(deg)
+    steps = joint_positions(joint_names, world.joints, scenario.joint_targets_deg,
+                            "joint_targets_deg")
+    for name in scenario.joint_targets_deg:
+        i = joint_names.index(name)
+        q_target[i] = steps[i]
     return q0, q_target
 
 
@@ -279,7 +278,7 @@ def _connect_torque(builder, scenario: Scenario, world: WorldHandles, torque: Ou
         builder.Connect(torque, zoh.get_input_port())
         systems["torque_zero_order_hold"] = zoh
         torque = zoh.get_output_port()
-    builder.Connect(torque, world.plant.get_actuation_input_port(world.robot))
+    builder.Connect(torque, world.robot_actuation_input)
 
 
 def _add_external_wrench(builder, scenario: Scenario, world: WorldHandles, systems: dict):
@@ -298,7 +297,7 @@ def _add_external_wrench(builder, scenario: Scenario, world: WorldHandles, syste
 def _logged_ports(world: WorldHandles, joint_ref, object_ref, stack: Stack) -> dict:
     """log.npz key -> the OutputPort whose value is logged under it."""
     plant = world.plant
-    ports = {"arm_state": plant.get_state_output_port(world.robot),
+    ports = {"arm_state": world.robot_state_output,
              "joint_position_desired": joint_ref.get_output_port() if joint_ref else None,
              "object_state_true": plant.get_state_output_port(world.object_instance),
              "object_pose_desired": object_ref.get_output_port() if object_ref else None}

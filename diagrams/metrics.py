@@ -121,7 +121,7 @@ def _empty_summary(exp: Experiment, wall_s: float, reason: str) -> dict:
     nan = float("nan")
     pi = exp.systems["interaction_force_pi"]
     n_pairs = len(pi.pairs)
-    return {"scenario": "", "task": sc.task, "grasp": sc.grasp,
+    return {"scenario": "", "task": sc.task, "grasp": exp.world.grasp.name,
             "contact_types": list(exp.world.grasp.contact_types),
             "joint_names": list(exp.joint_names), "sim_time_s": 0.0,
             "wall_time_s": wall_s, "joints_final_deg": {}, "joint_targets_deg": {},
@@ -169,7 +169,7 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
         "scenario": "",
         "description": sc.description,
         "task": sc.task,
-        "grasp": sc.grasp,
+        "grasp": exp.world.grasp.name,
         "contact_types": list(exp.world.grasp.contact_types),
         "joint_names": list(names),
         "projector": sc.projector,

@@ -20,6 +20,17 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.tree import LinearBushingRollPitchYaw
+from pydrake.systems.primitives import MatrixGain
+
+from diagrams.robot import (
+    SHIPPED,
+    BuiltRobot,
+    RobotDescription,
+    add_robot_models,
+    driven_joints,
+    joint_label,
+    shipped_description,
+)
 
 # The SDFormat files: the package `models` (package data of an installed copy, the folder
 # models/ of a checkout), found through the import system, not relative to this file.
@@ -40,7 +51,10 @@ class BushingParams:
 
 @dataclass(frozen=True)
 class GraspModel:
-    """Which model files make the robot and the object, and which frames the bushings join."""
+    """The grasp as the plants hold it: the contact frames' names on the robot (unique in
+    the controller's plant), the object's contact frames, the contact types, and the
+    object's model instance and body names. Built from a RobotDescription
+    (diagrams/robot.py) by `grasp_of`; TWO_HANDS and THREE_FINGERS are the shipped ones."""
 
     name: str
     robot_file: str
@@ -49,37 +63,60 @@ class GraspModel:
     object_contact_frames: tuple[str, ...]
     contact_types: tuple[str, ...]
     object_body: str = "object"
+    object_model: str = ""  # the object's model instance name ("" : found by body name)
 
 
-TWO_HANDS = GraspModel(
-    name="two_hands",
-    robot_file="humanoid_two_arm.sdf",
-    object_file="object_bar.sdf",
-    robot_contact_frames=("right_contact", "left_contact"),
-    object_contact_frames=("contact_1", "contact_2"),
-    contact_types=("hand", "hand"),
-)
-THREE_FINGERS = GraspModel(
-    name="three_fingers",
-    robot_file="three_finger_hand.sdf",
-    object_file="object_sphere.sdf",
-    robot_contact_frames=("f1_tip", "f2_tip", "f3_tip"),
-    object_contact_frames=("contact_1", "contact_2", "contact_3"),
-    contact_types=("finger", "finger", "finger"),
-)
+def _grasp_of(description: RobotDescription, built: BuiltRobot, plant) -> GraspModel:
+    obj_name = (plant.GetModelInstanceName(built.object_instance)
+                if built.object_instance is not None else "")
+    return GraspModel(
+        name=description.name or "robot", robot_file=description.models[0].file,
+        object_file=description.object.file,
+        robot_contact_frames=tuple(f.name() for f in built.contact_frames),
+        object_contact_frames=tuple(c.object_frame for c in description.contacts),
+        contact_types=description.contact_types, object_body=description.object.body,
+        object_model=obj_name)
+
+
+def _shipped_grasp(name: str) -> GraspModel:
+    d = SHIPPED[name]
+    return GraspModel(
+        name=name, robot_file=d.models[0].file, object_file=d.object.file,
+        robot_contact_frames=tuple(c.frame for c in d.contacts),
+        object_contact_frames=tuple(c.object_frame for c in d.contacts),
+        contact_types=d.contact_types, object_body=d.object.body)
+
+
+TWO_HANDS = _shipped_grasp("two_hands")
+THREE_FINGERS = _shipped_grasp("three_fingers")
 GRASP_MODELS = {TWO_HANDS.name: TWO_HANDS, THREE_FINGERS.name: THREE_FINGERS}
 
 
 def grasp_model(name: str) -> GraspModel:
-    """The GraspModel of a scenario's `grasp` name (`two_hands` or `three_fingers`)."""
+    """The GraspModel of a shipped `grasp` name (`two_hands` or `three_fingers`)."""
     if name not in GRASP_MODELS:
         raise ValueError(f"unknown grasp {name!r}; expected one of {sorted(GRASP_MODELS)}")
     return GRASP_MODELS[name]
 
 
+def _description(robot) -> RobotDescription:
+    """A RobotDescription from a description, a shipped grasp name or a GraspModel."""
+    if isinstance(robot, RobotDescription):
+        return robot
+    if isinstance(robot, GraspModel):
+        return shipped_description(robot.name)
+    return shipped_description(robot)
+
+
 @dataclass
 class WorldHandles:
-    """What the rest of the diagram needs to know about the simulated world."""
+    """What the rest of the diagram needs to know about the simulated world.
+
+    robot: the first (often the only) robot model instance; robot_instances: all of them.
+    joint_names: the driven joints in the controller's order. robot_state_output: the
+    robot's state [q; v] in that order (the plant's instance port when its order already
+    is that, else a selection MatrixGain "robot_state_selector");
+    robot_actuation_input: where the controller's torque (that order) goes."""
 
     plant: MultibodyPlant
     scene_graph: object
@@ -88,71 +125,127 @@ class WorldHandles:
     object_instance: object
     object_body: object
     bushings: list
+    description: RobotDescription | None = None
+    robot_instances: list = field(default_factory=list)
+    joint_names: list = field(default_factory=list)
+    joints: list = field(default_factory=list)  # the driven Joints of `plant`, same order
+    robot_state_output: object = None
+    robot_actuation_input: object = None
 
 
-def _add_models(plant: MultibodyPlant, grasp: GraspModel, with_object: bool):
-    parser = Parser(plant)
-    robot = parser.AddModels(str(MODELS / grasp.robot_file))[0]
-    obj = parser.AddModels(str(MODELS / grasp.object_file))[0] if with_object else None
-    return robot, obj
+def _build(plant: MultibodyPlant, description: RobotDescription, with_object: bool):
+    built = add_robot_models(plant, description, with_object)
+    plant.mutable_gravity_field().set_gravity_vector(GRAVITY)
+    return built
 
 
-def add_plant(builder, grasp: GraspModel = TWO_HANDS, bushing: BushingParams | None = None,
+def add_plant(builder, grasp=TWO_HANDS, bushing: BushingParams | None = None,
               plant_config: MultibodyPlantConfig | None = None) -> WorldHandles:
-    """Adds the arms, the free object and one bushing per contact to `builder`."""
+    """Adds the robot, the free object and one bushing per contact to `builder`. `grasp`:
+    a RobotDescription, a shipped grasp name or GraspModel."""
+    description = _description(grasp)
     bushing = bushing or BushingParams()
     plant_config = plant_config or MultibodyPlantConfig(time_step=5e-4)
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-    robot, obj = _add_models(plant, grasp, with_object=True)
-    plant.mutable_gravity_field().set_gravity_vector(GRAVITY)
+    built = _build(plant, description, with_object=True)
     bushings = []
-    for frame_a, frame_c, kind in zip(grasp.robot_contact_frames, grasp.object_contact_frames,
-                                      grasp.contact_types):
+    for frame_a, frame_c, kind in zip(built.contact_frames, built.object_contact_frames,
+                                      description.contact_types):
         torque_k = np.asarray(bushing.torque_stiffness_N_m_per_rad, float)
         torque_d = np.asarray(bushing.torque_damping_N_m_s_per_rad, float)
         if kind == "finger":
             torque_k, torque_d = np.zeros(3), np.zeros(3)
         bushings.append(plant.AddForceElement(LinearBushingRollPitchYaw(
-            plant.GetFrameByName(frame_a, robot),
-            plant.GetFrameByName(frame_c, obj),
-            torque_k, torque_d,
+            frame_a, frame_c, torque_k, torque_d,
             np.asarray(bushing.force_stiffness_N_per_m, float),
             np.asarray(bushing.force_damping_N_s_per_m, float),
         )))
     plant.Finalize()
-    return WorldHandles(plant, scene_graph, grasp, robot, obj,
-                        plant.GetBodyByName(grasp.object_body, obj), bushings)
+    named = driven_joints(plant, built)
+    world = WorldHandles(plant, scene_graph, _grasp_of(description, built, plant),
+                         built.instances[0], built.object_instance, built.object_body,
+                         bushings, description, list(built.instances),
+                         [n for n, _ in named], [j for _, j in named])
+    world.robot_state_output, world.robot_actuation_input = _robot_ports(builder, world)
+    return world
+
+
+def _robot_ports(builder, world: WorldHandles):
+    """(the robot state output in the controller's joint order, the actuation input that
+    takes the controller's torque): the plant's own instance ports when one instance's
+    order is already the controller's, else selection MatrixGains."""
+    plant, joints = world.plant, world.joints
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    n = len(joints)
+    actuators = [plant.get_joint_actuator(a) for a in plant.GetJointActuatorIndices()]
+    act_of = {a.joint().index(): a for a in actuators}
+    if len(world.robot_instances) == 1:
+        inst = world.robot_instances[0]
+        own = sorted((plant.get_joint(j) for j in plant.GetJointIndices(inst)
+                      if plant.get_joint(j).num_velocities() > 0),
+                     key=lambda j: j.position_start())
+        inst_actuators = [a for a in actuators if a.model_instance() == inst]
+        if ([j.index() for j in own] == [j.index() for j in joints]
+                and [a.joint().index() for a in inst_actuators] == [j.index() for j in joints]):
+            return plant.get_state_output_port(inst), plant.get_actuation_input_port(inst)
+    S = np.zeros((2 * n, nq + nv))
+    for i, j in enumerate(joints):
+        S[i, j.position_start()] = 1.0
+        S[n + i, nq + j.velocity_start()] = 1.0
+    A = np.zeros((len(actuators), n))
+    for i, j in enumerate(joints):
+        A[actuators.index(act_of[j.index()]), i] = 1.0
+    state = builder.AddNamedSystem("robot_state_selector", MatrixGain(S))
+    builder.Connect(plant.get_state_output_port(), state.get_input_port())
+    torque = builder.AddNamedSystem("robot_torque_to_actuation", MatrixGain(A))
+    builder.Connect(torque.get_output_port(), plant.get_actuation_input_port())
+    return state.get_output_port(), torque.get_input_port()
 
 
 def object_grasp_model(plant: MultibodyPlant, grasp: GraspModel, context=None):
     """(p_OC, R_OC): the object's contact frames in its body frame, from the object model.
     This is the controller's model of where it holds the object."""
     context = context or plant.CreateDefaultContext()
-    body = plant.GetBodyByName(grasp.object_body)
+    if grasp.object_model:
+        obj = plant.GetModelInstanceByName(grasp.object_model)
+        body = plant.GetBodyByName(grasp.object_body, obj)
+        frames = [plant.GetFrameByName(n, obj) for n in grasp.object_contact_frames]
+    else:
+        body = plant.GetBodyByName(grasp.object_body)
+        frames = [plant.GetFrameByName(n) for n in grasp.object_contact_frames]
     p, R = [], []
-    for name in grasp.object_contact_frames:
-        X_BC = plant.GetFrameByName(name).CalcPose(context, body.body_frame())
+    for frame in frames:
+        X_BC = frame.CalcPose(context, body.body_frame())
         p.append(X_BC.translation())
         R.append(X_BC.rotation().matrix())
     return np.array(p), np.array(R)
 
 
-def object_model_mass(grasp_name: str) -> float:
-    """The object's mass in its model file (kg)."""
-    model = grasp_model(grasp_name)
+def object_model_mass(grasp) -> float:
+    """The object's mass in its model file (kg); `grasp` as for add_plant."""
+    description = _description(grasp)
     plant = MultibodyPlant(0.0)
-    Parser(plant).AddModels(str(MODELS / model.object_file))
-    plant.Finalize()
-    return plant.GetBodyByName(model.object_body).default_mass()
+    built = add_robot_models(plant, description, with_object=True)
+    return built.object_body.default_mass()
 
 
-def make_controller_plant(grasp: GraspModel = TWO_HANDS) -> MultibodyPlant:
-    """The controller's own model: the robot alone (no object), continuous, same files."""
+def make_controller_plant(grasp=TWO_HANDS) -> MultibodyPlant:
+    """The controller's own model: the robot alone (no object), continuous, same files,
+    the same joints locked; `grasp` as for add_plant."""
     plant = MultibodyPlant(0.0)
-    _add_models(plant, grasp, with_object=False)
-    plant.mutable_gravity_field().set_gravity_vector(GRAVITY)
+    _build(plant, _description(grasp), with_object=False)
     plant.Finalize()
     return plant
+
+
+def controller_joint_names(controller_plant: MultibodyPlant, grasp=TWO_HANDS) -> list[str]:
+    """The driven joints' names in the controller plant's position order (scoped
+    ``model::joint`` when the robot has several models)."""
+    scoped = len(_description(grasp).models) > 1
+    joints = sorted((controller_plant.get_joint(j) for j in controller_plant.GetJointIndices()
+                     if controller_plant.get_joint(j).num_velocities() > 0),
+                    key=lambda j: j.position_start())
+    return [joint_label(controller_plant, j, scoped) for j in joints]
 
 
 @dataclass
@@ -197,13 +290,32 @@ def object_pose(initial: InitialState) -> RigidTransform:
     )
 
 
+def joint_positions(joint_names, joints, values_deg: dict, field="joint_positions_deg"):
+    """The position vector (rad; m for a prismatic joint) of `joints` (named `joint_names`)
+    with the named ones set from `values_deg` (deg; m for a prismatic joint), the rest 0."""
+    q = np.zeros(len(joint_names))
+    for name, value in values_deg.items():
+        if name not in joint_names:
+            raise ValueError(f"unknown joint {name!r} in {field}; the robot has joints "
+                             f"{list(joint_names)}")
+        i = list(joint_names).index(name)
+        q[i] = value if joints[i].type_name() == "prismatic" else np.deg2rad(value)
+    return q
+
+
 def set_initial_state(world: WorldHandles, plant_context, initial: InitialState | None = None):
-    """Sets the arms' joints and the object's pose in the plant's context (zero velocity)."""
+    """Sets the robot's joints and the object's pose in the plant's context (zero
+    velocity)."""
     initial = initial or InitialState()
     plant = world.plant
-    q_robot = joint_position_vector(plant, world.robot, initial.joint_positions_deg)
-    plant.SetPositions(plant_context, world.robot, q_robot)
-    plant.SetVelocities(plant_context, world.robot, np.zeros_like(q_robot))
+    q_robot = joint_positions(world.joint_names, world.joints, initial.joint_positions_deg,
+                              "initial_state.joint_positions_deg")
+    q, v = plant.GetPositions(plant_context), plant.GetVelocities(plant_context)
+    for joint, value in zip(world.joints, q_robot):
+        q[joint.position_start()] = value
+        v[joint.velocity_start()] = 0.0
+    plant.SetPositions(plant_context, q)
+    plant.SetVelocities(plant_context, v)
     X_WO = object_pose(initial)
     if initial.preload_weight:
         mass = world.object_body.get_mass(plant_context)

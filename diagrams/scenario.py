@@ -18,6 +18,7 @@ from pydrake.common.yaml import yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from diagrams.plant import BushingParams, InitialState
+from diagrams.robot import RobotDescription, shipped_description
 from systems.hand_wrench_sensor import SensorNoise
 from systems.interaction_force_pi import InternalWrenchGains
 
@@ -95,6 +96,8 @@ class Scenario:
 
     description: str = "Section VII: two-hand grasp, position-only task, q1 -> 30, q9 -> -10"
     grasp: str = "two_hands"
+    # The robot and the object (diagrams/robot.py); None: the shipped description of `grasp`.
+    robot: Optional[RobotDescription] = None
     task: str = "position_only"
     selection_matrix: list[list[float]] = field(default_factory=list)  # task: custom
     annihilator: str = "explicit"
@@ -119,6 +122,9 @@ class Scenario:
     object_mass_kg: Optional[float] = None  # true mass; None: the model file's (2 kg)
     controller_object_mass_kg: Optional[float] = None  # believed mass; None: true mass
     torque_limit_N_m: Optional[float] = None
+    # Per-joint torque limits (N m; N for a prismatic joint), beside torque_limit_N_m (the
+    # smaller one applies).
+    torque_limits_N_m: dict[str, float] = field(default_factory=dict)
     output: OutputOptions = field(default_factory=OutputOptions)
     # "modular": one system per equation (the reference); "fused": the same computations
     # in one ControlStack system (faster; systems/control_stack.py).
@@ -134,6 +140,11 @@ class Scenario:
     def controller_period_s(self) -> float:
         """The controller's sampling period, 1 / controller_rate_hz (s)."""
         return 1.0 / self.controller_rate_hz
+
+
+def robot_of(sc: Scenario) -> RobotDescription:
+    """The scenario's robot: its `robot` description, else the shipped one of `grasp`."""
+    return sc.robot if sc.robot is not None else shipped_description(sc.grasp)
 
 
 def load_scenario_text(text: str, name: str | None = None) -> Scenario:

@@ -26,7 +26,7 @@ from diagrams.files import atomic_path, write_text_atomic
 from diagrams.metrics import settling_time
 from diagrams.plant import object_model_mass
 from diagrams.run import simulate
-from diagrams.scenario import ExternalWrench, load_scenario_text
+from diagrams.scenario import ExternalWrench, load_scenario_text, robot_of
 
 PUSH_START_S = 1.0
 PUSH_DURATION_S = 1.0
@@ -71,7 +71,8 @@ def apply_variant(scenario, v: dict, nominal_mass: float):
 def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration: float):
     """One run (executed on a Dask worker): returns its result row."""
     sc = load_scenario_text(scenario_yaml, scenario_name)
-    nominal = sc.object_mass_kg if sc.object_mass_kg is not None else object_model_mass(sc.grasp)
+    nominal = (sc.object_mass_kg if sc.object_mass_kg is not None
+               else object_model_mass(robot_of(sc)))
     apply_variant(sc, v, nominal_mass=nominal)
     result = simulate(sc, name=f"sweep_{v['index']:04d}", duration_s=duration, progress=False)
     s = result.summary

@@ -12,20 +12,29 @@ import typing
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_load_file, yaml_load_typed
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex
 
-from diagrams import plant as world_models
 from diagrams.options import STRING_OPTIONS, describe_choices
 from diagrams.plant import (
-    GRASP_MODELS,
-    grasp_model,
+    controller_joint_names,
+    joint_positions,
     make_controller_plant,
-    object_grasp_model,
-    robot_joint_names,
+    object_pose,
 )
-from diagrams.scenario import Scenario, load_scenario, scenario_names, shipped_scenario_files
+from diagrams.robot import (
+    SHIPPED,
+    RobotDescription,
+    RobotDescriptionError,
+    add_robot_models,
+    driven_joints,
+)
+from diagrams.scenario import (
+    Scenario,
+    load_scenario,
+    robot_of,
+    scenario_names,
+    shipped_scenario_files,
+)
 from systems.closed_chain import (
     FINGER,
     TASK_TYPES,
@@ -44,15 +53,51 @@ class ScenarioError(ValueError):
 
 _JOINT_NAMES = {}
 
+# How far a hand's contact frame may be from the object's contact frame in the initial
+# state: the bushings start nearly unstretched (a gap of 1 mm is 10 N at the default
+# stiffness).
+CONTACT_GAP_M, CONTACT_GAP_DEG = 1e-3, 1.0
 
-def joint_names_of(grasp: str):
-    """The robot's joint names for a grasp (cached)."""
-    if grasp not in _JOINT_NAMES:
-        plant = make_controller_plant(grasp_model(grasp))
-        robot = [ModelInstanceIndex(i) for i in range(plant.num_model_instances())
-                 if plant.num_positions(ModelInstanceIndex(i)) > 0][0]
-        _JOINT_NAMES[grasp] = robot_joint_names(plant, robot)
-    return _JOINT_NAMES[grasp]
+
+def joint_names_of(robot) -> list[str]:
+    """The robot's driven joint names (controller order) of a RobotDescription or a shipped
+    grasp name (cached); RobotDescriptionError for a description that does not build."""
+    description = robot if isinstance(robot, RobotDescription) else SHIPPED.get(robot)
+    if description is None:
+        raise ValueError(f"unknown grasp {robot!r}; expected one of {sorted(SHIPPED)}")
+    key = repr(description)
+    if key not in _JOINT_NAMES:
+        plant = make_controller_plant(description)
+        _JOINT_NAMES[key] = controller_joint_names(plant, description)
+    return _JOINT_NAMES[key]
+
+
+def _bare_world(description: RobotDescription):
+    """(plant, BuiltRobot, context): the robot and the object in a plant without geometry
+    or bushings, for the checks of the initial grasp."""
+    plant = MultibodyPlant(0.0)
+    built = add_robot_models(plant, description, with_object=True)
+    plant.Finalize()
+    return plant, built, plant.CreateDefaultContext()
+
+
+def initial_contact_gaps(description: RobotDescription, initial) -> list[tuple[float, float]]:
+    """[(distance m, angle deg)] between each robot contact frame and its object contact
+    frame at the initial state (joint angles and object pose, before the weight preload)."""
+    plant, built, context = _bare_world(description)
+    named = driven_joints(plant, built)
+    names, joints = [n for n, _ in named], [j for _, j in named]
+    q = plant.GetPositions(context)
+    for joint, value in zip(joints, joint_positions(names, joints, initial.joint_positions_deg)):
+        q[joint.position_start()] = value
+    plant.SetPositions(context, q)
+    plant.SetFreeBodyPose(context, built.object_body, object_pose(initial))
+    gaps = []
+    for A, C in zip(built.contact_frames, built.object_contact_frames):
+        X_AC = C.CalcPose(context, A)
+        angle = np.degrees(X_AC.rotation().ToAngleAxis().angle())
+        gaps.append((float(np.linalg.norm(X_AC.translation())), float(angle)))
+    return gaps
 
 
 class _Checker:
@@ -102,21 +147,46 @@ class _Checker:
                 self.finite(f"{field}.{joint}", v)
 
 
-def check_grasp_geometry(grasp: str):
+def check_grasp_geometry(description: RobotDescription):
     """Finger contacts must span a plane (three or more point contacts on a line cannot
     hold the object's rotation about that line, and eq. 12-13 needs r1 x r2 != 0)."""
-    model = grasp_model(grasp)
-    if model.contact_types.count(FINGER) < 3:
+    types = description.contact_types
+    if types.count(FINGER) < 3:
         return
-    plant = MultibodyPlant(0.0)
-    Parser(plant).AddModels(str(world_models.MODELS / model.object_file))  # read at call time
-    plant.Finalize()
-    p_OC, _ = object_grasp_model(plant, model)
-    fingers = p_OC[[i for i, t in enumerate(model.contact_types) if t == FINGER]]
+    plant, built, context = _bare_world(description)
+    p_OC = np.array([f.CalcPose(context, built.object_body.body_frame()).translation()
+                     for f in built.object_contact_frames])
+    fingers = p_OC[[i for i, t in enumerate(types) if t == FINGER]]
     try:
-        check_not_collinear(fingers, f"grasp {grasp!r} ({model.object_file})")
+        check_not_collinear(fingers, f"grasp {description.name or 'robot'!r} "
+                                     f"({description.object.file})")
     except ClosedChainError as e:
         raise ScenarioError(str(e)) from None
+
+
+def _check_robot(c: _Checker, sc: Scenario) -> list[str]:
+    """The robot description builds (files, joints, frames, contacts); returns the driven
+    joint names."""
+    if sc.robot is None and sc.grasp not in SHIPPED:
+        c.fail("grasp", sc.grasp, f"one of {sorted(SHIPPED)} (or a `robot` description)")
+    try:
+        names = joint_names_of(robot_of(sc))
+        check_grasp_geometry(robot_of(sc))
+    except RobotDescriptionError as e:
+        c.fail(f"robot.{e.field}", e.value, e.expected)
+    return names
+
+
+def _check_initial_grasp(c: _Checker, sc: Scenario):
+    """The hands reach the object's contact frames in the initial state."""
+    gaps = initial_contact_gaps(robot_of(sc), sc.initial_state)
+    for i, (d, angle) in enumerate(gaps):
+        if d > CONTACT_GAP_M or angle > CONTACT_GAP_DEG:
+            c.fail("initial_state", f"contact {i + 1}: {1e3 * d:.1f} mm, {angle:.1f} deg "
+                   "from the object's contact frame",
+                   f"hands on the object's contact frames (within {1e3 * CONTACT_GAP_M:g} mm "
+                   f"and {CONTACT_GAP_DEG:g} deg): change initial_state.joint_positions_deg "
+                   "or the object pose")
 
 
 def _check_options(c: _Checker, sc: Scenario):
@@ -128,9 +198,6 @@ def _check_options(c: _Checker, sc: Scenario):
 
 
 def _check_task(c: _Checker, sc: Scenario):
-    if sc.grasp not in GRASP_MODELS:
-        c.fail("grasp", sc.grasp, f"one of {sorted(GRASP_MODELS)}")
-    check_grasp_geometry(sc.grasp)
     if sc.task not in TASK_TYPES:
         c.fail("task", sc.task, f"one of {list(TASK_TYPES)}")
     if sc.task == "custom":
@@ -177,7 +244,7 @@ def _check_targets(c: _Checker, sc: Scenario, names):
     pushes and the initial state."""
     c.joints("joint_targets_deg", sc.joint_targets_deg, names, nonneg=False)
     c.positive("joint_target_time_s", sc.joint_target_time_s, allow_zero=True)
-    types = grasp_model(sc.grasp).contact_types
+    types = robot_of(sc).contact_types
     n_pairs = len(contact_pairs(len(types)))
     f_t = c.finite("interaction_force_target_N", sc.interaction_force_target_N)
     if f_t.ndim != 1 or len(f_t) not in (1, n_pairs):
@@ -219,7 +286,7 @@ def _check_timing(c: _Checker, sc: Scenario):
     c.positive("output.log_period_s", sc.output.log_period_s, allow_zero=True)
 
 
-def _check_physics(c: _Checker, sc: Scenario):
+def _check_physics(c: _Checker, sc: Scenario, names):
     """Bushings, sensor noise, masses and the torque limit."""
     b = sc.bushing
     for field in ("force_stiffness_N_per_m", "torque_stiffness_N_m_per_rad"):
@@ -247,19 +314,21 @@ def _check_physics(c: _Checker, sc: Scenario):
     for field in ("object_mass_kg", "controller_object_mass_kg", "torque_limit_N_m"):
         if getattr(sc, field) is not None:
             c.positive(field, getattr(sc, field))
+    c.joints("torque_limits_N_m", sc.torque_limits_N_m, names, allow_zero=False)
 
 
 def validate(sc: Scenario, name: str) -> Scenario:
     """Checks every field of `sc` (README "Scenario fields"); raises ScenarioError naming
     scenario `name`, the field, the bad value and what was expected; returns `sc`."""
     c = _Checker(name)
+    names = _check_robot(c, sc)
     _check_task(c, sc)
     _check_options(c, sc)
-    names = joint_names_of(sc.grasp)
     _check_gains(c, sc, names)
     _check_targets(c, sc, names)
+    _check_initial_grasp(c, sc)
     _check_timing(c, sc)
-    _check_physics(c, sc)
+    _check_physics(c, sc, names)
     return sc
 
 

@@ -30,7 +30,7 @@ def scene_bounds(exp, root_context) -> tuple[np.ndarray, np.ndarray]:
     plant = exp.world.plant
     context = plant.GetMyContextFromRoot(root_context)
     points = []
-    for instance in (exp.world.robot, exp.world.object_instance):
+    for instance in [*exp.world.robot_instances, exp.world.object_instance]:
         for index in plant.GetBodyIndices(instance):
             points.append(plant.EvalBodyPoseInWorld(context, plant.get_body(index))
                           .translation())

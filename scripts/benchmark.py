@@ -52,13 +52,12 @@ from diagrams.experiment import build_diagram  # noqa: E402
 from diagrams.files import write_text_atomic  # noqa: E402
 from diagrams.plant import (  # noqa: E402
     add_plant,
-    grasp_model,
-    joint_position_vector,
+    joint_positions,
     make_controller_plant,
     set_initial_state,
 )
 from diagrams.run import simulate  # noqa: E402
-from diagrams.scenario import load_scenario  # noqa: E402
+from diagrams.scenario import load_scenario, robot_of  # noqa: E402
 from diagrams.tick_probe import record_states, time_ticks  # noqa: E402
 
 CHECKED_KEYS = ["object_position_drift_max_m", "object_rotation_final_deg",
@@ -110,22 +109,22 @@ def _ConstantTorqueInPython(n_state, tau):
 
 
 def _plant_only(scenario, controller):
-    grasp = grasp_model(scenario.grasp)
+    grasp = robot_of(scenario)
     builder = DiagramBuilder()
     world = add_plant(builder, grasp, scenario.bushing, scenario.plant)
-    plant = world.plant
-    nq = plant.num_actuated_dofs(world.robot)
-    q0 = joint_position_vector(plant, world.robot, scenario.initial_state.joint_positions_deg)
+    nq = len(world.joint_names)
+    q0 = joint_positions(world.joint_names, world.joints,
+                         scenario.initial_state.joint_positions_deg)
     if controller is True:
         cplant = make_controller_plant(grasp)
         kp, kd = np.full(nq, 600.0), np.full(nq, 50.0)
         idc = builder.AddSystem(InverseDynamicsController(cplant, kp, np.zeros(nq), kd, False))
-        builder.Connect(plant.get_state_output_port(world.robot),
+        builder.Connect(world.robot_state_output,
                         idc.get_input_port_estimated_state())
         ref = builder.AddSystem(ConstantVectorSource(np.concatenate([q0, np.zeros(nq)])))
         builder.Connect(ref.get_output_port(), idc.get_input_port_desired_state())
         builder.Connect(idc.get_output_port_control(),
-                        plant.get_actuation_input_port(world.robot))
+                        world.robot_actuation_input)
     else:
         # Gravity-compensating constant torque at the initial posture.
         cplant = make_controller_plant(grasp)
@@ -136,10 +135,10 @@ def _plant_only(scenario, controller):
             # The same torque from a Python LeafSystem that reads the arm state: what any
             # Python controller pays for one port callback per tick, doing nothing.
             u = builder.AddSystem(_ConstantTorqueInPython(2 * nq, tau))
-            builder.Connect(plant.get_state_output_port(world.robot), u.get_input_port())
+            builder.Connect(world.robot_state_output, u.get_input_port())
         else:
             u = builder.AddSystem(ConstantVectorSource(tau))
-        builder.Connect(u.get_output_port(), plant.get_actuation_input_port(world.robot))
+        builder.Connect(u.get_output_port(), world.robot_actuation_input)
     diagram = builder.Build()
     return diagram, world, set_initial_state
 

@@ -142,30 +142,26 @@ def test_every_shipped_scenario_validates():
     assert len(load_runs(None, ["all"])) >= 6
 
 
-def test_collinear_finger_contacts_are_refused(tmp_path, capsys, monkeypatch):
-    """A three-finger object model whose contacts lie on a line cannot be grasped."""
-    import dataclasses
-
-    from diagrams import plant as plant_module
-
-    sphere = (plant_module.MODELS / "object_sphere.sdf").read_text()
+def test_collinear_finger_contacts_are_refused(tmp_path, capsys):
+    """A three-finger object model whose contacts lie on a line cannot be grasped (the
+    robot described in the scenario's `robot` field, the object from a file of its own)."""
     import re
 
+    from diagrams.plant import MODELS
+
+    sphere = (MODELS / "object_sphere.sdf").read_text()
     bad = re.sub(r'(<frame name="contact_(\d)".*?<pose relative_to="object">)[^<]*',
                  lambda m: f"{m.group(1)}{0.02 * int(m.group(2)):g} 0 0 0 0 0", sphere,
                  flags=re.S)
-    models = tmp_path / "models"
-    models.mkdir()
-    (models / "object_collinear.sdf").write_text(bad)
-    for f in ["three_finger_hand.sdf"]:
-        (models / f).write_text((plant_module.MODELS / f).read_text())
-    grasp = dataclasses.replace(plant_module.THREE_FINGERS, name="three_fingers_collinear",
-                                object_file="object_collinear.sdf")
-    monkeypatch.setattr(plant_module, "MODELS", models)
-    monkeypatch.setitem(plant_module.GRASP_MODELS, grasp.name, grasp)
+    (tmp_path / "object_collinear.sdf").write_text(bad)
     config = tmp_path / "collinear.yaml"
-    config.write_text("grasp: three_fingers_collinear\njoint_targets_deg: {}\n"
-                      "gains: {K_j: {}}\n")
+    config.write_text(
+        "robot:\n  models: [{file: three_finger_hand.sdf}]\n"
+        "  contacts: [{frame: f1_tip, type: finger, object_frame: contact_1},\n"
+        "             {frame: f2_tip, type: finger, object_frame: contact_2},\n"
+        "             {frame: f3_tip, type: finger, object_frame: contact_3}]\n"
+        f"  object: {{file: {tmp_path / 'object_collinear.sdf'}}}\n"
+        "joint_targets_deg: {}\ngains: {K_j: {}}\n")
     status, err, out = _run(tmp_path, ["--config", str(config)], capsys)
     assert status == 2, err
     assert "collinear" in err and "finger contacts 1, 2, 3" in err

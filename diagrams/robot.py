@@ -1,0 +1,339 @@
+"""The robot as a part of the scenario: which model files make it, where they are welded,
+which joints the controller drives, where each contact is, and the object it holds.
+
+A `RobotDescription` is plain data (loaded from a scenario's `robot:` field with Drake's
+YAML loader, like every other field). `add_robot_models` puts it into a MultibodyPlant,
+the simulated world's and the controller's alike, so both are built from the same files by
+the same code:
+
+- every model file is parsed (URDF, SDFormat or MJCF; `package://` paths resolved through
+  diagrams/model_files.py, which converts meshes Drake cannot load), renamed to the model's
+  `name`, and welded to the world at its base pose when `base_frame` is given;
+- every joint with degrees of freedom that is not in `driven_joints` is LOCKED: replaced by
+  a weld at its `locked_joints` position (default 0). A weld, not Drake's joint locking,
+  so that the controller's model has exactly the driven joints as its state (nq = nv = the
+  number of driven joints) and its compiled kinematics sees a fixed link;
+- a driven joint must be revolute or prismatic; one without an actuator gets one (URDF
+  files without <transmission> elements declare none);
+- each contact is a frame on a robot body: the named frame itself when the offset is zero,
+  else a FixedOffsetFrame `robot_contact_<i>` at the offset.
+
+Joint, body and frame names are the model's own; with several models they are scoped as
+Drake scopes them, ``model::name`` (e.g. ``left::panda_joint1``), and the controller's
+joint names (gains, targets, logs, figures) are those scoped names.
+
+The paper's humanoid and the three-finger hand are two such descriptions (`SHIPPED`), the
+defaults of the scenario field `grasp`.
+"""
+
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import FixedOffsetFrame
+
+from systems.closed_chain import CONTACT_SIZE
+
+SCOPE = "::"
+
+
+class RobotDescriptionError(ValueError):
+    """A robot description that cannot be built, with the field and the reason."""
+
+    def __init__(self, field: str, value, expected: str):
+        self.field, self.value, self.expected = field, value, expected
+        super().__init__(f"robot.{field} = {value!r}: {expected}")
+
+
+@dataclass
+class ModelFile:
+    """One model file of the robot and where it is welded to the world.
+
+    file: a path relative to the shipped models/ folder, an absolute path, or a
+    ``package://<package>/<path>`` URI (diagrams/model_files.py). name: the model instance
+    name ("" keeps the file's). base_frame: the model's frame welded to the world at
+    (base_position_m, base_rpy_deg) ("": the file welds the model itself)."""
+
+    file: str = ""
+    name: str = ""
+    base_frame: str = ""
+    base_position_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    base_rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclass
+class ContactPoint:
+    """One contact between the robot and the object: the robot frame (or body) `frame`
+    and the contact frame's pose in it (offset_m, rpy_deg); `type` "hand" (6-D wrench) or
+    "finger" (point contact, force only); `object_frame`, the object model's frame that
+    the contact frame is joined to by the bushing (the two coincide when the grasp is
+    at rest)."""
+
+    frame: str = ""
+    offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    type: str = "hand"
+    object_frame: str = ""
+
+
+@dataclass
+class ObjectModel:
+    """The held object: a model file with one free body `body`, which carries the
+    contacts' object frames."""
+
+    file: str = "object_bar.sdf"
+    body: str = "object"
+
+
+@dataclass
+class RobotDescription:
+    """The robot of a scenario (module docstring). driven_joints: the joints the
+    controller drives, by name ([]: every joint with degrees of freedom); locked_joints:
+    the positions of the other joints (deg for revolute, m for prismatic; default 0).
+    visual_meshes: how meshes Drake cannot load are shown (diagrams/model_files.py):
+    "decimated", "full" or "collision"."""
+
+    name: str = ""
+    models: list[ModelFile] = field(default_factory=list)
+    driven_joints: list[str] = field(default_factory=list)
+    locked_joints: dict[str, float] = field(default_factory=dict)
+    contacts: list[ContactPoint] = field(default_factory=list)
+    object: ObjectModel = field(default_factory=ObjectModel)
+    visual_meshes: str = "decimated"
+
+    @property
+    def contact_types(self) -> tuple:
+        return tuple(c.type for c in self.contacts)
+
+
+SHIPPED = {
+    "two_hands": RobotDescription(
+        name="two_hands",
+        models=[ModelFile(file="humanoid_two_arm.sdf")],
+        contacts=[ContactPoint(frame="right_contact", type="hand", object_frame="contact_1"),
+                  ContactPoint(frame="left_contact", type="hand", object_frame="contact_2")],
+        object=ObjectModel(file="object_bar.sdf")),
+    "three_fingers": RobotDescription(
+        name="three_fingers",
+        models=[ModelFile(file="three_finger_hand.sdf")],
+        contacts=[ContactPoint(frame=f"f{i}_tip", type="finger", object_frame=f"contact_{i}")
+                  for i in (1, 2, 3)],
+        object=ObjectModel(file="object_sphere.sdf")),
+}
+
+
+def shipped_description(grasp: str) -> RobotDescription:
+    """The shipped RobotDescription of a `grasp` name."""
+    if grasp not in SHIPPED:
+        raise ValueError(f"unknown grasp {grasp!r}; expected one of {sorted(SHIPPED)} "
+                         "(or a robot description in the scenario's `robot` field)")
+    return SHIPPED[grasp]
+
+
+@dataclass
+class BuiltRobot:
+    """What add_robot_models put into a plant."""
+
+    instances: list  # ModelInstanceIndex per model file, in order
+    driven: dict  # joint name (scoped with several models) -> JointIndex of a driven joint
+    contact_frames: list  # the contact Frames on the robot, one per contact
+    object_instance: object | None
+    object_body: object | None
+    object_contact_frames: list  # the object's Frames, one per contact
+
+
+def _resolve(spec: str, visual_meshes: str, where: str):
+    from diagrams import model_files
+
+    try:
+        path = model_files.resolve_model_file(spec)
+        return model_files.loadable_model_file(path, visual_meshes=visual_meshes)
+    except (ValueError, FileNotFoundError, ImportError) as e:
+        raise RobotDescriptionError(where, spec, str(e)) from None
+
+
+def _parse(plant: MultibodyPlant, spec: str, visual_meshes: str, where: str):
+    from diagrams import model_files
+
+    path = _resolve(spec, visual_meshes, where)
+    parser = Parser(plant)
+    parser.SetAutoRenaming(True)
+    model_files.register_packages(parser.package_map())
+    try:
+        instances = parser.AddModels(str(path))
+    except Exception as e:  # Drake reports parse errors as RuntimeError with the file
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise RobotDescriptionError(where, spec, f"does not parse: {first}") from None
+    if len(instances) != 1:
+        raise RobotDescriptionError(where, spec, f"expected one model in the file, "
+                                                 f"found {len(instances)}")
+    return instances[0]
+
+
+def _split(name: str, instances: dict):
+    """(instance, local name) of a possibly scoped name `model::local`."""
+    if SCOPE in name:
+        model, local = name.rsplit(SCOPE, 1)
+        return instances.get(model), local
+    return None, name
+
+
+def _frames_named(plant, name, instances: dict):
+    """The frames called `name` (scoped or not) among the robot's model instances."""
+    inst, local = _split(name, instances)
+    pool = [inst] if inst is not None else list(instances.values())
+    return [plant.GetFrameByName(local, i) for i in pool if plant.HasFrameNamed(local, i)]
+
+
+def _joints_named(plant, name, instances: dict):
+    inst, local = _split(name, instances)
+    pool = [inst] if inst is not None else list(instances.values())
+    return [plant.GetJointByName(local, i) for i in pool if plant.HasJointNamed(local, i)]
+
+
+def joint_label(plant, joint, scoped: bool) -> str:
+    """The controller's name of `joint`: ``model::joint`` when `scoped` (several models)."""
+    return (plant.GetModelInstanceName(joint.model_instance()) + SCOPE + joint.name()
+            if scoped else joint.name())
+
+
+def _joint_pose(joint, value: float) -> RigidTransform:
+    """X_FM of a revolute or prismatic joint at `value` (rad or m)."""
+    kind = joint.type_name()
+    if kind == "revolute":
+        return RigidTransform(RotationMatrix(AngleAxis(value, joint.revolute_axis())))
+    return RigidTransform(np.asarray(joint.translation_axis(), float) * value)
+
+
+def _check_vector(where, value, n):
+    a = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else None
+    if a is None or a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise RobotDescriptionError(where, value, f"{n} finite numbers")
+    return a
+
+
+def add_robot_models(plant: MultibodyPlant, robot: RobotDescription,
+                     with_object: bool = True) -> BuiltRobot:
+    """Adds the robot (and the object, if with_object) of `robot` to `plant`, which must
+    not be finalized; locks the non-driven joints and adds the contact frames. Raises
+    RobotDescriptionError naming the field, the value and what was expected."""
+    if not robot.models:
+        raise RobotDescriptionError("models", robot.models, "at least one model file")
+    if not robot.contacts:
+        raise RobotDescriptionError("contacts", robot.contacts, "at least one contact")
+    instances = {}
+    for k, m in enumerate(robot.models):
+        where = f"models[{k}].file"
+        inst = _parse(plant, m.file, robot.visual_meshes, where)
+        if m.name:
+            if plant.HasModelInstanceNamed(m.name):
+                raise RobotDescriptionError(f"models[{k}].name", m.name,
+                                            "a model name not used twice")
+            plant.RenameModelInstance(inst, m.name)
+        name = plant.GetModelInstanceName(inst)
+        if name in instances:
+            raise RobotDescriptionError(f"models[{k}].name", m.name,
+                                        f"a model name not used twice ({name!r})")
+        instances[name] = inst
+        p = _check_vector(f"models[{k}].base_position_m", m.base_position_m, 3)
+        rpy = _check_vector(f"models[{k}].base_rpy_deg", m.base_rpy_deg, 3)
+        if m.base_frame:
+            if not plant.HasFrameNamed(m.base_frame, inst):
+                raise RobotDescriptionError(f"models[{k}].base_frame", m.base_frame,
+                                            f"a frame of model {name!r}")
+            plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(m.base_frame, inst),
+                             RigidTransform(RollPitchYaw(np.deg2rad(rpy)), p))
+    scoped = len(instances) > 1
+    moving = [plant.get_joint(j) for i in instances.values()
+              for j in plant.GetJointIndices(i) if plant.get_joint(j).num_velocities() > 0]
+    labels = {joint_label(plant, j, scoped): j for j in moving}
+    driven = list(robot.driven_joints) or list(labels)
+    for name in driven:
+        if name not in labels:
+            raise RobotDescriptionError("driven_joints", name,
+                                        f"a joint of the robot, one of {sorted(labels)}")
+    for name, value in robot.locked_joints.items():
+        if name not in labels:
+            raise RobotDescriptionError(f"locked_joints.{name}", value,
+                                        f"a joint of the robot, one of {sorted(labels)}")
+        if name in driven:
+            raise RobotDescriptionError(f"locked_joints.{name}", value,
+                                        "a joint not in driven_joints")
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise RobotDescriptionError(f"locked_joints.{name}", value, "a finite number")
+    for name in driven:
+        joint = labels[name]
+        if joint.type_name() not in ("revolute", "prismatic") or joint.num_velocities() != 1:
+            raise RobotDescriptionError(
+                "driven_joints", name, f"a revolute or prismatic joint (it is "
+                f"{joint.type_name()!r}); lock it by leaving it out of driven_joints")
+    for name, joint in labels.items():
+        if name in driven:
+            continue
+        if joint.type_name() not in ("revolute", "prismatic"):
+            raise RobotDescriptionError("driven_joints", robot.driven_joints,
+                                        f"joint {name!r} ({joint.type_name()}) cannot be "
+                                        "locked: only revolute and prismatic joints can")
+        value = float(robot.locked_joints.get(name, 0.0))
+        value = math.radians(value) if joint.type_name() == "revolute" else value
+        F, M = joint.frame_on_parent(), joint.frame_on_child()
+        for a in list(plant.GetJointActuatorIndices()):
+            if plant.get_joint_actuator(a).joint().index() == joint.index():
+                plant.RemoveJointActuator(plant.get_joint_actuator(a))
+        X_FM = _joint_pose(joint, value)
+        plant.RemoveJoint(joint)
+        plant.WeldFrames(F, M, X_FM)
+    actuated = {plant.get_joint_actuator(a).joint().index()
+                for a in plant.GetJointActuatorIndices()}
+    for name in driven:
+        joint = labels[name]
+        if joint.index() not in actuated:
+            plant.AddJointActuator(f"{joint.name()}_actuator", joint)
+    contact_frames = []
+    for i, c in enumerate(robot.contacts):
+        where = f"contacts[{i}]"
+        if c.type not in CONTACT_SIZE:
+            raise RobotDescriptionError(f"{where}.type", c.type,
+                                        f"one of {sorted(CONTACT_SIZE)}")
+        found = _frames_named(plant, c.frame, instances)
+        if len(found) != 1:
+            expected = ("a frame or body of the robot" if not found else
+                        "a name that is unique among the robot's models (scope it as "
+                        "model::name)")
+            raise RobotDescriptionError(f"{where}.frame", c.frame, expected)
+        offset = _check_vector(f"{where}.offset_m", c.offset_m, 3)
+        rpy = _check_vector(f"{where}.rpy_deg", c.rpy_deg, 3)
+        frame = found[0]
+        if np.any(offset != 0) or np.any(rpy != 0):
+            frame = plant.AddFrame(FixedOffsetFrame(
+                f"robot_contact_{i + 1}", frame,
+                RigidTransform(RollPitchYaw(np.deg2rad(rpy)), offset)))
+        contact_frames.append(frame)
+    obj = body = None
+    object_frames = []
+    if with_object:
+        obj = _parse(plant, robot.object.file, robot.visual_meshes, "object.file")
+        if not plant.HasBodyNamed(robot.object.body, obj):
+            raise RobotDescriptionError("object.body", robot.object.body,
+                                        f"a body of the object model {robot.object.file!r}")
+        body = plant.GetBodyByName(robot.object.body, obj)
+        for i, c in enumerate(robot.contacts):
+            if not plant.HasFrameNamed(c.object_frame, obj):
+                raise RobotDescriptionError(f"contacts[{i}].object_frame", c.object_frame,
+                                            f"a frame of the object model "
+                                            f"{robot.object.file!r}")
+            object_frames.append(plant.GetFrameByName(c.object_frame, obj))
+    return BuiltRobot(list(instances.values()), {n: labels[n].index() for n in driven},
+                      contact_frames, obj, body, object_frames)
+
+
+def driven_joints(plant: MultibodyPlant, built: BuiltRobot) -> list[tuple[str, object]]:
+    """[(name, Joint)] of the driven joints in the order of their positions in the
+    finalized `plant` (the controller's joint order)."""
+    joints = [(n, plant.get_joint(j)) for n, j in built.driven.items()]
+    return sorted(joints, key=lambda nj: nj[1].position_start())
