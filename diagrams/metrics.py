@@ -115,6 +115,30 @@ def internal_other_coordinates(exp: Experiment, log: dict):
     return out
 
 
+def _last_time(t, flags):
+    """The time of the last sample where `flags` holds (None if it never does)."""
+    hits = np.flatnonzero(flags)
+    return float(t[hits[-1]]) if len(hits) else None
+
+
+def joint_range_metrics(exp: Experiment, q) -> dict:
+    """The joints' position limits (from the model; only joints that have them), the
+    smallest margin each kept over the run, and the joints that left their range."""
+    ranges, margins, left = {}, {}, []
+    for i, (name, joint) in enumerate(zip(exp.joint_names, exp.world.joints)):
+        lo, hi = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
+        if not (np.isfinite(lo) or np.isfinite(hi)):
+            continue
+        scale = 1.0 if joint.type_name() == "prismatic" else math.degrees(1.0)
+        margin = float(np.min(np.minimum(q[:, i] - lo, hi - q[:, i]))) * scale
+        ranges[name] = [float(lo * scale), float(hi * scale)]
+        margins[name] = margin
+        if margin < 0:
+            left.append(name)
+    return {"joint_range_deg": ranges, "joint_limit_margin_min_deg": margins,
+            "joints_out_of_range": left}
+
+
 def _empty_summary(exp: Experiment, wall_s: float, reason: str) -> dict:
     """The summary of a run that logged fewer than two samples."""
     sc = exp.scenario
@@ -193,6 +217,8 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
         "interaction_force_peak_N": [float(v) for v in np.max(f, axis=0)],
         **_internal_metrics(t, other),
         "torque_saturated_ticks": int(np.sum(log["torque_saturated"][:, 0] > 0.5)),
+        "torque_saturated_last_s": _last_time(t, log["torque_saturated"][:, 0] > 0.5),
+        **joint_range_metrics(exp, q),
         "response": response_metrics(exp, log),
         "diverged": bool(diverged or not finite),
         "diverged_reason": reason,

@@ -15,8 +15,8 @@ the same code:
   number of driven joints) and its compiled kinematics sees a fixed link;
 - a driven joint must be revolute or prismatic; one without an actuator gets one (URDF
   files without <transmission> elements declare none);
-- each contact is a frame on a robot body: the named frame itself when the offset is zero,
-  else a FixedOffsetFrame `robot_contact_<i>` at the offset.
+- each contact is a frame on a robot body: the named frame itself when the offset is zero
+  and its name is unique, else a FixedOffsetFrame `robot_contact_<i>` at the offset.
 
 Joint, body and frame names are the model's own; with several models they are scoped as
 Drake scopes them, ``model::name`` (e.g. ``left::panda_joint1``), and the controller's
@@ -105,6 +105,10 @@ class RobotDescription:
     contacts: list[ContactPoint] = field(default_factory=list)
     object: ObjectModel = field(default_factory=ObjectModel)
     visual_meshes: str = "decimated"
+    # Constraints the model files declare (a URDF <mimic> becomes a coupler constraint):
+    # the controller models none, so "refuse" (the default) refuses such a model and
+    # "remove" drops them; use it only when the joints they couple are locked.
+    constraints: str = "refuse"
 
     @property
     def contact_types(self) -> tuple:
@@ -248,6 +252,19 @@ def add_robot_models(plant: MultibodyPlant, robot: RobotDescription,
                                             f"a frame of model {name!r}")
             plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(m.base_frame, inst),
                              RigidTransform(RollPitchYaw(np.deg2rad(rpy)), p))
+    if plant.num_constraints() > 0:
+        if robot.constraints == "refuse":
+            raise RobotDescriptionError(
+                "constraints", robot.constraints,
+                f"the model files declare {plant.num_constraints()} constraints (a URDF "
+                "<mimic> is one), which the controller does not model: set "
+                "robot.constraints to 'remove' to drop them (when the joints they couple "
+                "are locked)")
+        if robot.constraints != "remove":
+            raise RobotDescriptionError("constraints", robot.constraints,
+                                        "'refuse' or 'remove'")
+        for cid in plant.GetConstraintIds():
+            plant.RemoveConstraint(cid)
     scoped = len(instances) > 1
     moving = [plant.get_joint(j) for i in instances.values()
               for j in plant.GetJointIndices(i) if plant.get_joint(j).num_velocities() > 0]
@@ -309,7 +326,10 @@ def add_robot_models(plant: MultibodyPlant, robot: RobotDescription,
         offset = _check_vector(f"{where}.offset_m", c.offset_m, 3)
         rpy = _check_vector(f"{where}.rpy_deg", c.rpy_deg, 3)
         frame = found[0]
-        if np.any(offset != 0) or np.any(rpy != 0):
+        # The controller looks its contact frames up by name: a frame whose name another
+        # model also has (two copies of one robot) gets a uniquely named twin.
+        shared = sum(plant.HasFrameNamed(frame.name(), i) for i in instances.values()) > 1
+        if np.any(offset != 0) or np.any(rpy != 0) or shared:
             frame = plant.AddFrame(FixedOffsetFrame(
                 f"robot_contact_{i + 1}", frame,
                 RigidTransform(RollPitchYaw(np.deg2rad(rpy)), offset)))

@@ -284,9 +284,11 @@ def _robot_twins(plant, robot_plant):
     twins = []
     for j in robot_plant.GetJointIndices():
         joint = robot_plant.get_joint(j)
-        if not plant.HasJointNamed(joint.name()):
-            raise _refuse(f"robot_plant's joint {joint.name()!r} is not in the plant")
-        twin = plant.GetJointByName(joint.name())
+        model = robot_plant.GetModelInstanceName(joint.model_instance())
+        if (not plant.HasModelInstanceNamed(model)
+                or not plant.HasJointNamed(joint.name(), plant.GetModelInstanceByName(model))):
+            raise _refuse(f"robot_plant's joint {model}::{joint.name()} is not in the plant")
+        twin = plant.GetJointByName(joint.name(), plant.GetModelInstanceByName(model))
         if (twin.type_name() != joint.type_name()
                 or not _same_pose(twin.frame_on_parent().GetFixedPoseInBodyFrame(),
                                   joint.frame_on_parent().GetFixedPoseInBodyFrame())
@@ -303,9 +305,12 @@ def _hand_frames(bushings, robot_plant):
     frames = []
     for b in bushings:
         A = b.frameA()
-        if not robot_plant.HasFrameNamed(A.name()):
-            raise _refuse(f"frame {A.name()!r} (a bushing's frame A) is not in robot_plant")
-        frame = robot_plant.GetFrameByName(A.name())
+        model = b.frameA().GetParentPlant().GetModelInstanceName(A.model_instance())
+        if (not robot_plant.HasModelInstanceNamed(model) or not robot_plant.HasFrameNamed(
+                A.name(), robot_plant.GetModelInstanceByName(model))):
+            raise _refuse(f"frame {model}::{A.name()} (a bushing's frame A) is not in "
+                          "robot_plant")
+        frame = robot_plant.GetFrameByName(A.name(), robot_plant.GetModelInstanceByName(model))
         if not _same_pose(frame.GetFixedPoseInBodyFrame(), A.GetFixedPoseInBodyFrame()):
             raise _refuse(f"frame {A.name()!r} differs between robot_plant and the plant")
         frames.append(frame)

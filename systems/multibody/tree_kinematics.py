@@ -436,6 +436,10 @@ def _read_bodies(plant, order, joint_of):
                               "differ")
             a["qidx"][k] = joint.velocity_start()
         X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()
+        if a["jtype"][k] == WELD:
+            # A weld's own fixed pose X_FM (WeldFrames with a pose, a locked joint) folds
+            # into X_PF: the forward pass treats a weld's F and M as one frame.
+            X_PF = X_PF @ joint.X_FM()
         X_MB = joint.frame_on_child().GetFixedPoseInBodyFrame().inverse()
         a["R_PF"][k], a["p_PF"][k] = X_PF.rotation().matrix(), X_PF.translation()
         a["R_MB"][k], a["p_MB"][k] = X_MB.rotation().matrix(), X_MB.translation()
