@@ -121,10 +121,16 @@ def _last_time(t, flags):
     return float(t[hits[-1]]) if len(hits) else None
 
 
+# Drake's discrete plant enforces joint limits with a stiff compliant constraint: a joint
+# pressed against its limit sits a few 1e-6 deg beyond it. Past this it has left its range.
+JOINT_RANGE_TOLERANCE_DEG = 0.01
+
+
 def joint_range_metrics(exp: Experiment, q) -> dict:
-    """The joints' position limits (from the model; only joints that have them), the
-    smallest margin each kept over the run, and the joints that left their range."""
-    ranges, margins, left = {}, {}, []
+    """The joints' position limits (from the model; only joints that have them; deg, m for
+    a prismatic joint), the smallest margin each kept over the run, the joints that came
+    within JOINT_RANGE_TOLERANCE_DEG of a limit and those that went past it by more."""
+    ranges, margins, left, touched = {}, {}, [], []
     for i, (name, joint) in enumerate(zip(exp.joint_names, exp.world.joints)):
         lo, hi = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
         if not (np.isfinite(lo) or np.isfinite(hi)):
@@ -133,10 +139,12 @@ def joint_range_metrics(exp: Experiment, q) -> dict:
         margin = float(np.min(np.minimum(q[:, i] - lo, hi - q[:, i]))) * scale
         ranges[name] = [float(lo * scale), float(hi * scale)]
         margins[name] = margin
-        if margin < 0:
+        if margin < -JOINT_RANGE_TOLERANCE_DEG:
             left.append(name)
+        if margin < JOINT_RANGE_TOLERANCE_DEG:
+            touched.append(name)
     return {"joint_range_deg": ranges, "joint_limit_margin_min_deg": margins,
-            "joints_out_of_range": left}
+            "joints_at_limit": touched, "joints_out_of_range": left}
 
 
 def _empty_summary(exp: Experiment, wall_s: float, reason: str) -> dict:

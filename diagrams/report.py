@@ -17,12 +17,19 @@ PAPER = {
 }
 
 
+# Fig. 4 of a position-only run gets the full-pose run of the same step as an overlay.
+FIG4_PAIRS = {"paper_position_only": "paper_full_pose",
+              "panda_position_only": "panda_full_pose"}
+
+
 def _row(name, s):
     j = s["joints_final_deg"]
     f = s["interaction_force_final_N"]
     settle = s["interaction_force_settling_s"]
     other = s["internal_force_other_max_N"]
-    return (f"{name:38s} q1 {j.get('q1', float('nan')):7.2f}  q9 {j.get('q9', float('nan')):7.2f}"
+    # The commanded joints (those with stiffness): q1 and q9 in the paper.
+    joints = "  ".join(f"{n} {j.get(n, float('nan')):7.2f}" for n in s["joint_targets_deg"])
+    return (f"{name:38s} {joints}"
             f"  drift {1e3 * s['object_position_drift_max_m']:7.2f} mm"
             f"  rot {s['object_rotation_final_deg']:6.1f} deg"
             f"  f {', '.join(f'{v:.2f}' for v in f)} N"
@@ -60,9 +67,10 @@ def run_many(runs, out: pathlib.Path, replay=True, progress=True) -> int:
             print(f"  diverged: {result.summary['diverged_reason']}", file=sys.stderr)
             status = 1
     # The paper's Fig. 4 shows the full-pose comparison beside the position-only run.
-    if "paper_position_only" in results and "paper_full_pose" in results:
-        with atomic_path(out / "paper_position_only" / "fig4_joint_angles.png") as tmp:
-            fig_joint_angles(results["paper_position_only"], tmp, results["paper_full_pose"])
+    for position_only, full_pose in FIG4_PAIRS.items():
+        if position_only in results and full_pose in results:
+            with atomic_path(out / position_only / "fig4_joint_angles.png") as tmp:
+                fig_joint_angles(results[position_only], tmp, results[full_pose])
     if "paper_position_only_60s" in results and "paper_position_only_internal_wrench" in results:
         folder = out / "paper_position_only_internal_wrench"
         with atomic_path(folder / "fig_internal_wrench_comparison.png") as tmp:

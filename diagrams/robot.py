@@ -27,6 +27,8 @@ defaults of the scenario field `grasp`.
 """
 
 
+import contextlib
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -169,7 +171,8 @@ def _parse(plant: MultibodyPlant, spec: str, visual_meshes: str, where: str):
     parser.SetAutoRenaming(True)
     model_files.register_packages(parser.package_map())
     try:
-        instances = parser.AddModels(str(path))
+        with _parser_warnings(spec):
+            instances = parser.AddModels(str(path))
     except Exception as e:  # Drake reports parse errors as RuntimeError with the file
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise RobotDescriptionError(where, spec, f"does not parse: {first}") from None
@@ -177,6 +180,41 @@ def _parse(plant: MultibodyPlant, spec: str, visual_meshes: str, where: str):
         raise RobotDescriptionError(where, spec, f"expected one model in the file, "
                                                  f"found {len(instances)}")
     return instances[0]
+
+
+_REPORTED = set()
+
+
+class _Collect(logging.Filter):
+    def __init__(self):
+        super().__init__()
+        self.messages = []
+
+    def filter(self, record):
+        self.messages.append(record.getMessage())
+        return False
+
+
+@contextlib.contextmanager
+def _parser_warnings(spec: str):
+    """Drake's parser warns once per unsupported element (a Panda URDF: one line per joint
+    per parse, and a run parses each file several times): the warnings of one file are
+    collected and reported as one line, the first time the file is parsed in the process."""
+    drake_log = logging.getLogger("drake")
+    collect = _Collect()
+    drake_log.addFilter(collect)
+    try:
+        yield
+    finally:
+        drake_log.removeFilter(collect)
+        if collect.messages and spec not in _REPORTED:
+            _REPORTED.add(spec)
+            tags = sorted({m.split("The tag '")[1].split("'")[0] for m in collect.messages
+                           if "The tag '" in m})
+            what = (f"ignored {len(collect.messages)} unsupported elements {tags}" if tags
+                    else f"warned {len(collect.messages)} times; the first: "
+                         f"{collect.messages[0]}")
+            drake_log.warning(f"{spec}: Drake's parser {what}")
 
 
 def _split(name: str, instances: dict):

@@ -171,6 +171,7 @@ def _check_robot(c: _Checker, sc: Scenario) -> list[str]:
         c.fail("grasp", sc.grasp, f"one of {sorted(SHIPPED)} (or a `robot` description)")
     try:
         names = joint_names_of(robot_of(sc))
+        _bare_world(robot_of(sc))  # the object side: its file, body and contact frames
         check_grasp_geometry(robot_of(sc))
     except RobotDescriptionError as e:
         c.fail(f"robot.{e.field}", e.value, e.expected)

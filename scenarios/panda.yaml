@@ -72,6 +72,11 @@ _panda: &panda
           right::panda_joint4: 60.0, left::panda_joint1: 60.0, left::panda_joint2: 60.0,
           left::panda_joint3: 60.0, left::panda_joint4: 60.0}
   interaction_force_target_N: [20.0]
+  # The PI on the whole internal wrench (README "Beyond the paper: regulating the whole
+  # internal wrench"), not only the squeeze: without it the internal moments the joint
+  # impedance leaves twist the box in the hands (1.2 deg under full pose in 10 s, growing)
+  # and hold the 12 N m wrists at their limits (README "Your own robot").
+  internal_wrench: {enabled: true}
   # The Panda's effort limits (its URDF: 87 N m on joints 1-4, 12 N m on 5-7).
   torque_limits_N_m: {right::panda_joint1: 87.0, right::panda_joint2: 87.0,
                       right::panda_joint3: 87.0, right::panda_joint4: 87.0,
