@@ -33,7 +33,8 @@ from diagrams.view import frame_camera
 
 LOG_KEYS_DOC = {
     "t": "controller-tick sample times (s), shared by every signal below",
-    "arm_state": "[q (rad); qdot (rad/s)] of the robot's joints, in joint order (q1..q14)",
+    "arm_state": "[q (rad); qdot (rad/s)] of the robot's driven joints, in the order of "
+                 "summary.json's joint_names (q1..q14 on the paper's arms)",
     "joint_position_desired": "q* (rad), one per joint",
     "object_state_true": "true object state [quat wxyz; p (m); w (rad/s); v (m/s)] (ground truth)",
     "object_pose_estimated": "estimated [p (m); quat wxyz]",

@@ -72,9 +72,17 @@ def main(argv=None):
     from diagrams.validation import ScenarioError, load_runs
 
     try:
-        load_runs(None, [args.scenario])
+        (_, base), = load_runs(None, [args.scenario])
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    from diagrams.validation import joint_names_of
+    from diagrams.scenario import robot_of
+
+    missing = [q for q in ("q1", "q9") if q not in joint_names_of(robot_of(base))]
+    if missing:
+        print(f"error: --scenario {args.scenario!r}: the reach study steps the paper's q1 and "
+              f"q9; this robot has no joint {missing[0]!r}", file=sys.stderr)
         return 2
     out = pathlib.Path(args.out)
     if args.plot_only:

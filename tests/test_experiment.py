@@ -35,14 +35,15 @@ def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
     assert summary["scenario"] == name
     assert summary["sim_time_s"] == pytest.approx(0.05, abs=1e-3)
     assert not summary["diverged"]
-    n_joints = 14 if summary["grasp"] == "two_hands" else 12
+    # The paper's 14 arm joints, 4 per finger, 7 per Panda arm (fingers locked).
+    n_joints = {"two_hands": 14, "three_fingers": 12, "panda_pair": 14}[summary["grasp"]]
     assert len(summary["joints_final_deg"]) == n_joints
     log = np.load(folder / "log.npz")
     assert set(LOG_KEYS_DOC) - {"internal_wrench_other"} <= set(log.files)
     assert all(log[k].shape[0] == log["t"].shape[0] for k in log.files)
     # No partial folders are left behind.
     assert [p.name for p in tmp_path.iterdir()] == [name]
-    if name.startswith("push") or name.startswith("reference_step"):
+    if "push" in name or name.startswith("reference_step"):
         assert (folder / "fig_response.png").is_file()
 
 
