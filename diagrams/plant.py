@@ -264,17 +264,6 @@ class InitialState:
     preload_weight: bool = True
 
 
-def joint_position_vector(plant: MultibodyPlant, model_instance, values_deg: dict) -> np.ndarray:
-    """The robot's joint position vector (rad) with the named joints set, the rest 0."""
-    names = robot_joint_names(plant, model_instance)
-    q = np.zeros(len(names))
-    for name, value in values_deg.items():
-        if name not in names:
-            raise ValueError(f"unknown joint {name!r}; the robot has joints {names}")
-        q[names.index(name)] = np.deg2rad(value)
-    return q
-
-
 def robot_joint_names(plant: MultibodyPlant, model_instance) -> list[str]:
     """The names of the robot's one-DOF joints, in the order of its positions."""
     joints = [plant.get_joint(j) for j in plant.GetJointIndices(model_instance)]
