@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
@@ -61,6 +63,7 @@ from diagrams.plant import (
 from diagrams.scenario import Scenario, robot_of
 import systems
 from systems.external_wrench_source import ExternalWrenchSource
+from systems.object_contact_wrench import ObjectContactWrench
 
 # impedance_gains, object_grasp_model and LOGGED_SIGNALS are re-exported (they lived here).
 __all__ = ["Experiment", "add_experiment", "build_diagram", "connect_references",
@@ -198,7 +201,8 @@ def _add_world(builder, scenario: Scenario):
     """The simulated plant (named "plant"), the controller's arm-only plant and the robot's
     joint names."""
     description = robot_of(scenario)
-    world = add_plant(builder, description, scenario.bushing, scenario.plant)
+    world = add_plant(builder, description, scenario.bushing, scenario.plant,
+                      scenario.environment)
     world.plant.set_name("plant")
     controller_plant = make_controller_plant(description)
     names = controller_joint_names(controller_plant, description)
@@ -257,11 +261,31 @@ def _object_reference_poses(scenario: Scenario, systems: dict, q0):
     return pose0, pose1
 
 
+def pose_ramp(pose0, pose1, t0: float, duration: float, samples_per_s: float = 100.0):
+    """y*(t) [p; quat wxyz]: pose0 until t0, then at constant speed to pose1 at t0 +
+    duration (position linear, orientation slerped; sampled, first-order hold between),
+    then pose1."""
+    n = max(2, int(np.ceil(duration * samples_per_s)) + 1)
+    s = np.linspace(0.0, 1.0, n)
+    q0, q1 = Quaternion(pose0[3:7]), Quaternion(pose1[3:7])
+    knots = [np.concatenate([(1 - a) * pose0[:3] + a * pose1[:3], q0.slerp(a, q1).wxyz()])
+             for a in s]
+    times = [0.0] + list(t0 + duration * s) + [t0 + duration + 1.0]
+    knots = [knots[0]] + knots + [knots[-1]]
+    if t0 <= 0.0:  # the ramp starts at once: no separate initial knot
+        times, knots = times[1:], knots[1:]
+    return PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))
+
+
 def _add_object_reference(builder, scenario: Scenario, pose0, pose1, stack: Stack):
     """y*: pose0, stepping to pose1 at object_reference_step's time if there is one."""
     step = scenario.object_reference_step
-    object_ref = _step_source(builder, "object_pose_desired", pose0, pose1,
-                              step.time_s if step is not None else 0.0)
+    if step is not None and step.ramp_duration_s > 0:
+        object_ref = builder.AddNamedSystem("object_pose_desired", TrajectorySource(
+            pose_ramp(pose0, pose1, step.time_s, step.ramp_duration_s)))
+    else:
+        object_ref = _step_source(builder, "object_pose_desired", pose0, pose1,
+                                  step.time_s if step is not None else 0.0)
     builder.Connect(object_ref.get_output_port(), stack.object_pose_desired)
     return object_ref
 
@@ -294,7 +318,23 @@ def _add_external_wrench(builder, scenario: Scenario, world: WorldHandles, syste
     systems["external_wrench"] = push
 
 
-def _logged_ports(world: WorldHandles, joint_ref, object_ref, stack: Stack) -> dict:
+def _add_contact_monitor(builder, scenario: Scenario, world: WorldHandles, systems: dict):
+    """With environment bodies: the true contact wrench on the object and the contact force
+    on the robot, from Drake's ContactResults (ground truth, logged for checking only)."""
+    if not scenario.environment.bodies:
+        return
+    plant = world.plant
+    robot_bodies = [int(i) for inst in world.robot_instances for i in plant.GetBodyIndices(inst)]
+    monitor = builder.AddNamedSystem("contact_monitor", ObjectContactWrench(
+        plant, world.object_body, plant.GetCollisionGeometriesForBody(world.object_body),
+        robot_bodies))
+    builder.Connect(plant.get_contact_results_output_port(), monitor.contact_results_input)
+    builder.Connect(plant.get_state_output_port(), monitor.plant_state_input)
+    systems["contact_monitor"] = monitor
+
+
+def _logged_ports(world: WorldHandles, joint_ref, object_ref, stack: Stack,
+                  contact_monitor=None) -> dict:
     """log.npz key -> the OutputPort whose value is logged under it."""
     plant = world.plant
     ports = {"arm_state": world.robot_state_output,
@@ -303,6 +343,9 @@ def _logged_ports(world: WorldHandles, joint_ref, object_ref, stack: Stack) -> d
              "object_pose_desired": object_ref.get_output_port() if object_ref else None}
     ports = {name: port for name, port in ports.items() if port is not None}
     ports.update(stack.signals)
+    if contact_monitor is not None:
+        ports["object_contact_wrench_true"] = contact_monitor.object_wrench_output
+        ports["robot_contact_force_true"] = contact_monitor.robot_force_output
     return ports
 
 
@@ -333,6 +376,10 @@ def _add_visualizer(builder, world: WorldHandles, meshcat):
         return
     MeshcatVisualizer.AddToBuilder(builder, world.scene_graph, meshcat,
                                    MeshcatVisualizerParams(publish_period=1 / 60))
+    if world.environment_bodies:  # contact forces as arrows (and hydroelastic moments)
+        ContactVisualizer.AddToBuilder(builder, world.plant, meshcat,
+                                       ContactVisualizerParams(publish_period=1 / 60,
+                                                               newtons_per_meter=100.0))
 
 
 def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
@@ -369,7 +416,8 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
         systems.update(joint_position_desired=joint_ref, object_pose_desired=object_ref)
     _connect_torque(builder, scenario, world, stack.signals["joint_torque_commanded"], systems)
     _add_external_wrench(builder, scenario, world, systems)
-    ports = _logged_ports(world, joint_ref, object_ref, stack)
+    _add_contact_monitor(builder, scenario, world, systems)
+    ports = _logged_ports(world, joint_ref, object_ref, stack, systems.get("contact_monitor"))
     loggers = _add_loggers(builder, scenario, ports, stack)
     _add_visualizer(builder, world, meshcat)
     reference_inputs = {} if reference_sources else {

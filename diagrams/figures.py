@@ -409,8 +409,79 @@ def fig_response(run, path):
     return True
 
 
+def fig_contact(run, path):
+    """With an environment: the contact force on the object along the normal and across it,
+    true (Drake's ContactResults, ground truth) and estimated (eq. 18), with the closed-form
+    target F* + K_o e; the object's height; for a reference moving at constant speed, the
+    lag p* - p along the motion against eq. (1)'s closed form K e = friction + B v."""
+    log, s = run.log, run.summary
+    if "object_contact_wrench_true" not in log or "contact_normal" not in s:
+        return False
+    t = log["t"]
+    n = np.asarray(s["contact_normal"], float)
+    true, est = log["object_contact_wrench_true"][:, :3], \
+        log["object_external_wrench_estimated"][:, :3]
+    slide = s.get("slide")
+    rows = 4 if slide else 3
+    fig, axs = plt.subplots(rows, 1, figsize=(9, 2.6 * rows), sharex=True)
+    target_n = s["contact_normal_force_target_N"]
+    ax = axs[0]
+    ax.plot(t, true @ n, lw=2, label="true (Drake ContactResults)")
+    ax.plot(t, est @ n, "k--", lw=1, label="estimated, eq. (18)")
+    ax.axhline(target_n, color="k", ls=":", label=f"target F* + K_o e = {target_n:.2f} N")
+    # The touchdown's impact (one or two steps of a few hundred N on a stiff table) would
+    # flatten the press itself: the axis is cut at three times the target and the peak named.
+    peak = float(np.max(true @ n))
+    top = 3.0 * max(abs(target_n), 1.0)
+    if peak > top:
+        ax.set_ylim(min(-0.1 * top, float(np.min(true @ n))), top)
+        k = int(np.argmax(true @ n))
+        ax.annotate(f"impact {peak:.0f} N at {t[k]:.3f} s (off scale)", (t[k], top),
+                    xytext=(8, -14), textcoords="offset points", fontsize=LEGEND_FONT)
+    settle = s.get("contact_normal_force_settling_s")
+    ax.set_title(f"contact force on the object, {_title_name(s)}; normal force 2% settling "
+                 f"{'n/a' if settle is None or not np.isfinite(settle) else f'{settle:.3f} s'}",
+                 fontsize=10)
+    ax.set_ylabel("normal force (N)")
+    ax.legend(fontsize=LEGEND_FONT, loc="lower right")
+    ax = axs[1]
+    ax.plot(t, np.linalg.norm(true - np.outer(true @ n, n), axis=1), lw=2, label="true")
+    ax.plot(t, np.linalg.norm(est - np.outer(est @ n, n), axis=1), "k--", lw=1,
+            label="estimated, eq. (18)")
+    if slide and slide.get("friction_coefficient") is not None:
+        ax.axhline(slide["friction_force_N"], color="0.5", ls=":",
+                   label=f"mean while sliding: {slide['friction_force_N']:.2f} N = "
+                         f"{slide['friction_coefficient']:.3f} x normal")
+    ax.set_ylabel("tangential force (N)")
+    ax.legend(fontsize=LEGEND_FONT, loc="upper left")
+    ax = axs[2]
+    ax.plot(t, 1e3 * (log["object_state_true"][:, 4:7] @ n), lw=2)
+    ax.set_ylabel("object height\nalong the normal (mm)")
+    if slide:
+        ax = axs[3]
+        u = np.asarray(slide["direction"], float)
+        lag = (log["object_pose_desired"][:, :3] - log["object_pose_estimated"][:, :3]) @ u
+        p_des = log["object_pose_desired"][:, :3] @ u
+        v = np.gradient(p_des, t)
+        closed = (-(true @ u) + slide["B_N_s_per_m"] * v) / slide["K_N_per_m"]
+        ax.plot(t, 1e3 * lag, lw=2, label="lag p* - p (estimated pose)")
+        ax.plot(t, 1e3 * closed, "k:", lw=2,
+                label="closed form (friction + B v) / K (true friction)")
+        a, b = slide["window_s"]
+        ax.axvspan(a, b, color="0.9", zorder=0,
+                   label=f"constant speed: lag {1e3 * slide['lag_m']:.2f} mm, closed form "
+                         f"{1e3 * slide['lag_closed_form_m']:.2f} mm")
+        ax.set_ylabel("tracking lag\nalong the motion (mm)")
+        ax.legend(fontsize=LEGEND_FONT, loc="upper left")
+    axs[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return True
+
+
 FIGURES = ["fig3_object_pose.png", "fig4_joint_angles.png", "fig5_interaction_force.png",
-           "fig_internal_forces.png", "fig_response.png"]
+           "fig_internal_forces.png", "fig_response.png", "fig_contact.png"]
 
 
 def make_all(run, out_dir: pathlib.Path, comparison=None) -> list:
@@ -424,9 +495,11 @@ def make_all(run, out_dir: pathlib.Path, comparison=None) -> list:
     for name, draw in zip(FIGURES, [fig_object_pose,
                                     lambda r, p: fig_joint_angles(r, p, comparison),
                                     fig_interaction_force, fig_internal_forces,
-                                    fig_response]):
+                                    fig_response, fig_contact]):
         if name == "fig_response.png" and not run.summary.get("response"):
             continue  # no push or reference step: no response figure
+        if name == "fig_contact.png" and "contact_normal" not in run.summary:
+            continue  # no environment: no contact figure
         with atomic_path(out_dir / name) as tmp:
             draw(run, tmp)
         written.append(out_dir / name)

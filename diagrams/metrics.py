@@ -197,6 +197,8 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
     q_ref = np.rad2deg(exp.q_target)
     finite = bool(np.all(np.isfinite(q))) and len(t) > 0
     other = internal_other(exp, log) if finite else np.array([])
+    from diagrams.contact_metrics import contact_metrics  # it uses settling_time
+
     summary = {
         "scenario": "",
         "description": sc.description,
@@ -228,6 +230,7 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
         "torque_saturated_last_s": _last_time(t, log["torque_saturated"][:, 0] > 0.5),
         **joint_range_metrics(exp, q),
         "response": response_metrics(exp, log),
+        **contact_metrics(exp, log),
         "diverged": bool(diverged or not finite),
         "diverged_reason": reason,
     }

@@ -6,6 +6,7 @@ arm-only model from the same files, as a real robot controller would hold.
 """
 
 
+import copy
 import importlib.resources
 import pathlib
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.tree import LinearBushingRollPitchYaw
 from pydrake.systems.primitives import MatrixGain
 
+from diagrams.environment import Environment, add_environment, filter_grasp_collisions
 from diagrams.robot import (
     SHIPPED,
     BuiltRobot,
@@ -131,6 +133,7 @@ class WorldHandles:
     joints: list = field(default_factory=list)  # the driven Joints of `plant`, same order
     robot_state_output: object = None
     robot_actuation_input: object = None
+    environment_bodies: list = field(default_factory=list)  # diagrams/environment.py
 
 
 def _build(plant: MultibodyPlant, description: RobotDescription, with_object: bool):
@@ -140,14 +143,22 @@ def _build(plant: MultibodyPlant, description: RobotDescription, with_object: bo
 
 
 def add_plant(builder, grasp=TWO_HANDS, bushing: BushingParams | None = None,
-              plant_config: MultibodyPlantConfig | None = None) -> WorldHandles:
-    """Adds the robot, the free object and one bushing per contact to `builder`. `grasp`:
-    a RobotDescription, a shipped grasp name or GraspModel."""
+              plant_config: MultibodyPlantConfig | None = None,
+              environment: Environment | None = None) -> WorldHandles:
+    """Adds the robot, the free object, one bushing per contact and the environment's
+    bodies to `builder`. `grasp`: a RobotDescription, a shipped grasp name or GraspModel.
+    With environment bodies, the plant's contact model is the environment's; the robot's
+    collisions with the object and with itself are filtered either way."""
     description = _description(grasp)
     bushing = bushing or BushingParams()
     plant_config = plant_config or MultibodyPlantConfig(time_step=5e-4)
+    environment = environment or Environment()
+    if environment.bodies:
+        plant_config = copy.copy(plant_config)
+        plant_config.contact_model = environment.contact_model
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
     built = _build(plant, description, with_object=True)
+    environment_bodies = add_environment(plant, environment)
     bushings = []
     for frame_a, frame_c, kind in zip(built.contact_frames, built.object_contact_frames,
                                       description.contact_types):
@@ -161,11 +172,13 @@ def add_plant(builder, grasp=TWO_HANDS, bushing: BushingParams | None = None,
             np.asarray(bushing.force_damping_N_s_per_m, float),
         )))
     plant.Finalize()
+    filter_grasp_collisions(plant, scene_graph, built.instances, built.object_body)
     named = driven_joints(plant, built)
     world = WorldHandles(plant, scene_graph, _grasp_of(description, built, plant),
                          built.instances[0], built.object_instance, built.object_body,
                          bushings, description, list(built.instances),
                          [n for n, _ in named], [j for _, j in named])
+    world.environment_bodies = environment_bodies
     world.robot_state_output, world.robot_actuation_input = _robot_ports(builder, world)
     return world
 

@@ -111,8 +111,13 @@ def response_metrics(exp, log) -> list:
     """Per excited DOF: the run's peak (signed) and final displacement (estimated object
     point, m) against eq. (1) with M_o and eq. (23) with M_o + m (the quasi-static estimate
     (18) feeds the object's own inertia back as a disturbance), and the RMS difference; a
-    push of finite length against the pulse response (two steps)."""
+    push of finite length against the pulse response (two steps). Nothing for a run whose
+    object touches an environment or follows a ramp (the closed forms assume a free object
+    and a step: diagrams/contact_metrics.py analyses those): []."""
     sc = exp.scenario
+    step = sc.object_reference_step
+    if sc.environment.bodies or (step is not None and step.ramp_duration_s > 0):
+        return []
     M = np.diag(np.asarray(sc.gains.M_o, float))
     B = np.diag(np.asarray(sc.gains.B_o, float))
     K = np.diag(np.asarray(sc.gains.K_o, float))

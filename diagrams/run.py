@@ -46,6 +46,12 @@ LOG_KEYS_DOC = {
     "joint_torque_commanded": "tau (N m), one per joint",
     "torque_saturated": "1 when a joint torque hit its limit",
     "contact_positions": "contact points p_i (m, frame N) from forward kinematics",
+    "object_contact_wrench_true": "with an environment: the true contact wrench on the "
+                                  "object [force (N); moment about O (N m)], world frame, "
+                                  "from Drake's ContactResults (ground truth, for checking "
+                                  "only)",
+    "robot_contact_force_true": "with an environment: the sum of |f| (N) over the contacts "
+                                "touching the robot (0 when its collisions are filtered)",
     # derived after the run (not logged), where the grasp has internal directions beside
     # the squeezes (two hands):
     "internal_wrench_other": "O^T f: coordinates of the measured wrenches on the unit "

@@ -17,6 +17,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
+from diagrams.environment import Environment
 from diagrams.plant import BushingParams, InitialState
 from diagrams.robot import RobotDescription, shipped_description
 from systems.hand_wrench_sensor import SensorNoise
@@ -61,11 +62,14 @@ class Gains:
 @dataclass
 class ObjectReferenceStep:
     """A step of the object reference y* at time_s: position offset (m, frame N) and
-    rotation offset (xyz Euler angles, deg, applied in N) from the initial estimate."""
+    rotation offset (xyz Euler angles, deg, applied in N) from the initial estimate; with
+    ramp_duration_s > 0 the reference moves to it at constant speed over that time instead
+    (position linearly, orientation along the shortest rotation)."""
 
     time_s: float = 1.0
     position_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     rotation_offset_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    ramp_duration_s: float = 0.0
 
 
 @dataclass
@@ -114,6 +118,8 @@ class Scenario:
     initial_state: InitialState = field(default_factory=InitialState)
     duration_s: float = 10.0
     controller_rate_hz: float = 2000.0
+    # Bodies the object can touch, and Drake's contact model (diagrams/environment.py).
+    environment: Environment = field(default_factory=Environment)
     plant: MultibodyPlantConfig = field(
         default_factory=lambda: MultibodyPlantConfig(
             time_step=5e-4))

@@ -14,6 +14,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlant
 
+from diagrams.environment import EnvironmentError, check_environment
 from diagrams.options import STRING_OPTIONS, describe_choices
 from diagrams.plant import (
     controller_joint_names,
@@ -262,6 +263,8 @@ def _check_targets(c: _Checker, sc: Scenario, names):
         c.positive("object_reference_step.time_s", s.time_s, allow_zero=True)
         c.finite("object_reference_step.position_offset_m", s.position_offset_m, (3,))
         c.finite("object_reference_step.rotation_offset_deg", s.rotation_offset_deg, (3,))
+        c.positive("object_reference_step.ramp_duration_s", s.ramp_duration_s,
+                   allow_zero=True)
     if sc.external_wrench is not None:
         w = sc.external_wrench
         c.positive("external_wrench.start_time_s", w.start_time_s, allow_zero=True)
@@ -273,6 +276,13 @@ def _check_targets(c: _Checker, sc: Scenario, names):
     c.joints("initial_state.joint_positions_deg", ini.joint_positions_deg, names, nonneg=False)
     c.finite("initial_state.object_position_m", ini.object_position_m, (3,))
     c.finite("initial_state.object_rpy_deg", ini.object_rpy_deg, (3,))
+
+
+def _check_environment(c: _Checker, sc: Scenario):
+    try:
+        check_environment(sc.environment)
+    except EnvironmentError as e:
+        c.fail(f"environment.{e.field}", e.value, e.expected)
 
 
 def _check_timing(c: _Checker, sc: Scenario):
@@ -328,6 +338,7 @@ def validate(sc: Scenario, name: str) -> Scenario:
     _check_gains(c, sc, names)
     _check_targets(c, sc, names)
     _check_initial_grasp(c, sc)
+    _check_environment(c, sc)
     _check_timing(c, sc)
     _check_physics(c, sc, names)
     return sc

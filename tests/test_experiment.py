@@ -39,7 +39,10 @@ def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
     n_joints = {"two_hands": 14, "three_fingers": 12, "panda_pair": 14}[summary["grasp"]]
     assert len(summary["joints_final_deg"]) == n_joints
     log = np.load(folder / "log.npz")
-    assert set(LOG_KEYS_DOC) - {"internal_wrench_other"} <= set(log.files)
+    contact = {"object_contact_wrench_true", "robot_contact_force_true"}
+    assert set(LOG_KEYS_DOC) - {"internal_wrench_other"} - contact <= set(log.files)
+    # The true contact wrench is logged exactly when the scenario has an environment.
+    assert (contact <= set(log.files)) == ("contact_force_final_N" in summary)
     assert all(log[k].shape[0] == log["t"].shape[0] for k in log.files)
     # No partial folders are left behind.
     assert [p.name for p in tmp_path.iterdir()] == [name]
