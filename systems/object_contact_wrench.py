@@ -139,7 +139,7 @@ class ObjectContactWrench(LeafSystem):
         if object_body.index() == plant.world_body().index():
             raise ValueError("object_body is the world body; pass the object's body")
         geometry_ids = list(object_geometry_ids)
-        if False:
+        if not geometry_ids:
             raise ValueError(
                 f"object_geometry_ids is empty; pass the collision geometries of body "
                 f"{object_body.name()!r}: plant.GetCollisionGeometriesForBody(object_body)")
