@@ -106,3 +106,88 @@ panda_push:
     start_time_s: 0.5
     wrench: [10.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     frame: world
+
+# Contact with the environment (README "Contact with the environment"), on the Panda pair:
+# a table top (0.3 x 0.2 m, narrower than the box so the hands clear it) 1 cm below the
+# box, the box pressed onto it with 10 N by force control on z (K_o,z = 0, F*_z = 10 N).
+_panda_table: &panda_table
+  contact_model: hydroelastic_with_fallback
+  bodies:
+    - name: table
+      size_m: [0.3, 0.2, 0.05]
+      position_m: [0.55, 0.0, 0.215]
+      friction: 0.5
+      compliance: compliant
+      hydroelastic_modulus_Pa: 1.0e7
+      dissipation_s_per_m: 5.0
+
+_panda_press: &panda_press
+  <<: *panda
+  task: full_pose
+  environment: *panda_table
+  duration_s: 4.0
+  joint_targets_deg: {}
+  gains:
+    K_o: [[200, 0, 0, 0, 0, 0], [0, 200, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0],
+          [0, 0, 0, 5, 0, 0], [0, 0, 0, 0, 5, 0], [0, 0, 0, 0, 0, 5]]
+    F_star: [0.0, 0.0, 10.0, 0.0, 0.0, 0.0]
+    K_j: {right::panda_joint4: 600.0, left::panda_joint2: 600.0}
+    B_j_all: 10.0
+    B_j: {right::panda_joint1: 60.0, right::panda_joint2: 60.0, right::panda_joint3: 60.0,
+          right::panda_joint4: 60.0, left::panda_joint1: 60.0, left::panda_joint2: 60.0,
+          left::panda_joint3: 60.0, left::panda_joint4: 60.0}
+
+panda_press_force:
+  <<: *panda_press
+  description: "Two Pandas, full pose, K_o,z = 0, F*_z = 10 N: the box comes down onto the table and presses with 10 N"
+
+panda_slide:
+  <<: *panda_press
+  description: "Two Pandas pressing with 10 N, the reference moves 5 cm along x at 2 cm/s: friction and the lag K_x e = friction + B_x v"
+  duration_s: 7.0
+  object_reference_step:
+    time_s: 2.0
+    position_offset_m: [0.05, 0.0, 0.0]
+    rotation_offset_deg: [0.0, 0.0, 0.0]
+    ramp_duration_s: 2.5
+
+panda_press_stiffness:
+  <<: *panda_press
+  description: "Two Pandas, full pose, K_o,z = 200 N/m, the reference 5 cm below the table top: presses with K_o,z x 0.05 = 10 N"
+  gains:
+    K_o: [[200, 0, 0, 0, 0, 0], [0, 200, 0, 0, 0, 0], [0, 0, 200, 0, 0, 0],
+          [0, 0, 0, 5, 0, 0], [0, 0, 0, 0, 5, 0], [0, 0, 0, 0, 0, 5]]
+    F_star: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    K_j: {right::panda_joint4: 600.0, left::panda_joint2: 600.0}
+    B_j_all: 10.0
+    B_j: {right::panda_joint1: 60.0, right::panda_joint2: 60.0, right::panda_joint3: 60.0,
+          right::panda_joint4: 60.0, left::panda_joint1: 60.0, left::panda_joint2: 60.0,
+          left::panda_joint3: 60.0, left::panda_joint4: 60.0}
+  # The box's bottom 1 cm above the table top (less the weight's sag), then 5 cm further.
+  object_reference_step:
+    time_s: 0.0
+    position_offset_m: [0.0, 0.0, -0.059]
+    rotation_offset_deg: [0.0, 0.0, 0.0]
+
+panda_press_null_space:
+  <<: *panda_press
+  description: "Two Pandas pressing with 10 N while the joint impedance turns both upper arms (joint 3) by 10 deg: the contact force stays put"
+  duration_s: 6.0
+  # Joint 3 of each arm by 10 deg, mirrored: the arm's self-motion absorbs it with the
+  # box's full pose held (joints 4 and 2, the position-only step, are at the end of the
+  # self-motion; joint 1 by 10 deg is past its reach: the wrists saturate and the box is
+  # pushed 19 cm sideways, README "Contact with the environment").
+  joint_targets_deg: {right::panda_joint3: 17.2882, left::panda_joint3: -17.2882}
+  joint_target_time_s: 1.0
+  gains:
+    K_o: [[200, 0, 0, 0, 0, 0], [0, 200, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0],
+          [0, 0, 0, 5, 0, 0], [0, 0, 0, 0, 5, 0], [0, 0, 0, 0, 0, 5]]
+    F_star: [0.0, 0.0, 10.0, 0.0, 0.0, 0.0]
+    # 200, not 600: at 600 the step's first ticks ask about 105 N m of joint 3 (limit
+    # 87), the per-joint clipping breaks the task priority and the box lifts off the
+    # table for 5 ms (normal force down to 0.04 N); at 200 it stays within 9.997-10.000 N.
+    K_j: {right::panda_joint3: 200.0, left::panda_joint3: 200.0}
+    B_j_all: 10.0
+    B_j: {right::panda_joint1: 60.0, right::panda_joint2: 60.0, right::panda_joint3: 60.0,
+          right::panda_joint4: 60.0, left::panda_joint1: 60.0, left::panda_joint2: 60.0,
+          left::panda_joint3: 60.0, left::panda_joint4: 60.0}
