@@ -379,7 +379,7 @@ def _add_visualizer(builder, world: WorldHandles, meshcat):
     if world.environment_bodies:  # contact forces as arrows (and hydroelastic moments)
         ContactVisualizer.AddToBuilder(builder, world.plant, meshcat,
                                        ContactVisualizerParams(publish_period=1 / 60,
-                                                               newtons_per_meter=100.0))
+                                                               newtons_per_meter=25.0))
 
 
 def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
