@@ -159,11 +159,15 @@ def humanoid_sdf():
 OBJECT_FRICTION = 0.5
 
 
-def _object_collision(geometry):
+def _object_collision(geometry, resolution_hint=None):
+    # A rigid-hydroelastic sphere is tessellated: Drake needs its edge length.
+    hint = ("" if resolution_hint is None else
+            f"\n          <drake:mesh_resolution_hint>{resolution_hint:g}"
+            "</drake:mesh_resolution_hint>")
     return f"""      <collision name="collision">
         <geometry>{geometry}</geometry>
         <drake:proximity_properties>
-          <drake:rigid_hydroelastic/>
+          <drake:rigid_hydroelastic/>{hint}
           <drake:mu_dynamic>{OBJECT_FRICTION:g}</drake:mu_dynamic>
           <drake:mu_static>{OBJECT_FRICTION:g}</drake:mu_static>
         </drake:proximity_properties>
@@ -292,7 +296,7 @@ def sphere_sdf():
         <geometry><sphere><radius>{r:g}</radius></sphere></geometry>
         <material><diffuse>0.9 0.7 0.1 1</diffuse></material>
       </visual>
-{_object_collision(f"<sphere><radius>{r:g}</radius></sphere>")}
+{_object_collision(f"<sphere><radius>{r:g}</radius></sphere>", resolution_hint=r / 4)}
     </link>
 {frames}
   </model>
