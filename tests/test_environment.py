@@ -442,3 +442,16 @@ def test_slide_lag_matches_the_closed_form():
     assert slide["friction_force_N"] == pytest.approx(friction, rel=1e-9)
     assert slide["speed_m_per_s"] == pytest.approx(v, rel=1e-12)
     assert slide["friction_coefficient"] == pytest.approx(mu, rel=0.10)
+
+
+# 7. The contact figure: drawn for a run with an environment (and only then: see
+# tests/test_figures.py), from the log and summary alone.
+
+def test_contact_figure_is_drawn_for_a_contact_run(tmp_path):
+    from diagrams.figures import make_all
+
+    _, result = _press_force()
+    written = [p.name for p in make_all(result, tmp_path)]
+    assert "fig_contact.png" in written
+    assert (tmp_path / "fig_contact.png").stat().st_size > 10_000
+    assert "fig_response.png" not in written  # the free-object closed forms do not apply

@@ -20,6 +20,9 @@ from PIL import Image
 from scipy.integrate import solve_ivp
 
 from diagrams.figures import FIGURES, RunData, load_run, make_all
+
+# A push on a free object: every figure but the contact one (no environment).
+FREE_OBJECT_FIGURES = [f for f in FIGURES if f != "fig_contact.png"]
 from diagrams.files import atomic_path, current_umask, write_text_atomic
 from diagrams.response import second_order_response, second_order_step, signed_peak
 
@@ -177,7 +180,7 @@ def test_plot_run_redraws_the_figures_from_the_folder(push_run, tmp_path, capsys
     run_dir = tmp_path / "finite_push"
     shutil.copytree(folder, run_dir)
     before = {p.name: p.read_bytes() for p in run_dir.glob("*.png")}
-    assert set(before) == set(FIGURES)
+    assert set(before) == set(FREE_OBJECT_FIGURES)
     for p in run_dir.glob("*.png"):
         p.unlink()
     with umask(0o022):
@@ -217,7 +220,7 @@ def test_figures_from_a_run_result_and_from_its_folder_agree(push_run, tmp_path)
     assert isinstance(loaded, RunData)
     assert set(loaded.log) == set(result.log)
     written = make_all(loaded, tmp_path)
-    assert [p.name for p in written] == FIGURES
+    assert [p.name for p in written] == FREE_OBJECT_FIGURES
     for p in written:
         assert p.read_bytes() == (folder / p.name).read_bytes(), p.name
 
