@@ -128,7 +128,7 @@ def make_controller_systems(scenario: Scenario, world: WorldHandles,
     controller = _named("controller", ClosedChainImpedanceController(
         types, task, impedance_gains(scenario, joint_names), len(joint_names),
         scenario.annihilator, scenario.projector, scenario.primary_damping,
-        torque_limits(scenario, joint_names)))
+        torque_limits(scenario, joint_names), scenario.torque_limit_mode))
     return dict(arm_kinematics=kin, hand_wrench_sensor=sensor, estimator=estimator,
                 wrench_estimator=wrench_est, interaction_force_pi=pi, controller=controller)
 
@@ -205,7 +205,8 @@ def control_stack_config(scenario: Scenario, world: WorldHandles,
                                g.integral_limit_N_s, period, scenario.internal_wrench),
         control=control_params(types, task, impedance_gains(scenario, joint_names),
                                len(joint_names), scenario.annihilator, scenario.projector,
-                               scenario.primary_damping, torque_limits(scenario, joint_names)),
+                               scenario.primary_damping, torque_limits(scenario, joint_names),
+                               scenario.torque_limit_mode),
         period_s=period, noise=scenario.sensor_noise, bushing_backend=scenario.bushing_model,
         kinematics_backend=scenario.kinematics)
 

@@ -115,6 +115,17 @@ def internal_other_coordinates(exp: Experiment, log: dict):
     return out
 
 
+def torque_limit_ticks(codes) -> dict:
+    """How many ticks the torque limits acted, by what they did (math.impedance SAT_*)."""
+    from systems.math.impedance import (SAT_BIAS_CLIPPED, SAT_CLIPPED, SAT_PRIMARY,
+                                        SAT_SECONDARY)
+
+    names = {SAT_CLIPPED: "clipped", SAT_SECONDARY: "secondary_scaled",
+             SAT_PRIMARY: "primary_scaled", SAT_BIAS_CLIPPED: "bias_clipped"}
+    codes = np.rint(codes).astype(int)
+    return {name: int(np.sum(codes == code)) for code, name in names.items()}
+
+
 def _last_time(t, flags):
     """The time of the last sample where `flags` holds (None if it never does)."""
     hits = np.flatnonzero(flags)
@@ -228,6 +239,10 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
         **_internal_metrics(t, other),
         "torque_saturated_ticks": int(np.sum(log["torque_saturated"][:, 0] > 0.5)),
         "torque_saturated_last_s": _last_time(t, log["torque_saturated"][:, 0] > 0.5),
+        "torque_limit_ticks": torque_limit_ticks(log["torque_saturated"][:, 0]),
+        "interaction_force_error_max_after_0_5_s_N": [
+            float(np.max(np.abs(f[t >= 0.5, k] - targets[k]))) if np.any(t >= 0.5) else None
+            for k in range(f.shape[1])],
         **joint_range_metrics(exp, q),
         "response": response_metrics(exp, log),
         **contact_metrics(exp, log),

@@ -31,12 +31,14 @@ ControllerStack = Literal["modular", "fused"]
 Annihilator = Literal["explicit", "numerical"]
 Projector = Literal["plain", "inertia_weighted"]
 Backend = Literal["compiled", "drake"]
+TorqueLimitMode = Literal["clip", "priority"]
 
 CONTROLLER_STACKS: tuple[str, ...] = get_args(ControllerStack)
 ANNIHILATORS: tuple[str, ...] = get_args(Annihilator)
 PROJECTORS: tuple[str, ...] = get_args(Projector)
 KINEMATICS_BACKENDS: tuple[str, ...] = get_args(Backend)
 BUSHING_MODELS: tuple[str, ...] = get_args(Backend)
+TORQUE_LIMIT_MODES: tuple[str, ...] = get_args(TorqueLimitMode)
 
 MODULAR, FUSED = CONTROLLER_STACKS
 
@@ -44,6 +46,8 @@ MODULAR, FUSED = CONTROLLER_STACKS
 # import-time check, so the two cannot drift apart).
 for _ours, _theirs, _what in ((ANNIHILATORS, _annihilator.METHODS, "annihilator"),
                               (PROJECTORS, _controller.PROJECTORS, "projector"),
+                              (TORQUE_LIMIT_MODES, _controller.TORQUE_LIMIT_MODES,
+                               "torque_limit_mode"),
                               (KINEMATICS_BACKENDS, _multibody.BACKENDS, "kinematics")):
     if tuple(_ours) != tuple(_theirs):
         raise ImportError(f"diagrams/options.py lists {_what} values {_ours}, the systems "
@@ -56,6 +60,7 @@ STRING_OPTIONS: dict[str, tuple[str, ...]] = {
     "projector": PROJECTORS,
     "kinematics": KINEMATICS_BACKENDS,
     "bushing_model": BUSHING_MODELS,
+    "torque_limit_mode": TORQUE_LIMIT_MODES,
 }
 
 

@@ -131,6 +131,9 @@ class Scenario:
     # Per-joint torque limits (N m; N for a prismatic joint), beside torque_limit_N_m (the
     # smaller one applies).
     torque_limits_N_m: dict[str, float] = field(default_factory=dict)
+    # When the limits bind: "clip" each joint on its own, or keep the task "priority"
+    # (the secondary task scaled down first, then the primary: math/impedance.py).
+    torque_limit_mode: str = "clip"
     output: OutputOptions = field(default_factory=OutputOptions)
     # "modular": one system per equation (the reference); "fused": the same computations
     # in one ControlStack system (faster; systems/control_stack.py).

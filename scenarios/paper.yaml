@@ -60,3 +60,18 @@ paper_position_only_internal_wrench:
   duration_s: 60.0
   internal_wrench: {enabled: true}
   output: {replay: false}
+
+# Torque limits that bind (README "Torque limits that keep the priority"): the paper's
+# experiment with every joint limited to 120 N m. The step asks up to 179 N m of q1 (124 of
+# q8, 102 of q9) in its first ticks; holding the forearms against gravity needs about
+# 28 N m of q4 and q11. (At 100 N m, clipping tears the grasp apart at 8.3 s, at 80 N m
+# within 2 s: those runs diverge; keeping the priority holds the grasp down to 50 N m.)
+paper_torque_limited_clip:
+  description: "The paper's experiment with 120 N m torque limits, each joint clipped on its own"
+  torque_limit_N_m: 120.0
+  torque_limit_mode: clip
+
+paper_torque_limited_priority:
+  description: "The paper's experiment with 120 N m torque limits, the secondary task given up first"
+  torque_limit_N_m: 120.0
+  torque_limit_mode: priority

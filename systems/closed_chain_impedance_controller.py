@@ -34,7 +34,10 @@ Options:
   for the primary term near singular configurations. N_j stays exact (built from the
   undamped, rank-revealing pseudo-inverse) so the secondary task never disturbs the
   primary one.
-- ``torque_limit_N_m``: per-joint saturation of tau (None: no limit).
+- ``torque_limit_N_m``: per-joint saturation of tau (None: no limit);
+  ``torque_limit_mode``: "clip" (each joint on its own) or "priority" (the secondary task
+  scaled down first, then the primary: math.impedance.prioritized_torque). The output
+  ``torque_saturated`` is the SAT_* code of math.impedance (0: the limits did not bind).
 
 M_j = M (the joint-space inertia) by default, as in Table II.
 
@@ -78,6 +81,9 @@ from systems.math.status import OK
 from systems.signals import ArmKinematicsData, GraspEstimate
 
 PROJECTORS = ("plain", "inertia_weighted")
+# "clip": each joint's torque saturated on its own; "priority": the secondary task given up
+# before the primary, by scaling (math.impedance.prioritized_torque).
+TORQUE_LIMIT_MODES = ("clip", "priority")
 
 
 @dataclass
@@ -123,6 +129,7 @@ class ControlParams:
     has_M_j: bool
     limit: np.ndarray
     has_limit: bool
+    priority_limits: bool  # torque_limit_mode "priority" (math.impedance.prioritized_torque)
     lambda2: float
     mode: int
     weighted: bool
@@ -143,11 +150,14 @@ def _matrix(value, shape, name):
 
 def control_params(grasp, task: TaskSelection, gains: ImpedanceGains, num_joints: int,
                    annihilator_method="explicit", projector="plain", primary_damping=0.0,
-                   torque_limit_N_m=None) -> ControlParams:
+                   torque_limit_N_m=None, torque_limit_mode="clip") -> ControlParams:
     """ControlParams from the controller's options (the checks of its constructor)."""
     types = contact_types_of(grasp)
     if projector not in PROJECTORS:
         raise ValueError(f"unknown projector {projector!r}; expected one of {PROJECTORS}")
+    if torque_limit_mode not in TORQUE_LIMIT_MODES:
+        raise ValueError(f"unknown torque_limit_mode {torque_limit_mode!r}; expected one of "
+                         f"{TORQUE_LIMIT_MODES}")
     mode = annihilator_mode(types, task.name, task.S_perp.shape[1], annihilator_method)
     if not (np.isfinite(primary_damping) and primary_damping >= 0):
         raise ValueError(f"primary_damping must be finite and >= 0, got {primary_damping}")
@@ -166,7 +176,8 @@ def control_params(grasp, task: TaskSelection, gains: ImpedanceGains, num_joints
         B_j=_matrix(gains.B_j, joints, "B_j"), K_j=_matrix(gains.K_j, joints, "K_j"),
         M_j_inv=np.zeros(joints) if M_j is None else np.linalg.inv(M_j),
         has_M_j=M_j is not None, limit=np.zeros(nv) if limit is None else limit,
-        has_limit=limit is not None, lambda2=float(primary_damping) ** 2, mode=mode,
+        has_limit=limit is not None, priority_limits=torque_limit_mode == "priority",
+        lambda2=float(primary_damping) ** 2, mode=mode,
         weighted=projector == "inertia_weighted")
 
 
@@ -181,7 +192,8 @@ def control_law(p: ControlParams, kin: ArmKinematicsData, est: GraspEstimate, F,
         kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, p.nv,
         F, f, a_rel.reshape((n, 3)), alpha_rel.reshape((n, 3)), pose_des, q_des,
         p.M_o_inv, p.F_star, p.B_o, p.K_o, p.SpS, p.S_perp, p.B_j, p.K_j, p.M_j_inv, p.has_M_j,
-        p.limit, p.has_limit, p.lambda2, p.mode, p.weighted, out, out_layout.offsets)
+        p.limit, p.has_limit, p.lambda2, p.mode, p.weighted, out, out_layout.offsets,
+        p.priority_limits)
     return status, out
 
 
@@ -196,12 +208,14 @@ class ClosedChainImpedanceController(LeafSystem):
 
     def __init__(self, grasp, task: TaskSelection, gains: ImpedanceGains, num_joints: int,
                  annihilator_method: str = "explicit", projector: str = "plain",
-                 primary_damping: float = 0.0, torque_limit_N_m=None):
+                 primary_damping: float = 0.0, torque_limit_N_m=None,
+                 torque_limit_mode: str = "clip"):
         super().__init__()
         self._types = contact_types_of(grasp)
         self._task = task
         self.params = control_params(grasp, task, gains, num_joints, annihilator_method,
-                                     projector, primary_damping, torque_limit_N_m)
+                                     projector, primary_damping, torque_limit_N_m,
+                                     torque_limit_mode)
         nq, n, m = int(num_joints), len(self._types), num_constraints(self._types)
         self._nq = nq
         self.arm_kinematics_input = self.DeclareAbstractInputPort(

@@ -72,7 +72,8 @@ def _flags(cfg: ControlStackConfig, sensed, law):
     c, s = cfg.control, cfg.squeeze
     values = dict(nv=c.nv, k=c.S_perp.shape[1], internal=s.internal,
                   projector_only=s.projector_only, has_M_j=c.has_M_j, has_limit=c.has_limit,
-                  mode=c.mode, weighted=c.weighted, sensed=sensed,
+                  mode=c.mode, weighted=c.weighted, priority_limits=c.priority_limits,
+                  sensed=sensed,
                   obj_q=law.obj_q if law else 0, obj_v=law.obj_v if law else 0)
     return np.array([int(values[k]) for k in T.FLAGS], dtype=np.int64)
 

@@ -43,7 +43,7 @@ TICK_FLOATS = L.Layout("tick parameters (float)", [
  F_LIMIT, F_LAMBDA2, F_LAW_MF, F_LAW_POC, F_LAW_ROC, F_LAW_K) = range(27)
 
 FLAGS = ("nv", "k", "internal", "projector_only", "has_M_j", "has_limit", "mode", "weighted",
-         "sensed", "obj_q", "obj_v")
+         "priority_limits", "sensed", "obj_q", "obj_v")
 TICK_INTS = L.Layout("tick parameters (int)", [
     ("tree_mi", ("tree_mi",)), ("hand", ("n",)), ("flags", (len(FLAGS),)),
     ("kin_offsets", (2 * len(L.ARM_KINEMATICS.names),)),
@@ -55,7 +55,7 @@ TICK_INTS = L.Layout("tick parameters (int)", [
 (I_TREE_MI, I_HAND, I_FLAGS, I_KIN, I_EST, I_CTRL, I_SQ, I_LAW_IDX, I_LAW_MI,
  I_LAW_HAND) = range(10)
 (FL_NV, FL_K, FL_INTERNAL, FL_PROJ, FL_HAS_MJ, FL_HAS_LIMIT, FL_MODE, FL_WEIGHTED,
- FL_SENSED, FL_OBJ_Q, FL_OBJ_V) = range(len(FLAGS))
+ FL_PRIORITY, FL_SENSED, FL_OBJ_Q, FL_OBJ_V) = range(len(FLAGS))
 
 TICK_OUTPUT = L.Layout("tick output", [
     ("kin", ("kin",)), ("est", ("est",)), ("F", (6,)), ("squeeze", ("squeeze",)),
@@ -118,4 +118,4 @@ def controller_tick(x_plant, x_arm, pose_des, q_des, z, P_f, fo, P_i, io, out, o
         L.field(P_f, fo, F_MJINV).reshape((nv, nv)), fl[FL_HAS_MJ] != 0,
         L.field(P_f, fo, F_LIMIT), fl[FL_HAS_LIMIT] != 0,
         L.field(P_f, fo, F_LAMBDA2)[0], fl[FL_MODE], fl[FL_WEIGHTED] != 0,
-        L.field(out, oo, O_CTRL), L.field(P_i, io, I_CTRL))
+        L.field(out, oo, O_CTRL), L.field(P_i, io, I_CTRL), fl[FL_PRIORITY] != 0)

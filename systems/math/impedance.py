@@ -121,11 +121,65 @@ def joint_torque(M, qdd, c, tau_f, limit, has_limit):
     return tau, saturated
 
 
+# What the torque limits did at a tick (CONTROL_OUTPUT's `saturated`, logged as
+# torque_saturated): nothing; each joint clipped on its own (`torque_limit_mode: clip`);
+# with `priority`: the secondary (null-space) torque scaled down, the primary scaled too
+# (no secondary left), or even the bias c - tau_f beyond the limits (clipped).
+SAT_NONE, SAT_CLIPPED, SAT_SECONDARY, SAT_PRIMARY, SAT_BIAS_CLIPPED = 0, 1, 2, 3, 4
+
+
+@numba.njit(cache=True)
+def within_limits(tau, limit):
+    for i in range(tau.shape[0]):
+        if tau[i] > limit[i] or tau[i] < -limit[i]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def largest_scale(a, b, limit):
+    """The largest s in [0, 1] with |a + s b| <= limit on every joint, for |a| <= limit
+    (s = 0 is feasible, so each joint's feasible set is an interval around 0)."""
+    s = 1.0
+    for i in range(a.shape[0]):
+        x = a[i] + b[i]
+        if x > limit[i]:
+            s = min(s, (limit[i] - a[i]) / b[i])
+        elif x < -limit[i]:
+            s = min(s, (-limit[i] - a[i]) / b[i])
+    return max(s, 0.0)
+
+
+@numba.njit(cache=True)
+def prioritized_torque(M, qdd_primary, qdd, c, tau_f, limit):
+    """Torque limits that keep the task priority of (21): tau = tau_b + beta tau_p +
+    alpha tau_n, with the bias tau_b = c - tau_f (gravity, Coriolis, the contact forces),
+    the primary tau_p = M qdd_p (qdd_p = J^# rhs, the object impedance and the squeeze) and
+    the secondary tau_n = M (qdd* - qdd_p) (the joint impedance in the null space). The
+    secondary is scaled down first (alpha: the largest in [0, 1] within the limits, beta =
+    1); only when tau_b + tau_p alone exceeds them, alpha = 0 and the primary is scaled
+    (beta); scaling keeps each torque's direction, where per-joint clipping bends it out of
+    the null space. Returns (tau, SAT_* code)."""
+    tau_b = c - tau_f
+    tau_p = mv(M, qdd_primary)
+    a = tau_b + tau_p
+    if within_limits(a, limit):
+        alpha = largest_scale(a, mv(M, qdd - qdd_primary), limit)
+        return a + alpha * mv(M, qdd - qdd_primary), SAT_SECONDARY
+    if within_limits(tau_b, limit):
+        beta = largest_scale(tau_b, tau_p, limit)
+        return tau_b + beta * tau_p, SAT_PRIMARY
+    tau = tau_b.copy()
+    for i in range(tau.shape[0]):
+        tau[i] = min(max(tau[i], -limit[i]), limit[i])
+    return tau, SAT_BIAS_CLIPPED
+
+
 @numba.njit(cache=True)
 def impedance_control(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel,
                       pose_des, q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j,
                       M_j_inv, has_M_j, limit, has_limit, lambda2, mode, weighted, out,
-                      out_offsets):
+                      out_offsets, priority_limits=False):
     """Eqs. (20)-(22) for one sample, from the kinematics and grasp estimate buffers, into
     `out` (layout.CONTROL_OUTPUT: tau, qdd, ydd, dy, saturated). Returns a status."""
     n = hand.shape[0]
@@ -151,13 +205,18 @@ def impedance_control(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel,
     qdd_ns = null_space_acceleration(L_M, M_j_inv, has_M_j, tau_f, B_j, K_j,
                                      field(kin, kin_offsets, KIN_Q),
                                      field(kin, kin_offsets, KIN_V), q_des)
-    qdd = task_priority_acceleration(Jh, L_M, weighted, mv(G_hat, ydd) + rhs0, qdd_ns,
-                                     lambda2)
-    tau, saturated = joint_torque(M, qdd, field(kin, kin_offsets, KIN_C), tau_f, limit,
-                                  has_limit)
+    rhs = mv(G_hat, ydd) + rhs0
+    qdd = task_priority_acceleration(Jh, L_M, weighted, rhs, qdd_ns, lambda2)
+    c = field(kin, kin_offsets, KIN_C)
+    tau, saturated = joint_torque(M, qdd, c, tau_f, limit, has_limit and not priority_limits)
+    code = SAT_CLIPPED if saturated else SAT_NONE
+    if has_limit and priority_limits and not within_limits(tau, limit):
+        qdd_primary = task_priority_acceleration(Jh, L_M, weighted, rhs, np.zeros(nv),
+                                                 lambda2)
+        tau, code = prioritized_torque(M, qdd_primary, qdd, c, tau_f, limit)
     field(out, out_offsets, 0)[:] = tau
-    field(out, out_offsets, 1)[:] = qdd
+    field(out, out_offsets, 1)[:] = qdd  # the command before the torque limits
     field(out, out_offsets, 2)[:] = ydd
     field(out, out_offsets, 3)[:] = dy
-    field(out, out_offsets, 4)[0] = 1.0 if saturated else 0.0
+    field(out, out_offsets, 4)[0] = float(code)
     return OK
