@@ -34,6 +34,7 @@ from systems.hand_wrench_sensor import HandWrenchSensor
 from systems.interaction_force_pi import InteractionForcePI, squeeze_params
 from systems.joint_state_sensor import JointStateSensor
 from systems.object_state_estimator import ObjectStateEstimator
+from systems.sensor_faults import SensorFaultInjector, SensorFaultMonitor
 from systems.wrench_estimator import WrenchEstimator
 
 # The controller-side signals the experiment logs (port names of the systems that make
@@ -129,8 +130,15 @@ def make_controller_systems(scenario: Scenario, world: WorldHandles,
         types, task, impedance_gains(scenario, joint_names), len(joint_names),
         scenario.annihilator, scenario.projector, scenario.primary_damping,
         torque_limits(scenario, joint_names), scenario.torque_limit_mode))
-    return dict(arm_kinematics=kin, hand_wrench_sensor=sensor, estimator=estimator,
-                wrench_estimator=wrench_est, interaction_force_pi=pi, controller=controller)
+    systems = dict(arm_kinematics=kin, hand_wrench_sensor=sensor, estimator=estimator,
+                   wrench_estimator=wrench_est, interaction_force_pi=pi, controller=controller)
+    if scenario.sensor_faults:
+        systems["sensor_fault_injector"] = _named("sensor_fault_injector", SensorFaultInjector(
+            types, scenario.sensor_faults, period))
+        systems["sensor_fault_monitor"] = _named("sensor_fault_monitor", SensorFaultMonitor(
+            types, len(joint_names), scenario.on_sensor_fault, period,
+            scenario.sensor_fault_hold_max_s, scenario.sensor_fault_jump_limit_N))
+    return systems
 
 
 def add_measured_arm_state(builder, scenario: Scenario, world: WorldHandles, nq: int,
@@ -162,25 +170,51 @@ def add_modular_stack(builder, scenario: Scenario, world: WorldHandles,
     connect(measured_state, kin.arm_state_input)
     connect(world.plant.get_state_output_port(), sensor.plant_state_input)
     connect(kin.arm_kinematics_output, estimator.arm_kinematics_input)
-    connect(sensor.hand_wrench_output, wrench_est.hand_wrench_input)
+    wrench, measured = sensor.hand_wrench_output, sensor
+    squeeze = (pi.relative_acceleration_output, pi.relative_angular_acceleration_output)
+    references = (controller.joint_position_desired_input,
+                  controller.object_pose_desired_input)
+    monitor = systems.get("sensor_fault_monitor")
+    if monitor is not None:
+        # The F/T driver's faults, then the controller's check of every sample: the
+        # estimators, the PI and the controller see the checked wrenches, the controller
+        # the references and squeeze command the monitor passes (or holds).
+        injector = systems["sensor_fault_injector"]
+        builder.AddSystem(injector)
+        builder.AddSystem(monitor)
+        connect(sensor.hand_wrench_output, injector.hand_wrench_input)
+        connect(injector.hand_wrench_output, monitor.hand_wrench_input)
+        connect(injector.fresh_output, monitor.fresh_input)
+        connect(measured_state, monitor.arm_state_input)
+        connect(estimator.object_pose_output, monitor.object_pose_estimated_input)
+        connect(squeeze[0], monitor.relative_acceleration_input)
+        connect(squeeze[1], monitor.relative_angular_acceleration_input)
+        connect(monitor.joint_position_desired_output, references[0])
+        connect(monitor.object_pose_desired_output, references[1])
+        wrench, measured = monitor.hand_wrench_output, injector
+        squeeze = (monitor.relative_acceleration_output,
+                   monitor.relative_angular_acceleration_output)
+        references = (monitor.joint_position_desired_input, monitor.object_pose_desired_input)
+    connect(wrench, wrench_est.hand_wrench_input)
     connect(estimator.grasp_estimate_output, wrench_est.grasp_estimate_input)
-    connect(sensor.hand_wrench_output, pi.hand_wrench_input)
+    connect(wrench, pi.hand_wrench_input)
     connect(estimator.grasp_estimate_output, pi.grasp_estimate_input)
     connect(kin.arm_kinematics_output, controller.arm_kinematics_input)
     connect(estimator.grasp_estimate_output, controller.grasp_estimate_input)
     connect(wrench_est.external_wrench_output, controller.external_wrench_input)
-    connect(sensor.hand_wrench_output, controller.hand_wrench_input)
-    connect(pi.relative_acceleration_output, controller.relative_acceleration_input)
-    connect(pi.relative_angular_acceleration_output,
-            controller.relative_angular_acceleration_input)
+    connect(wrench, controller.hand_wrench_input)
+    connect(squeeze[0], controller.relative_acceleration_input)
+    connect(squeeze[1], controller.relative_angular_acceleration_input)
     owner = dict(object_pose_estimated=estimator, object_velocity_estimated=estimator,
-                 hand_wrench_measured=sensor, interaction_force_measured=pi,
+                 hand_wrench_measured=measured, interaction_force_measured=pi,
                  object_external_wrench_estimated=wrench_est,
                  joint_torque_commanded=controller, torque_saturated=controller,
                  contact_positions=kin)
-    return Stack({name: owner[name].GetOutputPort(name) for name in LOGGED_SIGNALS},
-                 controller.joint_position_desired_input,
-                 controller.object_pose_desired_input)
+    signals = {name: owner[name].GetOutputPort(name) for name in LOGGED_SIGNALS}
+    if monitor is not None:
+        signals["sensor_fault_status"] = monitor.status_output
+        signals["sensor_fault_action"] = monitor.action_output
+    return Stack(signals, references[0], references[1])
 
 
 def control_stack_config(scenario: Scenario, world: WorldHandles,
@@ -216,6 +250,10 @@ def add_fused_stack(builder, scenario: Scenario, world: WorldHandles,
                     measured_state: OutputPort) -> Stack:
     """The same computations in one ControlStack (`controller_stack: fused`); the six
     component systems stay out of the diagram."""
+    if scenario.sensor_faults:
+        raise ValueError("sensor_faults need controller_stack: modular (the fused tick "
+                         "measures and uses the wrenches inside one compiled call, with no "
+                         "place for the fault monitor)")
     plant = world.plant
     stack = builder.AddNamedSystem("control_stack", ControlStack(control_stack_config(
         scenario, world, controller_plant, joint_names)))

@@ -115,6 +115,44 @@ def internal_other_coordinates(exp: Experiment, log: dict):
     return out
 
 
+def sensor_fault_metrics(exp: Experiment, log: dict) -> dict:
+    """The injected sensor faults, the ticks the monitor found each sensor faulty, and the
+    actions it took as intervals ({} without sensor faults)."""
+    sc = exp.scenario
+    if not sc.sensor_faults or "sensor_fault_status" not in log:
+        return {}
+    from systems.sensor_faults import ACTION_HOLD_LAST, ACTION_SAFE_HOLD, FAULT_NAMES
+
+    t, status = log["t"], np.rint(log["sensor_fault_status"]).astype(int)
+    action = np.rint(log["sensor_fault_action"][:, 0]).astype(int)
+    names = {ACTION_HOLD_LAST: "hold_last", ACTION_SAFE_HOLD: "safe_hold"}
+    actions = []
+    k = 0
+    while k < len(t):
+        if action[k] == 0:
+            k += 1
+            continue
+        j = k
+        while j + 1 < len(t) and action[j + 1] == action[k]:
+            j += 1
+        bad = sorted({(i + 1, FAULT_NAMES[int(c)]) for r in range(k, j + 1)
+                      for i, c in enumerate(status[r]) if c != 0})
+        actions.append({"action": names[int(action[k])], "start_time_s": float(t[k]),
+                        "end_time_s": float(t[j]), "ticks": int(j - k + 1),
+                        "faults": [{"sensor": i, "fault": f} for i, f in bad]})
+        k = j + 1
+    return {
+        "sensor_faults_injected": [
+            {"sensor": f.sensor, "kind": f.kind, "start_time_s": f.start_time_s,
+             "duration_s": f.duration_s if math.isfinite(f.duration_s) else None}
+            for f in sc.sensor_faults],
+        "on_sensor_fault": sc.on_sensor_fault,
+        "sensor_fault_ticks": {str(i + 1): int(np.sum(status[:, i] != 0))
+                               for i in range(status.shape[1])},
+        "sensor_fault_actions": actions,
+    }
+
+
 def torque_limit_ticks(codes) -> dict:
     """How many ticks the torque limits acted, by what they did (math.impedance SAT_*)."""
     from systems.math.impedance import (SAT_BIAS_CLIPPED, SAT_CLIPPED, SAT_PRIMARY,
@@ -177,13 +215,15 @@ def _empty_summary(exp: Experiment, wall_s: float, reason: str) -> dict:
 
 
 def _internal_metrics(t, other) -> dict:
-    """The internal_force_other_* keys from the per-sample largest component `other`."""
+    """The internal_force_other_* keys from the per-sample largest component `other`
+    (samples a NaN sensor fault left non-finite are skipped)."""
+    ok = np.isfinite(other)
+    late = ok & (t[: len(other)] >= 1.0)
     return {
-        "internal_force_other_max_N": float(np.max(other)) if len(other) else None,
+        "internal_force_other_max_N": float(np.max(other[ok])) if np.any(ok) else None,
         "internal_force_other_final_N": float(other[-1]) if len(other) else None,
-        "internal_force_other_max_after_1s_N": (
-            float(np.max(other[t[: len(other)] >= 1.0])) if np.any(t >= 1.0) and len(other)
-            else None),
+        "internal_force_other_max_after_1s_N": (float(np.max(other[late])) if np.any(late)
+                                                else None),
     }
 
 
@@ -246,6 +286,7 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
         **joint_range_metrics(exp, q),
         "response": response_metrics(exp, log),
         **contact_metrics(exp, log),
+        **sensor_fault_metrics(exp, log),
         "diverged": bool(diverged or not finite),
         "diverged_reason": reason,
     }

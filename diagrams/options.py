@@ -25,6 +25,7 @@ from typing import Literal, get_args
 
 from systems import closed_chain_impedance_controller as _controller
 from systems import multibody as _multibody
+from systems import sensor_faults as _sensor_faults
 from systems.math import annihilator as _annihilator
 
 ControllerStack = Literal["modular", "fused"]
@@ -32,6 +33,7 @@ Annihilator = Literal["explicit", "numerical"]
 Projector = Literal["plain", "inertia_weighted"]
 Backend = Literal["compiled", "drake"]
 TorqueLimitMode = Literal["clip", "priority"]
+SensorFaultAction = Literal["stop", "hold_last", "safe_hold"]
 
 CONTROLLER_STACKS: tuple[str, ...] = get_args(ControllerStack)
 ANNIHILATORS: tuple[str, ...] = get_args(Annihilator)
@@ -39,6 +41,7 @@ PROJECTORS: tuple[str, ...] = get_args(Projector)
 KINEMATICS_BACKENDS: tuple[str, ...] = get_args(Backend)
 BUSHING_MODELS: tuple[str, ...] = get_args(Backend)
 TORQUE_LIMIT_MODES: tuple[str, ...] = get_args(TorqueLimitMode)
+SENSOR_FAULT_ACTIONS: tuple[str, ...] = get_args(SensorFaultAction)
 
 MODULAR, FUSED = CONTROLLER_STACKS
 
@@ -48,6 +51,8 @@ for _ours, _theirs, _what in ((ANNIHILATORS, _annihilator.METHODS, "annihilator"
                               (PROJECTORS, _controller.PROJECTORS, "projector"),
                               (TORQUE_LIMIT_MODES, _controller.TORQUE_LIMIT_MODES,
                                "torque_limit_mode"),
+                              (SENSOR_FAULT_ACTIONS, _sensor_faults.ACTIONS,
+                               "on_sensor_fault"),
                               (KINEMATICS_BACKENDS, _multibody.BACKENDS, "kinematics")):
     if tuple(_ours) != tuple(_theirs):
         raise ImportError(f"diagrams/options.py lists {_what} values {_ours}, the systems "
@@ -61,6 +66,7 @@ STRING_OPTIONS: dict[str, tuple[str, ...]] = {
     "kinematics": KINEMATICS_BACKENDS,
     "bushing_model": BUSHING_MODELS,
     "torque_limit_mode": TORQUE_LIMIT_MODES,
+    "on_sensor_fault": SENSOR_FAULT_ACTIONS,
 }
 
 

@@ -30,6 +30,7 @@ from diagrams.metrics import internal_other_coordinates, speed_limit_violation, 
 from diagrams.scenario import Scenario
 from diagrams.diagram_graph import controller_graphviz
 from diagrams.view import frame_camera
+from systems.sensor_faults import FAULT_NAMES, SensorFaultStop
 
 LOG_KEYS_DOC = {
     "t": "controller-tick sample times (s), shared by every signal below",
@@ -50,6 +51,10 @@ LOG_KEYS_DOC = {
                                   "object [force (N); moment about O (N m)], world frame, "
                                   "from Drake's ContactResults (ground truth, for checking "
                                   "only)",
+    "sensor_fault_status": "with sensor_faults: per sensor, what the monitor found this tick "
+                           "(0 ok, 1 stale (dropout), 2 non-finite, 3 spike)",
+    "sensor_fault_action": "with sensor_faults: the monitor's action this tick (0 none, "
+                           "1 hold_last, 2 safe_hold)",
     "robot_contact_force_true": "with an environment: the sum of |f| (N) over the contacts "
                                 "touching the robot (0 when its collisions are filtered)",
     # derived after the run (not logged), where the grasp has internal directions beside
@@ -138,7 +143,7 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
     if meshcat is not None:
         frame_camera(meshcat, exp, context)  # the robot and object in view, floor below
         meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=False)
-    diverged, reason = False, ""
+    diverged, reason, stop = False, "", None
     wall0 = time.perf_counter()
     bar = Progress(duration) if progress else None
     t = 0.0
@@ -154,18 +159,26 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
             if bar is not None:
                 bar.update(t)
     except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
-        # NonFiniteSignal, a degenerate grasp (ClosedChainError), a singular matrix, or
-        # Drake's own errors (bushing gimbal lock): stop, keep the logs so far, report.
+        # NonFiniteSignal, a degenerate grasp (ClosedChainError), a singular matrix, a
+        # sensor fault the controller stops on (SensorFaultStop), or Drake's own errors
+        # (bushing gimbal lock): stop, keep the logs so far, report.
         diverged = True
         reason = (f"simulation stopped at t = {context.get_time():.4f} s: "
                   f"{type(e).__name__}: {e}")
+        if isinstance(e, SensorFaultStop):
+            stop = {"action": "stop", "time_s": float(e.time), "sensor": e.sensor,
+                    "fault": FAULT_NAMES[e.fault]}
     wall = time.perf_counter() - wall0
     if bar is not None:
         bar.close()
     if meshcat is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()
-    return finish_run(exp, context, name, wall, diverged, reason)
+    result = finish_run(exp, context, name, wall, diverged, reason)
+    if stop is not None:
+        result.summary["sensor_fault_stop"] = stop
+        result.summary.setdefault("sensor_fault_actions", []).append(stop)
+    return result
 
 
 def finish_run(exp: Experiment, context, name: str, wall_s: float, diverged: bool,
@@ -202,7 +215,13 @@ def collect_log(exp: Experiment, context) -> dict:
     # Keep the samples up to the first non-finite (or absurdly large) one: what a diverged
     # run had until then.
     n = len(t_ref)
+    # An injected NaN fault makes the raw sensor reading non-finite by design: it is not a
+    # divergence (the monitor's checked wrenches are what the controller uses).
+    faulty = ({"hand_wrench_measured"} if any(f.kind == "nan" for f in
+                                               exp.scenario.sensor_faults) else set())
     for name in exp.loggers:
+        if name in faulty:
+            continue
         with np.errstate(invalid="ignore"):
             bad = np.nonzero(~(np.abs(out[name][:n]) < 1e9).all(axis=1))[0]
         if len(bad):

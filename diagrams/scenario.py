@@ -21,6 +21,7 @@ from diagrams.environment import Environment
 from diagrams.plant import BushingParams, InitialState
 from diagrams.robot import RobotDescription, shipped_description
 from systems.hand_wrench_sensor import SensorNoise
+from systems.sensor_faults import SensorFault
 from systems.interaction_force_pi import InternalWrenchGains
 
 # The shipped scenario files: the package `scenarios` (package data of an installed copy, the
@@ -125,6 +126,13 @@ class Scenario:
             time_step=5e-4))
     bushing: BushingParams = field(default_factory=BushingParams)
     sensor_noise: SensorNoise = field(default_factory=SensorNoise)
+    # Faults of the hands' F/T sensors and what the controller does about them
+    # (systems/sensor_faults.py): stop, hold_last (at most sensor_fault_hold_max_s), or
+    # safe_hold; a sample jumping by more than sensor_fault_jump_limit_N is a spike.
+    sensor_faults: list[SensorFault] = field(default_factory=list)
+    on_sensor_fault: str = "stop"
+    sensor_fault_hold_max_s: float = 0.05
+    sensor_fault_jump_limit_N: float = 200.0
     object_mass_kg: Optional[float] = None  # true mass; None: the model file's (2 kg)
     controller_object_mass_kg: Optional[float] = None  # believed mass; None: true mass
     torque_limit_N_m: Optional[float] = None

@@ -15,6 +15,7 @@ from pydrake.common.yaml import yaml_dump, yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlant
 
 from diagrams.environment import EnvironmentError, check_environment
+from systems.sensor_faults import check_faults
 from diagrams.options import STRING_OPTIONS, describe_choices
 from diagrams.plant import (
     controller_joint_names,
@@ -278,6 +279,23 @@ def _check_targets(c: _Checker, sc: Scenario, names):
     c.finite("initial_state.object_rpy_deg", ini.object_rpy_deg, (3,))
 
 
+def _check_sensor_faults(c: _Checker, sc: Scenario):
+    if not sc.sensor_faults:
+        return
+    try:
+        check_faults(sc.sensor_faults, robot_of(sc).contact_types)
+    except ValueError as e:
+        field, _, rest = str(e).partition(" = ")
+        value, _, expected = rest.partition(": expected ")
+        c.fail(field, value, expected)
+    if sc.controller_stack != "modular":
+        c.fail("controller_stack", sc.controller_stack,
+               "'modular' with sensor_faults (the fused tick has no place for the fault "
+               "monitor)")
+    c.positive("sensor_fault_hold_max_s", sc.sensor_fault_hold_max_s)
+    c.positive("sensor_fault_jump_limit_N", sc.sensor_fault_jump_limit_N)
+
+
 def _check_environment(c: _Checker, sc: Scenario):
     try:
         check_environment(sc.environment)
@@ -339,6 +357,7 @@ def validate(sc: Scenario, name: str) -> Scenario:
     _check_targets(c, sc, names)
     _check_initial_grasp(c, sc)
     _check_environment(c, sc)
+    _check_sensor_faults(c, sc)
     _check_timing(c, sc)
     _check_physics(c, sc, names)
     return sc

@@ -75,3 +75,18 @@ paper_torque_limited_priority:
   description: "The paper's experiment with 120 N m torque limits, the secondary task given up first"
   torque_limit_N_m: 120.0
   torque_limit_mode: priority
+
+# Sensor faults (README "Sensor faults"): the paper's experiment with the right hand's F/T
+# sensor failing at 1.0 s, in the middle of the object's turn; the controller holds the
+# last good sample (for at most sensor_fault_hold_max_s = 50 ms, then it would stop).
+paper_sensor_dropout:
+  description: "The paper's experiment, the right hand's F/T driver repeats its last sample for 20 ms at 1.0 s (hold_last)"
+  sensor_faults:
+    - {sensor: 1, kind: dropout, start_time_s: 1.0, duration_s: 0.02}
+  on_sensor_fault: hold_last
+
+paper_sensor_nan:
+  description: "The paper's experiment, the right hand's F/T sensor returns NaN for 5 ms at 1.0 s (hold_last)"
+  sensor_faults:
+    - {sensor: 1, kind: nan, start_time_s: 1.0, duration_s: 0.005}
+  on_sensor_fault: hold_last

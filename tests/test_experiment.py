@@ -40,7 +40,9 @@ def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
     assert len(summary["joints_final_deg"]) == n_joints
     log = np.load(folder / "log.npz")
     contact = {"object_contact_wrench_true", "robot_contact_force_true"}
-    assert set(LOG_KEYS_DOC) - {"internal_wrench_other"} - contact <= set(log.files)
+    faults = {"sensor_fault_status", "sensor_fault_action"}
+    assert set(LOG_KEYS_DOC) - {"internal_wrench_other"} - contact - faults <= set(log.files)
+    assert (faults <= set(log.files)) == ("sensor_fault_ticks" in summary)
     # The true contact wrench is logged exactly when the scenario has an environment.
     assert (contact <= set(log.files)) == ("contact_force_final_N" in summary)
     assert all(log[k].shape[0] == log["t"].shape[0] for k in log.files)
