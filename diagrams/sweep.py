@@ -11,18 +11,32 @@ Each variant i draws, from a generator seeded by (seed, i):
 The interaction-force error and settling are taken on 25 ms moving averages of f_ij (the
 sensor noise alone exceeds the 2% band sample by sample).
 
-Each run's result is written atomically to runs/run_NNNN.json as soon as it finishes, so a
-killed sweep loses nothing and --resume skips the runs already written.
+Faults. A run is a task that is a pure function of (scenario, variant, duration, controller
+stack): the variant carries its own noise seed, so a task that Dask reruns after its worker
+died (the scheduler's `allowed-failures`, 3 by default, reruns it elsewhere) gives the same
+row. The client, not the workers, writes each row, to runs/run_NNNN.json, as soon as its
+task finishes: written to a temporary file and hard-linked into place, so a reader sees no
+file or the whole one and a row already recorded is never replaced (a run is recorded
+exactly once). A killed client loses only the runs in flight; --resume keeps every complete
+run file (one whose variant is the one this sweep draws for its index and which holds every
+result key), recomputes the rest, and refuses to mix sweeps (sweep_config.json: the
+scenario, seed, duration and controller stack). Workers need not share a file system with
+the client.
 """
 
 import csv
+import hashlib
 import json
 import os
 import pathlib
+import socket
+import statistics
+import tempfile
+import time
 
 import numpy as np
 
-from diagrams.files import atomic_path, write_text_atomic
+from diagrams.files import atomic_path, current_umask, write_text_atomic
 from diagrams.metrics import settling_time
 from diagrams.plant import object_model_mass
 from diagrams.run import simulate
@@ -30,6 +44,28 @@ from diagrams.scenario import ExternalWrench, load_scenario_text, robot_of
 
 PUSH_START_S = 1.0
 PUSH_DURATION_S = 1.0
+DEFAULT_CONTROLLER_STACK = "fused"  # the same numbers as "modular" (README "Robustness")
+
+
+class SweepError(ValueError):
+    """The sweep cannot start as asked: its --out holds another sweep's runs, or the
+    scenario cannot run on the chosen controller stack."""
+
+
+class RunsFailed(RuntimeError):
+    """Runs whose task raised (or whose workers kept dying: Dask's KilledWorker); the
+    other runs are recorded, and --resume retries these."""
+
+
+# The keys of a row that say how its run was executed, not what it gave: they differ from
+# one execution of the same task to the next (timings, the worker). Every other key is a
+# pure function of the task's inputs.
+EXECUTION_KEYS = ("wall_time_s", "task_time_s", "setup_time_s", "worker")
+# What a complete run file holds besides the variant's own keys.
+RESULT_KEYS = ("stable", "diverged_reason", "joint_error_max_deg", "object_drift_max_m",
+               "object_drift_final_m", "interaction_force_error_N",
+               "interaction_force_settling_s", "internal_force_other_max_N", "sim_time_s",
+               "controller_stack") + EXECUTION_KEYS
 
 
 def draw_variant(seed: int, index: int) -> dict:
@@ -68,11 +104,28 @@ def apply_variant(scenario, v: dict, nominal_mass: float):
     return sc
 
 
-def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration: float):
-    """One run (executed on a Dask worker): returns its result row."""
+_NOMINAL_MASS: dict = {}
+
+
+def _nominal_mass(scenario_yaml, scenario_name, sc) -> float:
+    """The scenario's object mass, or its model's; the model parsed once per process
+    (about 0.1 s a run otherwise)."""
+    if sc.object_mass_kg is not None:
+        return sc.object_mass_kg
+    key = (scenario_yaml, scenario_name)
+    if key not in _NOMINAL_MASS:
+        _NOMINAL_MASS[key] = object_model_mass(robot_of(sc))
+    return _NOMINAL_MASS[key]
+
+
+def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration: float,
+                controller_stack: str = DEFAULT_CONTROLLER_STACK):
+    """One run (a task on a Dask worker): returns its result row. A pure function of its
+    arguments but for EXECUTION_KEYS."""
+    start = time.perf_counter()
     sc = load_scenario_text(scenario_yaml, scenario_name)
-    nominal = (sc.object_mass_kg if sc.object_mass_kg is not None
-               else object_model_mass(robot_of(sc)))
+    sc.controller_stack = controller_stack
+    nominal = _nominal_mass(scenario_yaml, scenario_name, sc)
     apply_variant(sc, v, nominal_mass=nominal)
     result = simulate(sc, name=f"sweep_{v['index']:04d}", duration_s=duration, progress=False)
     s = result.summary
@@ -101,29 +154,129 @@ def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration
                                          else None),
         "internal_force_other_max_N": s.get("internal_force_other_max_N"),
         "sim_time_s": s.get("sim_time_s"),
-        "wall_time_s": s.get("wall_time_s"),
+        "controller_stack": controller_stack,
+    })
+    task = time.perf_counter() - start
+    wall = s.get("wall_time_s")
+    row.update({
+        # Simulator.AdvanceTo alone; the whole task; the rest: diagram build with its
+        # warm-up tick, scenario parsing, log collection and the summary.
+        "wall_time_s": wall,
+        "task_time_s": task,
+        "setup_time_s": task - wall if wall is not None else None,
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
     })
     return row
 
 
+def run_path(runs_dir: pathlib.Path, index: int) -> pathlib.Path:
+    return runs_dir / f"run_{index:04d}.json"
+
+
+def read_complete_run(path: pathlib.Path, seed: int, index: int) -> dict | None:
+    """The row in `path` if it is the complete result of run `index` (it parses and holds
+    every result key), else None. Raises SweepError when it is complete but of another
+    sweep (its variant is not draw_variant(seed, index))."""
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(row, dict) or any(k not in row for k in RESULT_KEYS):
+        return None
+    variant = json.loads(json.dumps(draw_variant(seed, index)))  # as a JSON file holds it
+    if any(row.get(k) != x for k, x in variant.items()):
+        raise SweepError(f"{path} is run {index} of another sweep (not seed {seed}): choose "
+                         f"another --out")
+    return row
+
+
+def write_once(path: pathlib.Path, text: str) -> bool:
+    """Writes `text` to `path` unless `path` exists: a temporary file beside it, synced,
+    then hard-linked to `path` (which fails if another writer got there first), so a
+    reader sees no file or the whole one and a file once written is never replaced.
+    True when this call wrote it."""
+    path = pathlib.Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~current_umask())
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            return False
+        except OSError:  # a file system without hard links: replace if still absent
+            if path.exists():
+                return False
+            os.replace(tmp, path)
+        return True
+    finally:
+        pathlib.Path(tmp).unlink(missing_ok=True)
+
+
+def sweep_config(scenario_yaml, scenario_name, seed, duration, controller_stack) -> dict:
+    """What makes two sweeps the same sweep (their run i then is the same task)."""
+    return {"scenario_sha256": hashlib.sha256(scenario_yaml.encode()).hexdigest(),
+            "scenario": scenario_name, "seed": int(seed), "duration_s": float(duration),
+            "controller_stack": controller_stack}
+
+
+def _task_key(config: dict, index: int) -> str:
+    digest = hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
+    return f"sweep-{digest}-{index:04d}"
+
+
+def _check_stack(scenario_yaml, scenario_name, controller_stack):
+    sc = load_scenario_text(scenario_yaml, scenario_name)
+    if controller_stack == "fused" and sc.kinematics != "compiled":
+        raise SweepError(f"the fused controller stack runs the compiled tree kinematics; this "
+                         f"scenario has kinematics: {sc.kinematics!r}: sweep it with "
+                         f"--controller-stack modular")
+
+
 def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path,
-              scheduler=None, workers=None, resume=False, log=print):
-    """Runs the sweep; returns (rows, number of runs executed now)."""
+              scheduler=None, workers=None, resume=False, log=print,
+              controller_stack=DEFAULT_CONTROLLER_STACK):
+    """Runs the sweep; returns (rows, number of runs executed now). Raises FileExistsError
+    when `out` holds runs and not `resume`, SweepError when they are of another sweep or
+    the scenario cannot run on `controller_stack`, RunsFailed after the other runs when a
+    run's task failed."""
     from dask.distributed import Client, LocalCluster, as_completed
 
+    _check_stack(scenario_yaml, scenario_name, controller_stack)
+    started = time.perf_counter()
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
+    for stale in runs_dir.glob(".run_*"):  # temporary files of a killed writer
+        stale.unlink(missing_ok=True)
+    config = sweep_config(scenario_yaml, scenario_name, seed, duration, controller_stack)
+    config_path = out / "sweep_config.json"
+    present = sorted(runs_dir.glob("run_*.json"))
+    if present and not resume:
+        raise FileExistsError(f"{present[0]} exists: pass --resume to keep finished runs, "
+                              f"or choose another --out")
+    old = json.loads(config_path.read_text()) if config_path.exists() else None
+    if present and old is not None and old != config:
+        diff = [k for k in config if old.get(k) != config[k]]
+        raise SweepError(f"{out} holds runs of a sweep with another "
+                         f"{', '.join(f'{k} ({old.get(k)!r})' for k in diff)}: choose "
+                         f"another --out")
+    write_text_atomic(config_path, json.dumps(config, indent=2))
     todo = []
     for i in range(n):
-        path = runs_dir / f"run_{i:04d}.json"
+        path = run_path(runs_dir, i)
         if path.exists():
-            if not resume:
-                raise FileExistsError(f"{path} exists: pass --resume to keep finished runs, "
-                                      f"or choose another --out")
-            continue
+            if read_complete_run(path, seed, i) is not None:
+                continue
+            log(f"  run {i:4d}: {path.name} is incomplete: recomputing it")
+            path.unlink()
         todo.append(draw_variant(seed, i))
     executed = 0
+    timings = []
     if todo:
+        log(f"  {n - len(todo)} of {n} runs already done; computing {len(todo)}")
         cluster = None
         if scheduler:
             client = Client(scheduler)
@@ -131,22 +284,70 @@ def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path
             cluster = LocalCluster(n_workers=workers or os.cpu_count(), threads_per_worker=1,
                                    processes=True, dashboard_address=None)
             client = Client(cluster)
+        failed = {}
         try:
-            futures = [client.submit(run_variant, scenario_yaml, scenario_name, v, duration,
-                                     pure=False, key=f"sweep-run-{v['index']}") for v in todo]
+            futures = {client.submit(run_variant, scenario_yaml, scenario_name, v, duration,
+                                     controller_stack, pure=False,
+                                     key=_task_key(config, v["index"])): v["index"]
+                       for v in todo}
             for future in as_completed(futures):
-                row = future.result()
-                write_text_atomic(runs_dir / f"run_{row['index']:04d}.json", json.dumps(row))
+                try:
+                    row = future.result()
+                except Exception as e:  # noqa: BLE001 - recorded, the others go on
+                    failed[futures[future]] = f"{type(e).__name__}: {e}"
+                    log(f"  run {futures[future]:4d} FAILED: {failed[futures[future]]}")
+                    continue
+                wrote = write_once(run_path(runs_dir, row["index"]), json.dumps(row))
                 executed += 1
+                timings.append(row)
                 log(f"  run {row['index']:4d} done ({executed}/{len(todo)}): "
-                    f"{'stable' if row['stable'] else 'DIVERGED'}")
+                    f"{'stable' if row['stable'] else 'DIVERGED'}, {row['task_time_s']:.1f} s "
+                    f"on {row['worker']}" + ("" if wrote else " (already recorded: kept)"))
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
-    rows = [json.loads((runs_dir / f"run_{i:04d}.json").read_text()) for i in range(n)]
-    write_outputs(rows, out)
+        if failed:
+            first = min(failed)
+            raise RunsFailed(f"{len(failed)} of {len(todo)} runs failed ({sorted(failed)}; "
+                             f"run {first}: {failed[first]}); the {executed} others are "
+                             f"recorded")
+    rows = [json.loads(run_path(runs_dir, i).read_text()) for i in range(n)]
+    bench = benchmark(timings, time.perf_counter() - started)
+    write_outputs(rows, out, bench)
+    if bench:
+        log(benchmark_line(bench))
     return rows, executed
+
+
+def benchmark(rows, elapsed_s: float) -> dict | None:
+    """Throughput of the runs executed now: runs per hour of the sweep's wall clock
+    (cluster start included), and per run the medians of the task, the simulation and the
+    setup (diagram build with its warm-up tick, logs and summary) times on the workers."""
+    if not rows:
+        return None
+
+    def med(key):
+        vals = [r[key] for r in rows if r.get(key) is not None]
+        return float(statistics.median(vals)) if vals else None
+
+    return {"runs": len(rows), "elapsed_s": float(elapsed_s),
+            "runs_per_hour": 3600.0 * len(rows) / elapsed_s if elapsed_s > 0 else None,
+            "workers": len({r["worker"] for r in rows}),
+            "task_time_median_s": med("task_time_s"), "sim_wall_median_s": med("wall_time_s"),
+            "setup_time_median_s": med("setup_time_s"),
+            "setup_time_max_s": max((r["setup_time_s"] for r in rows
+                                     if r.get("setup_time_s") is not None), default=None),
+            "controller_stack": rows[0].get("controller_stack")}
+
+
+def benchmark_line(b: dict) -> str:
+    return (f"benchmark: {b['runs']} runs in {b['elapsed_s']:.0f} s on {b['workers']} "
+            f"workers: {b['runs_per_hour']:.0f} runs/hour; per run (median) "
+            f"{b['task_time_median_s']:.2f} s, of which simulation "
+            f"{b['sim_wall_median_s']:.2f} s and setup (diagram build + warm-up, logs, "
+            f"summary) {b['setup_time_median_s']:.2f} s (max {b['setup_time_max_s']:.2f} s: "
+            f"a worker's first run loads the compiled kernels); {b['controller_stack']} stack")
 
 
 def _stat(rows, key):
@@ -157,8 +358,9 @@ def _stat(rows, key):
     return {"worst": float(np.max(vals)), "median": float(np.median(vals))}
 
 
-def write_outputs(rows, out: pathlib.Path):
-    """sweep.csv, sweep_summary.json and fig_sweep.png from the rows of every run."""
+def write_outputs(rows, out: pathlib.Path, bench: dict | None = None):
+    """sweep.csv, sweep_summary.json (with `bench`, the throughput of the runs executed
+    now, when given) and fig_sweep.png from the rows of every run."""
     keys = list(rows[0].keys()) if rows else []
     import io
 
@@ -178,6 +380,8 @@ def write_outputs(rows, out: pathlib.Path):
                 "interaction_force_error_N", "interaction_force_settling_s",
                 "internal_force_other_max_N"]:
         summary[key] = _stat(rows, key)
+    if bench:
+        summary["benchmark"] = bench
     write_text_atomic(out / "sweep_summary.json", json.dumps(summary, indent=2))
     import matplotlib
 

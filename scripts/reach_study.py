@@ -7,7 +7,8 @@ converges to within 0.5 deg of its command while the primary task holds (object 
 drift at most 5 mm; under full pose also a final rotation of at most 1 deg) and the run
 stays stable. Writes reach.json ({"full_pose": {"q1_reach_max_deg": ...}, "position_only":
 {...}}, plus every run's numbers) and fig_reach.png into --out (default results/reach/).
-Runs in parallel on all cores.
+Runs in parallel on all cores, on the fused controller stack unless --controller-stack
+modular (the same numbers, about 2.5 x slower).
 """
 
 import argparse
@@ -26,13 +27,16 @@ TOL_DEG = 0.5
 DRIFT_MAX_M = 5e-3
 ROTATION_MAX_DEG = 1.0
 
+from diagrams.options import CONTROLLER_STACKS  # noqa: E402
+
 
 def one_run(args):
-    task, q1_cmd, duration, *base = args
+    task, q1_cmd, duration, base, stack = args
     from diagrams.run import simulate
     from diagrams.validation import load_runs
 
-    sc = load_runs(None, base or ["paper_position_only"])[0][1]
+    sc = load_runs(None, [base])[0][1]
+    sc.controller_stack = stack
     sc.task = task
     sc.joint_targets_deg = {"q1": float(q1_cmd), "q9": -10.0}
     s = simulate(sc, name=f"reach_{task}_{q1_cmd}", duration_s=duration, progress=False).summary
@@ -62,6 +66,9 @@ def main(argv=None):
     p.add_argument("--max", type=float, default=90.0, help="largest q1 command, deg (90)")
     p.add_argument("--workers", metavar="N", type=int, default=os.cpu_count(),
                    help="parallel processes, one run each (default: all %(default)s cores)")
+    p.add_argument("--controller-stack", choices=CONTROLLER_STACKS, default="fused",
+                   help="the controller's diagram: fused (default, faster) or modular (one "
+                        "system per equation); the same numbers")
     p.add_argument("--plot-only", action="store_true",
                    help="redraw fig_reach.png from an existing reach.json in --out")
     args = p.parse_args(argv)
@@ -79,6 +86,11 @@ def main(argv=None):
     from diagrams.validation import joint_names_of
     from diagrams.scenario import robot_of
 
+    if args.controller_stack == "fused" and base.kinematics != "compiled":
+        print(f"error: --scenario {args.scenario!r} has kinematics: {base.kinematics!r}, "
+              f"which the fused stack does not run: pass --controller-stack modular",
+              file=sys.stderr)
+        return 2
     missing = [q for q in ("q1", "q9") if q not in joint_names_of(robot_of(base))]
     if missing:
         print(f"error: --scenario {args.scenario!r}: the reach study steps the paper's q1 and "
@@ -89,7 +101,8 @@ def main(argv=None):
         report = json.loads((out / "reach.json").read_text())
     else:
         commands = [float(c) for c in np.arange(args.step, args.max + 1e-9, args.step)]
-        jobs = [(task, c, args.duration, args.scenario) for task in TASKS for c in commands]
+        jobs = [(task, c, args.duration, args.scenario, args.controller_stack)
+                for task in TASKS for c in commands]
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             rows = list(pool.map(one_run, jobs))
         report = {}
@@ -100,7 +113,8 @@ def main(argv=None):
                             "converged_commands_deg": ok, "runs": mine}
         report["settings"] = {"duration_s": args.duration, "tolerance_deg": TOL_DEG,
                               "drift_max_m": DRIFT_MAX_M, "rotation_max_deg": ROTATION_MAX_DEG,
-                              "q9_command_deg": -10.0}
+                              "q9_command_deg": -10.0,
+                              "controller_stack": args.controller_stack}
         out.mkdir(parents=True, exist_ok=True)
         write_text_atomic(out / "reach.json", json.dumps(report, indent=2))
     import matplotlib.pyplot as plt

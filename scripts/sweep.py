@@ -3,11 +3,15 @@
 
 Locally (an embedded LocalCluster on all cores):
     python scripts/sweep.py --n 200
-On an existing Dask cluster (workers need this project installed):
+On an existing Dask cluster (each worker needs this project installed, pip install -e
+".[sweep]", the same as this machine):
     python scripts/sweep.py --n 200 --scheduler tcp://HOST:8786
-A killed sweep is continued with --resume. Outputs in --out (default results/sweep/):
-runs/run_NNNN.json (one per run, written when it finishes), sweep.csv, sweep_summary.json,
-fig_sweep.png.
+A worker that dies mid-run has its run redone elsewhere; a killed sweep is continued with
+--resume (finished runs are kept, none is computed twice). Runs use the fused controller
+stack unless --controller-stack modular (the same numbers). Outputs in --out (default
+results/sweep/): runs/run_NNNN.json (one per run, written when it finishes),
+sweep_config.json, sweep.csv, sweep_summary.json (with a "benchmark": runs per hour and the
+time per run), fig_sweep.png.
 """
 
 import argparse
@@ -18,6 +22,8 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+from diagrams.options import CONTROLLER_STACKS  # noqa: E402
 
 
 def main(argv=None):
@@ -38,6 +44,9 @@ def main(argv=None):
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     p.add_argument("--workers", type=int, default=None, help="local workers (all cores)")
     p.add_argument("--resume", action="store_true", help="keep finished runs, do the rest")
+    p.add_argument("--controller-stack", choices=CONTROLLER_STACKS, default="fused",
+                   help="the controller's diagram: fused (default, faster) or modular (one "
+                        "system per equation); the same numbers")
     args = p.parse_args(argv)
     try:  # the [sweep] extra, checked before any work
         import dask.distributed  # noqa: F401
@@ -48,7 +57,7 @@ def main(argv=None):
         return 2
 
     from diagrams.scenario import scenario_names, shipped_scenario_files
-    from diagrams.sweep import run_sweep
+    from diagrams.sweep import SweepError, run_sweep
     from diagrams.validation import ScenarioError, load_runs
 
     try:
@@ -68,10 +77,15 @@ def main(argv=None):
     try:
         rows, executed = run_sweep(path.read_text(), None if single else name, args.n,
                                    args.seed, args.duration, pathlib.Path(args.out),
-                                   args.scheduler, args.workers, args.resume)
-    except FileExistsError as e:
+                                   args.scheduler, args.workers, args.resume,
+                                   controller_stack=args.controller_stack)
+    except (FileExistsError, SweepError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except Exception as e:  # RunsFailed, or the cluster went away
+        print(f"error: {type(e).__name__}: {e}\nthe finished runs are kept in {args.out}: "
+              f"--resume retries the others", file=sys.stderr)
+        return 1
     stable = sum(r["stable"] for r in rows)
     print(f"{len(rows)} runs ({executed} run now): {stable} stable, {len(rows) - stable} "
           f"diverged; results in {args.out}")
