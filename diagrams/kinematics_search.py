@@ -1,4 +1,4 @@
-"""Arm kinematics for the paper's missing Fig. 2 (issue 17): candidates, screening, runs.
+"""Arm kinematics for the paper's missing Fig. 2: candidates, screening, runs.
 
 The text fixes the geometry of the initial state (Section VII, Table I): shoulders at
 x = +/-0.2 m, upper arm 0.4 m, lower arm 0.4 m plus hand 0.1 m, hand tips at

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Kinematics search for the paper's missing Fig. 2 (issue 17).
+"""Kinematics search for the paper's missing Fig. 2.
 
 Enumerates the arm descriptions the text allows (diagrams/kinematics_search.py: shoulder
 axis order and signs with q1 about +x, elbow axis, wrist axis order, left arm mirror or
@@ -166,7 +166,7 @@ def args_keep_traces(args):
 def markdown(report: dict) -> str:
     s = report["settings"]
     lines = [
-        "Kinematics search (issue 17): every candidate class, sorted by the distance of its "
+        "Kinematics search: every candidate class, sorted by the distance of its "
         "full-pose steady state (screening, the nearer of the two projectors) to the "
         "paper's (q1, q9) = (1, -6) deg. q1 about +x; targets q1 -> 30, q9 -> -10 deg. "
         f"Simulated runs are {s['duration_s']:g} s ((b): {s['b_duration_s']:g} s) with the real "

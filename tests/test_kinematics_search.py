@@ -1,4 +1,4 @@
-"""The kinematics search of issue 17 (diagrams/kinematics_search.py): candidate models,
+"""The kinematics search (diagrams/kinematics_search.py): candidate models,
 the quasi-static screening's known answers on the shipped arms, its agreement with a real
 controller run on one cheap candidate, and the trajectory bookkeeping."""
 
