@@ -11,9 +11,12 @@ Exit status: 0 done, 1 a run diverged, 2 bad input (nothing written).
 # installed console script `object-impedance-run` ([project.scripts] in pyproject.toml).
 
 import argparse
+import contextlib
+import logging
 import os
 import pathlib
 import sys
+import warnings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -48,6 +51,41 @@ def parse_args(argv, default_out="results"):
     return p.parse_args(argv)
 
 
+@contextlib.contextmanager
+def _held_messages():
+    """Holds Drake's log records (a model file's parser warnings) and Python warnings while
+    the scenarios load: they are shown once the scenarios are accepted, and dropped when one
+    is refused, whose message is then the only line on stderr. Held at the handlers, so
+    that the filters on the way (diagrams/robot.py folds a file's parser warnings into one
+    line) still apply."""
+    drake_log = logging.getLogger("drake")
+    held = _Hold()
+    handlers, propagate = drake_log.handlers[:], drake_log.propagate
+    drake_log.handlers, drake_log.propagate = [held], False
+    ok = False
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("default")
+            yield
+        ok = True
+    finally:
+        drake_log.handlers, drake_log.propagate = handlers, propagate
+        if ok:
+            for record in held.records:
+                drake_log.callHandlers(record)
+            for w in caught:
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+
+
+class _Hold(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.NOTSET)
+        self.records = []
+
+    def emit(self, record):
+        self.records.append(record)
+
+
 def main(argv=None, default_out="results"):
     """The run: `default_out` is --out's default (the console script: results/ in the
     current folder; scripts/run_experiment.py: the checkout's results/)."""
@@ -55,8 +93,9 @@ def main(argv=None, default_out="results"):
     from diagrams.validation import ScenarioError, load_runs
 
     try:
-        runs = load_runs(args.config, args.scenario or DEFAULT_SCENARIOS if args.config is None
-                         else args.scenario, args.duration)
+        with _held_messages():
+            runs = load_runs(args.config, args.scenario or DEFAULT_SCENARIOS
+                             if args.config is None else args.scenario, args.duration)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -22,10 +22,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
 
 from diagrams.figures import make_all as make_figures
 from diagrams.files import current_umask
-from diagrams.experiment import Experiment, build_diagram
+from diagrams.experiment import Experiment, add_experiment
 from diagrams.metrics import internal_other_coordinates, speed_limit_violation, summarize
 from diagrams.scenario import Scenario
 from diagrams.diagram_graph import controller_graphviz
@@ -129,27 +130,50 @@ def chunk_boundaries(duration: float, chunk_s: float) -> list[float]:
     return [k * chunk_s for k in range(1, n)] + [float(duration)]
 
 
+# What stops a run and is reported as its divergence (simulate's except clause says which).
+RUN_ERRORS = (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def _build_unwarmed(scenario: Scenario, meshcat=None) -> Experiment:
+    """`build_diagram` without its warm-up tick, which `simulate` runs (in
+    Experiment.initialize) inside the run's error handling."""
+    builder = DiagramBuilder()
+    exp = add_experiment(builder, scenario, meshcat)
+    exp.diagram = builder.Build()
+    exp.diagram.set_name("object_impedance_experiment")  # as build_diagram names it
+    return exp
+
+
 def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None,
              meshcat=None, progress: bool = True, chunk_s: float = 0.1) -> RunResult:
-    """Builds the scenario (`build_diagram`), simulates it for duration_s (default: the
-    scenario's) in chunks of chunk_s, stopping early on a non-finite or exploding state or a
-    NonFiniteSignal, and returns the logs and the summary (nothing is written: see
+    """Builds the scenario (`build_diagram`, its warm-up tick inside the run's error
+    handling), simulates it for duration_s (default: the scenario's) in chunks of chunk_s,
+    stopping early on a non-finite or exploding state or a NonFiniteSignal (also at the
+    initial state), and returns the logs and the summary (nothing is written: see
     `write_results`). With a Meshcat, the run is recorded for replay."""
     duration = scenario.duration_s if duration_s is None else float(duration_s)
-    exp = build_diagram(scenario, meshcat=meshcat)
+    exp = _build_unwarmed(scenario, meshcat)
     sim = Simulator(exp.diagram)
     context = sim.get_mutable_context()
-    exp.initialize(context)
+    diverged, reason, stop = False, "", None
+    try:
+        # The initial state, and the warm-up tick (one controller evaluation at it, which
+        # build_diagram does while building): a non-finite signal there is a run that
+        # diverges at t = 0, reported as one, not a traceback.
+        exp.initialize(context)
+    except RUN_ERRORS as e:
+        diverged = True
+        reason = f"the initial state does not evaluate (t = 0): {type(e).__name__}: {e}"
     if meshcat is not None:
         frame_camera(meshcat, exp, context)  # the robot and object in view, floor below
         meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=False)
-    diverged, reason, stop = False, "", None
     wall0 = time.perf_counter()
     bar = Progress(duration) if progress else None
     t = 0.0
     try:
-        sim.Initialize()
-        for t in chunk_boundaries(duration, chunk_s):
+        if not diverged:
+            sim.Initialize()
+        for t in chunk_boundaries(duration, chunk_s) if not diverged else []:
             sim.AdvanceTo(t)
             state = exp.world.plant.GetPositionsAndVelocities(
                 exp.world.plant.GetMyContextFromRoot(context))
@@ -158,7 +182,7 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
                 break
             if bar is not None:
                 bar.update(t)
-    except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+    except RUN_ERRORS as e:
         # NonFiniteSignal, a degenerate grasp (ClosedChainError), a singular matrix, a
         # sensor fault the controller stops on (SensorFaultStop), or Drake's own errors
         # (bushing gimbal lock): stop, keep the logs so far, report.

@@ -8,6 +8,7 @@ import dataclasses
 import difflib
 import math
 import pathlib
+import re
 import typing
 
 import numpy as np
@@ -42,6 +43,7 @@ from systems.closed_chain import (
     TASK_TYPES,
     ClosedChainError,
     check_not_collinear,
+    contact_types_of,
     contact_pairs,
     num_constraints,
     task_selection,
@@ -50,7 +52,12 @@ from systems.external_wrench_source import FRAMES
 
 
 class ScenarioError(ValueError):
-    """A scenario that cannot run, with a message for the user."""
+    """A scenario that cannot run, with a message for the user: one line (the command line
+    prints it as its only line on stderr), so line breaks in a quoted error (Drake's, the
+    YAML parser's) are folded into spaces."""
+
+    def __init__(self, message):
+        super().__init__(re.sub(r"\s*\n\s*", " ", str(message)).strip())
 
 
 _JOINT_NAMES = {}
@@ -59,6 +66,66 @@ _JOINT_NAMES = {}
 # state: the bushings start nearly unstretched (a gap of 1 mm is 10 N at the default
 # stiffness).
 CONTACT_GAP_M, CONTACT_GAP_DEG = 1e-3, 1.0
+
+# Bounds on the physical magnitudes (units as in the field names). Each comes from the
+# physics of a run, not from the shipped values (which sit far inside them); a value
+# outside is refused with the bound in the message instead of overflowing, hanging or
+# tripping a Drake assertion mid-run.
+#
+# Masses (kg; the same bound for M_o's eigenvalues, kg and kg m^2, and M_j_diagonal,
+# kg m^2): 10 t is far beyond anything a grasp holds (the shipped objects weigh 0.3 to
+# 2 kg). The weight preload already sags the default bushings by m g / k = 4.9 m at
+# 1e4 kg, and at 1e300 kg the bushing forces overflow to NaN in the first tick.
+MASS_MAX_KG = 1e4
+# Translational stiffness (N/m; bushings, K_o): 1e9 N/m is steel-on-steel contact, so a
+# stiffer bushing is a weld. Rotational (N m/rad; bushings, K_o, K_j): the same spring at
+# a 0.1 m lever arm, 1e9 x 0.1^2.
+FORCE_STIFFNESS_MAX, TORQUE_STIFFNESS_MAX = 1e9, 1e7
+# Damping (N s/m; N m s/rad for the torque terms and B_j): the critical damping
+# 2 sqrt(k m) of the stiffest bushing on the heaviest object is 2 sqrt(1e9 x 1e4) = 6e6
+# N s/m; 1e7 bounds every damping that is not a weld. Torque: the same at 0.1 m, 1e5.
+FORCE_DAMPING_MAX, TORQUE_DAMPING_MAX = 1e7, 1e5
+# The damped least-squares lambda of primary_damping: lambda^2 is added to J J^T, whose
+# entries are of the order of the reach squared (1 m^2); at lambda = 1e3 the primary task
+# is scaled down by 1e-6 already (and lambda^2 overflows for lambda > 1e154).
+PRIMARY_DAMPING_MAX = 1e3
+# Force-loop gains: k_P, k_I and the internal-wrench force gains turn a force error (N)
+# into an object acceleration ((m/s^2)/N, and per second for k_I): 1e6 commands 1 km/s^2
+# for a 1 mN error, beyond any stable loop at the fastest controller rate. The torque
+# rows of the internal wrench are scaled by the bushings' force/torque stiffness ratio
+# (1e4 / 1e2 by default), so they get 1e8.
+FORCE_GAIN_MAX, TORQUE_GAIN_MAX = 1e6, 1e8
+# Simulated time (s): the loggers keep every controller tick in memory (about 1.5 kB per
+# tick on the two arms: an hour at 2 kHz is 11 GB), so runs longer than an hour do not
+# fit; the longest shipped scenario is 60 s. The same bound holds for a reference ramp.
+DURATION_MAX_S = 3600.0
+# Plant step (s): below 1 us a 10 s run is 1e7 discrete plant steps (hours; a step of
+# 1e-300 s never ends), above 0.1 s no bushing mode (11 Hz on the default grasp) is
+# resolved. The controller's period is a whole multiple of it, so its rate is at most
+# 1 / time_step = 1e6 Hz; below 1 Hz the controller reacts slower than any grasp mode.
+TIME_STEP_S = (1e-6, 0.1)
+# The times of reference steps and ramps (s) are knots of a trajectory: between 0 and the
+# shortest plant step a time is 0 to the simulation (and 1e-300 s is a knot Drake refuses
+# as too close to the one at 0); later than the longest run, t and t + 1 s are one number
+# at 1e300 s.
+MOMENT_MIN_S = TIME_STEP_S[0]
+CONTROLLER_RATE_HZ = (1.0, 1e6)
+# Environment bodies (m): from 1 mm (the hydroelastic mesh resolution is the smallest
+# side) to 100 m, a floor. Their hydroelastic modulus (Pa) at most 1e12, stiffer than
+# diamond (1.2e12 Pa: rigid is the compliance to use); their Hunt-Crossley dissipation
+# (s/m) at most 1e4, where a 0.1 mm/s approach doubles the contact force.
+BODY_SIZE_M = (1e-3, 100.0)
+HYDROELASTIC_MODULUS_MAX_PA, DISSIPATION_MAX_S_PER_M = 1e12, 1e4
+# Drake's point-contact parameters (m and m/s): a penetration of a metre or a stiction
+# speed of 1 m/s is no contact model at all.
+PENETRATION_ALLOWANCE_MAX_M, STICTION_TOLERANCE_MAX_M_PER_S = 1.0, 1.0
+# The string options of MultibodyPlantConfig that Drake accepts (others abort the run
+# when the plant is built).
+PLANT_OPTIONS = {
+    "contact_model": ("point", "hydroelastic", "hydroelastic_with_fallback"),
+    "discrete_contact_approximation": ("", "tamsi", "sap", "similar", "lagged"),
+    "contact_surface_representation": ("triangle", "polygon"),
+}
 
 
 def joint_names_of(robot) -> list[str]:
@@ -112,7 +179,7 @@ class _Checker:
     def finite(self, field, value, shape=None):
         try:
             a = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             self.fail(field, value, "numbers")
         if shape is not None and a.shape != shape:
             self.fail(field, value, f"shape {shape} (got shape {a.shape})")
@@ -120,16 +187,59 @@ class _Checker:
             self.fail(field, value, "finite numbers")
         return a
 
-    def positive(self, field, value, allow_zero=False, allow_inf=False):
-        if value is None or not isinstance(value, (int, float)) or math.isnan(value) or (
-                math.isinf(value) and not allow_inf):
-            self.fail(field, value, "a finite number" if not allow_inf else "a number")
-        if value < 0 or (value == 0 and not allow_zero):
-            self.fail(field, value, "a number >= 0" if allow_zero else "a number > 0")
+    @staticmethod
+    def _bound(lo, hi, unit, lo_open):
+        """' > 0 and <= 1e+04 kg': the bound as the messages state it."""
+        parts = []
+        if lo is not None:
+            parts.append(f"{'>' if lo_open else '>='} {lo:g}")
+        if hi is not None and hi != math.inf:
+            parts.append(f"<= {hi:g}")
+        text = " and ".join(parts)
+        return f" {text}{' ' + unit if unit and text else ''}" if text else ""
 
-    def matrix(self, field, value, definite):
+    def number(self, field, value, lo=None, hi=None, unit="", lo_open=False,
+               allow_inf=False):
+        """`value` is a real number in [lo, hi] ((lo, hi] with lo_open), finite unless
+        allow_inf; the message states the bound."""
+        bound = self._bound(lo, hi, unit, lo_open)
+        if (value is None or isinstance(value, bool) or not isinstance(value, (int, float))
+                or math.isnan(value) or (math.isinf(value) and not allow_inf)):
+            self.fail(field, value, f"a finite number{bound}" if not allow_inf
+                      else f"a number{bound}")
+        if ((lo is not None and (value < lo or (lo_open and value == lo)))
+                or (hi is not None and value > hi)):
+            self.fail(field, value, f"a number{bound}")
+
+    def moment(self, field, value):
+        """A time of a reference step (or a ramp's duration): 0, or within [1e-6 s, 3600 s]
+        (the trajectory's knots at t and t + 1 s must be distinct numbers)."""
+        self.number(field, value, 0.0, DURATION_MAX_S, "s")
+        if 0 < value < MOMENT_MIN_S:
+            self.fail(field, value, f"0, or a number >= {MOMENT_MIN_S:g} and <= "
+                                    f"{DURATION_MAX_S:g} s")
+
+    def positive(self, field, value, allow_zero=False, allow_inf=False, hi=None, unit=""):
+        self.number(field, value, 0.0, math.inf if allow_inf and hi is None else hi, unit,
+                    lo_open=not allow_zero, allow_inf=allow_inf)
+
+    def numbers(self, field, value, shape, lo=None, hi=None, unit="", lo_open=False,
+                what="numbers"):
+        """A finite array of `shape` with every entry in [lo, hi] ((lo, hi] with
+        lo_open)."""
+        a = self.finite(field, value, shape)
+        if ((lo is not None and np.any(a < lo if not lo_open else a <= lo))
+                or (hi is not None and np.any(a > hi))):
+            self.fail(field, value, f"{what}{self._bound(lo, hi, unit, lo_open)}")
+        return a
+
+    def matrix(self, field, value, definite, hi, unit):
+        """A symmetric 6 x 6 matrix, positive (semi-)definite, its eigenvalues <= hi."""
         A = self.finite(field, value, (6, 6))
-        if not np.allclose(A, A.T, rtol=0, atol=1e-12 * max(1.0, np.abs(A).max())):
+        scale = np.abs(A).max()
+        if scale > 1e100:  # before any product of it overflows
+            self.fail(field, value, f"a matrix with eigenvalues <= {hi:g} {unit}")
+        if not np.allclose(A, A.T, rtol=0, atol=1e-12 * max(1.0, scale)):
             self.fail(field, value, "a symmetric 6 x 6 matrix")
         eig = np.linalg.eigvalsh(A)
         if definite and eig.min() <= 0:
@@ -138,26 +248,35 @@ class _Checker:
         if not definite and eig.min() < -1e-12 * max(1.0, eig.max()):
             self.fail(field, value, f"a positive semi-definite matrix (smallest eigenvalue "
                                     f"{eig.min():g})")
+        if eig.max() > hi:
+            self.fail(field, value, f"a matrix with eigenvalues <= {hi:g} {unit} (largest "
+                                    f"{eig.max():g})")
 
-    def joints(self, field, mapping, names, allow_zero=True, nonneg=True):
+    def joints(self, field, mapping, names, allow_zero=True, nonneg=True, hi=None, unit=""):
         for joint, v in mapping.items():
             if joint not in names:
                 self.fail(f"{field}.{joint}", v, f"a joint name, one of {names}")
             if nonneg:
-                self.positive(f"{field}.{joint}", v, allow_zero=allow_zero)
+                self.positive(f"{field}.{joint}", v, allow_zero=allow_zero, hi=hi, unit=unit)
             else:
-                self.finite(f"{field}.{joint}", v)
+                self.number(f"{field}.{joint}", v)
 
 
-def check_grasp_geometry(description: RobotDescription):
+def _object_contact_points(world) -> np.ndarray:
+    """The object's contact frames' origins in the object frame (a _bare_world)."""
+    plant, built, context = world
+    return np.array([f.CalcPose(context, built.object_body.body_frame()).translation()
+                     for f in built.object_contact_frames])
+
+
+def check_grasp_geometry(description: RobotDescription, world=None):
     """Finger contacts must span a plane (three or more point contacts on a line cannot
-    hold the object's rotation about that line, and eq. 12-13 needs r1 x r2 != 0)."""
+    hold the object's rotation about that line, and eq. 12-13 needs r1 x r2 != 0).
+    `world`: the description's _bare_world, if already built."""
     types = description.contact_types
     if types.count(FINGER) < 3:
         return
-    plant, built, context = _bare_world(description)
-    p_OC = np.array([f.CalcPose(context, built.object_body.body_frame()).translation()
-                     for f in built.object_contact_frames])
+    p_OC = _object_contact_points(world or _bare_world(description))
     fingers = p_OC[[i for i, t in enumerate(types) if t == FINGER]]
     try:
         check_not_collinear(fingers, f"grasp {description.name or 'robot'!r} "
@@ -171,12 +290,28 @@ def _check_robot(c: _Checker, sc: Scenario) -> list[str]:
     joint names."""
     if sc.robot is None and sc.grasp not in SHIPPED:
         c.fail("grasp", sc.grasp, f"one of {sorted(SHIPPED)} (or a `robot` description)")
+    description = robot_of(sc)
     try:
-        names = joint_names_of(robot_of(sc))
-        _bare_world(robot_of(sc))  # the object side: its file, body and contact frames
-        check_grasp_geometry(robot_of(sc))
+        names = joint_names_of(description)
+        world = _bare_world(description)  # the object side: its file, body, contact frames
+        check_grasp_geometry(description, world)
     except RobotDescriptionError as e:
         c.fail(f"robot.{e.field}", e.value, e.expected)
+    try:
+        contact_types_of(description.contact_types)  # two contacts or more, known types
+    except ClosedChainError as e:
+        c.fail("robot.contacts", description.contacts, f"two contacts or more ({e})")
+    # Two contacts at one point of the object have no squeeze direction between them
+    # (eq. 15's u_ij): the controller stops on its first tick. The hands start within
+    # CONTACT_GAP_M of the object's frames, so the frames must be twice that apart.
+    p_OC = _object_contact_points(world)
+    for i, j in contact_pairs(len(p_OC)):
+        d = float(np.linalg.norm(p_OC[j] - p_OC[i]))
+        if d < 2 * CONTACT_GAP_M:
+            frames = [description.contacts[k].object_frame for k in (i, j)]
+            c.fail("robot.contacts", f"contacts {i + 1} and {j + 1} (object frames {frames}) "
+                   f"{1e3 * d:.3g} mm apart", f"distinct contact points on the object, at "
+                   f"least {2e3 * CONTACT_GAP_M:g} mm apart")
     return names
 
 
@@ -215,30 +350,35 @@ def _check_task(c: _Checker, sc: Scenario):
             c.fail("selection_matrix", rows, str(e))
     elif sc.selection_matrix:
         c.fail("selection_matrix", sc.selection_matrix, "empty unless task is 'custom'")
-    c.positive("primary_damping", sc.primary_damping, allow_zero=True)
+    c.positive("primary_damping", sc.primary_damping, allow_zero=True, hi=PRIMARY_DAMPING_MAX)
 
 
 def _check_gains(c: _Checker, sc: Scenario, names):
     g = sc.gains
-    c.matrix("gains.M_o", g.M_o, definite=True)
-    c.matrix("gains.B_o", g.B_o, definite=True)
-    c.matrix("gains.K_o", g.K_o, definite=False)
+    c.matrix("gains.M_o", g.M_o, definite=True, hi=MASS_MAX_KG, unit="kg (kg m^2)")
+    c.matrix("gains.B_o", g.B_o, definite=True, hi=FORCE_DAMPING_MAX,
+             unit="N s/m (N m s/rad)")
+    c.matrix("gains.K_o", g.K_o, definite=False, hi=FORCE_STIFFNESS_MAX,
+             unit="N/m (N m/rad)")
     c.finite("gains.F_star", g.F_star, (6,))
     if g.M_j not in ("M", "diagonal"):
         c.fail("gains.M_j", g.M_j, "'M' (the joint-space inertia) or 'diagonal'")
     if g.M_j == "diagonal":
-        c.joints("gains.M_j_diagonal", g.M_j_diagonal, names, allow_zero=False)
+        c.joints("gains.M_j_diagonal", g.M_j_diagonal, names, allow_zero=False,
+                 hi=MASS_MAX_KG, unit="kg m^2")
         missing = [n for n in names if n not in g.M_j_diagonal]
         if missing:
             c.fail("gains.M_j_diagonal", g.M_j_diagonal, f"a positive value for every joint "
                                                          f"(missing {missing})")
     elif g.M_j_diagonal:
         c.fail("gains.M_j_diagonal", g.M_j_diagonal, "empty unless gains.M_j is 'diagonal'")
-    c.positive("gains.B_j_all", g.B_j_all)
-    c.joints("gains.B_j", g.B_j, names, allow_zero=False)
-    c.joints("gains.K_j", g.K_j, names, allow_zero=True)
-    c.positive("gains.k_P", g.k_P, allow_zero=True)
-    c.positive("gains.k_I", g.k_I, allow_zero=True)
+    c.positive("gains.B_j_all", g.B_j_all, hi=TORQUE_DAMPING_MAX, unit="N m s/rad")
+    c.joints("gains.B_j", g.B_j, names, allow_zero=False, hi=TORQUE_DAMPING_MAX,
+             unit="N m s/rad")
+    c.joints("gains.K_j", g.K_j, names, allow_zero=True, hi=TORQUE_STIFFNESS_MAX,
+             unit="N m/rad")
+    c.positive("gains.k_P", g.k_P, allow_zero=True, hi=FORCE_GAIN_MAX, unit="(m/s^2)/N")
+    c.positive("gains.k_I", g.k_I, allow_zero=True, hi=FORCE_GAIN_MAX, unit="(m/s^3)/N")
     c.positive("gains.integral_limit_N_s", g.integral_limit_N_s, allow_inf=True)
 
 
@@ -246,7 +386,7 @@ def _check_targets(c: _Checker, sc: Scenario, names):
     """Joint and interaction-force targets, the internal-wrench option, reference steps,
     pushes and the initial state."""
     c.joints("joint_targets_deg", sc.joint_targets_deg, names, nonneg=False)
-    c.positive("joint_target_time_s", sc.joint_target_time_s, allow_zero=True)
+    c.moment("joint_target_time_s", sc.joint_target_time_s)
     types = robot_of(sc).contact_types
     n_pairs = len(contact_pairs(len(types)))
     f_t = c.finite("interaction_force_target_N", sc.interaction_force_target_N)
@@ -255,17 +395,17 @@ def _check_targets(c: _Checker, sc: Scenario, names):
                f"one force per contact pair ({n_pairs}) or a single force for all")
     iw = sc.internal_wrench
     for field in ("k_P_force", "k_P_torque", "k_I_force", "k_I_torque"):
-        c.positive(f"internal_wrench.{field}", getattr(iw, field), allow_zero=True)
+        c.positive(f"internal_wrench.{field}", getattr(iw, field), allow_zero=True,
+                   hi=FORCE_GAIN_MAX if field.endswith("force") else TORQUE_GAIN_MAX)
     n_other = max(num_constraints(types) - 6 - n_pairs, 0)
     if iw.other_target:
         c.finite("internal_wrench.other_target", iw.other_target, (n_other,))
     if sc.object_reference_step is not None:
         s = sc.object_reference_step
-        c.positive("object_reference_step.time_s", s.time_s, allow_zero=True)
+        c.moment("object_reference_step.time_s", s.time_s)
         c.finite("object_reference_step.position_offset_m", s.position_offset_m, (3,))
         c.finite("object_reference_step.rotation_offset_deg", s.rotation_offset_deg, (3,))
-        c.positive("object_reference_step.ramp_duration_s", s.ramp_duration_s,
-                   allow_zero=True)
+        c.moment("object_reference_step.ramp_duration_s", s.ramp_duration_s)
     if sc.external_wrench is not None:
         w = sc.external_wrench
         c.positive("external_wrench.start_time_s", w.start_time_s, allow_zero=True)
@@ -284,10 +424,8 @@ def _check_sensor_faults(c: _Checker, sc: Scenario):
         return
     try:
         check_faults(sc.sensor_faults, robot_of(sc).contact_types)
-    except ValueError as e:
-        field, _, rest = str(e).partition(" = ")
-        value, _, expected = rest.partition(": expected ")
-        c.fail(field, value, expected)
+    except ValueError as e:  # its message names the field, the value and what is expected
+        raise ScenarioError(f"scenario {c.name!r}: {e}") from None
     if sc.controller_stack != "modular":
         c.fail("controller_stack", sc.controller_stack,
                "'modular' with sensor_faults (the fused tick has no place for the fault "
@@ -301,37 +439,67 @@ def _check_environment(c: _Checker, sc: Scenario):
         check_environment(sc.environment)
     except EnvironmentError as e:
         c.fail(f"environment.{e.field}", e.value, e.expected)
+    for i, body in enumerate(sc.environment.bodies):
+        where = f"environment.bodies[{i}]"
+        c.numbers(f"{where}.size_m", body.size_m, (3,), *BODY_SIZE_M, unit="m",
+                  what="three sizes")
+        c.positive(f"{where}.hydroelastic_modulus_Pa", body.hydroelastic_modulus_Pa,
+                   hi=HYDROELASTIC_MODULUS_MAX_PA, unit="Pa")
+        c.positive(f"{where}.dissipation_s_per_m", body.dissipation_s_per_m, allow_zero=True,
+                   hi=DISSIPATION_MAX_S_PER_M, unit="s/m")
+
+
+def _check_plant(c: _Checker, sc: Scenario):
+    """Drake's MultibodyPlantConfig: Drake aborts the process (a failed C++ condition) on
+    some of these, so none may reach it unchecked."""
+    p = sc.plant
+    c.positive("plant.time_step", p.time_step, hi=TIME_STEP_S[1], unit="s")
+    c.number("plant.time_step", p.time_step, *TIME_STEP_S, unit="s")
+    c.positive("plant.penetration_allowance", p.penetration_allowance,
+               hi=PENETRATION_ALLOWANCE_MAX_M, unit="m")
+    c.positive("plant.stiction_tolerance", p.stiction_tolerance,
+               hi=STICTION_TOLERANCE_MAX_M_PER_S, unit="m/s")
+    c.positive("plant.sap_near_rigid_threshold", p.sap_near_rigid_threshold, allow_zero=True)
+    for name, allowed in PLANT_OPTIONS.items():
+        if getattr(p, name) not in allowed:
+            c.fail(f"plant.{name}", getattr(p, name), f"one of {list(allowed)}")
 
 
 def _check_timing(c: _Checker, sc: Scenario):
-    c.positive("duration_s", sc.duration_s)
-    c.positive("controller_rate_hz", sc.controller_rate_hz)
-    c.positive("plant.time_step", sc.plant.time_step)
+    c.positive("duration_s", sc.duration_s, hi=DURATION_MAX_S, unit="s")
+    c.positive("controller_rate_hz", sc.controller_rate_hz, hi=CONTROLLER_RATE_HZ[1],
+               unit="Hz")
+    c.number("controller_rate_hz", sc.controller_rate_hz, *CONTROLLER_RATE_HZ, unit="Hz")
     ratio = sc.controller_period_s / sc.plant.time_step
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         c.fail("controller_rate_hz", sc.controller_rate_hz,
                f"a rate whose period is a whole multiple of plant.time_step = "
                f"{sc.plant.time_step} s")
-    c.positive("output.log_period_s", sc.output.log_period_s, allow_zero=True)
+    # 0 logs every controller tick; a shorter period than the plant's step logs nothing
+    # new (and 1e-300 s never ends).
+    if sc.output.log_period_s != 0:
+        c.number("output.log_period_s", sc.output.log_period_s, sc.plant.time_step,
+                 unit="s (plant.time_step), or 0 for every controller tick")
 
 
 def _check_physics(c: _Checker, sc: Scenario, names):
     """Bushings, sensor noise, masses and the torque limit."""
     b = sc.bushing
-    for field in ("force_stiffness_N_per_m", "torque_stiffness_N_m_per_rad"):
-        a = c.finite(f"bushing.{field}", getattr(b, field), (3,))
-        if np.any(a <= 0):
-            c.fail(f"bushing.{field}", getattr(b, field), "three stiffnesses > 0")
-    for field in ("force_damping_N_s_per_m", "torque_damping_N_m_s_per_rad"):
-        a = c.finite(f"bushing.{field}", getattr(b, field), (3,))
-        if np.any(a < 0):
-            c.fail(f"bushing.{field}", getattr(b, field), "three dampings >= 0")
+    for field, hi, unit in (("force_stiffness_N_per_m", FORCE_STIFFNESS_MAX, "N/m"),
+                            ("torque_stiffness_N_m_per_rad", TORQUE_STIFFNESS_MAX, "N m/rad")):
+        c.numbers(f"bushing.{field}", getattr(b, field), (3,), 0.0, hi, unit, lo_open=True,
+                  what="three stiffnesses")
+    for field, hi, unit in (("force_damping_N_s_per_m", FORCE_DAMPING_MAX, "N s/m"),
+                            ("torque_damping_N_m_s_per_rad", TORQUE_DAMPING_MAX,
+                             "N m s/rad")):
+        c.numbers(f"bushing.{field}", getattr(b, field), (3,), 0.0, hi, unit,
+                  what="three dampings")
     n = sc.sensor_noise
     c.positive("sensor_noise.force_std_N", n.force_std_N, allow_zero=True)
     c.positive("sensor_noise.torque_std_N_m", n.torque_std_N_m, allow_zero=True)
     c.finite("sensor_noise.force_bias_N", n.force_bias_N, (3,))
     c.finite("sensor_noise.torque_bias_N_m", n.torque_bias_N_m, (3,))
-    if n.seed < 0:
+    if not isinstance(n.seed, int) or n.seed < 0:
         c.fail("sensor_noise.seed", n.seed, "a seed >= 0")
     c.positive("sensor_noise.joint_velocity_std_rad_per_s", n.joint_velocity_std_rad_per_s,
                allow_zero=True)
@@ -340,9 +508,11 @@ def _check_physics(c: _Checker, sc: Scenario, names):
     if n.wrench_filter_cutoff_hz >= 0.5 * sc.controller_rate_hz:
         c.fail("sensor_noise.wrench_filter_cutoff_hz", n.wrench_filter_cutoff_hz,
                f"a cutoff below the Nyquist rate {0.5 * sc.controller_rate_hz:g} Hz")
-    for field in ("object_mass_kg", "controller_object_mass_kg", "torque_limit_N_m"):
+    for field in ("object_mass_kg", "controller_object_mass_kg"):
         if getattr(sc, field) is not None:
-            c.positive(field, getattr(sc, field))
+            c.positive(field, getattr(sc, field), hi=MASS_MAX_KG, unit="kg")
+    if sc.torque_limit_N_m is not None:
+        c.positive("torque_limit_N_m", sc.torque_limit_N_m)
     c.joints("torque_limits_N_m", sc.torque_limits_N_m, names, allow_zero=False)
 
 
@@ -358,6 +528,7 @@ def validate(sc: Scenario, name: str) -> Scenario:
     _check_initial_grasp(c, sc)
     _check_environment(c, sc)
     _check_sensor_faults(c, sc)
+    _check_plant(c, sc)
     _check_timing(c, sc)
     _check_physics(c, sc, names)
     return sc
@@ -425,22 +596,106 @@ def unknown_field_hint(dotted: str) -> str:
     return f" unknown field {dotted!r}; {hint}"
 
 
+def _optional_inner(t):
+    """X for Optional[X], else None."""
+    if typing.get_origin(t) is typing.Union:
+        args = [a for a in typing.get_args(t) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return None
+
+
+def _kind(t) -> str:
+    """What a YAML value of schema type `t` looks like, for a message."""
+    if _optional_inner(t) is not None:
+        return f"{_kind(_optional_inner(t))} (or null)"
+    fields = _field_types(t)
+    if fields:
+        return f"a mapping of {getattr(t, '__name__', 'its')} fields ({', '.join(fields)})"
+    origin, args = typing.get_origin(t), typing.get_args(t)
+    if origin is dict:
+        if args and args[0] is str and args[1] is float:
+            return "a mapping of joint names to numbers ({name: value, ...}; {} for none)"
+        return "a mapping"
+    if origin is list:
+        inner = _kind(args[0]) if args else "values"
+        plural = {"a number": "numbers", "a string": "strings",
+                  "a whole number": "whole numbers", "true or false": "booleans"}
+        if inner in plural:
+            inner = plural[inner]
+        elif inner.startswith("a "):  # "a mapping of ..." -> "mappings of ..."
+            word, _, rest = inner[2:].partition(" ")
+            inner = f"{word}s {rest}".strip()
+        return f"a list of {inner}"
+    return {float: "a number", int: "a whole number", str: "a string",
+            bool: "true or false"}.get(t, getattr(t, "__name__", str(t)))
+
+
+def _check_kinds(value, t, field, fail):
+    """Calls fail(field, value, expected) for the first value whose kind is not the
+    schema's where the schema wants a container: a mapping for a structure (gains,
+    external_wrench, robot, ...) or a joint map, a list for a list (rows for a matrix,
+    mappings for robot.models, ...). Drake's loader fails on these with bare
+    AssertionErrors and AttributeErrors (or, for a string where a list of strings belongs,
+    splits it into characters); scalars it checks itself, naming the field."""
+    inner = _optional_inner(t)
+    if inner is not None:
+        if value is None:
+            return
+        t = inner
+    fields = _field_types(t)
+    origin = typing.get_origin(t)
+    if fields:
+        if not isinstance(value, dict):
+            fail(field, value, _kind(t))
+        for key, v in value.items():
+            if key in fields:
+                _check_kinds(v, fields[key], f"{field}.{key}" if field else key, fail)
+    elif origin is dict:
+        if not isinstance(value, dict):
+            fail(field, value, _kind(t))
+        element = typing.get_args(t)[1]
+        for key, v in value.items():
+            _check_kinds(v, element, f"{field}.{key}", fail)
+    elif origin is list:
+        if not isinstance(value, list):
+            fail(field, value, _kind(t))
+        (element,) = typing.get_args(t)
+        for i, v in enumerate(value):
+            _check_kinds(v, element, f"{field}[{i}]", fail)
+    elif isinstance(value, (dict, list)):  # a container where a number or a string belongs
+        fail(field, value, _kind(t))
+
+
 def _load(path, name):
+    label = name or path.stem
+
+    def fail(field, value, expected):
+        raise ScenarioError(f"scenario {label!r} in {path}: field {field} = {value!r}: "
+                            f"expected {expected}")
+
+    try:
+        raw = yaml_load_file(str(path), private=True)
+        raw = raw[name] if name is not None else raw
+    except Exception as e:  # noqa: BLE001 - reported with the file, as Drake says it
+        raise ScenarioError(f"scenario {label!r} in {path}: malformed YAML: {e}") from None
+    if not isinstance(raw, dict):
+        fail(name or "(top level)", raw, "a mapping of scenario fields")
+    _check_kinds(raw, Scenario, "", fail)
     try:
         return load_scenario(name, path)
-    except (RuntimeError, ValueError, TypeError) as e:
-        # Drake's yaml reports unknown keys and type errors this way.
+    except Exception as e:  # noqa: BLE001
+        # Drake's yaml reports unknown keys and type errors this way (RuntimeError,
+        # ValueError, TypeError; an AssertionError or AttributeError for a container of
+        # the wrong kind that _check_kinds did not catch).
         try:
-            raw = yaml_load_file(str(path), private=True)
-            raw = raw[name] if name is not None else raw
             found = _locate_bad_field(raw)
-        except Exception:
+        except Exception:  # noqa: BLE001
             found = None
         where = f" field {found[0]} = {found[1]!r}:" if found else ""
         hint = unknown_field_hint(found[0]) if found else ""
         detail = f"{hint} (Drake: {e})" if hint else f" {e}"
-        raise ScenarioError(f"scenario {name or path.stem!r} in {path}:{where}{detail}"
-                            ) from None
+        raise ScenarioError(f"scenario {label!r} in {path}:{where}{detail}") from None
 
 
 def did_you_mean(word, choices) -> str:
@@ -477,11 +732,21 @@ def load_runs(config=None, names=None, duration=None):
     except (OSError, UnicodeDecodeError) as e:
         raise ScenarioError(f"scenario file {str(path)!r} cannot be read: {e}") from None
     try:
-        available = scenario_names(path)
-    except Exception as e:
+        raw = yaml_load_file(str(path), private=True)
+    except Exception as e:  # noqa: BLE001 - the YAML parser's errors, as it words them
         raise ScenarioError(f"scenario file {str(path)!r}: malformed YAML: {e}") from None
+    if raw is None:
+        raise ScenarioError(f"scenario file {str(path)!r} holds no scenario")
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"scenario file {str(path)!r}: its top level = {raw!r}: expected "
+                            "a mapping (scenario fields, or scenario names each holding "
+                            "scenario fields)")
+    for key in raw:
+        if not isinstance(key, str):
+            raise ScenarioError(f"scenario file {str(path)!r}: top-level key {key!r}: "
+                                "expected a scenario name or a scenario field (a string)")
+    available = scenario_names(path)
     fields = set(Scenario.__dataclass_fields__)
-    raw = yaml_load_file(str(path), private=True)
     # One scenario at the top level when any top-level key is a scenario field or holds
     # something other than a mapping (a named scenario is always a mapping): a typo such as
     # `durration_s: 3.0` beside known fields is then reported as an unknown field.
