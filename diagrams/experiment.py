@@ -450,7 +450,7 @@ def connect_references(builder: DiagramBuilder, exp: Experiment, joint_position_
     exp.reference_inputs = {}
 
 
-def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
+def build_diagram(scenario: Scenario, meshcat=None, warm_up: bool = True) -> Experiment:
     """The experiment alone in a diagram of its own (`add_experiment` into a fresh builder,
     built, named "object_impedance_experiment"), its kernels warmed up. Returns the
     Experiment with ``diagram`` set; simulate it as
@@ -466,5 +466,6 @@ def build_diagram(scenario: Scenario, meshcat=None) -> Experiment:
     exp = add_experiment(builder, scenario, meshcat)
     exp.diagram = builder.Build()
     exp.diagram.set_name("object_impedance_experiment")
-    exp.initialize(exp.diagram.CreateDefaultContext())  # the warm-up tick, while building
+    if warm_up:  # the warm-up tick, while building (simulate runs it itself, see there)
+        exp.initialize(exp.diagram.CreateDefaultContext())
     return exp

@@ -22,11 +22,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
 
 from diagrams.figures import make_all as make_figures
 from diagrams.files import current_umask
-from diagrams.experiment import Experiment, add_experiment
+from diagrams.experiment import Experiment, build_diagram
 from diagrams.metrics import internal_other_coordinates, speed_limit_violation, summarize
 from diagrams.scenario import Scenario
 from diagrams.diagram_graph import controller_graphviz
@@ -134,16 +133,6 @@ def chunk_boundaries(duration: float, chunk_s: float) -> list[float]:
 RUN_ERRORS = (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError)
 
 
-def _build_unwarmed(scenario: Scenario, meshcat=None) -> Experiment:
-    """`build_diagram` without its warm-up tick, which `simulate` runs (in
-    Experiment.initialize) inside the run's error handling."""
-    builder = DiagramBuilder()
-    exp = add_experiment(builder, scenario, meshcat)
-    exp.diagram = builder.Build()
-    exp.diagram.set_name("object_impedance_experiment")  # as build_diagram names it
-    return exp
-
-
 def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None,
              meshcat=None, progress: bool = True, chunk_s: float = 0.1) -> RunResult:
     """Builds the scenario (`build_diagram`, its warm-up tick inside the run's error
@@ -152,7 +141,8 @@ def simulate(scenario: Scenario, name: str = "", duration_s: float | None = None
     initial state), and returns the logs and the summary (nothing is written: see
     `write_results`). With a Meshcat, the run is recorded for replay."""
     duration = scenario.duration_s if duration_s is None else float(duration_s)
-    exp = _build_unwarmed(scenario, meshcat)
+    # The warm-up tick runs in Experiment.initialize below, inside the run's error handling.
+    exp = build_diagram(scenario, meshcat=meshcat, warm_up=False)
     sim = Simulator(exp.diagram)
     context = sim.get_mutable_context()
     diverged, reason, stop = False, "", None
