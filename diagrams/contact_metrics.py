@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from diagrams.metrics import settling_time
-from systems.math.so3 import quaternion_to_matrix, rotation_vector
+from systems.math.impedance import pose_error
+from systems.math.so3 import quaternion_to_matrix
 
 # The slide's lag is averaged over this final fraction of the ramp (the transient of the
 # impedance, about 1 s at Table II's gains, is over by then).
@@ -29,17 +30,6 @@ STEADY_FRACTION = 0.5
 def _unit(v) -> np.ndarray:
     v = np.asarray(v, float)
     return v / np.linalg.norm(v)
-
-
-def pose_error(pose_est, pose_des) -> np.ndarray:
-    """e = [p - p*; rotation vector of R R*^T] (eq. 22a's dy), per sample."""
-    e = np.zeros((len(pose_est), 6))
-    e[:, :3] = pose_est[:, :3] - pose_des[:, :3]
-    for k in range(len(pose_est)):
-        R = quaternion_to_matrix(pose_est[k, 3:7])
-        Rd = quaternion_to_matrix(pose_des[k, 3:7])
-        e[k, 3:] = rotation_vector(R @ Rd.T)
-    return e
 
 
 def contact_metrics(exp, log: dict) -> dict:
@@ -53,8 +43,12 @@ def contact_metrics(exp, log: dict) -> dict:
     est = log["object_external_wrench_estimated"][:, :3]
     F_star = np.asarray(sc.gains.F_star, float)
     K_o = np.asarray(sc.gains.K_o, float)
-    e = pose_error(log["object_pose_estimated"], log["object_pose_desired"])
-    target = F_star[:3] + K_o[:3] @ e[-1]
+    # dy of eq. (22a) at the final sample, as the controller computes it.
+    est_final, des_final = log["object_pose_estimated"][-1], log["object_pose_desired"][-1]
+    e = pose_error(np.ascontiguousarray(est_final[:3]),
+                   np.ascontiguousarray(quaternion_to_matrix(est_final[3:7])),
+                   np.ascontiguousarray(des_final))
+    target = F_star[:3] + K_o[:3] @ e
     normal_true, normal_est = true @ n, est @ n
     tangential = true - np.outer(normal_true, n)
     p = log["object_state_true"][:, 4:7]

@@ -164,8 +164,8 @@ def prioritized_torque(M, qdd_primary, qdd, c, tau_f, limit):
     tau_p = mv(M, qdd_primary)
     a = tau_b + tau_p
     if within_limits(a, limit):
-        alpha = largest_scale(a, mv(M, qdd - qdd_primary), limit)
-        return a + alpha * mv(M, qdd - qdd_primary), SAT_SECONDARY
+        tau_n = mv(M, qdd - qdd_primary)
+        return a + largest_scale(a, tau_n, limit) * tau_n, SAT_SECONDARY
     if within_limits(tau_b, limit):
         beta = largest_scale(tau_b, tau_p, limit)
         return tau_b + beta * tau_p, SAT_PRIMARY
