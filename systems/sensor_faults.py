@@ -38,7 +38,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.closed_chain import CONTACT_SIZE
 
@@ -213,10 +214,14 @@ class SensorFaultMonitor(LeafSystem):
         self._state = self.DeclareDiscreteState(k)
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        # The tick's classification, computed once and read by every output and the update.
+        self._check = self.DeclareCacheEntry(
+            "the sample and its FAULT_* per sensor",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._classify_now),
+            {self.hand_wrench_input.ticket(), self.fresh_input.ticket(), self.xd_ticket()})
+        checked = {self._check.ticket(), self.xd_ticket()}
         self.hand_wrench_output = self.DeclareVectorOutputPort(
-            "hand_wrench_checked", m, self._calc_wrench,
-            prerequisites_of_calc={self.hand_wrench_input.ticket(), self.fresh_input.ticket(),
-                                   self.xd_ticket()})
+            "hand_wrench_checked", m, self._calc_wrench, prerequisites_of_calc=checked)
         self.object_pose_desired_output = self._latched_port(
             "object_pose_desired", "y", self.object_pose_desired_input,
             self.object_pose_estimated_input)
@@ -228,13 +233,9 @@ class SensorFaultMonitor(LeafSystem):
         self.relative_angular_acceleration_output = self._latched_port(
             "relative_angular_acceleration", "al", self.relative_angular_acceleration_input)
         self.status_output = self.DeclareVectorOutputPort(
-            "sensor_fault_status", n, self._calc_status,
-            prerequisites_of_calc={self.hand_wrench_input.ticket(), self.fresh_input.ticket(),
-                                   self.xd_ticket()})
+            "sensor_fault_status", n, self._calc_status, prerequisites_of_calc=checked)
         self.action_output = self.DeclareVectorOutputPort(
-            "sensor_fault_action", 1, self._calc_action,
-            prerequisites_of_calc={self.hand_wrench_input.ticket(), self.fresh_input.ticket(),
-                                   self.xd_ticket()})
+            "sensor_fault_action", 1, self._calc_action, prerequisites_of_calc=checked)
 
     def _x(self, context, name):
         a, b = self._layout[name]
@@ -256,8 +257,7 @@ class SensorFaultMonitor(LeafSystem):
 
         return self.DeclareVectorOutputPort(
             name, size, calc, prerequisites_of_calc={
-                source.ticket(), latch_from.ticket(), self.xd_ticket(),
-                self.hand_wrench_input.ticket(), self.fresh_input.ticket()})
+                source.ticket(), latch_from.ticket(), self.xd_ticket(), self._check.ticket()})
 
     def _latch_value(self, context, key):
         """What safe hold latches: the estimated object pose as y*, the measured joint
@@ -284,11 +284,14 @@ class SensorFaultMonitor(LeafSystem):
                 status[i] = FAULT_SPIKE
         return status
 
+    def _classify_now(self, context, value):
+        f = self.hand_wrench_input.Eval(context).copy()
+        value.set_value((f, self.classify(f, self.fresh_input.Eval(context),
+                                          self._x(context, "good"), self._x(context, "seen"))))
+
     def _current(self, context):
-        f = self.hand_wrench_input.Eval(context)
-        status = self.classify(f, self.fresh_input.Eval(context), self._x(context, "good"),
-                               self._x(context, "seen"))
-        return f, status
+        """(the sample, FAULT_* per sensor) of this tick (the cache entry)."""
+        return self._check.Eval(context)
 
     def _engaged(self, context) -> bool:
         """Safe hold latched, or starting at this tick."""
