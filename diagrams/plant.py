@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     MultibodyPlant,
@@ -26,7 +25,6 @@ from pydrake.systems.primitives import MatrixGain
 from diagrams.environment import Environment, add_environment, filter_grasp_collisions
 from diagrams.robot import (
     SHIPPED,
-    BuiltRobot,
     RobotDescription,
     add_robot_models,
     driven_joints,
@@ -68,37 +66,25 @@ class GraspModel:
     object_model: str = ""  # the object's model instance name ("" : found by body name)
 
 
-def _grasp_of(description: RobotDescription, built: BuiltRobot, plant) -> GraspModel:
-    obj_name = (plant.GetModelInstanceName(built.object_instance)
-                if built.object_instance is not None else "")
+def grasp_of(description: RobotDescription, robot_contact_frames,
+             object_model: str = "") -> GraspModel:
+    """The GraspModel of a description whose robot contact frames are named
+    `robot_contact_frames` in the plants (the frames add_robot_models made)."""
     return GraspModel(
         name=description.name or "robot", robot_file=description.models[0].file,
         object_file=description.object.file,
-        robot_contact_frames=tuple(f.name() for f in built.contact_frames),
+        robot_contact_frames=tuple(robot_contact_frames),
         object_contact_frames=tuple(c.object_frame for c in description.contacts),
         contact_types=description.contact_types, object_body=description.object.body,
-        object_model=obj_name)
+        object_model=object_model)
 
 
-def _shipped_grasp(name: str) -> GraspModel:
-    d = SHIPPED[name]
-    return GraspModel(
-        name=name, robot_file=d.models[0].file, object_file=d.object.file,
-        robot_contact_frames=tuple(c.frame for c in d.contacts),
-        object_contact_frames=tuple(c.object_frame for c in d.contacts),
-        contact_types=d.contact_types, object_body=d.object.body)
-
-
-TWO_HANDS = _shipped_grasp("two_hands")
-THREE_FINGERS = _shipped_grasp("three_fingers")
+# The shipped descriptions' contacts sit on named frames with no offset: the plants use
+# those frames themselves (diagrams/robot.py), so their names are known without building.
+TWO_HANDS = grasp_of(SHIPPED["two_hands"], [c.frame for c in SHIPPED["two_hands"].contacts])
+THREE_FINGERS = grasp_of(SHIPPED["three_fingers"],
+                         [c.frame for c in SHIPPED["three_fingers"].contacts])
 GRASP_MODELS = {TWO_HANDS.name: TWO_HANDS, THREE_FINGERS.name: THREE_FINGERS}
-
-
-def grasp_model(name: str) -> GraspModel:
-    """The GraspModel of a shipped `grasp` name (`two_hands` or `three_fingers`)."""
-    if name not in GRASP_MODELS:
-        raise ValueError(f"unknown grasp {name!r}; expected one of {sorted(GRASP_MODELS)}")
-    return GRASP_MODELS[name]
 
 
 def _description(robot) -> RobotDescription:
@@ -174,7 +160,9 @@ def add_plant(builder, grasp=TWO_HANDS, bushing: BushingParams | None = None,
     plant.Finalize()
     filter_grasp_collisions(plant, scene_graph, built.instances, built.object_body)
     named = driven_joints(plant, built)
-    world = WorldHandles(plant, scene_graph, _grasp_of(description, built, plant),
+    world = WorldHandles(plant, scene_graph, grasp_of(
+        description, [f.name() for f in built.contact_frames],
+        plant.GetModelInstanceName(built.object_instance)),
                          built.instances[0], built.object_instance, built.object_body,
                          bushings, description, list(built.instances),
                          [n for n, _ in named], [j for _, j in named])

@@ -232,12 +232,6 @@ def _frames_named(plant, name, instances: dict):
     return [plant.GetFrameByName(local, i) for i in pool if plant.HasFrameNamed(local, i)]
 
 
-def _joints_named(plant, name, instances: dict):
-    inst, local = _split(name, instances)
-    pool = [inst] if inst is not None else list(instances.values())
-    return [plant.GetJointByName(local, i) for i in pool if plant.HasJointNamed(local, i)]
-
-
 def joint_label(plant, joint, scoped: bool) -> str:
     """The controller's name of `joint`: ``model::joint`` when `scoped` (several models)."""
     return (plant.GetModelInstanceName(joint.model_instance()) + SCOPE + joint.name()
