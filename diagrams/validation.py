@@ -150,10 +150,12 @@ def _bare_world(description: RobotDescription):
     return plant, built, plant.CreateDefaultContext()
 
 
-def initial_contact_gaps(description: RobotDescription, initial) -> list[tuple[float, float]]:
+def initial_contact_gaps(description: RobotDescription, initial,
+                         world=None) -> list[tuple[float, float]]:
     """[(distance m, angle deg)] between each robot contact frame and its object contact
-    frame at the initial state (joint angles and object pose, before the weight preload)."""
-    plant, built, context = _bare_world(description)
+    frame at the initial state (joint angles and object pose, before the weight preload).
+    `world`: the description's _bare_world, if already built (its context is set here)."""
+    plant, built, context = world or _bare_world(description)
     named = driven_joints(plant, built)
     names, joints = [n for n, _ in named], [j for _, j in named]
     q = plant.GetPositions(context)
@@ -285,9 +287,9 @@ def check_grasp_geometry(description: RobotDescription, world=None):
         raise ScenarioError(str(e)) from None
 
 
-def _check_robot(c: _Checker, sc: Scenario) -> list[str]:
+def _check_robot(c: _Checker, sc: Scenario):
     """The robot description builds (files, joints, frames, contacts); returns the driven
-    joint names."""
+    joint names and the description's _bare_world."""
     if sc.robot is None and sc.grasp not in SHIPPED:
         c.fail("grasp", sc.grasp, f"one of {sorted(SHIPPED)} (or a `robot` description)")
     description = robot_of(sc)
@@ -312,12 +314,12 @@ def _check_robot(c: _Checker, sc: Scenario) -> list[str]:
             c.fail("robot.contacts", f"contacts {i + 1} and {j + 1} (object frames {frames}) "
                    f"{1e3 * d:.3g} mm apart", f"distinct contact points on the object, at "
                    f"least {2e3 * CONTACT_GAP_M:g} mm apart")
-    return names
+    return names, world
 
 
-def _check_initial_grasp(c: _Checker, sc: Scenario):
+def _check_initial_grasp(c: _Checker, sc: Scenario, world):
     """The hands reach the object's contact frames in the initial state."""
-    gaps = initial_contact_gaps(robot_of(sc), sc.initial_state)
+    gaps = initial_contact_gaps(robot_of(sc), sc.initial_state, world)
     for i, (d, angle) in enumerate(gaps):
         if d > CONTACT_GAP_M or angle > CONTACT_GAP_DEG:
             c.fail("initial_state", f"contact {i + 1}: {1e3 * d:.1f} mm, {angle:.1f} deg "
@@ -520,12 +522,12 @@ def validate(sc: Scenario, name: str) -> Scenario:
     """Checks every field of `sc` (README "Scenario fields"); raises ScenarioError naming
     scenario `name`, the field, the bad value and what was expected; returns `sc`."""
     c = _Checker(name)
-    names = _check_robot(c, sc)
+    names, world = _check_robot(c, sc)
     _check_task(c, sc)
     _check_options(c, sc)
     _check_gains(c, sc, names)
     _check_targets(c, sc, names)
-    _check_initial_grasp(c, sc)
+    _check_initial_grasp(c, sc, world)
     _check_environment(c, sc)
     _check_sensor_faults(c, sc)
     _check_plant(c, sc)
