@@ -187,21 +187,17 @@ class ArmModel:
     needs (positions in the plant's order; joint names q1..q14)."""
 
     def __init__(self, robot_description):
-        from pydrake.multibody.plant import MultibodyPlant
+        from diagrams.plant import make_controller_plant
 
-        from diagrams.plant import GRAVITY as G
-        from diagrams.robot import add_robot_models
-
-        plant = MultibodyPlant(0.0)
-        built = add_robot_models(plant, robot_description, with_object=False)
-        plant.mutable_gravity_field().set_gravity_vector(G)
-        plant.Finalize()
+        plant = make_controller_plant(robot_description)
         self.plant, self.context = plant, plant.CreateDefaultContext()
         self.index = {f"q{k}": plant.GetJointByName(f"q{k}").position_start()
                       for k in range(1, 15)}
         self.arm = {"right": [self.index[f"q{k}"] for k in range(1, 8)],
                     "left": [self.index[f"q{k}"] for k in range(8, 15)]}
-        self.contact = {"right": built.contact_frames[0], "left": built.contact_frames[1]}
+        # The candidates' contacts sit on the named frames with no offset (description()).
+        self.contact = {side: plant.GetFrameByName(c.frame) for side, c in
+                        zip(("right", "left"), robot_description.contacts)}
         self.elbow = {s: plant.GetBodyByName(f"{s}_lower_arm") for s in ("right", "left")}
         self.q0 = np.zeros(plant.num_positions())
         self.q0[self.index["q4"]] = self.q0[self.index["q11"]] = math.pi / 2

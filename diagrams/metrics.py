@@ -29,7 +29,9 @@ from systems.closed_chain import (
     split_contacts,
 )
 from systems.closed_chain import internal_other_coordinates as closed_chain_internal_other_coordinates
+from systems.math.impedance import SAT_BIAS_CLIPPED, SAT_CLIPPED, SAT_PRIMARY, SAT_SECONDARY
 from systems.math.so3 import quaternion_to_matrix
+from systems.sensor_faults import ACTION_HOLD_LAST, ACTION_SAFE_HOLD, FAULT_NAMES
 
 MAX_SPEED = 20.0  # rad/s: ten times anything these tasks command
 
@@ -121,8 +123,6 @@ def sensor_fault_metrics(exp: Experiment, log: dict) -> dict:
     sc = exp.scenario
     if not sc.sensor_faults or "sensor_fault_status" not in log:
         return {}
-    from systems.sensor_faults import ACTION_HOLD_LAST, ACTION_SAFE_HOLD, FAULT_NAMES
-
     t, status = log["t"], np.rint(log["sensor_fault_status"]).astype(int)
     action = np.rint(log["sensor_fault_action"][:, 0]).astype(int)
     names = {ACTION_HOLD_LAST: "hold_last", ACTION_SAFE_HOLD: "safe_hold"}
@@ -155,9 +155,6 @@ def sensor_fault_metrics(exp: Experiment, log: dict) -> dict:
 
 def torque_limit_ticks(codes) -> dict:
     """How many ticks the torque limits acted, by what they did (math.impedance SAT_*)."""
-    from systems.math.impedance import (SAT_BIAS_CLIPPED, SAT_CLIPPED, SAT_PRIMARY,
-                                        SAT_SECONDARY)
-
     names = {SAT_CLIPPED: "clipped", SAT_SECONDARY: "secondary_scaled",
              SAT_PRIMARY: "primary_scaled", SAT_BIAS_CLIPPED: "bias_clipped"}
     codes = np.rint(codes).astype(int)
