@@ -420,6 +420,16 @@ def _cli(tmp_path, capsys, text, extra=()):
     return status, capsys.readouterr().err, out
 
 
+def _assert_refused(status, err, out, *words):
+    """Exit 2, one line on stderr (no traceback) holding every one of `words`, nothing
+    written."""
+    assert status == 2, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    for w in words:
+        assert w in err, f"{w!r} not in {err!r}"
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("text, field", [
     ("external_wrench: 5\n", "external_wrench"),
     ("external_wrench: [1, 0, 0, 0, 0, 0]\n", "external_wrench"),
@@ -439,10 +449,8 @@ def _cli(tmp_path, capsys, text, extra=()):
 ], ids=lambda v: v if not v.endswith("\n") else None)
 def test_wrong_kind_where_a_mapping_belongs_is_refused(tmp_path, capsys, text, field):
     status, err, out = _cli(tmp_path, capsys, text)
-    assert status == 2, err
-    assert err.count("\n") == 1 and err.startswith("error: ") and "Traceback" not in err, err
-    assert f"field {field} = " in err and "a mapping" in err, err
-    assert not out.exists()
+    _assert_refused(status, err, out, f"field {field} = ", "a mapping")
+    assert err.startswith("error: "), err
 
 
 @pytest.mark.parametrize("text, field", [
@@ -459,10 +467,8 @@ def test_wrong_kind_where_a_mapping_belongs_is_refused(tmp_path, capsys, text, f
 ], ids=lambda v: v if not v.endswith("\n") else None)
 def test_wrong_kind_where_a_joint_map_belongs_is_refused(tmp_path, capsys, text, field):
     status, err, out = _cli(tmp_path, capsys, text)
-    assert status == 2, err
-    assert err.count("\n") == 1 and err.startswith("error: ") and "Traceback" not in err, err
-    assert f"field {field} = " in err and "joint names" in err, err
-    assert not out.exists()
+    _assert_refused(status, err, out, f"field {field} = ", "joint names")
+    assert err.startswith("error: "), err
 
 
 @pytest.mark.parametrize("text, words", [
@@ -484,11 +490,7 @@ def test_wrong_kind_where_a_joint_map_belongs_is_refused(tmp_path, capsys, text,
         "controller_rate", "log_period", "stiction_tolerance", "body_size"])
 def test_absurd_magnitude_is_refused_with_its_bound(tmp_path, capsys, text, words):
     status, err, out = _cli(tmp_path, capsys, text)
-    assert status == 2, err
-    assert err.count("\n") == 1 and "Traceback" not in err, err
-    for w in words:
-        assert w in err, f"{w!r} not in {err!r}"
-    assert not out.exists()
+    _assert_refused(status, err, out, *words)
 
 
 def test_a_non_finite_signal_in_the_warm_up_tick_is_a_divergence(tmp_path, capsys,
@@ -520,10 +522,7 @@ def test_a_non_finite_signal_in_the_warm_up_tick_is_a_divergence(tmp_path, capsy
 ], ids=lambda v: v if not v.endswith("\n") else None)
 def test_wrong_kind_where_a_list_belongs_is_refused(tmp_path, capsys, text, field):
     status, err, out = _cli(tmp_path, capsys, text)
-    assert status == 2, err
-    assert err.count("\n") == 1 and "Traceback" not in err, err
-    assert f"field {field} = " in err and "a list of" in err, err
-    assert not out.exists()
+    _assert_refused(status, err, out, f"field {field} = ", "a list of")
 
 
 @pytest.mark.parametrize("text, field", [
@@ -535,9 +534,7 @@ def test_wrong_kind_where_a_list_belongs_is_refused(tmp_path, capsys, text, fiel
 def test_recursive_aliases_are_refused(tmp_path, capsys, text, field):
     """An alias inside its own anchor is a structure that contains itself."""
     status, err, out = _cli(tmp_path, capsys, text)
-    assert status == 2, err
-    assert err.count("\n") == 1 and f"field {field} = " in err, err
-    assert not out.exists()
+    _assert_refused(status, err, out, f"field {field} = ")
 
 
 @pytest.mark.parametrize("text, field", [
@@ -552,9 +549,7 @@ def test_step_times_drake_cannot_make_knots_of_are_refused(tmp_path, capsys, tex
     the knot at 0; t and t + 1 s at 1e300 s): found by the fuzzer as a traceback while
     the diagram was built."""
     status, err, out = _cli(tmp_path, capsys, text)
-    assert status == 2, err
-    assert f"{field} = " in err and "<= 3600 s" in err, err
-    assert not out.exists()
+    _assert_refused(status, err, out, f"{field} = ", "<= 3600 s")
 
 
 def test_a_grasp_of_one_contact_is_refused(tmp_path, capsys):
@@ -564,9 +559,7 @@ def test_a_grasp_of_one_contact_is_refused(tmp_path, capsys):
           contacts: [{frame: right_contact, type: hand, object_frame: contact_1}]
         """
     status, err, out = _cli(tmp_path, capsys, text)
-    assert status == 2, err
-    assert "robot.contacts = " in err and "at least 2 contacts" in err, err
-    assert not out.exists()
+    _assert_refused(status, err, out, "robot.contacts = ", "at least 2 contacts")
 
 
 @pytest.mark.skipif(not _panda_available(), reason="needs the robots extra")
@@ -603,11 +596,7 @@ def test_parser_warnings_are_dropped_when_the_scenario_is_refused(tmp_path, caps
 ], ids=["list", "string", "empty", "number_key", "named_and_a_list"])
 def test_a_file_that_is_not_a_mapping_of_scenarios_is_refused(tmp_path, capsys, text, words):
     status, err, out = _cli(tmp_path, capsys, text)
-    assert status == 2, err
-    assert err.count("\n") == 1 and "Traceback" not in err, err
-    for w in words:
-        assert w in err, f"{w!r} not in {err!r}"
-    assert not out.exists()
+    _assert_refused(status, err, out, *words)
 
 
 def test_two_contacts_at_one_point_of_the_object_are_refused(tmp_path, capsys):
@@ -622,7 +611,5 @@ def test_two_contacts_at_one_point_of_the_object_are_refused(tmp_path, capsys):
         interaction_force_target_N: [20.0, 20.0, 20.0]
         """
     status, err, out = _cli(tmp_path, capsys, text)
-    assert status == 2, err
-    assert "robot.contacts = " in err and "contacts 1 and 3" in err, err
-    assert "distinct contact points" in err and "2 mm" in err, err
-    assert not out.exists()
+    _assert_refused(status, err, out, "robot.contacts = ", "contacts 1 and 3",
+                    "distinct contact points", "2 mm")
