@@ -26,28 +26,39 @@ Two LeafSystems, one on each side of the sensor cable:
     and the bad sensor's sample at its last good one; the controller then holds the
     object still while the joint impedance damps the joints (B_j; K_j only towards where
     they are). It stays in safe hold to the end (a robot waits for an operator).
+  The exact rules (precedence of the faults, when each stop applies, what is latched when)
+  are in systems/math/sensor_monitor.py, whose compiled functions are the one
+  implementation: this system calls them, and so does the fused tick (systems/tick.py),
+  from the same `MonitorParams`.
 
 Outputs of the monitor: the checked wrenches, the references and squeeze command the
 controller uses, ``sensor_fault_status`` (per sensor: FAULT_* code of this tick) and
 ``sensor_fault_action`` (ACTION_* of this tick). Both systems update at the sensor period;
 their state holds the last sample sent (injector) and the last good sample, the count of
-consecutive faulty ticks, the safe-hold latch and the latched values (monitor).
+consecutive faulty ticks, the safe-hold latch and the latched values (monitor: one
+MONITOR_STATE buffer).
 """
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.closed_chain import CONTACT_SIZE
+from systems.math.layout import BoundLayout
+from systems.math.sensor_monitor import (  # noqa: F401 (FAULT_* and ACTION_* re-exported)
+    ACTION_HOLD_LAST, ACTION_NONE, ACTION_SAFE_HOLD, COMMAND_HELD, COMMAND_LATCH, FAULT_NAN,
+    FAULT_OK, FAULT_SPIKE, FAULT_STALE, MONITOR_STATE, POLICIES, STOP_HELD_TOO_LONG,
+    STOP_NO_GOOD_SAMPLE, STOP_NONE, STOP_POLICY, monitor_action, monitor_checked_wrench,
+    monitor_classify, monitor_command_source, monitor_latches, monitor_update,
+)
 
 FAULT_KINDS = ("dropout", "nan", "spike", "bias")
-ACTIONS = ("stop", "hold_last", "safe_hold")
-FAULT_OK, FAULT_STALE, FAULT_NAN, FAULT_SPIKE = 0, 1, 2, 3
+ACTIONS = POLICIES  # on_sensor_fault's values; a policy's code is its position
 FAULT_NAMES = {FAULT_STALE: "stale (dropout)", FAULT_NAN: "non-finite", FAULT_SPIKE: "spike"}
-ACTION_NONE, ACTION_HOLD_LAST, ACTION_SAFE_HOLD = 0, 1, 2
 
 
 @dataclass
@@ -71,6 +82,19 @@ class SensorFaultStop(RuntimeError):
         self.sensor, self.fault, self.time = int(sensor), int(fault), float(time)
         super().__init__(f"sensor fault: hand {sensor} F/T sensor {FAULT_NAMES[fault]} at "
                          f"t = {time:.4f} s; {why}")
+
+
+def raise_if_stopped(stop, status, time: float, hold_ticks: int, period_s: float):
+    """Raises the SensorFaultStop that math.sensor_monitor.monitor_action's stop code
+    ([sensor, STOP_*]) stands for; nothing for STOP_NONE."""
+    sensor, reason = int(stop[0]), int(stop[1])
+    if reason == STOP_NONE:
+        return
+    why = {STOP_POLICY: "on_sensor_fault: stop",
+           STOP_HELD_TOO_LONG: f"held the last good sample for {hold_ticks * period_s:g} s "
+                               f"(sensor_fault_hold_max_s): stop",
+           STOP_NO_GOOD_SAMPLE: "no good sample to hold yet: stop"}[reason]
+    raise SensorFaultStop(sensor + 1, int(status[sensor]), time, why)
 
 
 def contact_row_slices(contact_types) -> list[slice]:
@@ -166,9 +190,65 @@ class SensorFaultInjector(LeafSystem):
             self.hand_wrench_output.Eval(context))
 
 
+@dataclass(frozen=True)
+class MonitorParams:
+    """Everything the math.sensor_monitor functions need besides the signals and the state
+    (public, so that the fused tick passes the same numbers)."""
+
+    rows: np.ndarray  # (n, 2) int64: [start, stop) of each contact's rows in the sample
+    policy: int  # POLICY_* of on_sensor_fault (its position in POLICIES)
+    hold_ticks: int  # the most consecutive faulty ticks hold_last holds (hold_max_s)
+    jump_limit: float  # N (N m): a larger change from the last good sample is a spike
+    period_s: float  # the sensor period: the monitor's update period
+
+    @property
+    def n(self) -> int:
+        """The number of sensors (contacts)."""
+        return self.rows.shape[0]
+
+    @property
+    def m(self) -> int:
+        """The rows of the stacked sample."""
+        return int(self.rows[-1, 1])
+
+    def state_layout(self, nv: int) -> BoundLayout:
+        """The monitor's state buffer (MONITOR_STATE) for nv joints."""
+        return MONITOR_STATE.bind(m=self.m, n=self.n, nv=int(nv))
+
+    def raise_if_stopped(self, stop, status, time: float):
+        """raise_if_stopped with these parameters."""
+        raise_if_stopped(stop, status, time, self.hold_ticks, self.period_s)
+
+
+def monitor_params(contact_types, action: str, period_s: float, hold_max_s: float = 0.05,
+                   jump_limit_N: float = 200.0) -> MonitorParams:
+    """The checked parameters of the monitor (module docstring)."""
+    if action not in ACTIONS:
+        raise ValueError(f"on_sensor_fault = {action!r}: expected one of {list(ACTIONS)}")
+    if not hold_max_s > 0 or not jump_limit_N > 0:
+        raise ValueError(f"sensor_fault_hold_max_s = {hold_max_s!r} and "
+                         f"sensor_fault_jump_limit_N = {jump_limit_N!r}: expected > 0")
+    rows = np.array([[s.start, s.stop] for s in contact_row_slices(contact_types)],
+                    dtype=np.int64).reshape(-1, 2)
+    rows.setflags(write=False)
+    return MonitorParams(rows=rows, policy=ACTIONS.index(action),
+                         hold_ticks=int(math.floor(hold_max_s / period_s + 1e-9)),
+                         jump_limit=float(jump_limit_N), period_s=float(period_s))
+
+
+class MonitorCheck(NamedTuple):
+    """One tick's check (the monitor's cache entry): the sample, FAULT_* per sensor, the
+    ACTION_*, and monitor_action's stop code."""
+
+    f: np.ndarray
+    status: np.ndarray
+    action: int
+    stop: np.ndarray
+
+
 class SensorFaultMonitor(LeafSystem):
     """The controller's check of every F/T sample and its action on a fault (module
-    docstring).
+    docstring; the rules: systems/math/sensor_monitor.py).
 
     Inputs: ``hand_wrench_measured``, ``hand_wrench_fresh`` (the driver's), the references
     ``object_pose_desired_in`` and ``joint_position_desired_in``, the squeeze command
@@ -176,22 +256,35 @@ class SensorFaultMonitor(LeafSystem):
     estimated object pose ``object_pose_estimated`` and the measured ``arm_state``.
     Outputs: ``hand_wrench_checked``, ``object_pose_desired``, ``joint_position_desired``,
     ``relative_acceleration``, ``relative_angular_acceleration`` (what the controller
-    uses), ``sensor_fault_status``, ``sensor_fault_action``."""
+    uses), ``sensor_fault_status``, ``sensor_fault_action``. The outputs that can stop the
+    run (``hand_wrench_checked``, ``sensor_fault_action``) raise SensorFaultStop.
+
+    Built from the scenario's options (the constructor) or from MonitorParams
+    (`from_params`); `params` and `state_layout` are public for the fused tick."""
 
     def __init__(self, contact_types, nq: int, action: str, period_s: float,
                  hold_max_s: float = 0.05, jump_limit_N: float = 200.0):
         super().__init__()
-        if action not in ACTIONS:
-            raise ValueError(f"on_sensor_fault = {action!r}: expected one of {list(ACTIONS)}")
-        if not hold_max_s > 0 or not jump_limit_N > 0:
-            raise ValueError(f"sensor_fault_hold_max_s = {hold_max_s!r} and "
-                             f"sensor_fault_jump_limit_N = {jump_limit_N!r}: expected > 0")
-        self._rows = contact_row_slices(contact_types)
-        self._action, self._period = action, period_s
-        self._hold_ticks = int(math.floor(hold_max_s / period_s + 1e-9))
-        self._jump = jump_limit_N
-        n, m, nq = len(self._rows), self._rows[-1].stop, int(nq)
-        self._n, self._m, self._nq = n, m, nq
+        self._declare(int(nq), monitor_params(contact_types, action, period_s, hold_max_s,
+                                              jump_limit_N))
+
+    @classmethod
+    def from_params(cls, contact_types, nq: int, params: MonitorParams):
+        """The monitor of `params` (monitor_params of the same contact_types)."""
+        expected = [[s.start, s.stop] for s in contact_row_slices(contact_types)]
+        if params.rows.tolist() != expected:
+            raise ValueError(f"MonitorParams.rows = {params.rows.tolist()}: expected "
+                             f"{expected} for contact types {list(contact_types)}")
+        self = cls.__new__(cls)
+        LeafSystem.__init__(self)
+        self._declare(int(nq), params)
+        return self
+
+    def _declare(self, nq: int, params: MonitorParams):
+        self.params = p = params
+        self.state_layout = p.state_layout(nq)
+        n, m = p.n, p.m
+        self._nq = nq
         self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured", m)
         self.fresh_input = self.DeclareVectorInputPort("hand_wrench_fresh", n)
         self.object_pose_desired_input = self.DeclareVectorInputPort("object_pose_desired_in", 7)
@@ -204,167 +297,131 @@ class SensorFaultMonitor(LeafSystem):
         self.object_pose_estimated_input = self.DeclareVectorInputPort(
             "object_pose_estimated", 7)
         self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", 2 * nq)
-        # State: last good sample (m), consecutive faulty ticks per sensor (n), safe hold
-        # latched (1), latched y* (7), q* (nq), a_rel, alpha_rel (3n each), has-good (n).
-        self._layout = {"good": (0, m), "count": (m, m + n), "hold": (m + n, m + n + 1)}
-        k = m + n + 1
-        for name, size in (("y", 7), ("q", nq), ("a", 3 * n), ("al", 3 * n), ("seen", n)):
-            self._layout[name] = (k, k + size)
-            k += size
-        self._state = self.DeclareDiscreteState(k)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        self._state = self.DeclareDiscreteState(self.state_layout.size)
+        # The latch values monitor_update reads only at the latching tick: its other ticks
+        # get these, and the inputs are evaluated only when they are used (as before).
+        spare = self.state_layout.new()
+        self._unlatched = tuple(spare[self.state_layout.slice(k)]
+                                for k in ("y", "q", "a", "alpha"))
+        self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        # The tick's classification, computed once and read by every output and the update.
+        # The tick's check, computed once and read by every output and the update.
         self._check = self.DeclareCacheEntry(
-            "the sample and its FAULT_* per sensor",
-            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._classify_now),
+            "the sample, its FAULT_* per sensor and the action",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._check_now),
             {self.hand_wrench_input.ticket(), self.fresh_input.ticket(), self.xd_ticket()})
         checked = {self._check.ticket(), self.xd_ticket()}
         self.hand_wrench_output = self.DeclareVectorOutputPort(
             "hand_wrench_checked", m, self._calc_wrench, prerequisites_of_calc=checked)
-        self.object_pose_desired_output = self._latched_port(
+        self.object_pose_desired_output = self._command_port(
             "object_pose_desired", "y", self.object_pose_desired_input,
-            self.object_pose_estimated_input)
-        self.joint_position_desired_output = self._latched_port(
+            self.object_pose_estimated_input, self.object_pose_estimated_input.Eval)
+        self.joint_position_desired_output = self._command_port(
             "joint_position_desired", "q", self.joint_position_desired_input,
-            self.arm_state_input)
-        self.relative_acceleration_output = self._latched_port(
+            self.arm_state_input, lambda context: self.arm_state_input.Eval(context)[:nq])
+        self.relative_acceleration_output = self._command_port(
             "relative_acceleration", "a", self.relative_acceleration_input)
-        self.relative_angular_acceleration_output = self._latched_port(
-            "relative_angular_acceleration", "al", self.relative_angular_acceleration_input)
+        self.relative_angular_acceleration_output = self._command_port(
+            "relative_angular_acceleration", "alpha", self.relative_angular_acceleration_input)
         self.status_output = self.DeclareVectorOutputPort(
             "sensor_fault_status", n, self._calc_status, prerequisites_of_calc=checked)
         self.action_output = self.DeclareVectorOutputPort(
             "sensor_fault_action", 1, self._calc_action, prerequisites_of_calc=checked)
 
-    def _x(self, context, name):
-        a, b = self._layout[name]
-        return context.get_discrete_state(self._state).value()[a:b]
+    def _x(self, context):
+        return context.get_discrete_state(self._state).value()
 
-    def _latched_port(self, name, key, source, latch_from=None):
-        """An output that passes `source` through, or in safe hold the value latched at
-        the first faulty tick (from `latch_from`, else from `source`)."""
-        size = self._layout[key][1] - self._layout[key][0]
-        latch_from = latch_from or source
+    def _command_port(self, name, key, given, latch_from=None, latch=None):
+        """An output that passes `given` through, or in safe hold the command latched in
+        the state, or at the latching tick `latch` (the value of `latch_from`, else of
+        `given`); math.sensor_monitor.monitor_command_source says which. One command per
+        port (not monitor_commands' four) so that each reads only its own inputs."""
+        held = self.state_layout.slice(key)
+        latch_from = latch_from or given
+        latch = latch or given.Eval
+        xo = self.state_layout.offsets
 
         def calc(context, output):
-            if self._action == "safe_hold" and self._x(context, "hold")[0] > 0.5:
-                output.SetFromVector(self._x(context, key))
-            elif self._engaged(context):  # the first faulty tick: latched at its update
-                output.SetFromVector(self._latch_value(context, key))
+            x = self._x(context)
+            source = monitor_command_source(x, xo, self._current(context).action)
+            if source == COMMAND_HELD:
+                output.SetFromVector(x[held])
+            elif source == COMMAND_LATCH:
+                output.SetFromVector(latch(context))
             else:
-                output.SetFromVector(source.Eval(context))
+                output.SetFromVector(given.Eval(context))
 
         return self.DeclareVectorOutputPort(
-            name, size, calc, prerequisites_of_calc={
-                source.ticket(), latch_from.ticket(), self.xd_ticket(), self._check.ticket()})
+            name, given.size(), calc, prerequisites_of_calc={
+                given.ticket(), latch_from.ticket(), self.xd_ticket(), self._check.ticket()})
 
-    def _latch_value(self, context, key):
+    def _latch_values(self, context):
         """What safe hold latches: the estimated object pose as y*, the measured joint
         positions as q*, the squeeze command as it stands."""
-        if key == "y":
-            return self.object_pose_estimated_input.Eval(context)
-        if key == "q":
-            return self.arm_state_input.Eval(context)[:self._nq]
-        if key == "a":
-            return self.relative_acceleration_input.Eval(context)
-        return self.relative_angular_acceleration_input.Eval(context)
+        return (self.object_pose_estimated_input.Eval(context),
+                self.arm_state_input.Eval(context)[:self._nq],
+                self.relative_acceleration_input.Eval(context),
+                self.relative_angular_acceleration_input.Eval(context))
 
     def classify(self, f, fresh, good, seen) -> np.ndarray:
         """FAULT_* per sensor for the sample f (fresh flags from the driver), against the
         last good samples (`seen`: whether there is one yet)."""
-        status = np.zeros(self._n, dtype=int)
-        for i, rows in enumerate(self._rows):
-            s = f[rows]
-            if not np.all(np.isfinite(s)):
-                status[i] = FAULT_NAN
-            elif fresh[i] < 0.5:
-                status[i] = FAULT_STALE
-            elif seen[i] > 0.5 and np.max(np.abs(s - good[rows])) > self._jump:
-                status[i] = FAULT_SPIKE
+        p, layout = self.params, self.state_layout
+        x = layout.new()
+        layout.view(x, "good")[:] = good
+        layout.view(x, "seen")[:] = seen
+        status = np.empty(p.n, dtype=np.int64)
+        monitor_classify(np.ascontiguousarray(f, float), np.ascontiguousarray(fresh, float),
+                         x, layout.offsets, p.rows, p.jump_limit, status)
         return status
 
-    def _classify_now(self, context, value):
-        f = self.hand_wrench_input.Eval(context).copy()
-        value.set_value((f, self.classify(f, self.fresh_input.Eval(context),
-                                          self._x(context, "good"), self._x(context, "seen"))))
+    def _check_now(self, context, value):
+        p, x, xo = self.params, self._x(context), self.state_layout.offsets
+        f = np.array(self.hand_wrench_input.Eval(context), dtype=float)
+        status = np.empty(p.n, dtype=np.int64)
+        monitor_classify(f, np.ascontiguousarray(self.fresh_input.Eval(context), float), x,
+                         xo, p.rows, p.jump_limit, status)
+        stop = np.empty(2, dtype=np.int64)
+        action = monitor_action(status, x, xo, p.policy, p.hold_ticks, stop)
+        value.set_value(MonitorCheck(f, status, int(action), stop))
 
-    def _current(self, context):
-        """(the sample, FAULT_* per sensor) of this tick (the cache entry)."""
+    def _current(self, context) -> MonitorCheck:
+        """This tick's check (the cache entry)."""
         return self._check.Eval(context)
 
-    def _engaged(self, context) -> bool:
-        """Safe hold latched, or starting at this tick."""
-        if self._action != "safe_hold":
-            return False
-        if self._x(context, "hold")[0] > 0.5:
-            return True
-        return bool(np.any(self._current(context)[1] != FAULT_OK))
-
     def action_at(self, context) -> int:
-        f, status = self._current(context)
-        if self._action == "safe_hold" and (self._x(context, "hold")[0] > 0.5
-                                             or np.any(status != FAULT_OK)):
-            return ACTION_SAFE_HOLD
-        if np.any(status != FAULT_OK):
-            self._refuse(context, status)
-            return ACTION_HOLD_LAST
-        return ACTION_NONE
-
-    def _refuse(self, context, status):
-        """Raises SensorFaultStop when the action cannot take this fault any longer."""
-        counts = self._x(context, "count")
-        for i in np.flatnonzero(status != FAULT_OK):
-            if self._action == "stop":
-                raise SensorFaultStop(i + 1, int(status[i]), context.get_time(),
-                                      "on_sensor_fault: stop")
-            if self._action == "hold_last" and counts[i] + 1 > self._hold_ticks:
-                raise SensorFaultStop(i + 1, int(status[i]), context.get_time(),
-                                      f"held the last good sample for "
-                                      f"{self._hold_ticks * self._period:g} s "
-                                      f"(sensor_fault_hold_max_s): stop")
-            if self._action == "hold_last" and self._x(context, "seen")[i] < 0.5:
-                raise SensorFaultStop(i + 1, int(status[i]), context.get_time(),
-                                      "no good sample to hold yet: stop")
+        """The ACTION_* of this tick; raises SensorFaultStop when the policy stops."""
+        check = self._current(context)
+        self.params.raise_if_stopped(check.stop, check.status, context.get_time())
+        return check.action
 
     def _calc_wrench(self, context, output):
-        f, status = self._current(context)
-        if np.any(status != FAULT_OK):
-            self.action_at(context)  # stop raises here, before anyone uses the sample
-            f = f.copy()
-            good = self._x(context, "good")
-            for i in np.flatnonzero(status != FAULT_OK):
-                f[self._rows[i]] = good[self._rows[i]]
-        output.SetFromVector(f)
+        p, check = self.params, self._current(context)
+        # A stop raises here, before anyone uses the sample.
+        p.raise_if_stopped(check.stop, check.status, context.get_time())
+        out = np.empty(p.m)
+        monitor_checked_wrench(check.f, check.status, self._x(context),
+                               self.state_layout.offsets, p.rows, out)
+        output.SetFromVector(out)
 
     def _calc_status(self, context, output):
-        output.SetFromVector(self._current(context)[1].astype(float))
+        output.SetFromVector(self._current(context).status.astype(float))
 
     def _calc_action(self, context, output):
         output.SetFromVector([float(self.action_at(context))])
 
     def _initialize(self, context, discrete_state):
-        x = np.zeros(discrete_state.get_vector(self._state).size())
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
-        self._update(context, discrete_state, initial=True)
+        # The update from the zero state (no good sample, no hold) whatever the context
+        # holds; the check itself is the cache entry's, against the context's state.
+        self._update_from(context, self.state_layout.new(), discrete_state)
 
-    def _update(self, context, discrete_state, initial=False):  # noqa: ARG002
-        f, status = self._current(context)
-        x = discrete_state.get_mutable_vector(self._state).get_mutable_value()
-        L = self._layout
-        good, count, seen = (x[L["good"][0]:L["good"][1]], x[L["count"][0]:L["count"][1]],
-                             x[L["seen"][0]:L["seen"][1]])
-        for i, rows in enumerate(self._rows):
-            if status[i] == FAULT_OK:
-                good[rows] = f[rows]
-                count[i] = 0.0
-                seen[i] = 1.0
-            else:
-                count[i] += 1.0
-        if (self._action == "safe_hold" and x[L["hold"][0]] < 0.5
-                and np.any(status != FAULT_OK)):
-            x[L["hold"][0]] = 1.0
-            # The squeeze command as it is at the fault: the PI's output at this tick
-            # still comes from the held (last good) wrenches.
-            for key in ("y", "q", "a", "al"):
-                x[L[key][0]:L[key][1]] = self._latch_value(context, key)
+    def _update(self, context, discrete_state):
+        self._update_from(context, self._x(context), discrete_state)
+
+    def _update_from(self, context, x, discrete_state):
+        p, xo = self.params, self.state_layout.offsets
+        check = self._current(context)
+        latch = self._latch_values(context) if monitor_latches(
+            check.status, x, xo, p.policy) else self._unlatched
+        monitor_update(check.f, check.status, x, xo, p.rows, p.policy, *latch,
+                       discrete_state.get_mutable_vector(self._state).get_mutable_value())
