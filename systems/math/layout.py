@@ -6,9 +6,12 @@ BoundLayout of one grasp and robot: sizes, slices, views of a buffer, and `offse
 int64 array [start_0, stop_0, start_1, ...] that compiled code receives to cut the same
 views (`field(buf, offsets, k)`). Nothing recovers a size by arithmetic on a buffer length.
 
-numba's on-disk cache keys a compiled function on its own source file only: the field
-indices below are compile-time constants of the functions that use them, so after editing
-this file delete the caches (`find . -name "*.nb[ic]" -delete`) or they keep the old layout.
+The field indices below are compile-time constants of the compiled functions that use them,
+and numba itself checks a cached function against its own source file only. So the package
+caches its kernels in a folder keyed by the content of this file and of every other kernel
+source (systems/kernel_cache.py): after an edit here the next use of each kernel compiles
+it afresh with the new layout (a new, empty folder; about 30 s for the whole controller),
+and nothing needs deleting by hand.
 
 Dimensions: n contacts, m constraint rows (6 per hand, 3 per finger), nv joints, pairs
 contact pairs, k columns of S_perp.
