@@ -1,17 +1,16 @@
 """The whole experiment as Drake systems added to a DiagramBuilder, from a Scenario
 (each string option dispatched in one place; the options are listed in diagrams/options.py).
 
-    plant (arms + object + bushings) --state--> hand_wrench_sensor --f--+
-          |                                                              |
-          +--arm state--> arm_kinematics --> object_state_estimator --+  |
-                                 |                |                   |  |
-                                 |                +--> wrench_estimator <-+
-                                 |                +--> interaction_force_pi <-+
-                                 +---------------------> controller <---------+
-    controller --tau--> (zero-order hold at the controller rate) --> plant actuation
+    world                                               | controller (a robot's ports)
+    plant (arms + object + bushings) --state--> F/T sensor [-> F/T driver faults]
+          |                              --hand_wrench_measured, _fresh--> +
+          +--arm state--> [joint sensor] --arm_state_measured------------> ObjectImpedance-
+    references q*, y* --joint_position_desired, object_pose_desired-----> Controller
+    plant actuation <-- (zero-order hold at the controller rate) <--joint_torque_commanded
 
-The controller side reads only the arm state and the hand wrenches; the object's true state
-goes to the loggers only.
+The controller is one system (systems/object_impedance_controller.py) that reads only
+what a robot gives it; the object's true state goes to the loggers only. A system of the
+caller's own can be spliced between a sensor and the controller (`splices`).
 
 `add_experiment(builder, scenario)` adds all of it to a builder the caller owns and returns
 an `Experiment` with every system and every logged signal's output port, so a system of the
@@ -27,7 +26,6 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
@@ -44,12 +42,12 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams.controller import (
-    ADD_STACK,
     LOGGED_SIGNALS,
-    Stack,
-    add_measured_arm_state,
+    add_arm_state_sensor,
+    add_controller,
+    add_hand_wrench_sensing,
+    controller_config,
     impedance_gains,
-    make_controller_systems,
 )
 from diagrams.plant import (
     WorldHandles,
@@ -61,13 +59,16 @@ from diagrams.plant import (
     set_initial_state,
 )
 from diagrams.scenario import Scenario, robot_of
-import systems
+from systems import kernel_cache
+from systems.controller_config import ControllerConfig
 from systems.external_wrench_source import ExternalWrenchSource
 from systems.object_contact_wrench import ObjectContactWrench
+from systems.object_impedance_controller import ObjectImpedanceController, estimated_object_pose
 
 # impedance_gains, object_grasp_model and LOGGED_SIGNALS are re-exported (they lived here).
 __all__ = ["Experiment", "add_experiment", "build_diagram", "connect_references",
-           "impedance_gains", "object_grasp_model", "LOGGED_SIGNALS", "SlicedLogger"]
+           "impedance_gains", "object_grasp_model", "LOGGED_SIGNALS", "SlicedLogger",
+           "SPLICE_POINTS"]
 
 
 @dataclass
@@ -75,13 +76,18 @@ class Experiment:
     """Handles to one experiment inside a diagram (returned by `add_experiment` and
     `build_diagram`).
 
-    - ``systems``: name -> system. The controller's components ``arm_kinematics``,
-      ``hand_wrench_sensor``, ``estimator`` (the object state estimator),
-      ``wrench_estimator``, ``interaction_force_pi``, ``controller``; with
-      ``controller_stack: fused`` also ``control_stack``, the one system in the diagram that
-      runs those six computations (the six are then not in the diagram themselves). Also the
-      sources ``joint_position_desired``, ``object_pose_desired`` and, when the scenario has
-      them, ``joint_state_sensor``, ``torque_zero_order_hold``, ``external_wrench``.
+    - ``systems``: name -> system. The world's ``plant``-side systems
+      ``hand_wrench_sensor`` and, when the scenario has them, ``sensor_fault_injector``,
+      ``joint_state_sensor``, ``torque_zero_order_hold``, ``external_wrench``,
+      ``contact_monitor``; the controller ``object_impedance_controller`` (one system with
+      a robot's ports) and its parts: with ``controller_stack: modular`` the component
+      systems ``arm_kinematics``, ``estimator`` (the object state estimator),
+      ``wrench_estimator``, ``interaction_force_pi``, ``controller`` (the law) and with
+      faults ``sensor_fault_monitor``; with ``fused`` ``fused_controller_tick`` (and
+      ``arm_kinematics`` for ``kinematics: drake``). Also the sources
+      ``joint_position_desired``, ``object_pose_desired`` and any spliced system.
+    - ``controller``: the ObjectImpedanceController; ``controller_config``: its
+      ControllerConfig (the scenario's controller parameters).
     - ``ports``: every logged signal's OutputPort, keyed exactly like log.npz (README "What
       a run produces"; ``t`` and the derived ``internal_wrench_other`` are not ports).
     - ``loggers``: the same keys -> the VectorLogSink (or its slice) that logs the signal;
@@ -98,6 +104,8 @@ class Experiment:
 
     world: WorldHandles
     controller_plant: MultibodyPlant
+    controller: ObjectImpedanceController
+    controller_config: ControllerConfig
     systems: dict
     ports: dict
     loggers: dict
@@ -130,9 +138,7 @@ class Experiment:
         set_initial_state(self.world, plant_context, self.scenario.initial_state)
         # The wrench sensing models the bushings as built: a constant changed in this
         # context would not be seen, so it is refused here.
-        sensor = self.systems.get("hand_wrench_sensor")
-        if sensor is not None:
-            sensor.check_plant_parameters(plant_context)
+        self.systems["hand_wrench_sensor"].check_plant_parameters(plant_context)
         if not self._warmed_up:
             self._warm_up(root_context)
 
@@ -165,10 +171,10 @@ _TOP_KERNEL = {"modular": "impedance.impedance_control", "fused": "tick.controll
 
 
 def kernel_cache_is_cold(controller_stack: str = "modular") -> bool:
-    """True when numba's on-disk cache holds no compiled top-level kernel of this
-    controller stack yet (a fresh clone, or a changed kernel): the next warm-up compiles."""
-    root = pathlib.Path(numba.config.CACHE_DIR or pathlib.Path(systems.__file__).parent)
-    return not any(root.glob(f"**/{_TOP_KERNEL[controller_stack]}-*.nbi"))
+    """True when numba's on-disk cache (keyed by the kernels' sources:
+    systems/kernel_cache.py) holds no compiled top-level kernel of this controller stack
+    yet (a fresh clone, or an edited kernel or layout): the next warm-up compiles."""
+    return not kernel_cache.kernel_is_cached(_TOP_KERNEL[controller_stack])
 
 
 class SlicedLogger:
@@ -234,29 +240,26 @@ def _joint_targets(scenario: Scenario, world: WorldHandles, controller_plant, jo
     return q0, q_target
 
 
-def _add_joint_reference(builder, scenario: Scenario, q0, q_target, stack: Stack):
+def _add_joint_reference(builder, scenario: Scenario, q0, q_target, joint_input):
     """q*: q0, stepping to the targets at joint_target_time_s."""
     joint_ref = _step_source(builder, "joint_position_desired", q0, q_target,
                              scenario.joint_target_time_s)
-    builder.Connect(joint_ref.get_output_port(), stack.joint_position_desired)
+    builder.Connect(joint_ref.get_output_port(), joint_input)
     return joint_ref
 
 
-def _object_reference_poses(scenario: Scenario, systems: dict, q0):
+def _object_reference_poses(scenario: Scenario, config: ControllerConfig, q0):
     """(y*(0), y* after object_reference_step): the object pose [p; quat wxyz] the
     controller estimates at q0 (its model, not the true object), and that pose stepped by
     the scenario's object_reference_step (the same pose if it has none)."""
-    kin, estimator = systems["arm_kinematics"], systems["estimator"]
-    kin_context = kin.CreateDefaultContext()
-    kin.arm_state_input.FixValue(kin_context, np.concatenate([q0, np.zeros(len(q0))]))
-    est0 = estimator.compute(kin.arm_kinematics_output.Eval(kin_context))
-    pose0 = np.concatenate([est0.p_NO, RotationMatrix(est0.R_NO).ToQuaternion().wxyz()])
+    R_NO, p_NO = estimated_object_pose(config, q0)
+    pose0 = np.concatenate([p_NO, RotationMatrix(R_NO).ToQuaternion().wxyz()])
     pose1 = pose0.copy()
     step = scenario.object_reference_step
     if step is not None:
         R1 = RotationMatrix(RollPitchYaw(np.deg2rad(step.rotation_offset_deg))).matrix() \
-            @ est0.R_NO
-        pose1 = np.concatenate([est0.p_NO + np.asarray(step.position_offset_m, float),
+            @ R_NO
+        pose1 = np.concatenate([p_NO + np.asarray(step.position_offset_m, float),
                                 RotationMatrix(R1).ToQuaternion().wxyz()])
     return pose0, pose1
 
@@ -277,7 +280,7 @@ def pose_ramp(pose0, pose1, t0: float, duration: float, samples_per_s: float = 1
     return PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))
 
 
-def _add_object_reference(builder, scenario: Scenario, pose0, pose1, stack: Stack):
+def _add_object_reference(builder, scenario: Scenario, pose0, pose1, pose_input):
     """y*: pose0, stepping to pose1 at object_reference_step's time if there is one."""
     step = scenario.object_reference_step
     if step is not None and step.ramp_duration_s > 0:
@@ -286,7 +289,7 @@ def _add_object_reference(builder, scenario: Scenario, pose0, pose1, stack: Stac
     else:
         object_ref = _step_source(builder, "object_pose_desired", pose0, pose1,
                                   step.time_s if step is not None else 0.0)
-    builder.Connect(object_ref.get_output_port(), stack.object_pose_desired)
+    builder.Connect(object_ref.get_output_port(), pose_input)
     return object_ref
 
 
@@ -333,8 +336,8 @@ def _add_contact_monitor(builder, scenario: Scenario, world: WorldHandles, syste
     systems["contact_monitor"] = monitor
 
 
-def _logged_ports(world: WorldHandles, joint_ref, object_ref, stack: Stack,
-                  contact_monitor=None) -> dict:
+def _logged_ports(world: WorldHandles, joint_ref, object_ref,
+                  controller: ObjectImpedanceController, contact_monitor=None) -> dict:
     """log.npz key -> the OutputPort whose value is logged under it."""
     plant = world.plant
     ports = {"arm_state": world.robot_state_output,
@@ -342,16 +345,17 @@ def _logged_ports(world: WorldHandles, joint_ref, object_ref, stack: Stack,
              "object_state_true": plant.get_state_output_port(world.object_instance),
              "object_pose_desired": object_ref.get_output_port() if object_ref else None}
     ports = {name: port for name, port in ports.items() if port is not None}
-    ports.update(stack.signals)
+    ports.update({name: controller.GetOutputPort(name) for name in controller.telemetry_slices})
     if contact_monitor is not None:
         ports["object_contact_wrench_true"] = contact_monitor.object_wrench_output
         ports["robot_contact_force_true"] = contact_monitor.robot_force_output
     return ports
 
 
-def _add_loggers(builder, scenario: Scenario, ports: dict, stack: Stack) -> dict:
+def _add_loggers(builder, scenario: Scenario, ports: dict,
+                 controller: ObjectImpedanceController) -> dict:
     """A LogVectorOutput per logged signal, at the controller rate (or output.log_period_s);
-    the fused stack's signals through one logger of its telemetry vector, sliced."""
+    the controller's signals through one logger of its telemetry vector, sliced."""
     period = scenario.output.log_period_s or scenario.controller_period_s
 
     def log(name, port):
@@ -359,14 +363,11 @@ def _add_loggers(builder, scenario: Scenario, ports: dict, stack: Stack) -> dict
         logger.set_name(f"log_{name}")
         return logger
 
-    own = [n for n in ports if n not in LOGGED_SIGNALS]
+    own = [n for n in ports if n not in controller.telemetry_slices]
     loggers = {name: log(name, ports[name]) for name in own}
-    if stack.telemetry is not None:
-        telemetry = log("telemetry", stack.telemetry.telemetry_output)
-        for name, (a, b) in stack.telemetry.telemetry_slices.items():
-            loggers[name] = SlicedLogger(telemetry, a, b)
-    else:
-        loggers.update({name: log(name, ports[name]) for name in LOGGED_SIGNALS})
+    telemetry = log("telemetry", controller.telemetry_output)
+    for name, (a, b) in controller.telemetry_slices.items():
+        loggers[name] = SlicedLogger(telemetry, a, b)
     return loggers
 
 
@@ -382,18 +383,88 @@ def _add_visualizer(builder, world: WorldHandles, meshcat):
                                                                newtons_per_meter=25.0))
 
 
+# Where a system of the caller's own can sit between a sensor of the world and the
+# controller (`add_experiment(..., splices=...)`): the controller input it feeds.
+SPLICE_POINTS = ("arm_state_measured", "hand_wrench_measured")
+
+
+def _splice(builder, name: str, port: OutputPort, splice, systems: dict) -> OutputPort:
+    """`port` through the caller's `splice`: a System with one vector input and one vector
+    output of the port's size (added to the builder unless it is already there), or a
+    callable (builder, port) -> OutputPort."""
+    if splice is None:
+        return port
+    if callable(splice) and not hasattr(splice, "get_input_port"):
+        out = splice(builder, port)
+        if not isinstance(out, OutputPort) or out.size() != port.size():
+            raise ValueError(f"splices[{name!r}] returned {out!r}; expected an OutputPort "
+                             f"of size {port.size()}")
+        return out
+    if splice.num_input_ports() != 1 or splice.num_output_ports() < 1:
+        raise ValueError(f"splices[{name!r}]: the system {splice.get_name()!r} has "
+                         f"{splice.num_input_ports()} inputs and {splice.num_output_ports()} "
+                         "outputs; expected one input and an output")
+    sizes = (splice.get_input_port(0).size(), splice.get_output_port(0).size())
+    if sizes != (port.size(), port.size()):
+        raise ValueError(f"splices[{name!r}]: the system {splice.get_name()!r} takes "
+                         f"{sizes[0]} and gives {sizes[1]} values; {name} has {port.size()}")
+    if splice not in builder.GetSystems():
+        builder.AddSystem(splice)
+    systems[splice.get_name()] = splice
+    builder.Connect(port, splice.get_input_port(0))
+    return splice.get_output_port(0)
+
+
+def _add_sensors_and_controller(builder, scenario: Scenario, world: WorldHandles,
+                                controller_plant, joint_names, systems: dict, splices: dict):
+    """The world's sensors, the controller, and the wires between them (through the
+    caller's splices)."""
+    unknown = sorted(set(splices) - set(SPLICE_POINTS))
+    if unknown:
+        raise ValueError(f"splices: unknown splice points {unknown}; expected "
+                         f"{list(SPLICE_POINTS)}")
+    config = controller_config(scenario, world, controller_plant, joint_names)
+    arm_state = add_arm_state_sensor(builder, scenario, world, len(joint_names), systems)
+    wrench, fresh = add_hand_wrench_sensing(builder, scenario, world, controller_plant,
+                                            systems)
+    controller = add_controller(builder, config)
+    systems["object_impedance_controller"] = controller
+    systems.update(controller.parts)
+    arm_state = _splice(builder, "arm_state_measured", arm_state,
+                        splices.get("arm_state_measured"), systems)
+    wrench = _splice(builder, "hand_wrench_measured", wrench,
+                     splices.get("hand_wrench_measured"), systems)
+    builder.Connect(arm_state, controller.arm_state_input)
+    builder.Connect(wrench, controller.hand_wrench_input)
+    if fresh is not None:
+        builder.Connect(fresh, controller.hand_wrench_fresh_input)
+    elif config.monitor is not None:  # a driver without faults: every sample new
+        ones = builder.AddNamedSystem("hand_wrench_fresh", ConstantVectorSource(
+            np.ones(config.num_contacts)))
+        builder.Connect(ones.get_output_port(), controller.hand_wrench_fresh_input)
+    return config, controller
+
+
 def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
-                   reference_sources: bool = True) -> Experiment:
+                   reference_sources: bool = True, splices: dict | None = None) -> Experiment:
     """Adds the experiment to `builder`, a DiagramBuilder the caller owns, without building
-    it: the plant (arms, object, bushings) and its scene graph, the controller systems
-    (`controller_stack`: modular or fused), the references q* and y*, the scenario's push
-    and torque hold, a logger per signal, and Meshcat if given.
+    it: the plant (arms, object, bushings) and its scene graph, the world's sensors, the
+    controller (`controller_stack`: modular or fused, one system either way), the
+    references q* and y*, the scenario's push and torque hold, a logger per signal, and
+    Meshcat if given.
 
     Returns the Experiment: connect systems of your own to ``exp.ports[name]`` (the logged
     signals, keyed like log.npz), build, create the root context and call
     ``exp.initialize(root_context)`` before simulating. Every system is named, so two
     experiments cannot share one builder. The scenario should have passed
     `diagrams.validation.validate` (`load_runs` does it).
+
+    ``splices``: {splice point: system} puts a system of yours between a sensor and the
+    controller: ``"hand_wrench_measured"`` (the F/T readings: a calibration, a filter) or
+    ``"arm_state_measured"`` (the joint state). The system has one vector input and one
+    vector output of that signal's size (or pass a callable (builder, port) -> the port
+    the controller should read). The logged ``hand_wrench_measured`` is what the
+    controller received.
 
     With ``reference_sources=False`` the scenario's sources of q* and y* are not added:
     the controller's two reference inputs are left unconnected, in
@@ -402,30 +473,32 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
     logs them (diagrams/live.py does this with Meshcat sliders).
     """
     world, controller_plant, joint_names = _add_world(builder, scenario)
-    systems = make_controller_systems(scenario, world, controller_plant, joint_names)
-    measured_state = add_measured_arm_state(builder, scenario, world, len(joint_names),
-                                             systems)
-    stack = ADD_STACK[scenario.controller_stack](builder, scenario, world, controller_plant,
-                                                  joint_names, systems, measured_state)
+    systems = {}
+    config, controller = _add_sensors_and_controller(
+        builder, scenario, world, controller_plant, joint_names, systems, splices or {})
     q0, q_target = _joint_targets(scenario, world, controller_plant, joint_names)
-    pose0, pose1 = _object_reference_poses(scenario, systems, q0)
+    pose0, pose1 = _object_reference_poses(scenario, config, q0)
     joint_ref = object_ref = None
     if reference_sources:
-        joint_ref = _add_joint_reference(builder, scenario, q0, q_target, stack)
-        object_ref = _add_object_reference(builder, scenario, pose0, pose1, stack)
+        joint_ref = _add_joint_reference(builder, scenario, q0, q_target,
+                                         controller.joint_position_desired_input)
+        object_ref = _add_object_reference(builder, scenario, pose0, pose1,
+                                           controller.object_pose_desired_input)
         systems.update(joint_position_desired=joint_ref, object_pose_desired=object_ref)
-    _connect_torque(builder, scenario, world, stack.signals["joint_torque_commanded"], systems)
+    _connect_torque(builder, scenario, world, controller.joint_torque_output, systems)
     _add_external_wrench(builder, scenario, world, systems)
     _add_contact_monitor(builder, scenario, world, systems)
-    ports = _logged_ports(world, joint_ref, object_ref, stack, systems.get("contact_monitor"))
-    loggers = _add_loggers(builder, scenario, ports, stack)
+    ports = _logged_ports(world, joint_ref, object_ref, controller,
+                          systems.get("contact_monitor"))
+    loggers = _add_loggers(builder, scenario, ports, controller)
     _add_visualizer(builder, world, meshcat)
     reference_inputs = {} if reference_sources else {
-        "joint_position_desired": stack.joint_position_desired,
-        "object_pose_desired": stack.object_pose_desired}
-    return Experiment(world=world, controller_plant=controller_plant, systems=systems,
-                      ports=ports, loggers=loggers, scenario=scenario, q0=q0,
-                      q_target=q_target, joint_names=joint_names, object_pose0=pose0,
+        "joint_position_desired": controller.joint_position_desired_input,
+        "object_pose_desired": controller.object_pose_desired_input}
+    return Experiment(world=world, controller_plant=controller_plant, controller=controller,
+                      controller_config=config, systems=systems, ports=ports,
+                      loggers=loggers, scenario=scenario, q0=q0, q_target=q_target,
+                      joint_names=joint_names, object_pose0=pose0,
                       reference_inputs=reference_inputs)
 
 

@@ -197,15 +197,15 @@ def _empty_summary(exp: Experiment, wall_s: float, reason: str) -> dict:
     """The summary of a run that logged fewer than two samples."""
     sc = exp.scenario
     nan = float("nan")
-    pi = exp.systems["interaction_force_pi"]
-    n_pairs = len(pi.pairs)
+    targets = exp.controller_config.squeeze.target
+    n_pairs = targets.shape[0]
     return {"scenario": "", "task": sc.task, "grasp": exp.world.grasp.name,
             "contact_types": list(exp.world.grasp.contact_types),
             "joint_names": list(exp.joint_names), "sim_time_s": 0.0,
             "wall_time_s": wall_s, "joints_final_deg": {}, "joint_targets_deg": {},
             "joint_errors_final_deg": {}, "object_position_drift_max_m": nan,
             "object_rotation_final_deg": nan, "interaction_force_final_N": [nan] * n_pairs,
-            "interaction_force_target_N": list(pi.target_N),
+            "interaction_force_target_N": [float(x) for x in targets],
             "interaction_force_settling_s": [None] * n_pairs,
             "internal_force_other_max_N": None, "response": [], "diverged": True,
             "diverged_reason": reason or "no samples were logged"}
@@ -240,7 +240,7 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
     R0, RT = quaternion_to_matrix(obj[0, :4]), quaternion_to_matrix(obj[-1, :4])
     rot_final = math.degrees(RotationMatrix(R0.T @ RT).ToAngleAxis().angle())
     f = log["interaction_force_measured"]
-    targets = list(exp.systems["interaction_force_pi"].target_N)
+    targets = list(exp.controller_config.squeeze.target)
     stiff = [names[i] for i in range(nq) if sc.gains.K_j.get(names[i], 0.0) != 0.0]
     q_ref = np.rad2deg(exp.q_target)
     finite = bool(np.all(np.isfinite(q))) and len(t) > 0

@@ -21,6 +21,7 @@ field               values                               what it picks
 =================== ==================================== ==========================================
 """
 
+from dataclasses import dataclass
 from typing import Literal, get_args
 
 from systems import closed_chain_impedance_controller as _controller
@@ -77,3 +78,28 @@ def describe_choices(values) -> str:
     if len(values) == 2:
         return f"{values[0]!r} or {values[1]!r}"
     return f"one of {values}"
+
+
+# What needs what: every combination of options that cannot work by construction, in one
+# table that diagrams/validation.py checks before anything is built (each row's `check`
+# names a function there). Both controller stacks run every feature, so no row names
+# `controller_stack`.
+@dataclass(frozen=True)
+class Requirement:
+    field: str  # the scenario field (dotted)
+    value: object  # the value that needs something
+    needs: str  # what it needs, as the refusal says it
+    check: str  # the check in diagrams/validation.py (REQUIREMENT_CHECKS)
+
+
+REQUIREMENTS: tuple[Requirement, ...] = (
+    Requirement("kinematics", "compiled",
+                "a robot the compiled tree kinematics models (revolute, prismatic and "
+                "fixed joints in a tree; else kinematics: 'drake')", "tree_kinematics"),
+    Requirement("bushing_model", "compiled",
+                "a world the compiled bushing law models (the robot, one free object, one "
+                "bushing per contact; else bushing_model: 'drake')", "bushing_law"),
+    Requirement("torque_limit_mode", "priority",
+                "a torque limit to keep the priority under (torque_limit_N_m or "
+                "torque_limits_N_m)", "torque_limit_set"),
+)

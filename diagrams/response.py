@@ -49,7 +49,7 @@ def response_axes(exp):
     selected DOFs that a push or a reference step excites, in the closed form's terms
     (amplitude = force / K_o for a push; duration inf: a step)."""
     sc = exp.scenario
-    S = exp.systems["controller"].task.S
+    S = exp.controller_config.task.S
     selected = np.abs(S).sum(axis=0) > 0
     K = np.diag(np.asarray(sc.gains.K_o, float))
     out = []
@@ -121,7 +121,7 @@ def response_metrics(exp, log) -> list:
     M = np.diag(np.asarray(sc.gains.M_o, float))
     B = np.diag(np.asarray(sc.gains.B_o, float))
     K = np.diag(np.asarray(sc.gains.K_o, float))
-    m_obj = exp.systems["wrench_estimator"].object_mass_kg
+    m_obj = exp.controller_config.object_mass_kg
     t = log["t"]
     return [response_entry(t, log["object_pose_estimated"][:, k], k, amp, t0, dur,
                            M[k], B[k], K[k], m_obj, kind)

@@ -228,14 +228,6 @@ def _task_key(config: dict, index: int) -> str:
     return f"sweep-{digest}-{index:04d}"
 
 
-def _check_stack(scenario_yaml, scenario_name, controller_stack):
-    sc = load_scenario_text(scenario_yaml, scenario_name)
-    if controller_stack == "fused" and sc.kinematics != "compiled":
-        raise SweepError(f"the fused controller stack runs the compiled tree kinematics; this "
-                         f"scenario has kinematics: {sc.kinematics!r}: sweep it with "
-                         f"--controller-stack modular")
-
-
 def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path,
               scheduler=None, workers=None, resume=False, log=print,
               controller_stack=DEFAULT_CONTROLLER_STACK):
@@ -245,7 +237,6 @@ def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path
     run's task failed."""
     from dask.distributed import Client, LocalCluster, as_completed
 
-    _check_stack(scenario_yaml, scenario_name, controller_stack)
     started = time.perf_counter()
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)

@@ -29,19 +29,12 @@ def time_ticks(exp, recorded, warmup=20):
     exp.initialize(ctx)
     plant = exp.world.plant
     pc = plant.GetMyMutableContextFromRoot(ctx)
-    stack = exp.systems.get("control_stack")
-    if stack is not None:  # fused: one system does everything
-        torque = stack.joint_torque_output
-        ctrl_ctx = stack.GetMyContextFromRoot(ctx)
-        update = stack.EvalUniquePeriodicDiscreteUpdate if stack.has_update else None
-        upd_ctx = ctrl_ctx
-    else:
-        ctrl = exp.systems["controller"]
-        pi = exp.systems["interaction_force_pi"]
-        torque = ctrl.joint_torque_output
-        ctrl_ctx = ctrl.GetMyContextFromRoot(ctx)
-        update = pi.EvalUniquePeriodicDiscreteUpdate if pi.integrates else None
-        upd_ctx = pi.GetMyContextFromRoot(ctx)
+    controller = exp.controller  # its torque pulls the world's sensors too
+    torque = controller.joint_torque_output
+    ctrl_ctx = controller.GetMyContextFromRoot(ctx)
+    update = (controller.EvalUniquePeriodicDiscreteUpdate
+              if controller.GetUniquePeriodicDiscreteUpdateAttribute() is not None else None)
+    upd_ctx = ctrl_ctx
     out = []
     for k, (t, x) in enumerate(zip(times, states)):
         ctx.SetTime(t)

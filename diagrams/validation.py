@@ -17,7 +17,7 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from diagrams.environment import EnvironmentError, check_environment
 from systems.sensor_faults import check_faults
-from diagrams.options import STRING_OPTIONS, describe_choices
+from diagrams.options import REQUIREMENTS, STRING_OPTIONS, describe_choices
 from diagrams.plant import (
     controller_joint_names,
     joint_positions,
@@ -337,6 +337,86 @@ def _check_options(c: _Checker, sc: Scenario):
             c.fail(name, value, describe_choices(allowed))
 
 
+def _tree_kinematics_models(sc: Scenario, world) -> str:
+    """'' when the compiled tree kinematics models the controller's plant, else why not."""
+    from systems.closed_chain import hand_flags
+    from systems.multibody import UnsupportedPlant
+    from systems.multibody.tree_kinematics import CompiledTreeKinematics
+
+    description = robot_of(sc)
+    plant = make_controller_plant(description)
+    _, built, _ = world
+    try:
+        frames = [plant.GetFrameByName(f.name()) for f in built.contact_frames]
+        CompiledTreeKinematics.from_plant(plant, frames, hand_flags(description.contact_types))
+    except UnsupportedPlant as e:
+        return str(e)
+    return ""
+
+
+def _bushing_law_models(sc: Scenario, world) -> str:
+    """'' when the compiled bushing law models the simulated world, else why not."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from diagrams.plant import add_plant
+    from systems.closed_chain import hand_flags
+    from systems.multibody import UnsupportedPlant
+    from systems.multibody.bushing_law import CompiledBushingLaw
+
+    description = robot_of(sc)
+    built_world = add_plant(DiagramBuilder(), description, sc.bushing, sc.plant,
+                            sc.environment)
+    try:
+        CompiledBushingLaw.from_world(built_world.plant, built_world.bushings,
+                                      make_controller_plant(description),
+                                      hand_flags(description.contact_types))
+    except UnsupportedPlant as e:
+        return str(e)
+    return ""
+
+
+def _torque_limit_set(sc: Scenario, world) -> str:
+    if sc.torque_limit_N_m is None and not sc.torque_limits_N_m:
+        return "no torque limit is set"
+    return ""
+
+
+# The checks of diagrams/options.py's REQUIREMENTS, by name: each returns '' when the
+# requirement holds, else the reason.
+REQUIREMENT_CHECKS = {"tree_kinematics": _tree_kinematics_models,
+                      "bushing_law": _bushing_law_models,
+                      "torque_limit_set": _torque_limit_set}
+
+
+def _field_value(sc: Scenario, dotted: str):
+    value = sc
+    for part in dotted.split("."):
+        value = getattr(value, part)
+    return value
+
+
+# (check, the fields it reads) -> its reason: the model checks build plants, and the same
+# robot is checked for many scenarios.
+_REQUIREMENT_CACHE: dict = {}
+_REQUIREMENT_INPUTS = {"tree_kinematics": ("robot", "grasp"),
+                       "bushing_law": ("robot", "grasp", "bushing", "plant", "environment"),
+                       "torque_limit_set": ("torque_limit_N_m", "torque_limits_N_m")}
+
+
+def _check_requirements(c: _Checker, sc: Scenario, world):
+    """Every row of the table of what needs what (diagrams/options.py REQUIREMENTS)."""
+    for req in REQUIREMENTS:
+        value = _field_value(sc, req.field)
+        if value != req.value:
+            continue
+        key = (req.check, repr([getattr(sc, f) for f in _REQUIREMENT_INPUTS[req.check]]))
+        if key not in _REQUIREMENT_CACHE:
+            _REQUIREMENT_CACHE[key] = REQUIREMENT_CHECKS[req.check](sc, world)
+        reason = _REQUIREMENT_CACHE[key]
+        if reason:
+            c.fail(req.field, value, f"{req.needs}: {reason}")
+
+
 def _check_task(c: _Checker, sc: Scenario):
     if sc.task not in TASK_TYPES:
         c.fail("task", sc.task, f"one of {list(TASK_TYPES)}")
@@ -428,10 +508,6 @@ def _check_sensor_faults(c: _Checker, sc: Scenario):
         check_faults(sc.sensor_faults, robot_of(sc).contact_types)
     except ValueError as e:  # its message names the field, the value and what is expected
         raise ScenarioError(f"scenario {c.name!r}: {e}") from None
-    if sc.controller_stack != "modular":
-        c.fail("controller_stack", sc.controller_stack,
-               "'modular' with sensor_faults (the fused tick has no place for the fault "
-               "monitor)")
     c.positive("sensor_fault_hold_max_s", sc.sensor_fault_hold_max_s)
     c.positive("sensor_fault_jump_limit_N", sc.sensor_fault_jump_limit_N)
 
@@ -533,6 +609,7 @@ def validate(sc: Scenario, name: str) -> Scenario:
     _check_plant(c, sc)
     _check_timing(c, sc)
     _check_physics(c, sc, names)
+    _check_requirements(c, sc, world)
     return sc
 
 

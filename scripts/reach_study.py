@@ -86,11 +86,6 @@ def main(argv=None):
     from diagrams.validation import joint_names_of
     from diagrams.scenario import robot_of
 
-    if args.controller_stack == "fused" and base.kinematics != "compiled":
-        print(f"error: --scenario {args.scenario!r} has kinematics: {base.kinematics!r}, "
-              f"which the fused stack does not run: pass --controller-stack modular",
-              file=sys.stderr)
-        return 2
     missing = [q for q in ("q1", "q9") if q not in joint_names_of(robot_of(base))]
     if missing:
         print(f"error: --scenario {args.scenario!r}: the reach study steps the paper's q1 and "

@@ -42,8 +42,8 @@ Options:
 M_j = M (the joint-space inertia) by default, as in Table II.
 
 The law is math.impedance.impedance_control (one compiled call a tick); ControlParams
-holds its checked parameters, built by control_params (the fused stack builds its own from
-the same arguments).
+holds its checked parameters, built by control_params; a ControllerConfig carries one
+ControlParams that both controller stacks use (`from_params`).
 
 Ports (all in N, SI units; spatial vectors [linear; angular]):
 - input ``arm_kinematics`` (abstract ArmKinematicsData), ``grasp_estimate`` (abstract),
@@ -209,13 +209,16 @@ class ClosedChainImpedanceController(LeafSystem):
     def __init__(self, grasp, task: TaskSelection, gains: ImpedanceGains, num_joints: int,
                  annihilator_method: str = "explicit", projector: str = "plain",
                  primary_damping: float = 0.0, torque_limit_N_m=None,
-                 torque_limit_mode: str = "clip"):
+                 torque_limit_mode: str = "clip", *, params: ControlParams | None = None):
         super().__init__()
         self._types = contact_types_of(grasp)
         self._task = task
-        self.params = control_params(grasp, task, gains, num_joints, annihilator_method,
-                                     projector, primary_damping, torque_limit_N_m,
-                                     torque_limit_mode)
+        self.params = params if params is not None else control_params(
+            grasp, task, gains, num_joints, annihilator_method, projector, primary_damping,
+            torque_limit_N_m, torque_limit_mode)
+        if self.params.nv != int(num_joints):
+            raise ValueError(f"ControlParams for {self.params.nv} joints given to a "
+                             f"controller of {num_joints}")
         nq, n, m = int(num_joints), len(self._types), num_constraints(self._types)
         self._nq = nq
         self.arm_kinematics_input = self.DeclareAbstractInputPort(
@@ -244,6 +247,12 @@ class ClosedChainImpedanceController(LeafSystem):
             {p.ticket() for p in inputs})
         self._tau = self.params.output_layout.slice("tau")
         self._declare_outputs(nq)
+
+    @classmethod
+    def from_params(cls, grasp, task: TaskSelection,
+                    params: ControlParams) -> "ClosedChainImpedanceController":
+        """The law of already checked parameters (a ControllerConfig's)."""
+        return cls(grasp, task, None, params.nv, params=params)
 
     def _declare_outputs(self, nq):
         deps = {self._control.ticket()}

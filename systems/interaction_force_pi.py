@@ -192,16 +192,25 @@ class InteractionForcePI(LeafSystem):
     """Eq. (15) per contact pair, plus the optional internal-wrench PI (module docstring)."""
 
     def __init__(self, contact_types, target_N, k_P, k_I=0.0, integral_limit_N_s=np.inf,
-                 period_s=5e-4, internal: InternalWrenchGains | None = None):
+                 period_s=5e-4, internal: InternalWrenchGains | None = None, *,
+                 params: SqueezeParams | None = None):
         super().__init__()
         self._types = tuple(contact_types)
         self._pairs = contact_pairs(len(self._types))
         n_pairs, m = len(self._pairs), num_constraints(self._types)
         # null(G^T) has m - 6 dimensions; the squeezes take n_pairs of them.
         self._n_other = max(m - 6 - n_pairs, 0)
-        self.params = squeeze_params(self._types, target_N, k_P, k_I, integral_limit_N_s,
-                                     period_s, internal)
+        self.params = params if params is not None else squeeze_params(
+            self._types, target_N, k_P, k_I, integral_limit_N_s, period_s, internal)
+        if self.params.hand.shape[0] != len(self._types):
+            raise ValueError(f"SqueezeParams for {self.params.hand.shape[0]} contacts given "
+                             f"to a PI of {len(self._types)}")
         self._declare_ports(m)
+
+    @classmethod
+    def from_params(cls, contact_types, params: SqueezeParams) -> "InteractionForcePI":
+        """The PI of already checked parameters (a ControllerConfig's)."""
+        return cls(contact_types, params.target, params.k_P, params=params)
 
     def _declare_ports(self, m):
         p = self.params

@@ -40,7 +40,7 @@ def _swap_p_and_v_rel(package: pathlib.Path):
     assert text.count(P_NO) == 1 and text.count(V_REL) == 1, "layout.py changed shape"
     text = text.replace(P_NO, "@P@").replace(V_REL, P_NO).replace("@P@", V_REL)
     if "GRASP_ESTIMATE.indices(" not in text:
-        line = re.search(r"^EST_R, EST_P,.*= range\(8\)$", text, re.M)
+        line = re.search(r"^EST_R, .*= range\(8\)$", text, re.M)
         assert line, "layout.py changed shape"
         names = line.group(0).replace("EST_P,", "@P@").replace("EST_VREL,", "EST_P,")
         text = text.replace(line.group(0), names.replace("@P@", "EST_VREL,"))

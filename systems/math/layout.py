@@ -74,6 +74,25 @@ class Layout:
     def bind(self, **dims) -> BoundLayout:
         return _bind(self, tuple(sorted(dims.items())))
 
+    def index(self, name: str) -> int:
+        """The position of field `name` (what compiled code passes to `field`)."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"layout {self.name!r} has no field {name!r}; its fields are "
+                           f"{list(self.names)}") from None
+
+    def indices(self, *names: str) -> tuple:
+        """The positions of `names`, every field named exactly once: the compile-time
+        constants of the functions that cut this layout (`A, B = L.indices("a", "b")`),
+        derived by name so that reordering or inserting a field cannot leave one wrong."""
+        if sorted(names) != sorted(self.names):
+            missing = sorted(set(self.names) - set(names))
+            extra = sorted(set(names) - set(self.names))
+            raise KeyError(f"layout {self.name!r}: indices() must name every field once; "
+                           f"missing {missing}, unknown {extra}")
+        return tuple(self.index(n) for n in names)
+
 
 @functools.lru_cache(maxsize=256)
 def _bind(layout: Layout, dims: tuple) -> BoundLayout:
@@ -104,32 +123,38 @@ def field(buf, offsets, k):
 ARM_KINEMATICS = Layout("arm kinematics", [
     ("p_contacts", ("n", 3)), ("R_contacts", ("n", 3, 3)), ("J", ("m", "nv")),
     ("Jdot_v", ("m",)), ("M", ("nv", "nv")), ("c", ("nv",)), ("q", ("nv",)), ("v", ("nv",))])
-KIN_P, KIN_R, KIN_J, KIN_JDV, KIN_M, KIN_C, KIN_Q, KIN_V = range(8)
+KIN_P, KIN_R, KIN_J, KIN_JDV, KIN_M, KIN_C, KIN_Q, KIN_V = ARM_KINEMATICS.indices(
+    "p_contacts", "R_contacts", "J", "Jdot_v", "M", "c", "q", "v")
 
 # The grasp estimate (systems/object_state_estimator.py, eq. 19).
 # p_NO and the quaternion side by side: the estimated pose [p; q] is one slice.
 GRASP_ESTIMATE = Layout("grasp estimate", [
     ("R_NO", (3, 3)), ("p_NO", (3,)), ("quaternion", (4,)), ("ydot", (6,)), ("r", ("n", 3)),
     ("G", ("m", 6)), ("v_rel", ("n", 3)), ("w_rel", ("n", 3))])
-EST_R, EST_P, EST_QUAT, EST_YDOT, EST_r, EST_G, EST_VREL, EST_WREL = range(8)
+EST_R, EST_P, EST_QUAT, EST_YDOT, EST_r, EST_G, EST_VREL, EST_WREL = GRASP_ESTIMATE.indices(
+    "R_NO", "p_NO", "quaternion", "ydot", "r", "G", "v_rel", "w_rel")
 
 # The squeeze command (systems/interaction_force_pi.py, eq. 15).
 SQUEEZE_COMMAND = Layout("squeeze command", [
     ("f_ij", ("pairs",)), ("a_rel", ("n", 3)), ("alpha_rel", ("n", 3)),
     ("c", ("other_used",))])  # c: the other internal components, when the basis is used
-SQ_F, SQ_A, SQ_ALPHA, SQ_C = range(4)
+SQ_F, SQ_A, SQ_ALPHA, SQ_C = SQUEEZE_COMMAND.indices("f_ij", "a_rel", "alpha_rel", "c")
 
 # The control law's outputs (systems/closed_chain_impedance_controller.py, eqs. 20-22).
 CONTROL_OUTPUT = Layout("control output", [
     ("tau", ("nv",)), ("qdd", ("nv",)), ("ydd", (6,)), ("dy", (6,)), ("saturated", (1,))])
-CTRL_TAU, CTRL_QDD, CTRL_YDD, CTRL_DY, CTRL_SAT = range(5)
+CTRL_TAU, CTRL_QDD, CTRL_YDD, CTRL_DY, CTRL_SAT = CONTROL_OUTPUT.indices(
+    "tau", "qdd", "ydd", "dy", "saturated")
 
-# What the experiment logs from the controller side, in log.npz's names.
+# What the experiment logs from the controller side, in log.npz's names: the controller's
+# telemetry outputs. The fault monitor's two fields have size 0 without a monitor
+# (monitored = 0): a controller then has no such outputs.
 TELEMETRY = Layout("telemetry", [
     ("hand_wrench_measured", ("m",)), ("object_pose_estimated", (7,)),
     ("object_velocity_estimated", (6,)), ("interaction_force_measured", ("pairs",)),
     ("object_external_wrench_estimated", (6,)), ("joint_torque_commanded", ("nv",)),
-    ("torque_saturated", (1,)), ("contact_positions", ("n", 3))])
+    ("torque_saturated", (1,)), ("contact_positions", ("n", 3)),
+    ("sensor_fault_status", ("monitored", "n")), ("sensor_fault_action", ("monitored",))])
 
 
 class LayoutData:

@@ -14,6 +14,8 @@ PARALLEL_CONTACT_VECTORS = 3  # every pair r_i, r_j parallel (eq. 12 has no renu
 INERTIA_NOT_SPD = 4           # M not symmetric positive definite (Cholesky failed)
 SINGULAR_GRASP = 5            # G^T G singular where the internal-wrench projector needs it
 BUSHING_OUT_OF_RANGE = 6      # relative rotation near pi or pitch near 90 deg (bushing law)
+SENSOR_FAULT_STOP = 7         # the F/T fault monitor stops the run (math.sensor_monitor's
+                              # stop code says which sensor and why: SensorFaultStop)
 
 MESSAGES = {
     COINCIDENT_CONTACTS: "two contact points coincide: no direction for the squeeze (15)",
