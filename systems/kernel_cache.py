@@ -27,7 +27,9 @@ The key (sha256, 16 hex characters) covers:
 `kernel_sources(package_dir)` lists the files, `compute_key(package_dir)` gives the key.
 
 Where: `<base>/<checkout>/<key>/`, where <base> is $NUMBA_CACHE_DIR if the user set it,
-else $XDG_CACHE_HOME/object-impedance/numba (default ~/.cache/object-impedance/numba), and
+else `numba` in the project's cache folder (the one of diagrams/model_files.py:
+$OBJECT_IMPEDANCE_CACHE, else $XDG_CACHE_HOME/object-impedance, default
+~/.cache/object-impedance), and
 <checkout> is the package folder's parent name plus a hash of its absolute path (each
 checkout or installed copy prunes only its own folders). If <base> is not writable, the
 same layout under the temporary directory is used. numba adds its own subfolders (one per
@@ -204,8 +206,10 @@ def _user_base() -> pathlib.Path:
         return pathlib.Path(os.environ[_ENV_BASE])
     if chosen:
         return pathlib.Path(os.path.abspath(chosen))
+    if os.environ.get("OBJECT_IMPEDANCE_CACHE"):  # the project's cache (model_files.py)
+        return pathlib.Path(os.environ["OBJECT_IMPEDANCE_CACHE"]).expanduser() / "numba"
     xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return pathlib.Path(xdg) / "object-impedance" / "numba"
+    return pathlib.Path(xdg).expanduser() / "object-impedance" / "numba"
 
 
 def _checkout_name(package_dir: pathlib.Path) -> str:
