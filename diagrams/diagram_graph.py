@@ -10,7 +10,8 @@ draws the same systems and connections from the built diagram's `connection_map(
   scene graph (the plant's geometry, which no controller system reads);
 - lists only the ports that are connected;
 - groups the systems in three clusters: the simulated world (plant, the scenario's
-  push), the references (q*, y*) and the controller (everything else); the torque's edge
+  push, the robot's sensors), the references (q*, y*) and the controller (one system with
+  a robot's ports, drawn as one box; diagram.dot shows inside it); the torque's edge
   back into the plant does not set the layout, so the signals flow left to right.
 
 The text needs no Graphviz; `dot -Tsvg` renders it.
@@ -22,7 +23,9 @@ import html
 
 # Systems that are not part of the picture of the controller (by their C++/Python type).
 HIDDEN_TYPES = ("VectorLogSink", "MeshcatVisualizer", "SceneGraph")
-WORLD = ("plant", "external_wrench")
+# The world side of the boundary: the plant, the scenario's push, the robot's sensors.
+WORLD = ("plant", "external_wrench", "hand_wrench_sensor", "sensor_fault_injector",
+         "joint_state_sensor", "contact_monitor", "torque_zero_order_hold")
 REFERENCES = ("joint_position_desired", "object_pose_desired",  # the scenario's sources,
               "joint_target_sliders", "object_pose_sliders")  # or the live view's
 CLUSTERS = (("world", "simulated world", "#f4f4f4"),

@@ -256,7 +256,7 @@ def write_results(result: RunResult, out_dir: pathlib.Path, replay_html: str | N
         np.savez_compressed(tmp / "log.npz", **result.log)
         (tmp / "log_keys.json").write_text(json.dumps(
             {k: v for k, v in LOG_KEYS_DOC.items() if k in result.log}, indent=2))
-        dot = result.experiment.diagram.GetGraphvizString(max_depth=1)
+        dot = result.experiment.diagram.GetGraphvizString(max_depth=2)  # inside the controller
         (tmp / "diagram.dot").write_text(dot)
         # The same diagram without its loggers, readable on one screen.
         (tmp / "diagram_controller.dot").write_text(

@@ -17,19 +17,20 @@ from pydrake.systems.primitives import LogVectorOutput
 from diagrams.experiment import Experiment, add_experiment, build_diagram
 from diagrams.run import collect_log
 from diagrams.scenario import load_scenario
+from diagrams.validation import load_runs
 
 README = pathlib.Path(__file__).resolve().parent.parent / "README.md"
 DERIVED = {"t", "internal_wrench_other"}  # log.npz keys that are not logged ports
 DURATION = 0.02
 
 
-def readme_example() -> str:
-    """The first ```python block of the README's section "Use from Python"."""
+def readme_example(k: int = 0) -> str:
+    """The k-th ```python block of the README's section "Use from Python"."""
     text = README.read_text()
     section = text.split("\n## Use from Python\n", 1)[1].split("\n## ", 1)[0]
     blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    assert blocks, "README's 'Use from Python' has no python block"
-    return blocks[0]
+    assert len(blocks) > k, "README's 'Use from Python' lacks its python blocks"
+    return blocks[k]
 
 
 def test_readme_example_runs():
@@ -50,6 +51,46 @@ def test_readme_example_runs():
     outside = namespace["monitor_log"].FindLog(context).data()[0]
     np.testing.assert_array_equal(outside, (np.abs(f12 - 20.0) > 2.0).astype(float))
     assert 0 < outside.sum() < len(outside)  # f12 rises from 0 and settles by 0.2 s
+
+
+def test_readme_splice_example_removes_the_bias():
+    """The README's splice example: a user's calibration between the biased F/T sensors
+    and the controller gives the run of unbiased sensors (the same trajectory to rounding),
+    and the controller received the calibrated readings."""
+    from diagrams.experiment import build_diagram
+
+    code = readme_example(1)
+    assert "splices=" in code
+    namespace = {"__name__": "readme_splice_example"}
+    with contextlib.redirect_stdout(io.StringIO()):
+        exec(compile(code, f"{README}:Use from Python (splice)", "exec"), namespace)
+    exp, context = namespace["exp"], namespace["context"]
+    clean = build_diagram(namespace["scenario"])
+    sim = Simulator(clean.diagram)
+    ctx = sim.get_mutable_context()
+    clean.initialize(ctx)
+    sim.AdvanceTo(0.2)
+    for key in ("hand_wrench_measured", "joint_torque_commanded", "arm_state"):
+        a = exp.loggers[key].FindLog(context).data()
+        b = clean.loggers[key].FindLog(ctx).data()
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 * max(1.0, np.abs(b).max()),
+                                   err_msg=key)
+    # and the sensor itself did report the bias: the splice removed it
+    raw = exp.systems["hand_wrench_sensor"].hand_wrench_output.Eval(
+        exp.systems["hand_wrench_sensor"].GetMyContextFromRoot(context))
+    calibrated = exp.controller.hand_wrench_input.Eval(exp.controller.GetMyContextFromRoot(context))
+    np.testing.assert_allclose(raw[:3] - calibrated[:3], [1.5, -0.5, 0.2], atol=1e-9)
+
+
+def test_splices_refuse_a_system_of_the_wrong_size():
+    from pydrake.systems.primitives import PassThrough as DrakePassThrough
+
+    _, scenario = load_runs(names=["paper_position_only"])[0]
+    with pytest.raises(ValueError, match="hand_wrench_measured has 12"):
+        add_experiment(DiagramBuilder(), scenario,
+                       splices={"hand_wrench_measured": DrakePassThrough(5)})
+    with pytest.raises(ValueError, match="unknown splice points"):
+        add_experiment(DiagramBuilder(), scenario, splices={"plant_state": DrakePassThrough(5)})
 
 
 class PassThrough(LeafSystem):

@@ -47,13 +47,15 @@ def test_controller_dot_has_no_loggers_and_every_controller_system(scenario, mes
     names = set(_nodes(dot).values())
     assert "VectorLogSink" not in dot and not any(n.startswith("log_") for n in names)
     assert "MeshcatVisualizer" not in dot and "scene_graph" not in names
-    wanted = {"plant", "joint_position_desired", "object_pose_desired"}
-    wanted |= set(CONTROLLER_SYSTEMS) if stack == "modular" else {"control_stack"}
+    wanted = {"plant", "joint_position_desired", "object_pose_desired", "hand_wrench_sensor",
+              "object_impedance_controller"}
     assert wanted <= names, wanted - names
+    # the boundary: the controller's parts are inside its one box, never beside it
+    assert not set(CONTROLLER_SYSTEMS[2:]) & names
     # every edge joins two drawn nodes at ports that their labels declare
     nodes = _nodes(dot)
     edges = re.findall(r"^\s*(s\d+):y(\d+):e -> (s\d+):u(\d+):w", dot, flags=re.M)
-    assert len(edges) >= (13 if stack == "modular" else 4)
+    assert len(edges) >= 5
     for src, out, dst, inp in edges:
         assert src in nodes and dst in nodes
         assert f'PORT="y{out}"' in dot and f'PORT="u{inp}"' in dot
@@ -66,10 +68,14 @@ def test_controller_dot_has_no_loggers_and_every_controller_system(scenario, mes
     # only connected ports are listed: far fewer than Drake's drawing
     assert dot.count("PORT=") < full.count("PORT=") / 2
     assert "joint_torque_commanded" in dot
-    if stack == "modular":  # the signals between the six systems
-        for port in ("arm_kinematics", "grasp_estimate", "hand_wrench_measured",
-                     "object_external_wrench_estimated"):
-            assert port in dot, port
+    # the robot's ports of the controller, and inside it (Drake's depth-2 export, the
+    # run's diagram.dot) the modular stack's own systems
+    for port in ("arm_state_measured", "hand_wrench_measured", "joint_position_desired"):
+        assert port in dot, port
+    inner = exp.diagram.GetGraphvizString(max_depth=2)
+    for system in (CONTROLLER_SYSTEMS[2:] if stack == "modular" else
+                   ["fused_controller_tick"]):
+        assert system in inner, system
 
 
 def test_camera_frames_the_robot_and_the_floor_is_below(scenario, meshcat):

@@ -40,7 +40,8 @@ def test_live_diagram_feeds_the_controller_from_sliders(scenario, fresh):
     view = build_live(scenario, fresh, realtime_rate=0.0)
     exp = view.experiment
     names = {s.get_name() for s in exp.diagram.GetSystems()}
-    assert {"joint_target_sliders", "object_pose_sliders", "control_stack"} <= names
+    assert {"joint_target_sliders", "object_pose_sliders",
+            "object_impedance_controller"} <= names
     # no step source of the scenario's: the sliders are the references
     assert isinstance(exp.systems["joint_position_desired"], JointTargetSliders)
     assert isinstance(exp.systems["object_pose_desired"], ObjectPoseSliders)
@@ -48,7 +49,7 @@ def test_live_diagram_feeds_the_controller_from_sliders(scenario, fresh):
     assert exp.reference_inputs == {}
     # the controller's reference inputs are wired to the sliders' outputs
     connections = exp.diagram.connection_map()
-    stack = exp.systems["control_stack"]
+    stack = exp.systems["object_impedance_controller"]
     for port, source in [(stack.joint_position_desired_input, view.joint_sliders),
                          (stack.object_pose_desired_input, view.pose_sliders)]:
         assert connections[(stack, port.get_index())][0] is source
@@ -166,3 +167,29 @@ def test_cli_meshcat_runs_one_scenario(capsys):
     assert "--meshcat runs one scenario" in capsys.readouterr().err
     args = cli.parse_args(["--meshcat"])
     assert args.meshcat and args.meshcat_host == "localhost" and args.meshcat_port is None
+
+
+# One shipped scenario of each kind the batch run runs that the live view once refused or
+# broke on: sensor faults under each policy (the fused stack had no monitor), Drake's own
+# kinematics and bushing calls, the Panda pair, contact with a table, three fingers.
+LIVE_KINDS = ["paper_sensor_dropout", "paper_sensor_nan",
+              "panda_position_only", "panda_press_force", "three_finger_position_only"]
+
+
+@pytest.mark.parametrize("name", LIVE_KINDS)
+def test_live_view_runs_what_the_batch_run_runs(name, fresh):
+    [(_, sc)] = load_runs(names=[name])
+    view = build_live(sc, fresh, realtime_rate=0.0)
+    result = live.run_live(view, name=name, duration_s=0.05, stream=open("/dev/null", "w"))
+    assert result.summary["sim_time_s"] == pytest.approx(0.05) or result.summary["diverged"]
+    assert not result.summary["diverged"], result.summary["diverged_reason"]
+
+
+def test_live_view_runs_drake_kinematics(scenario, fresh):
+    import dataclasses
+
+    sc = dataclasses.replace(scenario, kinematics="drake", bushing_model="drake")
+    view = build_live(sc, fresh, realtime_rate=0.0)
+    assert view.experiment.scenario.controller_stack == "fused"
+    result = live.run_live(view, name="drake", duration_s=0.05, stream=open("/dev/null", "w"))
+    assert not result.summary["diverged"], result.summary["diverged_reason"]

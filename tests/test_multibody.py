@@ -395,3 +395,4 @@ def test_experiment_uses_the_compiled_backends():
     exp = build_diagram(load_scenario("paper_position_only"))
     assert exp.systems["hand_wrench_sensor"].backend == "compiled"
     assert exp.systems["arm_kinematics"].backend == "compiled"
+    assert exp.controller_config.kinematics == "compiled"
