@@ -1,5 +1,8 @@
-"""The fused ControlStack (controller_stack: fused) against the modular diagram it replaces:
-the same components' methods in one system must give the same run, sample for sample."""
+"""The fused controller tick (controller_stack: fused) against the modular diagram: the same
+functions in one compiled call must give the same run, sample for sample, here on variants
+the shipped scenarios do not have (numerical annihilator with the plain projector, sensor
+noise with a filter and an integral gain, Drake's kinematics and bushing calls);
+tests/test_stack_parity.py runs every shipped scenario."""
 
 import dataclasses
 
@@ -42,6 +45,8 @@ CASES = {
     "push": lambda: load_scenario("push_position_only"),
     "three_fingers": lambda: load_scenario("three_finger_position_only",
                                            SCENARIOS_DIR / "three_finger.yaml"),
+    "drake_backends_with_faults": lambda: dataclasses.replace(
+        load_scenario("paper_sensor_dropout"), kinematics="drake", bushing_model="drake"),
 }
 
 
@@ -54,7 +59,8 @@ def test_fused_stack_reproduces_the_modular_diagram(case):
     fused = dataclasses.replace(modular, controller_stack="fused")
     exp_m, log_m = _run(modular, duration)
     exp_f, log_f = _run(fused, duration)
-    assert "control_stack" in exp_f.systems and "control_stack" not in exp_m.systems
+    assert "fused_controller_tick" in exp_f.systems and "controller" in exp_m.systems
+    assert "fused_controller_tick" not in exp_m.systems
     assert set(log_m) == set(log_f)
     for name in log_m:
         assert log_m[name].shape == log_f[name].shape, name
@@ -72,16 +78,12 @@ def test_fused_stack_names_a_non_finite_input():
     scenario = dataclasses.replace(load_scenario("paper_position_only"),
                                    controller_stack="fused")
     exp = build_diagram(scenario)
-    context = exp.diagram.CreateDefaultContext()
-    exp.initialize(context)
-    plant = exp.world.plant
-    x_plant = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(context))
-    stack = exp.systems["control_stack"]
+    stack = exp.controller
     ctx = stack.CreateDefaultContext()
     x_arm = np.concatenate([exp.q0, np.zeros(len(exp.q0))])
     x_arm[20] = np.nan
-    stack.plant_state_input.FixValue(ctx, x_plant)
     stack.arm_state_input.FixValue(ctx, x_arm)
+    stack.hand_wrench_input.FixValue(ctx, np.zeros(stack.hand_wrench_input.size()))
     stack.object_pose_desired_input.FixValue(ctx, [0, 0.5, -0.4, 1, 0, 0, 0])
     stack.joint_position_desired_input.FixValue(ctx, exp.q0)
     with pytest.raises(NonFiniteSignal, match="arm_state_measured"):

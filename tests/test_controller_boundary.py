@@ -167,3 +167,22 @@ def test_telemetry_by_name_is_the_same_on_both_stacks(configs, name):
         np.testing.assert_allclose(values["fused"][field], values["modular"][field],
                                    rtol=0, atol=1e-10, err_msg=field)
     assert np.abs(values["modular"]["joint_torque_commanded"]).max() > 1e-3  # not all zero
+
+
+def test_what_needs_what_is_one_table_checked_before_building():
+    """Every row of diagrams/options.py REQUIREMENTS has its check; a combination that
+    cannot work is refused by validation naming the field; the combinations only one stack
+    used to run now validate on both."""
+    from diagrams.options import REQUIREMENTS
+    from diagrams.validation import REQUIREMENT_CHECKS, ScenarioError, validate
+
+    assert {r.check for r in REQUIREMENTS} <= set(REQUIREMENT_CHECKS)
+    [(_, sc)] = load_runs(names=["paper_position_only"])
+    bad = dataclasses.replace(sc, torque_limit_mode="priority", torque_limit_N_m=None,
+                              torque_limits_N_m={})
+    with pytest.raises(ScenarioError, match=r"torque_limit_mode = 'priority'.*torque limit"):
+        validate(bad, "bad")
+    [(_, faults)] = load_runs(names=["paper_sensor_dropout"])
+    for stack in ("modular", "fused"):
+        validate(dataclasses.replace(faults, controller_stack=stack, kinematics="drake",
+                                     bushing_model="drake"), "both")

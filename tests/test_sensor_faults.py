@@ -554,8 +554,8 @@ REFUSED = [
     ("on_sensor_fault_unknown",
      "sensor_faults: [{sensor: 1, kind: dropout}]\non_sensor_fault: panic",
      ["on_sensor_fault", "panic", "hold_last"]),
-    ("fused_stack", "sensor_faults: [{sensor: 1, kind: dropout}]\ncontroller_stack: fused",
-     ["controller_stack", "fused", "modular"]),
+    ("hold_zero", "sensor_faults: [{sensor: 1, kind: dropout}]\nsensor_fault_hold_max_s: 0",
+     ["sensor_fault_hold_max_s", "0"]),
 ]
 
 
