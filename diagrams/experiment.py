@@ -21,7 +21,6 @@ steps, one per part of the diagram.
 
 from __future__ import annotations
 
-import pathlib
 import sys
 import time
 from dataclasses import dataclass, field
@@ -37,32 +36,20 @@ from pydrake.systems.primitives import (
     ConstantVectorSource,
     LogVectorOutput,
     TrajectorySource,
-    ZeroOrderHold,
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from diagrams.controller import (
-    LOGGED_SIGNALS,
-    add_arm_state_sensor,
-    add_controller,
-    add_hand_wrench_sensing,
-    controller_config,
-    impedance_gains,
-)
+from diagrams.controller import LOGGED_SIGNALS, add_controller, controller_config, impedance_gains
+from diagrams.simulated_robot import SimulatedRobot, add_simulated_robot
 from diagrams.plant import (
     WorldHandles,
-    add_plant,
-    controller_joint_names,
     joint_positions,
-    make_controller_plant,
     object_grasp_model,
     set_initial_state,
 )
-from diagrams.scenario import Scenario, robot_of
+from diagrams.scenario import Scenario
 from systems import kernel_cache
 from systems.controller_config import ControllerConfig
-from systems.external_wrench_source import ExternalWrenchSource
-from systems.object_contact_wrench import ObjectContactWrench
 from systems.object_impedance_controller import ObjectImpedanceController, estimated_object_pose
 
 # impedance_gains, object_grasp_model and LOGGED_SIGNALS are re-exported (they lived here).
@@ -87,7 +74,8 @@ class Experiment:
       ``arm_kinematics`` for ``kinematics: drake``). Also the sources
       ``joint_position_desired``, ``object_pose_desired`` and any spliced system.
     - ``controller``: the ObjectImpedanceController; ``controller_config``: its
-      ControllerConfig (the scenario's controller parameters).
+      ControllerConfig (the scenario's controller parameters); ``robot``: the
+      SimulatedRobot, the world side's ports (diagrams/simulated_robot.py).
     - ``ports``: every logged signal's OutputPort, keyed exactly like log.npz (README "What
       a run produces"; ``t`` and the derived ``internal_wrench_other`` are not ports).
     - ``loggers``: the same keys -> the VectorLogSink (or its slice) that logs the signal;
@@ -116,6 +104,7 @@ class Experiment:
     diagram: Diagram | None = None
     object_pose0: np.ndarray | None = None
     reference_inputs: dict = field(default_factory=dict)
+    robot: SimulatedRobot | None = None  # the world side's ports (add_simulated_robot)
     _warmed_up: bool = field(default=False, init=False, repr=False)
 
     def initialize(self, root_context):
@@ -203,21 +192,6 @@ class _SlicedLog:
         return self._log.num_samples()
 
 
-def _add_world(builder, scenario: Scenario):
-    """The simulated plant (named "plant"), the controller's arm-only plant and the robot's
-    joint names."""
-    description = robot_of(scenario)
-    world = add_plant(builder, description, scenario.bushing, scenario.plant,
-                      scenario.environment)
-    world.plant.set_name("plant")
-    controller_plant = make_controller_plant(description)
-    names = controller_joint_names(controller_plant, description)
-    if names != world.joint_names:  # the same files and code build both
-        raise RuntimeError(f"controller plant joints {names} != the world's "
-                           f"{world.joint_names}")
-    return world, controller_plant, names
-
-
 def _step_source(builder, name, before, after, t_step):
     """A source of `before` until t_step, `after` from then on (constant if t_step <= 0)."""
     if t_step <= 0.0:
@@ -291,49 +265,6 @@ def _add_object_reference(builder, scenario: Scenario, pose0, pose1, pose_input)
                                   step.time_s if step is not None else 0.0)
     builder.Connect(object_ref.get_output_port(), pose_input)
     return object_ref
-
-
-def _connect_torque(builder, scenario: Scenario, world: WorldHandles, torque: OutputPort,
-                    systems: dict):
-    """tau to the plant's actuation. The controller samples at its own rate; a discrete
-    plant whose step equals the controller period samples it exactly once per step, so a
-    zero-order hold is inserted only when the two differ."""
-    period = scenario.controller_period_s
-    if not np.isclose(scenario.plant.time_step, period, rtol=1e-9, atol=0.0):
-        zoh = builder.AddNamedSystem("torque_zero_order_hold",
-                                     ZeroOrderHold(period, torque.size()))
-        builder.Connect(torque, zoh.get_input_port())
-        systems["torque_zero_order_hold"] = zoh
-        torque = zoh.get_output_port()
-    builder.Connect(torque, world.robot_actuation_input)
-
-
-def _add_external_wrench(builder, scenario: Scenario, world: WorldHandles, systems: dict):
-    """The scenario's push on the object (`external_wrench`), if any."""
-    w = scenario.external_wrench
-    if w is None:
-        return
-    plant = world.plant
-    push = builder.AddNamedSystem("external_wrench", ExternalWrenchSource(
-        plant, world.object_body, w.wrench, w.start_time_s, w.duration_s, w.frame))
-    builder.Connect(plant.get_state_output_port(), push.plant_state_input)
-    builder.Connect(push.wrench_output, plant.get_applied_spatial_force_input_port())
-    systems["external_wrench"] = push
-
-
-def _add_contact_monitor(builder, scenario: Scenario, world: WorldHandles, systems: dict):
-    """With environment bodies: the true contact wrench on the object and the contact force
-    on the robot, from Drake's ContactResults (ground truth, logged for checking only)."""
-    if not scenario.environment.bodies:
-        return
-    plant = world.plant
-    robot_bodies = [int(i) for inst in world.robot_instances for i in plant.GetBodyIndices(inst)]
-    monitor = builder.AddNamedSystem("contact_monitor", ObjectContactWrench(
-        plant, world.object_body, plant.GetCollisionGeometriesForBody(world.object_body),
-        robot_bodies))
-    builder.Connect(plant.get_contact_results_output_port(), monitor.contact_results_input)
-    builder.Connect(plant.get_state_output_port(), monitor.plant_state_input)
-    systems["contact_monitor"] = monitor
 
 
 def _logged_ports(world: WorldHandles, joint_ref, object_ref,
@@ -415,33 +346,33 @@ def _splice(builder, name: str, port: OutputPort, splice, systems: dict) -> Outp
     return splice.get_output_port(0)
 
 
-def _add_sensors_and_controller(builder, scenario: Scenario, world: WorldHandles,
-                                controller_plant, joint_names, systems: dict, splices: dict):
-    """The world's sensors, the controller, and the wires between them (through the
-    caller's splices)."""
+def _add_controller(builder, scenario: Scenario, robot: SimulatedRobot, splices: dict):
+    """The controller, wired to the simulated robot's ports (through the caller's
+    splices)."""
     unknown = sorted(set(splices) - set(SPLICE_POINTS))
     if unknown:
         raise ValueError(f"splices: unknown splice points {unknown}; expected "
                          f"{list(SPLICE_POINTS)}")
-    config = controller_config(scenario, world, controller_plant, joint_names)
-    arm_state = add_arm_state_sensor(builder, scenario, world, len(joint_names), systems)
-    wrench, fresh = add_hand_wrench_sensing(builder, scenario, world, controller_plant,
-                                            systems)
+    systems = robot.systems
+    # The controller's model of the robot is its own plant, built from the same files.
+    config = controller_config(scenario, robot.world, robot.robot_plant, robot.joint_names)
     controller = add_controller(builder, config)
     systems["object_impedance_controller"] = controller
     systems.update(controller.parts)
-    arm_state = _splice(builder, "arm_state_measured", arm_state,
+    arm_state = _splice(builder, "arm_state_measured", robot.arm_state_output,
                         splices.get("arm_state_measured"), systems)
-    wrench = _splice(builder, "hand_wrench_measured", wrench,
+    wrench = _splice(builder, "hand_wrench_measured", robot.hand_wrench_output,
                      splices.get("hand_wrench_measured"), systems)
     builder.Connect(arm_state, controller.arm_state_input)
     builder.Connect(wrench, controller.hand_wrench_input)
+    fresh = robot.hand_wrench_fresh_output
     if fresh is not None:
         builder.Connect(fresh, controller.hand_wrench_fresh_input)
     elif config.monitor is not None:  # a driver without faults: every sample new
         ones = builder.AddNamedSystem("hand_wrench_fresh", ConstantVectorSource(
             np.ones(config.num_contacts)))
         builder.Connect(ones.get_output_port(), controller.hand_wrench_fresh_input)
+    builder.Connect(controller.joint_torque_output, robot.torque_input)
     return config, controller
 
 
@@ -472,10 +403,10 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
     references of the caller's own; connect them with `connect_references`, which also
     logs them (diagrams/live.py does this with Meshcat sliders).
     """
-    world, controller_plant, joint_names = _add_world(builder, scenario)
-    systems = {}
-    config, controller = _add_sensors_and_controller(
-        builder, scenario, world, controller_plant, joint_names, systems, splices or {})
+    robot = add_simulated_robot(builder, scenario)
+    world, controller_plant, joint_names, systems = (robot.world, robot.robot_plant,
+                                                     robot.joint_names, robot.systems)
+    config, controller = _add_controller(builder, scenario, robot, splices or {})
     q0, q_target = _joint_targets(scenario, world, controller_plant, joint_names)
     pose0, pose1 = _object_reference_poses(scenario, config, q0)
     joint_ref = object_ref = None
@@ -485,9 +416,6 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
         object_ref = _add_object_reference(builder, scenario, pose0, pose1,
                                            controller.object_pose_desired_input)
         systems.update(joint_position_desired=joint_ref, object_pose_desired=object_ref)
-    _connect_torque(builder, scenario, world, controller.joint_torque_output, systems)
-    _add_external_wrench(builder, scenario, world, systems)
-    _add_contact_monitor(builder, scenario, world, systems)
     ports = _logged_ports(world, joint_ref, object_ref, controller,
                           systems.get("contact_monitor"))
     loggers = _add_loggers(builder, scenario, ports, controller)
@@ -499,7 +427,7 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
                       controller_config=config, systems=systems, ports=ports,
                       loggers=loggers, scenario=scenario, q0=q0, q_target=q_target,
                       joint_names=joint_names, object_pose0=pose0,
-                      reference_inputs=reference_inputs)
+                      reference_inputs=reference_inputs, robot=robot)
 
 
 def connect_references(builder: DiagramBuilder, exp: Experiment, joint_position_desired,
