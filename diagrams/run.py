@@ -27,7 +27,7 @@ from diagrams.figures import make_all as make_figures
 from diagrams.files import current_umask
 from diagrams.experiment import Experiment, build_diagram
 from diagrams.metrics import internal_other_coordinates, speed_limit_violation, summarize
-from diagrams.scenario import Scenario
+from diagrams.scenario import Scenario, resolved_scenario_yaml
 from diagrams.diagram_graph import controller_graphviz
 from diagrams.view import frame_camera
 from systems.sensor_faults import FAULT_NAMES, SensorFaultStop
@@ -274,6 +274,10 @@ def write_results(result: RunResult, out_dir: pathlib.Path, replay_html: str | N
         if figures:
             make_figures(result, tmp, comparison)
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2))
+        # What ran, resolved (robot and environment expanded): `run_experiment.py --config
+        # <this folder>/scenario.yaml` runs it again.
+        (tmp / "scenario.yaml").write_text(resolved_scenario_yaml(
+            result.experiment.scenario, result.summary.get("scenario") or out_dir.name))
         tmp.chmod(0o777 & ~current_umask())  # mkdtemp makes it 0700; as mkdir would
         if out_dir.exists():
             old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")

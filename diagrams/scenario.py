@@ -7,6 +7,7 @@ paper's experiment (Table II, Section VII). Every field is documented in the REA
 """
 
 
+import copy
 import importlib.resources
 import math
 import pathlib
@@ -14,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_file, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from diagrams.environment import Environment
@@ -162,6 +163,18 @@ class Scenario:
 def robot_of(sc: Scenario) -> RobotDescription:
     """The scenario's robot: its `robot` description, else the shipped one of `grasp`."""
     return sc.robot if sc.robot is not None else shipped_description(sc.grasp)
+
+
+def resolved_scenario_yaml(sc: Scenario, name: str) -> str:
+    """The scenario as it runs, in the shipped files' format (a file of one scenario
+    `name`), its robot description expanded (the shipped one of `grasp` written out) and
+    every field explicit: Drake's typed YAML dump, which loads back to the same scenario
+    (`load_runs(config=path)`)."""
+    sc = copy.deepcopy(sc)
+    sc.robot = robot_of(sc)
+    return (f"# The resolved scenario {name!r} as it ran (every field explicit). Run it again:\n"
+            f"#   python scripts/run_experiment.py --config scenario.yaml\n"
+            + yaml_dump_typed(sc, child_name=name))
 
 
 def load_scenario_text(text: str, name: str | None = None) -> Scenario:

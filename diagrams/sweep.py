@@ -40,7 +40,7 @@ from diagrams.files import atomic_path, current_umask, write_text_atomic
 from diagrams.metrics import settling_time
 from diagrams.plant import object_model_mass
 from diagrams.run import simulate
-from diagrams.scenario import ExternalWrench, load_scenario_text, robot_of
+from diagrams.scenario import ExternalWrench, load_scenario_text, resolved_scenario_yaml, robot_of
 
 PUSH_START_S = 1.0
 PUSH_DURATION_S = 1.0
@@ -118,15 +118,29 @@ def _nominal_mass(scenario_yaml, scenario_name, sc) -> float:
     return _NOMINAL_MASS[key]
 
 
+def variant_scenario(scenario_yaml: str, scenario_name: str | None, v: dict, duration: float,
+                     controller_stack: str = DEFAULT_CONTROLLER_STACK):
+    """The scenario one run of the sweep runs: the base with variant `v` applied, for
+    `duration` s on `controller_stack` (a pure function of its arguments)."""
+    sc = load_scenario_text(scenario_yaml, scenario_name)
+    sc.controller_stack = controller_stack
+    nominal = _nominal_mass(scenario_yaml, scenario_name, sc)
+    apply_variant(sc, v, nominal_mass=nominal)
+    sc.duration_s = float(duration)
+    return sc
+
+
+def scenario_path(runs_dir: pathlib.Path, index: int) -> pathlib.Path:
+    """The resolved scenario of run `index` (its row's ``scenario_file`` names it)."""
+    return runs_dir / f"run_{index:04d}.scenario.yaml"
+
+
 def run_variant(scenario_yaml: str, scenario_name: str | None, v: dict, duration: float,
                 controller_stack: str = DEFAULT_CONTROLLER_STACK):
     """One run (a task on a Dask worker): returns its result row. A pure function of its
     arguments but for EXECUTION_KEYS."""
     start = time.perf_counter()
-    sc = load_scenario_text(scenario_yaml, scenario_name)
-    sc.controller_stack = controller_stack
-    nominal = _nominal_mass(scenario_yaml, scenario_name, sc)
-    apply_variant(sc, v, nominal_mass=nominal)
+    sc = variant_scenario(scenario_yaml, scenario_name, v, duration, controller_stack)
     result = simulate(sc, name=f"sweep_{v['index']:04d}", duration_s=duration, progress=False)
     s = result.summary
     errors = s.get("joint_errors_final_deg", {})
@@ -277,6 +291,7 @@ def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path
             client = Client(cluster)
         failed = {}
         try:
+            todo_by_index = {v["index"]: v for v in todo}
             futures = {client.submit(run_variant, scenario_yaml, scenario_name, v, duration,
                                      controller_stack, pure=False,
                                      key=_task_key(config, v["index"])): v["index"]
@@ -288,7 +303,14 @@ def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path
                     failed[futures[future]] = f"{type(e).__name__}: {e}"
                     log(f"  run {futures[future]:4d} FAILED: {failed[futures[future]]}")
                     continue
-                wrote = write_once(run_path(runs_dir, row["index"]), json.dumps(row))
+                # Its resolved scenario first, so that a row on disk always points at one.
+                index = row["index"]
+                scenario_file = scenario_path(runs_dir, index)
+                write_once(scenario_file, resolved_scenario_yaml(variant_scenario(
+                    scenario_yaml, scenario_name, todo_by_index[index], duration,
+                    controller_stack), f"sweep_{index:04d}"))
+                row["scenario_file"] = scenario_file.name
+                wrote = write_once(run_path(runs_dir, index), json.dumps(row))
                 executed += 1
                 timings.append(row)
                 log(f"  run {row['index']:4d} done ({executed}/{len(todo)}): "

@@ -32,6 +32,12 @@ def test_small_sweep_and_resume(tmp_path):
     for i in range(3):
         row = json.loads((out / "runs" / f"run_{i:04d}.json").read_text())
         assert row["index"] == i and "stable" in row and "object_drift_max_m" in row
+        # each run file points at the resolved scenario it ran: the variant applied
+        from diagrams.validation import load_runs
+        [(name, sc)] = load_runs(config=out / "runs" / row["scenario_file"])
+        assert name == f"sweep_{i:04d}" and sc.duration_s == 0.05
+        assert sc.sensor_noise.seed == row["noise_seed"]
+        assert sc.external_wrench.wrench[:3] == row["push_N"]
     summary = json.loads((out / "sweep_summary.json").read_text())
     assert summary["runs"] == 3 and summary["stable"] + summary["diverged"] == 3
     assert (out / "sweep.csv").read_text().count("\n") == 4
@@ -57,8 +63,9 @@ def test_small_sweep_and_resume(tmp_path):
     rows, executed = run_sweep(text, "paper_position_only", 3, 0, 0.05, out, workers=1,
                                resume=True, log=lambda *a: None)
     assert executed == 1 and rows[2]["index"] == 2
-    assert sorted(p.name for p in (out / "runs").iterdir()) == [
-        f"run_{i:04d}.json" for i in range(3)]
+    assert sorted(p.name for p in (out / "runs").iterdir()) == sorted(
+        [f"run_{i:04d}.json" for i in range(3)] + [f"run_{i:04d}.scenario.yaml"
+                                                  for i in range(3)])
     # Another sweep's settings are refused, not mixed in.
     for other in [dict(seed=1), dict(duration=0.1), dict(controller_stack="modular")]:
         args = dict(seed=0, duration=0.05) | other
@@ -115,8 +122,9 @@ def test_a_failing_run_is_reported_after_the_others(tmp_path, monkeypatch):
                                                    r"RuntimeError: boom\)"):
             run_sweep(text, "paper_position_only", 3, 0, 0.05, out,
                       scheduler=cluster.scheduler_address, log=lambda *a: None)
-        assert sorted(p.name for p in (out / "runs").iterdir()) == ["run_0000.json",
-                                                                     "run_0002.json"]
+        assert sorted(p.name for p in (out / "runs").iterdir()) == [
+            "run_0000.json", "run_0000.scenario.yaml", "run_0002.json",
+            "run_0002.scenario.yaml"]
         monkeypatch.setattr(sweep, "run_variant", real)
         rows, executed = run_sweep(text, "paper_position_only", 3, 0, 0.05, out,
                                    scheduler=cluster.scheduler_address, resume=True,

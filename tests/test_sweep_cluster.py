@@ -152,8 +152,11 @@ def local_sweep(tmp_path_factory, warm_kernels):
 
 
 def read_runs(out: pathlib.Path) -> dict:
-    files = sorted((out / "runs").iterdir())
-    assert [f.name for f in files] == [f"run_{i:04d}.json" for i in range(N)]  # nothing else
+    files = sorted((out / "runs").glob("*.json"))
+    assert [f.name for f in files] == [f"run_{i:04d}.json" for i in range(N)]
+    # nothing else but the resolved scenario each run file points at
+    assert sorted(f.name for f in (out / "runs").iterdir() if f.suffix != ".json") == [
+        f"run_{i:04d}.scenario.yaml" for i in range(N)]
     rows = {}
     for f in files:
         row = json.loads(f.read_text())
