@@ -9,7 +9,7 @@ loop, and the code that dispatches on a choice compares against these names only
 field               values                               what it picks
 =================== ==================================== ==========================================
 ``controller_stack`` ``modular`` | ``fused``              one LeafSystem per equation, or the same
-                                                          computations in one ``ControlStack``
+                                                          functions in one compiled tick
 ``annihilator``     ``explicit`` | ``numerical``          Section IV's closed forms of E (where they
                                                           exist) or the SVD of eqs. (7)-(9)
 ``projector``       ``plain`` | ``inertia_weighted``      N = I - J^+ J (the paper's) or the

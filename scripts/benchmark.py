@@ -359,7 +359,7 @@ def physics_check(scenario, d, ref_path):
         return None
     reference = json.loads(pathlib.Path(ref_path).read_text())
     run = simulate(scenario, name="paper_position_only",
-                   duration_s=reference.get("sim_time_s", d) + 5e-4, progress=False)
+                   duration_s=reference.get("sim_time_s", d), progress=False)
     diffs = check_reference(run.summary, reference)
     return {"reference": str(ref_path), "max_relative_difference": diffs,
             "unchanged": all(v <= 1e-6 for v in diffs.values())}
