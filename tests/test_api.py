@@ -1,6 +1,6 @@
-"""The open composition API (README "Use from Python"): add_experiment into a caller's
+"""The open composition API (docs/use-from-python.md): add_experiment into a caller's
 builder, its ports and loggers, Experiment.initialize from the root context, and the
-README's example."""
+page's examples."""
 
 import contextlib
 import dataclasses
@@ -19,17 +19,15 @@ from diagrams.run import collect_log
 from diagrams.scenario import load_scenario
 from diagrams.validation import load_runs
 
-README = pathlib.Path(__file__).resolve().parent.parent / "README.md"
+USE_FROM_PYTHON = pathlib.Path(__file__).resolve().parent.parent / "docs" / "use-from-python.md"
 DERIVED = {"t", "internal_wrench_other"}  # log.npz keys that are not logged ports
 DURATION = 0.02
 
 
 def readme_example(k: int = 0) -> str:
-    """The k-th ```python block of the README's section "Use from Python"."""
-    text = README.read_text()
-    section = text.split("\n## Use from Python\n", 1)[1].split("\n## ", 1)[0]
-    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    assert len(blocks) > k, "README's 'Use from Python' lacks its python blocks"
+    """The k-th ```python block of the page "Use from Python" (docs/use-from-python.md)."""
+    blocks = re.findall(r"```python\n(.*?)```", USE_FROM_PYTHON.read_text(), flags=re.S)
+    assert len(blocks) > k, "docs/use-from-python.md lacks its python blocks"
     return blocks[k]
 
 
@@ -41,7 +39,7 @@ def test_readme_example_runs():
     out = io.StringIO()
     namespace = {"__name__": "readme_example"}
     with contextlib.redirect_stdout(out):
-        exec(compile(code, f"{README}:Use from Python", "exec"), namespace)
+        exec(compile(code, f"{USE_FROM_PYTHON}", "exec"), namespace)
     printed = out.getvalue()
     assert re.search(r"f12 = \d+\.\d\d N at 0\.2 s; outside 20 \+- 2 N on \d+ of \d+ ticks",
                      printed), printed
@@ -54,7 +52,7 @@ def test_readme_example_runs():
 
 
 def test_readme_splice_example_removes_the_bias():
-    """The README's splice example: a user's calibration between the biased F/T sensors
+    """The splice example of "Use from Python": a user's calibration between the biased F/T sensors
     and the controller gives the run of unbiased sensors (the same trajectory to rounding),
     and the controller received the calibrated readings."""
     from diagrams.experiment import build_diagram
@@ -63,7 +61,7 @@ def test_readme_splice_example_removes_the_bias():
     assert "splices=" in code
     namespace = {"__name__": "readme_splice_example"}
     with contextlib.redirect_stdout(io.StringIO()):
-        exec(compile(code, f"{README}:Use from Python (splice)", "exec"), namespace)
+        exec(compile(code, f"{USE_FROM_PYTHON} (splice)", "exec"), namespace)
     exp, context = namespace["exp"], namespace["context"]
     clean = build_diagram(namespace["scenario"])
     sim = Simulator(clean.diagram)

@@ -141,9 +141,9 @@ def test_the_paper_line_under_full_pose_says_why_ours_differ():
 
     line = PAPER["paper_full_pose"]
     assert "\n" not in line and "Fig. 2" in line and "30 / -10" in line
-    readme = (ROOT / "README.md").read_text()
-    for cited in ["Faithful where it can be", "## The robot (Fig. 2 is missing from the paper)"]:
-        assert cited in readme
+    docs = {name: (ROOT / "docs" / name).read_text() for name in ["reproduction.md", "robots.md"]}
+    assert "## Faithful where it can be" in docs["reproduction.md"]
+    assert "## The robot (Fig. 2 is missing from the paper)" in docs["robots.md"]
 
 
 def test_comments_cite_what_a_reader_can_open():
@@ -153,7 +153,7 @@ def test_comments_cite_what_a_reader_can_open():
 
     bad = re.compile(r"READING-NOTES|STYLE pattern|(?<!Drake )\bissues? \d+|\(issue \d+", re.I)
     files = [ROOT / "README.md"] + [p for d in ["systems", "diagrams", "scripts", "tests",
-                                                "scenarios", "models"]
+                                                "scenarios", "models", "docs"]
                                     for p in (ROOT / d).rglob("*")
                                     if p.suffix in {".py", ".yaml", ".sdf", ".md"}
                                     and p != pathlib.Path(__file__).resolve()]
