@@ -15,8 +15,6 @@ trimesh, pycollada and fast-simplification come with the optional extra `robots`
 (pip install -e ".[robots]"); this module imports them only when a mesh needs converting.
 """
 
-import hashlib
-import importlib
 import os
 import pathlib
 import re
@@ -28,22 +26,24 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from diagrams.files import write_text_atomic
+from diagrams.mesh_conversion import (  # noqa: F401 (DRAKE_MESH_SUFFIXES re-exported)
+    CONVERSION_VERSION,
+    DRAKE_MESH_SUFFIXES,
+    ROBOTS_EXTRA_HINT,
+    MeshJob,
+    digest,
+    mean_color,
+    needs_conversion,
+)
 
-# Mesh formats Drake 1.51's parsers and geometry engines read; any other is converted.
-DRAKE_MESH_SUFFIXES = frozenset({".obj", ".gltf", ".glb", ".vtk"})
 VISUAL_MESH_OPTIONS = ("full", "decimated", "collision")
 # Faces per visual mesh file after decimation. For two Pandas, one published Meshcat frame
 # (meshcat.StaticHtml()) is 7.6 MB with it against 26 MB with the full meshes (a recorded
 # replay must stay under ~20 MB), and the links keep their shapes and colors.
 DECIMATED_FACES = 3000
 CACHE_ENV = "OBJECT_IMPEDANCE_CACHE"
-ROBOTS_EXTRA_HINT = 'install the robots extra: pip install -e ".[robots]"'
 # Registry packages this project knows robot models from, and the extra that installs them.
 REGISTRY_PACKAGES = {"example-robot-data": "robots"}
-# Part of every cache key: bump it when the conversion changes, so old results are redone.
-_CONVERSION_VERSION = 1
-# Neighbouring faces that meet at a sharper angle than this are shaded with a crease.
-_CREASE_ANGLE_RAD = np.radians(35.0)
 
 
 # ----------------------------------------------------------------------------------------
@@ -186,7 +186,7 @@ def resolve_model_file(spec) -> pathlib.Path:
 
 
 # ----------------------------------------------------------------------------------------
-# Converting meshes
+# The cache, and the model files that point at converted meshes
 
 
 def cache_dir() -> pathlib.Path:
@@ -196,237 +196,6 @@ def cache_dir() -> pathlib.Path:
         return pathlib.Path(os.environ[CACHE_ENV]).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or pathlib.Path.home() / ".cache"
     return pathlib.Path(base).expanduser() / "object-impedance"
-
-
-def _require(module: str, package: str):
-    """Imports a module of the robots extra, or says which extra to install."""
-    try:
-        return importlib.import_module(module)
-    except ImportError:
-        raise ModuleNotFoundError(
-            f"converting meshes needs {package}, which is not installed; {ROBOTS_EXTRA_HINT}"
-        ) from None
-
-
-def _needs_conversion(path: pathlib.Path) -> bool:
-    return path.suffix.lower() not in DRAKE_MESH_SUFFIXES
-
-
-def _collada_scale(path: pathlib.Path) -> float:
-    """The unit scale a .dae's <asset><unit meter=...> asks for, which trimesh leaves
-    unapplied. ROS tools (RViz) apply it and ignore <up_axis>, so the URDF expects that."""
-    head = path.read_bytes()[:20000].decode("utf-8", "replace")
-    asset = re.search(r"<asset>(.*?)</asset>", head, re.S)
-    m = re.search(r"<unit\b[^>]*\bmeter\s*=\s*[\"']([^\"']+)", asset.group(1) if asset else "")
-    try:
-        return float(m.group(1)) if m else 1.0
-    except ValueError:
-        return 1.0
-
-
-def _color_of(geometry) -> tuple[float, float, float, float]:
-    """One diffuse RGBA in [0, 1] for a trimesh geometry: its material's color, else the
-    mean of its face colors, else light grey."""
-    visual = getattr(geometry, "visual", None)
-    rgba = None
-    material = getattr(visual, "material", None)
-    if material is not None:
-        for attr in ("baseColorFactor", "diffuse", "main_color"):
-            value = getattr(material, attr, None)
-            if value is not None:
-                rgba = np.asarray(value, dtype=float)
-                break
-    elif getattr(visual, "kind", None) in ("face", "vertex"):
-        rgba = np.asarray(visual.face_colors, dtype=float).mean(axis=0)
-    if rgba is None or rgba.size < 3:
-        return (0.8, 0.8, 0.8, 1.0)
-    rgba = rgba / 255.0 if rgba.max() > 1.0 else rgba
-    rgba = np.append(rgba[:4], [1.0] * (4 - min(rgba.size, 4)))
-    return tuple(float(round(c, 3)) for c in rgba)
-
-
-def _load_parts(path: pathlib.Path) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
-    """A mesh file as (vertices, faces, rgba) parts in the file's frame, one part per
-    color: the parts of a .dae scene sharing a material are merged."""
-    trimesh = _require("trimesh", "trimesh")
-    suffix = path.suffix.lower()
-    if suffix == ".dae":
-        _require("collada", "pycollada")
-    try:
-        loaded = trimesh.load(str(path), force=None, process=False)
-    except Exception as e:  # trimesh raises many kinds; one line names the file
-        raise ValueError(f"cannot read mesh {path}: {type(e).__name__}: {e}") from None
-    if isinstance(loaded, trimesh.Scene):
-        geometries = loaded.dump(concatenate=False)
-    else:
-        geometries = [loaded]
-    scale = _collada_scale(path) if suffix == ".dae" else 1.0
-    by_color: dict[tuple, list] = {}
-    for g in geometries:
-        if not hasattr(g, "faces") or len(g.faces) == 0:
-            continue  # points, paths
-        verts = scale * np.asarray(g.vertices, dtype=float)
-        by_color.setdefault(_color_of(g), []).append((verts, np.asarray(g.faces)))
-    if not by_color:
-        raise ValueError(f"cannot convert mesh {path}: it holds no triangles")
-    parts = []
-    for rgba, pieces in by_color.items():
-        offsets = np.cumsum([0] + [len(v) for v, _ in pieces[:-1]])
-        verts = np.vstack([v for v, _ in pieces])
-        faces = np.vstack([f + o for (_, f), o in zip(pieces, offsets)])
-        mesh = trimesh.Trimesh(verts, faces, process=True)  # merges repeated vertices
-        mesh.update_faces(mesh.nondegenerate_faces())
-        mesh.remove_unreferenced_vertices()
-        parts.append((np.asarray(mesh.vertices), np.asarray(mesh.faces), rgba))
-    return parts
-
-
-def _decimate(parts, face_budget: int):
-    """Quadric decimation (fast-simplification) of each part to its share of
-    `face_budget` faces, in proportion to its face count; small parts stay as they are."""
-    simplify = _require("fast_simplification", "fast-simplification").simplify
-    total = sum(len(f) for _, f, _ in parts)
-    if total <= face_budget:
-        return parts
-    out = []
-    for verts, faces, rgba in parts:
-        target = max(24, int(round(face_budget * len(faces) / total)))
-        if len(faces) > target:
-            verts, faces = simplify(
-                verts.astype(np.float64), faces.astype(np.int64), target_count=target
-            )
-        if len(faces):
-            out.append((np.asarray(verts), np.asarray(faces), rgba))
-    return out
-
-
-def _corner_normals(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """A normal per face corner (F x 3 x 3): the area-weighted mean of the normals of the
-    faces around the corner's vertex that meet the corner's face at less than the crease
-    angle, so curved surfaces shade smoothly and CAD edges stay sharp."""
-    tri = verts[faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # |cross| = 2 area
-    area2 = np.linalg.norm(cross, axis=1)
-    unit = cross / np.where(area2 > 0, area2, 1.0)[:, None]
-    corner_vertex = faces.ravel()
-    corner_face = np.repeat(np.arange(len(faces)), 3)
-    order = np.argsort(corner_vertex, kind="stable")
-    sorted_vertex = corner_vertex[order]
-    starts = np.flatnonzero(np.r_[True, sorted_vertex[1:] != sorted_vertex[:-1]])
-    sizes = np.diff(np.r_[starts, len(order)])
-    group_of_sorted = np.repeat(np.arange(len(starts)), sizes)
-    # every (corner, other corner at the same vertex) pair
-    reps = sizes[group_of_sorted]
-    first = np.repeat(order, reps)
-    within = np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
-    second = order[np.repeat(starts[group_of_sorted], reps) + within]
-    f_a, f_b = corner_face[first], corner_face[second]
-    keep = np.einsum("ij,ij->i", unit[f_a], unit[f_b]) >= np.cos(_CREASE_ANGLE_RAD)
-    normals = np.zeros((len(corner_vertex), 3))
-    np.add.at(normals, first[keep], cross[f_b[keep]])  # cross carries the area weight
-    length = np.linalg.norm(normals, axis=1)
-    fallback = unit[corner_face]
-    normals = np.where(length[:, None] > 0, normals / np.where(length > 0, length, 1)[:, None],
-                       fallback)
-    return normals.reshape(-1, 3, 3)
-
-
-def _fmt(values: np.ndarray, decimals: int) -> list[str]:
-    """Rows of numbers as short text: rounded, trailing zeros dropped (Meshcat replays
-    carry the .obj text, so its length is the replay's size)."""
-    rounded = np.round(values, decimals) + 0.0  # + 0.0 turns -0.0 into 0.0
-    out = []
-    for row in rounded:
-        out.append(" ".join(f"{x:.{decimals}f}".rstrip("0").rstrip(".") or "0" for x in row))
-    return out
-
-
-def _obj_text(parts, mtl_name: str | None) -> str:
-    """A Wavefront .obj of the parts, with positions shared (a closed mesh stays closed),
-    crease-aware normals, and one material per part when `mtl_name` is given."""
-    lines = ["# converted by object-impedance (diagrams/model_files.py)"]
-    if mtl_name:
-        lines.append(f"mtllib {mtl_name}")
-    v_base = n_base = 0
-    for i, (verts, faces, _rgba) in enumerate(parts):
-        normals = _corner_normals(verts, faces).reshape(-1, 3)
-        quantized = np.round(normals, 4)
-        unique, normal_index = np.unique(quantized, axis=0, return_inverse=True)
-        normal_index = normal_index.reshape(-1, 3)
-        lines += ["v " + s for s in _fmt(verts, 6)]
-        lines += ["vn " + s for s in _fmt(unique, 4)]
-        if mtl_name:
-            lines.append(f"usemtl m{i}")
-        fv = faces + v_base + 1
-        fn = normal_index + n_base + 1
-        lines += [
-            f"f {a}//{x} {b}//{y} {c}//{z}"
-            for (a, b, c), (x, y, z) in zip(fv.tolist(), fn.tolist())
-        ]
-        v_base += len(verts)
-        n_base += len(unique)
-    return "\n".join(lines) + "\n"
-
-
-def _mtl_text(parts) -> str:
-    lines = ["# converted by object-impedance (diagrams/model_files.py)"]
-    for i, (_v, _f, (r, g, b, a)) in enumerate(parts):
-        lines += [f"newmtl m{i}", f"Ka {r} {g} {b}", f"Kd {r} {g} {b}", "Ks 0.1 0.1 0.1",
-                  "Ns 20", f"d {a}", ""]
-    return "\n".join(lines)
-
-
-def _digest(*chunks) -> str:
-    h = hashlib.sha256()
-    for c in chunks:
-        h.update(c if isinstance(c, bytes) else repr(c).encode())
-        h.update(b"\0")
-    return h.hexdigest()[:20]
-
-
-class _MeshJob:
-    """One mesh to convert: its source, role ("visual" or "collision"), face budget (None:
-    keep every face) and output path in the cache, named by a hash of all of them."""
-
-    def __init__(self, source: pathlib.Path, role: str, face_budget, meshes_dir: pathlib.Path,
-                 content_digest: str):
-        self.source = source
-        self.role = role
-        self.face_budget = face_budget
-        self.key = _digest(_CONVERSION_VERSION, role, face_budget, content_digest)
-        stem = re.sub(r"[^A-Za-z0-9_.-]", "_", source.stem)[:40]
-        self.obj = meshes_dir / f"{stem}-{role}-{self.key}.obj"
-
-    def run(self):
-        """Converts unless the result is there; writes the .mtl before the .obj, each
-        atomically, so an .obj in the cache always has its materials."""
-        if self.obj.is_file():
-            return
-        parts = _load_parts(self.source)
-        if self.face_budget is not None:
-            parts = _decimate(parts, self.face_budget)
-        mtl_name = None
-        if self.role == "visual":
-            mtl = self.obj.with_suffix(".mtl")
-            write_text_atomic(mtl, _mtl_text(parts))
-            mtl_name = mtl.name
-        write_text_atomic(self.obj, _obj_text(parts, mtl_name))
-
-
-def _mean_color(path: pathlib.Path) -> tuple[float, float, float, float]:
-    """The area-weighted mean color of a mesh file: the one color its link shows when the
-    collision mesh stands in for it (visual_meshes="collision")."""
-    if not _needs_conversion(path):
-        return (0.8, 0.8, 0.8, 1.0)
-    parts = _load_parts(path)
-    areas = []
-    for verts, faces, _ in parts:
-        tri = verts[faces]
-        areas.append(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]),
-                                          axis=1).sum())
-    w = np.asarray(areas) + 1e-12
-    rgba = (np.asarray([p[2] for p in parts]) * w[:, None]).sum(axis=0) / w.sum()
-    return tuple(float(round(c, 3)) for c in rgba)
 
 
 class _ModelFile:
@@ -561,6 +330,36 @@ def loadable_model_file(path, visual_meshes: str = "decimated", *,
     and these options, so a changed source is converted again; every file is written to a
     temporary name beside its place and then renamed, so an interrupted or concurrent run
     never leaves a partial file. Meshes inside <include>d models are not converted."""
+    source = _checked_source(path, visual_meshes, face_budget)
+    if package_map is None:
+        package_map = _drake_package_map()
+        register_packages(package_map)
+    model = _ModelFile(source, package_map)
+    refs = _mesh_refs(model)
+    if not any(needs_conversion(p) for *_, p in refs):
+        return pathlib.Path(path)
+    # The cache key: this file, the meshes it names (content and place) and the options.
+    contents = {p: digest(p.read_bytes()) for p in sorted({p for *_, p in refs})}
+    relevant_budget = face_budget if visual_meshes in ("decimated", "collision") else None
+    key = digest(CONVERSION_VERSION, model.text, visual_meshes, relevant_budget,
+                 sorted((str(p), d) for p, d in contents.items()))
+    out = cache_dir() / "models" / key / source.name
+    jobs = _point_at_converted(model, source, refs, visual_meshes, face_budget, contents)
+    if out.is_file() and all(j.obj.is_file() for j in jobs):
+        return out  # converted before: nothing is read or written again
+    for j in jobs:
+        j.obj.parent.mkdir(parents=True, exist_ok=True)
+        j.run()  # meshes first: a model file in the cache always has its meshes
+    if visual_meshes == "collision":
+        _collisions_as_visuals(model, refs)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out, model.serialize())
+    return out
+
+
+def _checked_source(path, visual_meshes: str, face_budget) -> pathlib.Path:
+    """The model file `path` resolved, after checking the options (ValueError naming the
+    bad one, FileNotFoundError for a missing file)."""
     if visual_meshes not in VISUAL_MESH_OPTIONS:
         raise ValueError(
             f"visual_meshes={visual_meshes!r}: expected one of {list(VISUAL_MESH_OPTIONS)}"
@@ -571,42 +370,39 @@ def loadable_model_file(path, visual_meshes: str = "decimated", *,
     source = pathlib.Path(path).expanduser()
     if not source.is_file():
         raise FileNotFoundError(f"model file {str(path)!r} does not exist")
-    source = source.resolve()
-    if package_map is None:
-        package_map = _drake_package_map()
-        register_packages(package_map)
-    model = _ModelFile(source, package_map)
+    return source.resolve()
 
-    # Which meshes need converting? Read every reference first; convert only if one does.
-    refs = []  # (link, role, file element, attribute, resolved path)
+
+def _mesh_refs(model: _ModelFile) -> list:
+    """Every mesh reference of the model: (link, role, file element, attribute, the
+    resolved path). All are read before anything is converted."""
+    refs = []
     for link in model.links():
         for role in ("visual", "collision"):
             for element in link.findall(role):
                 for _mesh, el, attr in model.meshes(element):
                     refs.append((link, role, el, attr, model.resolve(model.get_ref(el, attr))))
-    if not any(_needs_conversion(p) for *_, p in refs):
-        return pathlib.Path(path)
+    return refs
 
-    # The cache key: this file, the meshes it names (content and place) and the options.
-    contents = {p: _digest(p.read_bytes()) for p in sorted({p for *_, p in refs})}
-    relevant_budget = face_budget if visual_meshes in ("decimated", "collision") else None
-    key = _digest(_CONVERSION_VERSION, model.text, visual_meshes, relevant_budget,
-                  sorted((str(p), d) for p, d in contents.items()))
-    out = cache_dir() / "models" / key / source.name
+
+def _point_at_converted(model: _ModelFile, source: pathlib.Path, refs, visual_meshes: str,
+                        face_budget: int, contents: dict) -> list:
+    """Rewrites the model's references to the converted meshes in the cache (and its
+    other relative references to absolute ones, so that they work from the cache folder);
+    returns the conversions that needs, one MeshJob per mesh, role and face budget."""
     meshes_dir = cache_dir() / "meshes"
-    jobs: dict[tuple, _MeshJob] = {}
+    jobs: dict[tuple, MeshJob] = {}
 
     def converted(p: pathlib.Path, role: str, decimate: bool) -> str:
         """The reference the rewritten file uses for mesh `p`: its .obj in the cache, or
         `p` itself (absolute) when Drake reads it as it is."""
-        if not _needs_conversion(p):
+        if not needs_conversion(p):
             return str(p)
         budget = face_budget if role == "visual" and decimate else None
         if (p, role, budget) not in jobs:
-            jobs[(p, role, budget)] = _MeshJob(p, role, budget, meshes_dir, contents[p])
+            jobs[(p, role, budget)] = MeshJob(p, role, budget, meshes_dir, contents[p])
         return str(jobs[(p, role, budget)].obj)
 
-    # Relative references other than meshes must still work from the cache folder.
     for el, attr in model.other_relative_refs():
         ref = model.get_ref(el, attr)
         if ref and "://" not in ref and not pathlib.Path(ref).is_absolute():
@@ -617,20 +413,17 @@ def loadable_model_file(path, visual_meshes: str = "decimated", *,
         elif visual_meshes != "collision" or not link.findall("collision"):
             # (a link without collision geometry keeps its visual, decimated)
             model.set_ref(el, attr, converted(p, "visual", decimate=visual_meshes != "full"))
-    if out.is_file() and all(j.obj.is_file() for j in jobs.values()):
-        return out  # converted before: nothing is read or written again
-    for j in jobs.values():
-        j.obj.parent.mkdir(parents=True, exist_ok=True)
-        j.run()  # meshes first: a model file in the cache always has its meshes
-    if visual_meshes == "collision":
-        for index, link in enumerate(model.links()):
-            if link.findall("collision"):
-                visual = [p for lk, role, *_rest, p in refs if lk is link and role == "visual"]
-                color = _mean_color(visual[0]) if visual else (0.8, 0.8, 0.8, 1.0)
-                _collision_as_visual(model, link, color, index)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out, model.serialize())
-    return out
+    return list(jobs.values())
+
+
+def _collisions_as_visuals(model: _ModelFile, refs):
+    """visual_meshes="collision": each link with collision geometry shows it, in the mean
+    color of its visual mesh."""
+    for index, link in enumerate(model.links()):
+        if link.findall("collision"):
+            visual = [p for lk, role, *_rest, p in refs if lk is link and role == "visual"]
+            color = mean_color(visual[0]) if visual else (0.8, 0.8, 0.8, 1.0)
+            _collision_as_visual(model, link, color, index)
 
 
 __all__ = [

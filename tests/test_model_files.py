@@ -380,7 +380,9 @@ def test_interrupted_conversion_leaves_no_model_file(tmp_path, cache, monkeypatc
     write_box_dae(tmp_path / "box.dae")
     write_box_stl(tmp_path / "box.stl")
     urdf = write_urdf(tmp_path)
-    real = model_files._load_parts
+    from diagrams import mesh_conversion
+
+    real = mesh_conversion._load_parts
     calls = []
 
     def fail_second(path):
@@ -389,12 +391,12 @@ def test_interrupted_conversion_leaves_no_model_file(tmp_path, cache, monkeypatc
             raise KeyboardInterrupt  # as if the run were stopped mid-way
         return real(path)
 
-    monkeypatch.setattr(model_files, "_load_parts", fail_second)
+    monkeypatch.setattr(mesh_conversion, "_load_parts", fail_second)
     with pytest.raises(KeyboardInterrupt):
         loadable_model_file(urdf)
     assert not (cache / "models").exists() or not any((cache / "models").rglob("*.urdf"))
     assert [p for p in cache.rglob("*") if p.name.startswith(".")] == []
-    monkeypatch.setattr(model_files, "_load_parts", real)
+    monkeypatch.setattr(mesh_conversion, "_load_parts", real)
     out = loadable_model_file(urdf)
     assert len(geometries(out, Role.kIllustration)[2]) == 1
 
