@@ -8,6 +8,7 @@ import pathlib
 import numpy as np
 import pytest
 
+from diagrams import kinematics_runs as kr
 from diagrams import kinematics_search as ks
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -95,7 +96,7 @@ def test_screening_matches_a_full_pose_run_on_the_x_z_y_shoulder(sdf_dir):
     path = _sdf(c, sdf_dir)
     r = ks.screen(c, path)["c_screen"]["inertia_weighted"]
     assert r["q1"]["start"] == "stable balance"
-    run = ks.simulate_job(path, "c_weighted", 2.0)
+    run = kr.simulate_job(path, "c_weighted", 2.0)
     assert not run["diverged"]
     assert abs(run["q1_deg"][-1] - r["q1_deg"]) < 1.0
     assert abs(run["q9_deg"][-1] - r["q9_deg"]) < 1.0
@@ -108,14 +109,14 @@ def test_plateau_and_reach_bookkeeping():
     q1 = np.maximum(q1, 0.01 * np.exp(1.5 * t).clip(max=1.0))
     run = {"t": t.tolist(), "q1_deg": q1.tolist(), "q9_deg": (-10 + 0 * t).tolist(),
            "duration_s": 10.0, "diverged": False}
-    p = ks.plateau(run, "q1")
+    p = kr.plateau(run, "q1")
     assert p is not None and p["ends"] == "escapes"
     assert 2.5 < p["end_s"] < 3.2
-    assert ks.plateau(run, "q9") is None  # at its target from the start
-    s = ks.trajectory_summary(run)
+    assert kr.plateau(run, "q9") is None  # at its target from the start
+    s = kr.trajectory_summary(run)
     assert s["q9"]["10s"] == pytest.approx(-10.0)
-    assert ks.reaches(run)
+    assert kr.reaches(run)
     stall = dict(run, q1_deg=[0.0] * len(t))
-    assert ks.plateau(stall, "q1")["ends"] == "lasts to the end of the run"
-    assert not ks.reaches(stall)
-    assert math.isclose(ks.value_at(run, "q9_deg", 4.0), -10.0)
+    assert kr.plateau(stall, "q1")["ends"] == "lasts to the end of the run"
+    assert not kr.reaches(stall)
+    assert math.isclose(kr.value_at(run, "q9_deg", 4.0), -10.0)

@@ -26,6 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 # The checkout (for the default results/ folders).
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
+from diagrams import kinematics_runs as kr
 from diagrams import kinematics_search as ks
 from diagrams.files import write_text_atomic
 
@@ -40,7 +41,7 @@ def _screen_job(args):
 def _sim_job(args):
     name, sdf, kind, duration = args
     t0 = time.perf_counter()
-    run = ks.simulate_job(sdf, kind, duration)
+    run = kr.simulate_job(sdf, kind, duration)
     run["wall_s"] = time.perf_counter() - t0
     return name, kind, run
 
@@ -97,12 +98,12 @@ def assemble(screens, sims, args) -> dict:
         if runs:
             row["sim"] = {}
             for kind, run in runs.items():
-                summ = ks.trajectory_summary(run)
+                summ = kr.trajectory_summary(run)
                 summ["wall_s"] = run.get("wall_s")
                 summ["object_position_drift_max_m"] = run.get("object_position_drift_max_m")
                 summ["object_rotation_final_deg"] = run.get("object_rotation_final_deg")
                 if kind.startswith("d_"):
-                    summ["reaches_30_m10"] = ks.reaches(run)
+                    summ["reaches_30_m10"] = kr.reaches(run)
                 if kind == "b_q1_only" and run.get("left_elbow_x_m"):
                     x = run["left_elbow_x_m"]
                     summ["left_elbow_dx_final_mm"] = 1e3 * (x[-1] - x[0])
