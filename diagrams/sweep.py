@@ -242,21 +242,15 @@ def _task_key(config: dict, index: int) -> str:
     return f"sweep-{digest}-{index:04d}"
 
 
-def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path,
-              scheduler=None, workers=None, resume=False, log=print,
-              controller_stack=DEFAULT_CONTROLLER_STACK):
-    """Runs the sweep; returns (rows, number of runs executed now). Raises FileExistsError
-    when `out` holds runs and not `resume`, SweepError when they are of another sweep or
-    the scenario cannot run on `controller_stack`, RunsFailed after the other runs when a
-    run's task failed."""
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    started = time.perf_counter()
+def _prepare(out: pathlib.Path, config: dict, n: int, seed: int, resume: bool, log) -> list:
+    """The runs folder made ready (a killed writer's temporary files removed, the config
+    written, incomplete runs removed); returns the variants still to run. Raises
+    FileExistsError when `out` holds runs and not `resume`, SweepError when they are of
+    another sweep."""
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     for stale in runs_dir.glob(".run_*"):  # temporary files of a killed writer
         stale.unlink(missing_ok=True)
-    config = sweep_config(scenario_yaml, scenario_name, seed, duration, controller_stack)
     config_path = out / "sweep_config.json"
     present = sorted(runs_dir.glob("run_*.json"))
     if present and not resume:
@@ -278,53 +272,84 @@ def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path
             log(f"  run {i:4d}: {path.name} is incomplete: recomputing it")
             path.unlink()
         todo.append(draw_variant(seed, i))
-    executed = 0
-    timings = []
+    return todo
+
+
+def _record(runs_dir: pathlib.Path, row: dict, variant: dict, scenario_yaml, scenario_name,
+            duration, controller_stack) -> bool:
+    """Writes a finished run: its resolved scenario first, so that a row on disk always
+    points at one, then the row; False when the row was already there (kept)."""
+    index = row["index"]
+    scenario_file = scenario_path(runs_dir, index)
+    write_once(scenario_file, resolved_scenario_yaml(variant_scenario(
+        scenario_yaml, scenario_name, variant, duration, controller_stack),
+        f"sweep_{index:04d}"))
+    row["scenario_file"] = scenario_file.name
+    return write_once(run_path(runs_dir, index), json.dumps(row))
+
+
+def _execute(todo: list, config: dict, runs_dir: pathlib.Path, scenario_yaml, scenario_name,
+             duration, controller_stack, scheduler, workers, log) -> tuple[int, list]:
+    """The runs of `todo` on a Dask cluster (the scheduler's, else a local one), each
+    recorded as it finishes; returns (runs executed, their rows). RunsFailed after the
+    others when a run's task failed."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count(), threads_per_worker=1,
+                               processes=True, dashboard_address=None)
+        client = Client(cluster)
+    failed, executed, timings = {}, 0, []
+    try:
+        by_index = {v["index"]: v for v in todo}
+        futures = {client.submit(run_variant, scenario_yaml, scenario_name, v, duration,
+                                 controller_stack, pure=False,
+                                 key=_task_key(config, v["index"])): v["index"]
+                   for v in todo}
+        for future in as_completed(futures):
+            try:
+                row = future.result()
+            except Exception as e:  # noqa: BLE001 - recorded, the others go on
+                failed[futures[future]] = f"{type(e).__name__}: {e}"
+                log(f"  run {futures[future]:4d} FAILED: {failed[futures[future]]}")
+                continue
+            wrote = _record(runs_dir, row, by_index[row["index"]], scenario_yaml,
+                            scenario_name, duration, controller_stack)
+            executed += 1
+            timings.append(row)
+            log(f"  run {row['index']:4d} done ({executed}/{len(todo)}): "
+                f"{'stable' if row['stable'] else 'DIVERGED'}, {row['task_time_s']:.1f} s "
+                f"on {row['worker']}" + ("" if wrote else " (already recorded: kept)"))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    if failed:
+        first = min(failed)
+        raise RunsFailed(f"{len(failed)} of {len(todo)} runs failed ({sorted(failed)}; "
+                         f"run {first}: {failed[first]}); the {executed} others are "
+                         f"recorded")
+    return executed, timings
+
+
+def run_sweep(scenario_yaml, scenario_name, n, seed, duration, out: pathlib.Path,
+              scheduler=None, workers=None, resume=False, log=print,
+              controller_stack=DEFAULT_CONTROLLER_STACK):
+    """Runs the sweep; returns (rows, number of runs executed now). Raises FileExistsError
+    when `out` holds runs and not `resume`, SweepError when they are of another sweep,
+    RunsFailed after the other runs when a run's task failed."""
+    started = time.perf_counter()
+    runs_dir = out / "runs"
+    config = sweep_config(scenario_yaml, scenario_name, seed, duration, controller_stack)
+    todo = _prepare(out, config, n, seed, resume, log)
+    executed, timings = 0, []
     if todo:
         log(f"  {n - len(todo)} of {n} runs already done; computing {len(todo)}")
-        cluster = None
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            cluster = LocalCluster(n_workers=workers or os.cpu_count(), threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
-            client = Client(cluster)
-        failed = {}
-        try:
-            todo_by_index = {v["index"]: v for v in todo}
-            futures = {client.submit(run_variant, scenario_yaml, scenario_name, v, duration,
-                                     controller_stack, pure=False,
-                                     key=_task_key(config, v["index"])): v["index"]
-                       for v in todo}
-            for future in as_completed(futures):
-                try:
-                    row = future.result()
-                except Exception as e:  # noqa: BLE001 - recorded, the others go on
-                    failed[futures[future]] = f"{type(e).__name__}: {e}"
-                    log(f"  run {futures[future]:4d} FAILED: {failed[futures[future]]}")
-                    continue
-                # Its resolved scenario first, so that a row on disk always points at one.
-                index = row["index"]
-                scenario_file = scenario_path(runs_dir, index)
-                write_once(scenario_file, resolved_scenario_yaml(variant_scenario(
-                    scenario_yaml, scenario_name, todo_by_index[index], duration,
-                    controller_stack), f"sweep_{index:04d}"))
-                row["scenario_file"] = scenario_file.name
-                wrote = write_once(run_path(runs_dir, index), json.dumps(row))
-                executed += 1
-                timings.append(row)
-                log(f"  run {row['index']:4d} done ({executed}/{len(todo)}): "
-                    f"{'stable' if row['stable'] else 'DIVERGED'}, {row['task_time_s']:.1f} s "
-                    f"on {row['worker']}" + ("" if wrote else " (already recorded: kept)"))
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-        if failed:
-            first = min(failed)
-            raise RunsFailed(f"{len(failed)} of {len(todo)} runs failed ({sorted(failed)}; "
-                             f"run {first}: {failed[first]}); the {executed} others are "
-                             f"recorded")
+        executed, timings = _execute(todo, config, runs_dir, scenario_yaml, scenario_name,
+                                     duration, controller_stack, scheduler, workers, log)
     rows = [json.loads(run_path(runs_dir, i).read_text()) for i in range(n)]
     bench = benchmark(timings, time.perf_counter() - started)
     write_outputs(rows, out, bench)
