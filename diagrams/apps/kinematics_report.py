@@ -162,7 +162,92 @@ def args_keep_traces(args):
     return not args.no_traces
 
 
+def _class_row(r: dict) -> str:
+    """One candidate class's row of the main table."""
+    gap = _pair(r["a_gap_mm"], r["a_gap_deg"], 1)
+    sim = r.get("sim", {})
+    b = sim.get("b_q1_only")
+    b_txt = (f"{b['left_elbow_dx_max_in_mm']:+.0f} / {b['left_elbow_dx_final_mm']:+.0f}"
+             if b and "left_elbow_dx_final_mm" in b else "-")
+    b_txt += f" [{'in' if r['b_screen']['toward_torso'] else 'out'}]"
+    cs = r["c_screen"]
+
+    def scr(p):
+        c = cs[p]
+        tag = {"unstable balance": " (unstable start)", "stable balance": " (stall)"}.get(
+            c["q1"]["start"], "")
+        return _pair(c["q1_deg"], c["q9_deg"]) + tag
+
+    def run(kind, reach=False):
+        x = sim.get(kind)
+        if not x:
+            return "-"
+        txt = _pair(x["q1_final_deg"], x["q9_final_deg"])
+        if x["diverged"]:
+            txt += " (diverged)"
+        elif reach:
+            txt += " ok" if x["reaches_30_m10"] else " no"
+        return txt
+
+    return (f"| {r['class']} | {gap} | {b_txt} | {scr('inertia_weighted')} | "
+            f"{scr('plain')} | {run('c_weighted')} | {run('c_plain')} | "
+            f"{run('d_weighted', True)} | {run('d_plain', True)} | "
+            f"{_fmt(r.get('distance_screen_deg'))} |")
+
+
+def _plateau_text(p) -> str:
+    if p is None:
+        return "none"
+    text = (f"{p['length_s']:.2f} s at {p['level_deg']:.1f} deg from {p['start_s']:.2f} s, "
+            f"{p['ends']}")
+    if p.get("departure_growth_rate_per_s"):
+        text += f" (departure grows at {p['departure_growth_rate_per_s']:.1f}/s)"
+    return text
+
+
+def _trajectory_lines(report: dict) -> list:
+    """The full-pose trajectories table (empty without simulated full-pose runs)."""
+    traj = [r for r in report["classes"] if r.get("sim", {}).get("c_weighted")]
+    if not traj:
+        return []
+    lines = ["", "Full-pose trajectories (q1 / q9, deg) and the q1 plateau:", "",
+             "| class | projector | 1 s | 2 s | 4 s | 6 s | 10 s | q1 plateau |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in traj:
+        for kind, label in (("c_weighted", "W"), ("c_plain", "P")):
+            x = r["sim"].get(kind)
+            if not x:
+                continue
+            cells = [_pair(x["q1"].get(f"{t:g}s"), x["q9"].get(f"{t:g}s"))
+                     for t in ks.TRAJECTORY_TIMES_S]
+            lines.append(f"| {r['class']} | {label} | " + " | ".join(cells)
+                         + f" | {_plateau_text(x['plateau_q1'])} |")
+    return lines
+
+
+def _comparison_lines(report: dict) -> list:
+    """Screening against simulation, and the closest simulated end state."""
+    lines = []
+    if report["screen_vs_sim"]:
+        lines += ["", "Screening vs simulation (simulated end value minus screened steady "
+                  "state, deg):", "", "| class | run | q1 | q9 | within 1 deg | settled |",
+                  "|---|---|---|---|---|---|"]
+        for v in report["screen_vs_sim"]:
+            lines.append(f"| {v['class']} | {v['run']} | {v['q1_error_deg']:+.2f} | "
+                         f"{v['q9_error_deg']:+.2f} | {'yes' if v['within_1_deg'] else 'no'} | "
+                         f"{'yes' if v['settled'] else 'no'} |")
+    b = report.get("closest_simulated")
+    if b:
+        lines += ["", f"Closest simulated full-pose end state: {b['class']} ({b['run']}): "
+                  f"q1 = {b['q1_deg']:.2f}, q9 = {b['q9_deg']:.2f} deg, "
+                  f"{b['distance_deg']:.2f} deg from (1, -6); within 1 / 1.5 deg: "
+                  f"{'yes' if b['within_1_and_1_5_deg'] else 'no'}; meets (a), (b), (d): "
+                  f"{'yes' if b['meets_a_b_d'] else 'no'}."]
+    return lines
+
+
 def markdown(report: dict) -> str:
+    """kinematics_search.md: the classes table, the trajectories, the comparison."""
     s = report["settings"]
     lines = [
         "Kinematics search: every candidate class, sorted by the distance of its "
@@ -179,77 +264,15 @@ def markdown(report: dict) -> str:
     ]
     failing = {}
     for r in report["classes"]:
-        gap = _pair(r["a_gap_mm"], r["a_gap_deg"], 1)
         if not r["a_hands_on_object"]:
+            gap = _pair(r["a_gap_mm"], r["a_gap_deg"], 1)
             failing.setdefault((r["candidate"]["elbow"], gap), []).append(r)
             continue
-        sim = r.get("sim", {})
-        b = sim.get("b_q1_only")
-        b_txt = (f"{b['left_elbow_dx_max_in_mm']:+.0f} / {b['left_elbow_dx_final_mm']:+.0f}"
-                 if b and "left_elbow_dx_final_mm" in b else "-")
-        b_txt += f" [{'in' if r['b_screen']['toward_torso'] else 'out'}]"
-        cs = r["c_screen"]
-
-        def scr(p):
-            c = cs[p]
-            tag = {"unstable balance": " (unstable start)", "stable balance": " (stall)"}.get(
-                c["q1"]["start"], "")
-            return _pair(c["q1_deg"], c["q9_deg"]) + tag
-
-        def run(kind, reach=False):
-            x = sim.get(kind)
-            if not x:
-                return "-"
-            txt = _pair(x["q1_final_deg"], x["q9_final_deg"])
-            if x["diverged"]:
-                txt += " (diverged)"
-            elif reach:
-                txt += " ok" if x["reaches_30_m10"] else " no"
-            return txt
-
-        lines.append(f"| {r['class']} | {gap} | {b_txt} | {scr('inertia_weighted')} | "
-                     f"{scr('plain')} | {run('c_weighted')} | {run('c_plain')} | "
-                     f"{run('d_weighted', True)} | {run('d_plain', True)} | "
-                     f"{_fmt(r.get('distance_screen_deg'))} |")
+        lines.append(_class_row(r))
     for (elbow, gap), rs in sorted(failing.items()):
         lines.append(f"| elbow {elbow}: every shoulder, wrist and q9 axis ({len(rs)} classes) "
                      f"| {gap} (fails) | - | - | - | - | - | - | - | - |")
-    traj = [r for r in report["classes"] if r.get("sim", {}).get("c_weighted")]
-    if traj:
-        lines += ["", "Full-pose trajectories (q1 / q9, deg) and the q1 plateau:", "",
-                  "| class | projector | 1 s | 2 s | 4 s | 6 s | 10 s | q1 plateau |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for r in traj:
-            for kind, label in (("c_weighted", "W"), ("c_plain", "P")):
-                x = r["sim"].get(kind)
-                if not x:
-                    continue
-                cells = [_pair(x["q1"].get(f"{t:g}s"), x["q9"].get(f"{t:g}s"))
-                         for t in ks.TRAJECTORY_TIMES_S]
-                p = x["plateau_q1"]
-                if p is None:
-                    ptxt = "none"
-                else:
-                    ptxt = (f"{p['length_s']:.2f} s at {p['level_deg']:.1f} deg from "
-                            f"{p['start_s']:.2f} s, {p['ends']}")
-                    if p.get("departure_growth_rate_per_s"):
-                        ptxt += f" (departure grows at {p['departure_growth_rate_per_s']:.1f}/s)"
-                lines.append(f"| {r['class']} | {label} | " + " | ".join(cells) + f" | {ptxt} |")
-    if report["screen_vs_sim"]:
-        lines += ["", "Screening vs simulation (simulated end value minus screened steady "
-                  "state, deg):", "", "| class | run | q1 | q9 | within 1 deg | settled |",
-                  "|---|---|---|---|---|---|"]
-        for v in report["screen_vs_sim"]:
-            lines.append(f"| {v['class']} | {v['run']} | {v['q1_error_deg']:+.2f} | "
-                         f"{v['q9_error_deg']:+.2f} | {'yes' if v['within_1_deg'] else 'no'} | "
-                         f"{'yes' if v['settled'] else 'no'} |")
-    b = report.get("closest_simulated")
-    if b:
-        lines += ["", f"Closest simulated full-pose end state: {b['class']} ({b['run']}): "
-                  f"q1 = {b['q1_deg']:.2f}, q9 = {b['q9_deg']:.2f} deg, "
-                  f"{b['distance_deg']:.2f} deg from (1, -6); within 1 / 1.5 deg: "
-                  f"{'yes' if b['within_1_and_1_5_deg'] else 'no'}; meets (a), (b), (d): "
-                  f"{'yes' if b['meets_a_b_d'] else 'no'}."]
+    lines += _trajectory_lines(report) + _comparison_lines(report)
     return "\n".join(lines) + "\n"
 
 

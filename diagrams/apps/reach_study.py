@@ -50,7 +50,7 @@ def one_run(args):
             "object_rotation_final_deg": s.get("object_rotation_final_deg")}
 
 
-def main(argv=None):
+def _parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", metavar="DIR", default=str(ROOT / "results" / "reach"),
@@ -69,48 +69,51 @@ def main(argv=None):
                         "system per equation); the same numbers")
     p.add_argument("--plot-only", action="store_true",
                    help="redraw fig_reach.png from an existing reach.json in --out")
-    args = p.parse_args(argv)
-    import numpy as np
+    return p.parse_args(argv)
 
-    from diagrams.files import atomic_path, write_text_atomic
 
-    from diagrams.validation import ScenarioError, load_runs
+def _refusal(args) -> str:
+    """Why the study cannot run on --scenario ('' when it can)."""
+    from diagrams.scenario import robot_of
+    from diagrams.validation import ScenarioError, joint_names_of, load_runs
 
     try:
         (_, base), = load_runs(None, [args.scenario])
     except ScenarioError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    from diagrams.validation import joint_names_of
-    from diagrams.scenario import robot_of
-
+        return str(e)
     missing = [q for q in ("q1", "q9") if q not in joint_names_of(robot_of(base))]
     if missing:
-        print(f"error: --scenario {args.scenario!r}: the reach study steps the paper's q1 and "
-              f"q9; this robot has no joint {missing[0]!r}", file=sys.stderr)
-        return 2
-    out = pathlib.Path(args.out)
-    if args.plot_only:
-        report = json.loads((out / "reach.json").read_text())
-    else:
-        commands = [float(c) for c in np.arange(args.step, args.max + 1e-9, args.step)]
-        jobs = [(task, c, args.duration, args.scenario, args.controller_stack)
-                for task in TASKS for c in commands]
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            rows = list(pool.map(one_run, jobs))
-        report = {}
-        for task in TASKS:
-            mine = [r for r in rows if r["task"] == task]
-            ok = [r["q1_command_deg"] for r in mine if r["converged"]]
-            report[task] = {"q1_reach_max_deg": max(ok) if ok else None,
-                            "converged_commands_deg": ok, "runs": mine}
-        report["settings"] = {"duration_s": args.duration, "tolerance_deg": TOL_DEG,
-                              "drift_max_m": DRIFT_MAX_M, "rotation_max_deg": ROTATION_MAX_DEG,
-                              "q9_command_deg": -10.0,
-                              "controller_stack": args.controller_stack}
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(out / "reach.json", json.dumps(report, indent=2))
+        return (f"--scenario {args.scenario!r}: the reach study steps the paper's q1 and "
+                f"q9; this robot has no joint {missing[0]!r}")
+    return ""
+
+
+def _study(args) -> dict:
+    """reach.json's content: every command under each task, run in parallel."""
+    import numpy as np
+
+    commands = [float(c) for c in np.arange(args.step, args.max + 1e-9, args.step)]
+    jobs = [(task, c, args.duration, args.scenario, args.controller_stack)
+            for task in TASKS for c in commands]
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        rows = list(pool.map(one_run, jobs))
+    report = {}
+    for task in TASKS:
+        mine = [r for r in rows if r["task"] == task]
+        ok = [r["q1_command_deg"] for r in mine if r["converged"]]
+        report[task] = {"q1_reach_max_deg": max(ok) if ok else None,
+                        "converged_commands_deg": ok, "runs": mine}
+    report["settings"] = {"duration_s": args.duration, "tolerance_deg": TOL_DEG,
+                          "drift_max_m": DRIFT_MAX_M, "rotation_max_deg": ROTATION_MAX_DEG,
+                          "q9_command_deg": -10.0, "controller_stack": args.controller_stack}
+    return report
+
+
+def _figure(report: dict, path: pathlib.Path):
+    """fig_reach.png: q1 reached and the true object's rotation against the command."""
     import matplotlib.pyplot as plt
+
+    from diagrams.files import atomic_path
 
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(6, 7), sharex=True)
     cmds = [r["q1_command_deg"] for r in report[TASKS[0]]["runs"]]
@@ -132,8 +135,26 @@ def main(argv=None):
     ax.legend(fontsize=8)
     ax2.legend(fontsize=8)
     fig.tight_layout()
-    with atomic_path(out / "fig_reach.png") as tmp:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
+
+
+def main(argv=None):
+    args = _parse_args(argv)
+    refusal = _refusal(args)
+    if refusal:
+        print(f"error: {refusal}", file=sys.stderr)
+        return 2
+    from diagrams.files import write_text_atomic
+
+    out = pathlib.Path(args.out)
+    if args.plot_only:
+        report = json.loads((out / "reach.json").read_text())
+    else:
+        report = _study(args)
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out / "reach.json", json.dumps(report, indent=2))
+    _figure(report, out / "fig_reach.png")
     for task in TASKS:
         print(f"{task}: largest q1 command reached within {TOL_DEG} deg: "
               f"{report[task]['q1_reach_max_deg']} deg")
