@@ -2,7 +2,7 @@
 signals (README "What a run produces"), never inside a system.
 
 - `summarize`: every key of summary.json;
-- `settling_time`: the 2% settling time of a signal;
+- `settling_time` (diagrams/response.py, re-exported): the 2% settling time of a signal;
 - `speed_limit_violation`, `MAX_SPEED`: the joint-speed divergence check;
 - `internal_other`, `internal_other_wrench`, `internal_other_coordinates`: the internal
   wrench other than the squeeze per sample, through `systems/closed_chain.py`'s one
@@ -18,7 +18,8 @@ import numpy as np
 from pydrake.math import RotationMatrix
 
 from diagrams.experiment import Experiment
-from diagrams.response import response_metrics
+from diagrams.contact_metrics import contact_metrics
+from diagrams.response import response_metrics, settling_time
 from systems.closed_chain import (
     ClosedChainError,
     contact_pairs,
@@ -34,17 +35,6 @@ from systems.math.so3 import quaternion_to_matrix
 from systems.sensor_faults import ACTION_HOLD_LAST, ACTION_SAFE_HOLD, FAULT_NAMES
 
 MAX_SPEED = 20.0  # rad/s: ten times anything these tasks command
-
-
-def settling_time(t, y, target, band=0.02) -> float:
-    """First time after which |y - target| stays within band * |target| (nan if never)."""
-    tol = band * abs(target) if target != 0 else band
-    outside = np.nonzero(np.abs(y - target) > tol)[0]
-    if len(outside) == 0:
-        return float(t[0])
-    if outside[-1] == len(t) - 1:
-        return float("nan")
-    return float(t[outside[-1] + 1])
 
 
 def speed_limit_violation(exp: Experiment, log: dict) -> str:
@@ -245,8 +235,6 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
     q_ref = np.rad2deg(exp.q_target)
     finite = bool(np.all(np.isfinite(q))) and len(t) > 0
     other = internal_other(exp, log) if finite else np.array([])
-    from diagrams.contact_metrics import contact_metrics  # it uses settling_time
-
     summary = {
         "scenario": "",
         "description": sc.description,

@@ -15,6 +15,7 @@ trimesh, pycollada and fast-simplification come with the optional extra `robots`
 (pip install -e ".[robots]"); this module imports them only when a mesh needs converting.
 """
 
+import importlib.resources
 import os
 import pathlib
 import re
@@ -42,6 +43,9 @@ VISUAL_MESH_OPTIONS = ("full", "decimated", "collision")
 # replay must stay under ~20 MB), and the links keep their shapes and colors.
 DECIMATED_FACES = 3000
 CACHE_ENV = "OBJECT_IMPEDANCE_CACHE"
+# The shipped models (package data of an installed copy, the folder models/ of a checkout),
+# found through the import system, not relative to this file.
+MODELS = pathlib.Path(str(importlib.resources.files("models")))
 # Registry packages this project knows robot models from, and the extra that installs them.
 REGISTRY_PACKAGES = {"example-robot-data": "robots"}
 
@@ -148,7 +152,7 @@ def _split_uri(uri: str, context: str) -> tuple[str, str]:
 
 def resolve_model_file(spec) -> pathlib.Path:
     """The model file a scenario names. `spec` is one of
-      - a path relative to the shipped models folder (diagrams.plant.MODELS), e.g.
+      - a path relative to the shipped models folder (MODELS), e.g.
         "humanoid_two_arm.sdf";
       - an absolute path (or file:// URI);
       - `package://<package>/<path>`: a package Drake's PackageMap knows by default, or a
@@ -176,8 +180,6 @@ def resolve_model_file(spec) -> pathlib.Path:
     else:
         path = pathlib.Path(text).expanduser()
         if not path.is_absolute():
-            from diagrams.plant import MODELS  # late: plant may come to import this module
-
             path = MODELS / path
     if not path.is_file():
         what = "is a folder, not a model file" if path.is_dir() else "does not exist"

@@ -126,3 +126,14 @@ def response_metrics(exp, log) -> list:
     return [response_entry(t, log["object_pose_estimated"][:, k], k, amp, t0, dur,
                            M[k], B[k], K[k], m_obj, kind)
             for k, amp, t0, dur, kind in response_axes(exp)]
+
+
+def settling_time(t, y, target, band=0.02) -> float:
+    """First time after which |y - target| stays within band * |target| (nan if never)."""
+    tol = band * abs(target) if target != 0 else band
+    outside = np.nonzero(np.abs(y - target) > tol)[0]
+    if len(outside) == 0:
+        return float(t[0])
+    if outside[-1] == len(t) - 1:
+        return float("nan")
+    return float(t[outside[-1] + 1])

@@ -37,7 +37,7 @@ import time
 import numpy as np
 
 from diagrams.files import atomic_path, current_umask, write_text_atomic
-from diagrams.metrics import settling_time
+from diagrams.response import settling_time
 from diagrams.plant import object_model_mass
 from diagrams.run import simulate
 from diagrams.scenario import ExternalWrench, load_scenario_text, resolved_scenario_yaml, robot_of
