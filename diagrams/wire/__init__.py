@@ -1,0 +1,15 @@
+"""The controller on a robot's wire (docs/wire.md): the station (the simulated world and a
+simulated Panda driver per arm) and the controller node, each a Drake diagram with its own
+LcmInterfaceSystem, speaking the Panda's LCM messages (lcmt_panda_status,
+lcmt_panda_command in torque mode) and lcmt_force_torque at 1 kHz.
+
+- `channels`: the channel names, the messages and their checks;
+- `panda_driver`: SimulatedPandaDriver (torque mode, gravity added, the safe state) and
+  StationPublisher (the station's messages, the wire's injected faults);
+- `station`: add_station / build_station, the station's logs and run folder;
+- `controller_node`: add_controller_node / build_controller_node and ControllerLoop (the
+  controller driven by the status messages);
+- `lockstep`: both in one process over memq://, tick by tick;
+- `programs`: the two programs' command lines (scripts/run_station.py,
+  scripts/run_controller.py).
+"""

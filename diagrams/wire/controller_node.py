@@ -1,0 +1,539 @@
+"""The controller on the robot's wire: ObjectImpedanceController fed by LCM subscribers, its
+torques published, driven by the status messages (docs/wire.md).
+
+    LcmInterfaceSystem --PANDA_STATUS_<ARM>, FT_<ARM>--> LcmSubscriberSystem per channel
+        --> WireDecoder --arm_state_measured, hand_wrench_measured, hand_wrench_fresh-->
+    WireReferences (the scenario's q*, y*; OBJECT_IMPEDANCE_REFERENCE overrides) -->
+        ObjectImpedanceController (fault monitor always on) --tau-->
+    CommandEncoder (tau minus the controller model's gravity compensation)
+        --> LcmPublisherSystem per arm (forced: one command per status tick)
+
+**Driven by the status, as Drake's LcmDrivenLoop**: `ControllerLoop` waits for the status
+of every arm with a new utime, advances the controller's Simulator to that time (the
+station's simulated time: the controller ticks exactly when the robot's state was
+sampled) and publishes the commands at once (ForcedPublish of the command publishers), the
+command carrying the status' utime. The controller's period is the wire's (1 kHz).
+
+**Gravity.** The controller's joint_torque_commanded contains gravity compensation (c of
+eq. 16 holds -tau_g of the controller's own plant). The Panda's firmware adds its own, so
+the command is ``tau - g_ctrl(q)``, ``g_ctrl(q) = -tau_g(q)``
+(`CalcGravityGeneralizedForces` of the controller plant at the measured q), and the
+station's driver adds g(q) of its model: the sum is tau.
+
+**Staleness and refusals** (WireDecoder; counted in summary.json). At a tick at time t a
+channel's message is *fresh* when it is good and its utime (F/T: timestamp) is t. A
+message is *refused* (never used) when it is malformed: a status without 7 joints or with
+a non-finite q, v or tau, an F/T message with a non-finite value. A stale or refused
+channel's last good values stand in. What the controller does about it is the scenario's
+`on_sensor_fault` (the fault monitor is always on here, built with the scenario's
+on_sensor_fault, sensor_fault_hold_max_s, sensor_fault_jump_limit_N): an F/T channel stale
+or refused makes that hand's ``hand_wrench_fresh`` 0; **a stale or refused status of any
+arm makes every hand's hand_wrench_fresh 0** (the held joint state makes every contact's
+kinematics stale): stop ends the run, hold_last holds for at most
+sensor_fault_hold_max_s, safe_hold freezes the references. A status tick that has not
+arrived one tick after it was due (two wire periods after the previous one) is run
+without it (a stale tick at the next period); no status at all for `lost_after_s` (5 ms)
+ends the run: the controller stops publishing and exits 1 with one line naming what it
+lost and when.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from drake import lcmt_force_torque, lcmt_panda_command, lcmt_panda_status, lcmt_scope
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, TriggerType, ValueProducer
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from diagrams.controller import add_controller
+from diagrams.experiment import Experiment, add_experiment
+from diagrams.scenario import Scenario
+from diagrams.wire.channels import (REFERENCE_CHANNEL, WireLayout, check_ft, check_reference,
+                                    check_status, command_message, frozen, status_times, ft_wrench, percentile_us,
+                                    us)
+from systems.multibody.plant_scratch import declare_plant_scratch
+from systems.sensor_faults import monitor_params
+
+WIRE_FRESH, WIRE_STALE, WIRE_REFUSED = 0, 1, 2
+
+
+def _is_empty_status(msg) -> bool:
+    return msg.num_joints == 0 and len(msg.joint_position) == 0 and msg.utime == 0
+
+
+class WireDecoder(LeafSystem):
+    """The wire's messages as the controller's input signals (module docstring).
+
+    Inputs: ``lcmt_panda_status_<ARM>``, ``lcmt_force_torque_<ARM>`` (abstract). Outputs:
+    ``arm_state_measured`` (2 nv), ``hand_wrench_measured`` (6 per hand),
+    ``hand_wrench_fresh`` (per hand), ``wire_status`` (per status channel, then per F/T
+    channel: 0 fresh, 1 stale, 2 refused). State: the last good values, updated every
+    wire tick."""
+
+    def __init__(self, layout: WireLayout, period_s: float):
+        super().__init__()
+        self._layout = L = layout
+        self._period = float(period_s)
+        n, nv = L.num_arms, L.num_joints
+        self.status_inputs = [self.DeclareAbstractInputPort(
+            f"lcmt_panda_status_{arm}", AbstractValue.Make(frozen(lcmt_panda_status)()))
+            for arm in L.arms]
+        self.ft_inputs = [self.DeclareAbstractInputPort(
+            f"lcmt_force_torque_{arm}", AbstractValue.Make(frozen(lcmt_force_torque)()))
+            for arm in L.arms]
+        self._held = self.DeclareDiscreteState(2 * nv + 6 * n)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        reads = {self.xd_ticket(), self.time_ticket()} | {
+            p.ticket() for p in self.status_inputs + self.ft_inputs}
+        self._decoded = self.DeclareCacheEntry("decoded", ValueProducer(
+            allocate=lambda: AbstractValue.Make(None), calc=self._decode), reads)
+        deps = {self._decoded.ticket()}
+        self.arm_state_output = self.DeclareVectorOutputPort(
+            "arm_state_measured", 2 * nv, lambda c, o: o.SetFromVector(
+                self._decoded.Eval(c)[0][:2 * nv]), prerequisites_of_calc=deps)
+        self.hand_wrench_output = self.DeclareVectorOutputPort(
+            "hand_wrench_measured", 6 * n, lambda c, o: o.SetFromVector(
+                self._decoded.Eval(c)[0][2 * nv:]), prerequisites_of_calc=deps)
+        self.fresh_output = self.DeclareVectorOutputPort(
+            "hand_wrench_fresh", n, lambda c, o: o.SetFromVector(self._decoded.Eval(c)[1]),
+            prerequisites_of_calc=deps)
+        self.wire_status_output = self.DeclareVectorOutputPort(
+            "wire_status", 2 * n, lambda c, o: o.SetFromVector(self._decoded.Eval(c)[2]),
+            prerequisites_of_calc=deps)
+
+    def initial_values(self, q0):
+        """Sets nothing: the first tick's messages are required (ControllerLoop waits)."""
+
+    def _decode(self, context, value):
+        L = self._layout
+        n, nv = L.num_arms, L.num_joints
+        x = context.get_discrete_state(self._held).value().copy()
+        t = context.get_time()
+        half = 0.5 * self._period
+        wire = np.zeros(2 * n)
+        for a in range(n):
+            msg = self.status_inputs[a].Eval(context)
+            j = L.joints(a)
+            if _is_empty_status(msg):
+                wire[a] = WIRE_STALE
+                continue
+            if check_status(msg):
+                wire[a] = WIRE_REFUSED
+                continue
+            x[:nv][j] = msg.joint_position
+            x[nv:2 * nv][j] = msg.joint_velocity
+            wire[a] = WIRE_FRESH if abs(msg.utime * 1e-6 - t) < half else WIRE_STALE
+        for a in range(n):
+            msg = self.ft_inputs[a].Eval(context)
+            if check_ft(msg):
+                wire[n + a] = WIRE_REFUSED
+                continue
+            x[2 * nv + 6 * a: 2 * nv + 6 * a + 6] = ft_wrench(msg)
+            wire[n + a] = WIRE_FRESH if abs(msg.timestamp * 1e-6 - t) < half else WIRE_STALE
+        fresh = (wire[n:] == WIRE_FRESH).astype(float)
+        if np.any(wire[:n] != WIRE_FRESH):
+            fresh[:] = 0.0
+        value.set_value((x, fresh, wire))
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._held).SetFromVector(self._decoded.Eval(context)[0])
+
+
+class WireReferences(LeafSystem):
+    """q* and y*: the scenario's references sampled at the wire ticks (a table built from
+    the scenario's own reference sources), replaced from its arrival by a good message on
+    OBJECT_IMPEDANCE_REFERENCE (lcmt_scope: [q* (nv, rad); y* (7)]).
+
+    Input ``lcmt_scope_reference`` (abstract); outputs ``joint_position_desired`` (nv),
+    ``object_pose_desired`` (7)."""
+
+    def __init__(self, nv: int, table: np.ndarray, period_s: float):
+        super().__init__()
+        self._nv, self._table, self._period = nv, np.asarray(table, float), float(period_s)
+        self.reference_input = self.DeclareAbstractInputPort(
+            "lcmt_scope_reference", AbstractValue.Make(frozen(lcmt_scope)()))
+        deps = {self.time_ticket(), self.reference_input.ticket()}
+        self.joint_position_desired_output = self.DeclareVectorOutputPort(
+            "joint_position_desired", nv, lambda c, o: o.SetFromVector(self.value(c)[:nv]),
+            prerequisites_of_calc=deps)
+        self.object_pose_desired_output = self.DeclareVectorOutputPort(
+            "object_pose_desired", 7, lambda c, o: o.SetFromVector(self.value(c)[nv:]),
+            prerequisites_of_calc=deps)
+
+    def value(self, context) -> np.ndarray:
+        msg = self.reference_input.Eval(context)
+        if msg.size and not check_reference(msg, self._nv):
+            return np.asarray(msg.value, float)
+        k = min(int(round(context.get_time() / self._period)), len(self._table) - 1)
+        return self._table[max(k, 0)]
+
+
+class CommandEncoder(LeafSystem):
+    """The commands: per arm lcmt_panda_command (torque mode, utime = now) with
+    tau - g_ctrl(q), g_ctrl = -tau_g of the controller plant at the measured q.
+
+    Inputs ``joint_torque_commanded`` (nv), ``arm_state_measured`` (2 nv); outputs
+    ``lcmt_panda_command_<ARM>`` (abstract) and ``joint_torque_without_gravity`` (nv)."""
+
+    def __init__(self, layout: WireLayout, controller_plant):
+        super().__init__()
+        self._layout, self._plant = layout, controller_plant
+        nv = layout.num_joints
+        self.torque_input = self.DeclareVectorInputPort("joint_torque_commanded", nv)
+        self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", 2 * nv)
+        self._scratch = declare_plant_scratch(self, controller_plant, self.arm_state_input,
+                                              "arm_state_measured")
+        reads = {self.torque_input.ticket(), self._scratch.ticket()}
+        self._tau = self.DeclareCacheEntry("torque without gravity", ValueProducer(
+            allocate=lambda: AbstractValue.Make(None), calc=self._calc), reads)
+        deps = {self._tau.ticket(), self.time_ticket()}
+        self.command_outputs = []
+        for a, arm in enumerate(layout.arms):
+            self.command_outputs.append(self.DeclareAbstractOutputPort(
+                f"lcmt_panda_command_{arm}", lambda: AbstractValue.Make(frozen(lcmt_panda_command)()),
+                lambda c, v, a=a: v.set_value(command_message(
+                    us(c.get_time()), self._tau.Eval(c)[self._layout.joints(a)])),
+                prerequisites_of_calc=deps))
+        self.without_gravity_output = self.DeclareVectorOutputPort(
+            "joint_torque_without_gravity", nv,
+            lambda c, o: o.SetFromVector(self._tau.Eval(c)), prerequisites_of_calc=deps)
+
+    def gravity_compensation(self, context) -> np.ndarray:
+        return -self._plant.CalcGravityGeneralizedForces(self._scratch.Eval(context))
+
+    def _calc(self, context, value):
+        value.set_value(self.torque_input.Eval(context) - self.gravity_compensation(context))
+
+
+@dataclass
+class ControllerNode:
+    """Handles to the controller node in a diagram (module docstring)."""
+
+    scenario: Scenario
+    layout: WireLayout
+    controller: object
+    config: object
+    decoder: WireDecoder
+    references: WireReferences
+    encoder: CommandEncoder
+    publishers: list
+    loggers: dict
+    experiment: Experiment  # for summarize / write_results (world: the model files only)
+    period_s: float
+    diagram: object = None
+    scratch: tuple = ()  # keeps the scratch builder alive
+
+
+def node_scenario(scenario: Scenario, wire_rate_hz: float, stack: str) -> Scenario:
+    return dataclasses.replace(scenario, controller_rate_hz=float(wire_rate_hz),
+                               controller_stack=stack)
+
+
+def _reference_table(exp: Experiment, period: float, duration: float) -> np.ndarray:
+    """The scenario's q* and y* at every wire tick to `duration` (its own sources)."""
+    rows = []
+    j_src, o_src = exp.systems["joint_position_desired"], exp.systems["object_pose_desired"]
+    jc, oc = j_src.CreateDefaultContext(), o_src.CreateDefaultContext()
+    for k in range(int(round(duration / period)) + 2):
+        jc.SetTime(k * period)
+        oc.SetTime(k * period)
+        rows.append(np.concatenate([j_src.get_output_port().Eval(jc),
+                                    o_src.get_output_port().Eval(oc)]))
+    return np.array(rows)
+
+
+def add_controller_node(builder: DiagramBuilder, scenario: Scenario, lcm,
+                        wire_rate_hz: float = 1000.0, stack: str = "fused",
+                        duration_s: float | None = None) -> ControllerNode:
+    """The controller node in `builder`, with its own LcmInterfaceSystem on `lcm`."""
+    sc = node_scenario(scenario, wire_rate_hz, stack)
+    period = sc.controller_period_s
+    duration = sc.duration_s if duration_s is None else float(duration_s)
+    # The controller's configuration from the scenario and the model files, by the one
+    # translation (controller_config inside add_experiment), in a scratch builder that is
+    # never built nor simulated: its world is the model files' description only.
+    scratch_builder = DiagramBuilder()
+    scratch = add_experiment(scratch_builder, sc)
+    config = scratch.controller_config
+    if config.monitor is None:
+        config = dataclasses.replace(config, monitor=monitor_params(
+            config.contact_types, sc.on_sensor_fault, period, sc.sensor_fault_hold_max_s,
+            sc.sensor_fault_jump_limit_N))
+    layout = WireLayout.of(scratch.joint_names, config.contact_types)
+    iface = builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
+    decoder = builder.AddNamedSystem("wire_decoder", WireDecoder(layout, period))
+    for a in range(layout.num_arms):
+        for channel, mtype, port in ((layout.status_channel(a), lcmt_panda_status,
+                                      decoder.status_inputs[a]),
+                                     (layout.ft_channel(a), lcmt_force_torque,
+                                      decoder.ft_inputs[a])):
+            sub = builder.AddNamedSystem(f"subscribe_{channel}", LcmSubscriberSystem.Make(
+                channel, frozen(mtype), iface))
+            builder.Connect(sub.get_output_port(), port)
+    nv = layout.num_joints
+    refs = builder.AddNamedSystem("wire_references", WireReferences(
+        nv, _reference_table(scratch, period, duration), period))
+    ref_sub = builder.AddNamedSystem(f"subscribe_{REFERENCE_CHANNEL}",
+                                     LcmSubscriberSystem.Make(REFERENCE_CHANNEL, frozen(lcmt_scope),
+                                                              iface))
+    builder.Connect(ref_sub.get_output_port(), refs.reference_input)
+    controller = add_controller(builder, config)
+    builder.Connect(decoder.arm_state_output, controller.arm_state_input)
+    builder.Connect(decoder.hand_wrench_output, controller.hand_wrench_input)
+    builder.Connect(decoder.fresh_output, controller.hand_wrench_fresh_input)
+    builder.Connect(refs.joint_position_desired_output, controller.joint_position_desired_input)
+    builder.Connect(refs.object_pose_desired_output, controller.object_pose_desired_input)
+    encoder = builder.AddNamedSystem("command_encoder", CommandEncoder(
+        layout, config.controller_plant))
+    builder.Connect(controller.joint_torque_output, encoder.torque_input)
+    builder.Connect(decoder.arm_state_output, encoder.arm_state_input)
+    publishers = []
+    for a in range(layout.num_arms):
+        pub = builder.AddNamedSystem(f"publish_{layout.command_channel(a)}",
+                                     LcmPublisherSystem.Make(
+                                         layout.command_channel(a), frozen(lcmt_panda_command), iface,
+                                         publish_triggers={TriggerType.kForced}))
+        builder.Connect(encoder.command_outputs[a], pub.get_input_port())
+        publishers.append(pub)
+    ports = {"arm_state": decoder.arm_state_output,
+             "joint_position_desired": refs.joint_position_desired_output,
+             "object_pose_desired": refs.object_pose_desired_output,
+             "telemetry": controller.telemetry_output,
+             "wire_status": decoder.wire_status_output,
+             "hand_wrench_fresh": decoder.fresh_output,
+             "joint_torque_without_gravity": encoder.without_gravity_output}
+    loggers = {}
+    for name, port in ports.items():
+        loggers[name] = LogVectorOutput(port, builder, period)
+        loggers[name].set_name(f"log_{name}")
+    systems = {"object_impedance_controller": controller, "wire_decoder": decoder,
+               "wire_references": refs, "command_encoder": encoder}
+    exp = Experiment(world=scratch.world, controller_plant=config.controller_plant,
+                     controller=controller, controller_config=config, systems=systems,
+                     ports=ports, loggers=loggers, scenario=sc, q0=scratch.q0,
+                     q_target=scratch.q_target, joint_names=scratch.joint_names,
+                     object_pose0=scratch.object_pose0)
+    return ControllerNode(scenario=sc, layout=layout, controller=controller, config=config,
+                          decoder=decoder, references=refs, encoder=encoder,
+                          publishers=publishers, loggers=loggers, experiment=exp,
+                          period_s=period, scratch=(scratch_builder, scratch))
+
+
+def build_controller_node(scenario: Scenario, lcm, **kwargs) -> ControllerNode:
+    builder = DiagramBuilder()
+    node = add_controller_node(builder, scenario, lcm, **kwargs)
+    node.diagram = builder.Build()
+    node.diagram.set_name("controller_node")
+    node.experiment.diagram = node.diagram
+    return node
+
+
+def node_log(node: ControllerNode, context) -> dict:
+    """The node's logs as log.npz holds an in-process run's (the controller's telemetry
+    sliced by name), plus its wire signals; "t"."""
+    raw, t = {}, None
+    for name, logger in node.loggers.items():
+        log = logger.FindLog(context)
+        ts = log.sample_times().copy()
+        t = ts if t is None or len(ts) < len(t) else t
+        raw[name] = log.data().T.copy()
+    n = len(t)
+    out = {name: v[:n] for name, v in raw.items() if name != "telemetry"}
+    for name, (a, b) in node.controller.telemetry_slices.items():
+        out[name] = raw["telemetry"][:n, a:b]
+    out["t"] = t[:n]
+    return out
+
+
+class WireLost(RuntimeError):
+    """No status message for lost_after_s: the station is gone."""
+
+
+@dataclass
+class TickRecord:
+    t: float
+    arrivals: list  # CLOCK_MONOTONIC (s) of each arm's status arrival (nan: stale)
+    sends: list  # the station's send time of each (robot_utime, s)
+    publish: float  # CLOCK_MONOTONIC (s) after the commands were published
+    stale: bool
+
+
+def _now() -> float:
+    return time.clock_gettime(time.CLOCK_MONOTONIC)
+
+
+class ControllerLoop:
+    """Runs a ControllerNode from the status messages (module docstring). Use
+    `start()` then `step()` / `run_realtime()`; `records` and `refused` hold the wire's
+    numbers (`wire_summary`)."""
+
+    def __init__(self, node: ControllerNode, lcm, lost_after_s: float = 5e-3):
+        self.node, self.lcm = node, lcm
+        self.simulator = Simulator(node.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self.lost_after_s = float(lost_after_s)
+        L = node.layout
+        self._period_us = us(node.period_s)
+        self._latest = {}  # arm -> (utime, arrival, robot_utime)
+        self._pending = {}  # utime -> {arm: (arrival, send)}
+        self.refused = {}  # channel -> {reason: count}
+        self.records: list[TickRecord] = []
+        self.t_last_us = None
+        self.last_arrival = None
+        self.started = False
+        self.stopped = None
+        for a in range(L.num_arms):
+            lcm.Subscribe(L.status_channel(a), lambda data, a=a: self._on_status(a, data))
+        self._pub_contexts = [p.GetMyContextFromRoot(self.context) for p in node.publishers]
+        self._decoder_context = node.decoder.GetMyContextFromRoot(self.context)
+        self._channels = ([L.status_channel(a) for a in range(L.num_arms)]
+                          + [L.ft_channel(a) for a in range(L.num_arms)])
+        self._refused_seen = {}
+
+    def _refuse(self, channel, why):
+        self.refused.setdefault(channel, {}).setdefault(why, 0)
+        self.refused[channel][why] += 1
+
+    def _on_status(self, a, data):
+        arrival = _now()
+        utime, robot_utime = status_times(data)  # no decoding on the latency path
+        self.last_arrival = arrival
+        self._pending.setdefault(utime, {})[a] = (arrival, robot_utime * 1e-6)
+
+    def _count_refused(self):
+        """Counts each refused message once (the decoder's wire_status of this tick and
+        the message's own check for the reason)."""
+        dec, c = self.node.decoder, self._decoder_context
+        wire = dec.wire_status_output.Eval(c)
+        L = self.node.layout
+        for k in np.nonzero(wire == WIRE_REFUSED)[0]:
+            a = int(k) % L.num_arms
+            port = (dec.status_inputs if k < L.num_arms else dec.ft_inputs)[a]
+            msg = port.Eval(c)
+            stamp = msg.utime if k < L.num_arms else msg.timestamp
+            if self._refused_seen.get(k) == stamp:
+                continue
+            self._refused_seen[k] = stamp
+            why = check_status(msg) if k < L.num_arms else check_ft(msg)
+            self._refuse(self._channels[k], why)
+
+    def poll(self, timeout_ms: int = 0) -> int:
+        return self.lcm.HandleSubscriptions(int(timeout_ms))
+
+    def ready(self):
+        """(utime, complete) of the newest status tick newer than the last handled one, or
+        None."""
+        newer = [u for u in self._pending if self.t_last_us is None or u > self.t_last_us]
+        if not newer:
+            return None
+        u = max(newer)
+        return u, len(self._pending[u]) == self.node.layout.num_arms
+
+    def _tick_time(self, utime: int) -> float:
+        k = int(round(utime / self._period_us))
+        return k * self.node.period_s
+
+    def tick(self, utime: int, stale: bool = False):
+        """One controller tick at the status time utime: advance, publish, record."""
+        t = self._tick_time(utime)
+        info = self._pending.pop(utime, {})
+        for u in [u for u in self._pending if u <= utime]:
+            del self._pending[u]
+        if not self.started:
+            self.simulator.Initialize()  # latches the first messages
+            self.started = True
+        else:
+            self.simulator.AdvanceTo(t)
+        for pub, pc in zip(self.node.publishers, self._pub_contexts):
+            pub.ForcedPublish(pc)
+        published = _now()
+        self._count_refused()
+        n = self.node.layout.num_arms
+        self.records.append(TickRecord(
+            t, [info[a][0] if a in info else math.nan for a in range(n)],
+            [info[a][1] if a in info else math.nan for a in range(n)], published,
+            stale or len(info) < n))
+        self.t_last_us = utime
+
+    def step(self) -> bool:
+        """Lockstep: handles what has arrived, ticks if a status tick is there."""
+        self.poll(0)
+        r = self.ready()
+        if r is None:
+            return False
+        self.tick(r[0], stale=not r[1])
+        return True
+
+    def run_realtime(self, duration_s: float, first_timeout_s: float = 60.0, on_first=None):
+        """Until the status of `duration_s` has been handled. Raises WireLost when no
+        status arrives for lost_after_s (first_timeout_s before the first one)."""
+        end_us = us(duration_s)
+        period = self.node.period_s
+        while self.t_last_us is None or self.t_last_us < end_us:
+            last_tick_wall = self.records[-1].publish if self.records else None
+            limit = first_timeout_s if self.last_arrival is None else self.lost_after_s
+            while True:
+                r = self.ready()
+                now = _now()
+                if r is not None and r[1]:
+                    self.tick(r[0])
+                    break
+                if r is not None:  # part of a tick: the rest is in the same burst
+                    first = min(v[0] for v in self._pending[r[0]].values())
+                    if now - first > 0.5 * period:
+                        self.tick(r[0], stale=True)
+                        break
+                ref = self.last_arrival if self.last_arrival is not None else None
+                if ref is None:
+                    ref = self._wait_start = getattr(self, "_wait_start", now)
+                if now - ref > limit:
+                    raise WireLost(self._lost_text(now - ref))
+                if (self.started and r is None and last_tick_wall is not None
+                        and now - last_tick_wall > 2 * period):
+                    # due one tick ago: run the tick without it (stale)
+                    self.tick(self.t_last_us + self._period_us, stale=True)
+                    break
+                self.poll(1)
+
+    def _lost_text(self, silent_s: float) -> str:
+        L = self.node.layout
+        lost = ", ".join(L.status_channel(a) for a in range(L.num_arms))
+        t = self._tick_time(self.t_last_us) if self.t_last_us is not None else 0.0
+        return (f"lost {lost}: no status for {silent_s * 1e3:.1f} ms after t = {t:.4f} s "
+                f"(simulated; wall CLOCK_MONOTONIC {_now():.6f} s); stopped publishing")
+
+    def wire_summary(self) -> dict:
+        """The wire's numbers for summary.json."""
+        lat, lat_send, missed, stale = [], [], 0, 0
+        recs = self.records
+        for i, r in enumerate(recs):
+            if r.stale:
+                stale += 1
+            for arr, snd in zip(r.arrivals, r.sends):
+                if not math.isnan(arr):
+                    lat.append(r.publish - arr)
+                    lat_send.append(r.publish - snd)
+            if i + 1 < len(recs):
+                nxt = [s for s in recs[i + 1].sends if not math.isnan(s)]
+                if nxt and r.publish >= min(nxt):
+                    missed += 1
+        return {
+            "wire_ticks": len(recs),
+            "wire_latency_p50_us": percentile_us(lat, 50),
+            "wire_latency_p99_us": percentile_us(lat, 99),
+            "wire_latency_max_us": percentile_us(lat, 100),
+            "wire_missed_deadlines": int(missed),
+            "wire_on_time_fraction": (1.0 - missed / max(len(recs) - 1, 1)) if recs else None,
+            "wire_latency_from_send_p50_us": percentile_us(lat_send, 50),
+            "wire_latency_from_send_p99_us": percentile_us(lat_send, 99),
+            "wire_stale_ticks": int(stale),
+            "wire_refused": self.refused,
+            "wire_rate_hz": 1.0 / self.node.period_s,
+        }

@@ -1,0 +1,350 @@
+"""The simulated Panda driver: what the robot's firmware does with the wire's commands, per
+arm, and the station's publisher of the robot's messages.
+
+`SimulatedPandaDriver` (one system for all arms of the robot, a command input per arm):
+
+- **Torque mode, gravity added by the driver.** A command (lcmt_panda_command,
+  control_mode_expected = CONTROL_MODE_TORQUE, 7 torques) is the torque *without* gravity,
+  as for the real Panda, whose firmware adds its own gravity compensation (libfranka:
+  "gravity ... is compensated by the robot"). The driver applies
+  ``tau_applied = tau_command + g(q)``, ``g(q) = -tau_g(q)`` with tau_g
+  `MultibodyPlant.CalcGravityGeneralizedForces` of the driver's own model of the robot (the
+  robot-only plant, no object, no load), at the measured q of every plant step (the
+  firmware's loop runs at least as fast as the wire). So a controller sends its torque
+  minus its own model's -tau_g (diagrams/wire/controller_node.py), and the sum is the
+  controller's torque when both models are the same robot.
+- **Missing commands.** Every wire tick the driver checks that a new command (a larger
+  utime) arrived since the previous tick; a command that is refused (not torque mode, not 7
+  joints, non-finite) counts as missing and is never applied (the last good one stands in).
+  After `missed_limit` (5) consecutive wire ticks without a new good command (5 ms at 1
+  kHz) it latches its **safe state** for the rest of the run, as the real Panda stops with
+  a communication_constraints_violation reflex after a few lost packets: gravity
+  compensation and joint damping, ``tau = g(q) - M(q) v / T_d`` (T_d = `damping_time_s`,
+  2 ms: every joint's velocity decays with that time constant; M-weighted so that the
+  light wrist and the heavy shoulder are damped alike, and h / T_d < 2 keeps the sampled
+  damping stable). Before the first command the arms are held in the same way (the robot
+  idles); robot_mode reports kIdle, kMove (commands applied) or kReflex (safe state).
+
+Ports: inputs ``lcmt_panda_command_<ARM>`` (abstract, from an LcmSubscriberSystem) per arm,
+``arm_state_measured`` [q; v] (2 nv); outputs ``joint_torque_applied`` (nv, to the world),
+``joint_torque_commanded`` (nv: the commands' torques in effect, without gravity),
+``driver_status`` (per arm: mode 0 idle / 1 torque / 2 safe, consecutive missed ticks,
+refused commands, control_command_success_rate).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from drake import lcmt_panda_command, lcmt_panda_status
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from diagrams.wire.channels import (ARM_JOINTS, WireLayout, check_command, frozen, ft_message, us)
+from systems.multibody.plant_scratch import declare_plant_scratch
+
+MODE_IDLE, MODE_TORQUE, MODE_SAFE = 0, 1, 2
+ROBOT_MODE = {MODE_IDLE: lcmt_panda_status.kIdle, MODE_TORQUE: lcmt_panda_status.kMove,
+              MODE_SAFE: lcmt_panda_status.kReflex}
+# driver_status per arm: [mode, missed (consecutive ticks), refused (total), success rate]
+STATUS_FIELDS = ("mode", "missed_ticks", "refused_commands", "command_success_rate")
+
+
+class SimulatedPandaDriver(LeafSystem):
+    """The Panda's firmware for every arm of `layout` (module docstring). `plant`: the
+    driver's model of the robot (robot only, finalized, nv = the layout's joints)."""
+
+    def __init__(self, plant, layout: WireLayout, wire_period_s: float, missed_limit: int = 5,
+                 damping_time_s: float = 2e-3, idle_torque: str = "hold"):
+        super().__init__()
+        if idle_torque not in ("hold", "zero"):
+            raise ValueError(f"idle_torque = {idle_torque!r}: expected 'hold' or 'zero'")
+        # Before the first command: "hold" (gravity compensation and damping, as the robot
+        # idles) or "zero" (no torque: what the in-process run's zero-order hold applies
+        # before its first sample, for the lockstep comparison).
+        self._idle_zero = idle_torque == "zero"
+        nv = layout.num_joints
+        if plant.num_velocities() != nv:
+            raise ValueError(f"the driver's plant has {plant.num_velocities()} velocities; "
+                             f"the wire {nv} joints")
+        self._plant, self._layout = plant, layout
+        self._missed_limit, self._damping_time = int(missed_limit), float(damping_time_s)
+        self.wire_period_s = float(wire_period_s)
+        self.command_inputs = [
+            self.DeclareAbstractInputPort(f"lcmt_panda_command_{arm}",
+                                          AbstractValue.Make(frozen(lcmt_panda_command)()))
+            for arm in layout.arms]
+        self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", 2 * nv)
+        self._scratch = declare_plant_scratch(self, plant, self.arm_state_input,
+                                              "arm_state_measured")
+        n = layout.num_arms
+        # State per arm: mode, last good utime, consecutive missed ticks, refused count,
+        # success rate, last good torque (7).
+        self._n = n
+        self._x = self.DeclareDiscreteState(np.concatenate([
+            np.zeros(n), np.full(n, -1.0), np.zeros(n), np.zeros(n), np.zeros(n),
+            np.zeros(nv)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.wire_period_s, 0.0, self._update)
+        reads = {self.xd_ticket(), self._scratch.ticket(), self.arm_state_input.ticket()} | {
+            p.ticket() for p in self.command_inputs}
+        # One evaluation per plant step: (tau applied, tau commanded, effective modes).
+        self._out = self.DeclareCacheEntry("driver output", ValueProducer(
+            allocate=lambda: AbstractValue.Make(None), calc=self._calc_out), reads)
+        deps = {self._out.ticket()}
+        self.torque_output = self.DeclareVectorOutputPort(
+            "joint_torque_applied", nv, lambda c, o: o.SetFromVector(self._out.Eval(c)[0]),
+            prerequisites_of_calc=deps)
+        self.commanded_output = self.DeclareVectorOutputPort(
+            "joint_torque_commanded", nv, lambda c, o: o.SetFromVector(self._out.Eval(c)[1]),
+            prerequisites_of_calc=deps)
+        self.status_output = self.DeclareVectorOutputPort(
+            "driver_status", len(STATUS_FIELDS) * n, self._calc_status,
+            prerequisites_of_calc={self.xd_ticket()})
+
+    # -- state views
+    def _views(self, x):
+        n = self._n
+        return dict(mode=x[0:n], utime=x[n:2 * n], missed=x[2 * n:3 * n],
+                    refused=x[3 * n:4 * n], rate=x[4 * n:5 * n], tau=x[5 * n:])
+
+    def modes(self, context) -> np.ndarray:
+        return self._views(context.get_discrete_state(self._x).value())["mode"].copy()
+
+    def gravity_compensation(self, context) -> np.ndarray:
+        """g(q) = -tau_g(q) (N m) at the measured q: what the firmware adds."""
+        return -self._plant.CalcGravityGeneralizedForces(self._scratch.Eval(context))
+
+    def safe_torque(self, context) -> np.ndarray:
+        """The safe state's torque g(q) - M(q) v / T_d."""
+        pc = self._scratch.Eval(context)
+        v = self._plant.GetVelocities(pc)
+        return (self.gravity_compensation(context)
+                - self._plant.CalcMassMatrix(pc) @ v / self._damping_time)
+
+    def _new_command(self, a, context, last_utime):
+        """(torque or None, refused?) of arm a's current message: a torque when it is a
+        good command newer than last_utime."""
+        msg = self.command_inputs[a].Eval(context)
+        if msg.utime <= last_utime or (msg.utime == 0 and msg.num_joint_torque == 0
+                                        and msg.control_mode_expected == 0):
+            return None, False  # nothing new (or the subscriber's empty default)
+        if check_command(msg):
+            return None, True
+        return msg.joint_torque, False
+
+    def _commanded(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """(torque without gravity per joint, effective mode per arm) now: the newest good
+        command (the subscriber's, if good, else the last good one)."""
+        s = self._views(context.get_discrete_state(self._x).value())
+        tau = s["tau"].copy()
+        modes = s["mode"].copy()
+        for a in range(self._n):
+            if modes[a] == MODE_SAFE:
+                continue
+            cmd, _ = self._new_command(a, context, s["utime"][a])
+            if cmd is not None:
+                tau[self._layout.joints(a)] = cmd
+                modes[a] = MODE_TORQUE
+        return tau, modes
+
+    def _calc_out(self, context, value):
+        tau, modes = self._commanded(context)
+        pc = self._scratch.Eval(context)
+        g = -self._plant.CalcGravityGeneralizedForces(pc)
+        applied = tau + g
+        if np.any(modes != MODE_TORQUE):
+            damping = self._plant.CalcMassMatrix(pc) @ self._plant.GetVelocities(pc) \
+                / self._damping_time
+            for a in range(self._n):
+                if modes[a] != MODE_TORQUE:
+                    j = self._layout.joints(a)
+                    idle_zero = self._idle_zero and modes[a] == MODE_IDLE
+                    applied[j] = 0.0 if idle_zero else g[j] - damping[j]
+                    tau[j] = 0.0
+        value.set_value((applied, tau, modes))
+
+    def _calc_status(self, context, output):
+        s = self._views(context.get_discrete_state(self._x).value())
+        output.SetFromVector(np.column_stack([s["mode"], s["missed"], s["refused"],
+                                              s["rate"]]).ravel())
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._x).value().copy()
+        s = self._views(x)
+        for a in range(self._n):
+            cmd, refused = self._new_command(a, context, s["utime"][a])
+            new = cmd is not None
+            if refused:
+                s["refused"][a] += 1
+                s["utime"][a] = self.command_inputs[a].Eval(context).utime  # counted once
+            s["rate"][a] += ((1.0 if new else 0.0) - s["rate"][a]) / 100.0
+            if s["mode"][a] == MODE_SAFE:
+                continue
+            if new:
+                s["utime"][a] = self.command_inputs[a].Eval(context).utime
+                s["tau"][self._layout.joints(a)] = cmd
+                s["missed"][a] = 0
+                s["mode"][a] = MODE_TORQUE
+            elif s["mode"][a] == MODE_TORQUE:
+                s["missed"][a] += 1
+                if s["missed"][a] >= self._missed_limit:
+                    s["mode"][a] = MODE_SAFE
+        discrete_state.get_mutable_vector(self._x).SetFromVector(x)
+
+
+class WireFault:
+    """A fault of the wire itself, applied by the station's publisher to one channel from
+    start_time_s for duration_s (simulated time): ``drop`` (the message is not sent),
+    ``delay`` (sent delay_s later), ``wrong_size`` (a status with 6 joints), ``nan`` (NaN in
+    q of a status, in the force of an F/T message)."""
+
+    KINDS = ("drop", "delay", "wrong_size", "nan")
+
+    def __init__(self, kind: str, channel: str, start_time_s: float, duration_s: float,
+                 delay_s: float = 0.0):
+        if kind not in self.KINDS:
+            raise ValueError(f"wire fault kind {kind!r}: expected one of {list(self.KINDS)}")
+        self.kind, self.channel = kind, channel
+        self.start_time_s, self.duration_s = float(start_time_s), float(duration_s)
+        self.delay_s = float(delay_s)
+
+    @classmethod
+    def parse(cls, text: str) -> "WireFault":
+        """KIND:CHANNEL:START_S:DURATION_S[:DELAY_S]."""
+        parts = text.split(":")
+        if len(parts) not in (4, 5):
+            raise ValueError(f"--wire-fault {text!r}: expected KIND:CHANNEL:START_S:DURATION_S"
+                             "[:DELAY_S]")
+        return cls(parts[0], parts[1], *(float(p) for p in parts[2:]))
+
+    def active(self, channel: str, t: float) -> bool:
+        return (channel == self.channel
+                and self.start_time_s <= t + 1e-9 < self.start_time_s + self.duration_s)
+
+
+# The station publishes the messages of tick t_k at t_k + PUBLISH_OFFSET_S: right after
+# the plant's step from t_k (Drake's discrete MultibodyPlant takes its step as an
+# unrestricted update at t_k, before any discrete update at t_k), so a message carries the
+# state the in-process controller samples at t_k (its zero-order hold samples after the
+# plant's step), with utime t_k.
+PUBLISH_OFFSET_S = 1e-6
+
+
+class StationPublisher(LeafSystem):
+    """Publishes the robot's messages every wire tick, in a fixed order (per arm the F/T
+    message, then per arm the status), at t_k + PUBLISH_OFFSET_S with utime t_k, applying
+    the wire faults (WireFault).
+
+    Inputs: ``arm_state_measured`` (2 nv), ``hand_wrench_measured`` (6 per hand),
+    ``hand_wrench_fresh`` (per hand), ``joint_torque_applied``, ``joint_torque_commanded``
+    (nv), ``driver_status``. The F/T timestamp is the time of the newest fresh sample (a
+    repeated sample keeps its old timestamp). Counts what it sent, dropped and delayed
+    (``counts``)."""
+
+    def __init__(self, lcm, layout: WireLayout, wire_period_s: float, faults=()):
+        super().__init__()
+        nv, n = layout.num_joints, layout.num_arms
+        self._lcm, self._layout, self._faults = lcm, layout, list(faults)
+        self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", 2 * nv)
+        self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured", 6 * n)
+        self.fresh_input = self.DeclareVectorInputPort("hand_wrench_fresh", n)
+        self.applied_input = self.DeclareVectorInputPort("joint_torque_applied", nv)
+        self.commanded_input = self.DeclareVectorInputPort("joint_torque_commanded", nv)
+        self.driver_status_input = self.DeclareVectorInputPort(
+            "driver_status", len(STATUS_FIELDS) * n)
+        self._ts = self.DeclareDiscreteState(np.zeros(n))  # newest fresh F/T sample (s)
+        self.DeclarePeriodicDiscreteUpdateEvent(wire_period_s, 0.0, self._update)
+        self.DeclarePeriodicPublishEvent(wire_period_s, PUBLISH_OFFSET_S, self._publish)
+        self._period = float(wire_period_s)
+        self._queue = []  # (due time, channel, bytes) of delayed messages
+        self.counts = {"sent": 0, "dropped": 0, "delayed": 0, "corrupted": 0}
+        self.send_wall_s = []  # CLOCK_MONOTONIC of each tick's sending
+
+    def tick_time(self, context) -> float:
+        """t_k: the wire tick at or just before the context's time."""
+        return round((context.get_time() - PUBLISH_OFFSET_S) / self._period) * self._period
+
+    def _timestamps(self, context) -> np.ndarray:
+        """The newest fresh F/T sample time per hand (the state holds the one before this
+        tick)."""
+        fresh = self.fresh_input.Eval(context)
+        ts = context.get_discrete_state(self._ts).value().copy()
+        ts[fresh > 0.5] = self.tick_time(context)
+        return ts
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._ts).SetFromVector(self._timestamps(context))
+
+    def _status(self, a, t_us, wall_us, q, v, applied, commanded, st):
+        """Arm a's status from this tick's signals (lists: q, v, applied, commanded of the
+        whole robot; st: the driver's status row of the arm)."""
+        j = self._layout.joints(a)
+        msg = lcmt_panda_status()
+        msg.utime = t_us
+        msg.num_joints = ARM_JOINTS
+        msg.joint_position = q[j]
+        msg.joint_position_desired = q[j]  # torque mode: no position command
+        msg.joint_velocity = v[j]
+        msg.joint_velocity_desired = v[j]
+        msg.joint_acceleration_desired = [0.0] * ARM_JOINTS
+        msg.joint_torque = applied[j]  # link side, gravity included
+        msg.joint_torque_desired = commanded[j]  # the command: without gravity
+        msg.joint_torque_external = [0.0] * ARM_JOINTS  # not estimated by the simulation
+        msg.control_command_success_rate = float(st[3])
+        msg.robot_mode = ROBOT_MODE[int(round(st[0]))]
+        msg.robot_utime = wall_us
+        msg.control_mode = lcmt_panda_status.CONTROL_MODE_TORQUE
+        return msg
+
+    def _send(self, channel, msg, t):
+        kinds = [f for f in self._faults if f.active(channel, t)]
+        for f in kinds:
+            if f.kind == "wrong_size" and hasattr(msg, "num_joints"):
+                msg.num_joints = ARM_JOINTS - 1
+                msg.joint_position = msg.joint_position[:-1]
+                msg.joint_velocity = msg.joint_velocity[:-1]
+                msg.joint_torque = msg.joint_torque[:-1]
+                self.counts["corrupted"] += 1
+            elif f.kind == "nan":
+                if hasattr(msg, "joint_position"):
+                    msg.joint_position = [float("nan")] + list(msg.joint_position[1:])
+                else:
+                    msg.fx = float("nan")
+                self.counts["corrupted"] += 1
+        data = msg.encode()
+        if any(f.kind == "drop" for f in kinds):
+            self.counts["dropped"] += 1
+            return
+        delay = max([f.delay_s for f in kinds if f.kind == "delay"], default=0.0)
+        if delay > 0:
+            self._queue.append((t + delay, channel, data))
+            self.counts["delayed"] += 1
+            return
+        self._lcm.Publish(channel, data)
+        self.counts["sent"] += 1
+
+    def _publish(self, context):
+        t = self.tick_time(context)
+        L = self._layout
+        due = [m for m in self._queue if m[0] <= t + 1e-9]
+        self._queue = [m for m in self._queue if m[0] > t + 1e-9]
+        for _, channel, data in due:
+            self._lcm.Publish(channel, data)
+            self.counts["sent"] += 1
+        ts = self._timestamps(context)
+        f = self.hand_wrench_input.Eval(context)
+        nv = L.num_joints
+        x = self.arm_state_input.Eval(context).tolist()
+        q, v = x[:nv], x[nv:]
+        applied = self.applied_input.Eval(context).tolist()
+        commanded = self.commanded_input.Eval(context).tolist()
+        st = self.driver_status_input.Eval(context).reshape(L.num_arms, len(STATUS_FIELDS))
+        wall = time.clock_gettime(time.CLOCK_MONOTONIC)
+        self.send_wall_s.append(wall)
+        t_us, wall_us = us(t), int(wall * 1e6)
+        for a in range(L.num_arms):
+            self._send(L.ft_channel(a), ft_message(us(ts[a]), f[6 * a:6 * a + 6]), t)
+        for a in range(L.num_arms):
+            self._send(L.status_channel(a), self._status(a, t_us, wall_us, q, v, applied,
+                                                         commanded, st[a]), t)

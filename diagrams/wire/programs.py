@@ -1,0 +1,252 @@
+"""The two programs on the robot's wire (docs/wire.md): `station_main` (scripts/run_station.py)
+and `controller_main` (scripts/run_controller.py). Both take run_experiment.py's flags
+where they apply (--scenario, --config, --duration, --out, --no-progress) and --lcm-url.
+
+Exit status: 0 done; 1 the run stopped (the controller: a sensor fault it stops on, the
+station lost; the station: the controller never came); 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import os
+import pathlib
+import sys
+import time
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def _common(p: argparse.ArgumentParser, default_out):
+    p.add_argument("--scenario", metavar="NAME", required=True,
+                   help="a scenario of the shipped files or of --config")
+    p.add_argument("--config", metavar="FILE.yaml", help="read scenarios from this file")
+    p.add_argument("--lcm-url", metavar="URL", default="udpm://239.255.76.67:7667?ttl=0",
+                   help="LCM URL (default: LCM's multicast group, ttl 0: this host only)")
+    p.add_argument("--duration", metavar="S", type=float,
+                   help="simulated seconds, overriding the scenario's duration_s")
+    p.add_argument("--out", metavar="DIR", default=str(default_out),
+                   help="parent of the run folder (default: results/)")
+    p.add_argument("--no-progress", action="store_true", help="no progress line")
+    p.add_argument("--wire-rate-hz", type=float, default=1000.0,
+                   help="the wire's rate: status, F/T and commands (default: the Panda's 1000)")
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="P",
+                   help="run under SCHED_FIFO priority P (1-99; 0: the normal scheduler), as "
+                        "libfranka's RealtimeConfig::kEnforce does")
+
+
+def _load(args):
+    from diagrams.validation import ScenarioError, load_runs
+
+    try:
+        runs = load_runs(args.config, [args.scenario], args.duration)
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return None
+    return runs[0]
+
+
+def _priority(p: int) -> str:
+    if p <= 0:
+        return "normal"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(p))
+        return f"SCHED_FIFO {p}"
+    except (PermissionError, OSError) as e:
+        return f"normal (SCHED_FIFO refused: {e})"
+
+
+class _Progress:
+    def __init__(self, duration, enabled, role):
+        self.duration, self.enabled, self.role = duration, enabled, role
+        self.wall0 = self.last = time.perf_counter()
+
+    def update(self, t):
+        now = time.perf_counter()
+        if self.enabled and now - self.last >= 5.0:
+            self.last = now
+            wall = now - self.wall0
+            print(f"  {self.role}: sim {t:6.2f}/{self.duration:.2f} s  wall {wall:6.1f} s  "
+                  f"real-time factor {t / wall if wall > 0 else float('nan'):5.2f}",
+                  file=sys.stderr, flush=True)
+
+
+def station_main(argv=None, default_out="results") -> int:
+    p = argparse.ArgumentParser(description="The station: the simulated world of a scenario "
+                                "and a simulated Panda driver per arm on the robot's wire.")
+    _common(p, default_out)
+    p.add_argument("--wire-fault", action="append", default=[], metavar="SPEC",
+                   help="a fault of the wire, KIND:CHANNEL:START_S:DURATION_S[:DELAY_S], KIND "
+                        "drop | delay | wrong_size | nan (repeatable)")
+    p.add_argument("--missed-commands", type=int, default=5, metavar="N",
+                   help="the driver's safe state after N wire ticks without a new command "
+                        "(default 5)")
+    p.add_argument("--idle-torque", choices=("hold", "zero"), default="hold",
+                   help="before the first command: hold (gravity compensation and damping; "
+                        "default) or zero")
+    args = p.parse_args(argv)
+    run = _load(args)
+    if run is None:
+        return 2
+    name, scenario = run
+    from pydrake.lcm import DrakeLcm
+
+    from diagrams.wire.panda_driver import WireFault
+    from diagrams.wire.station import (StationLoop, build_station, station_summary,
+                                       write_station_folder)
+    try:
+        faults = [WireFault.parse(s) for s in args.wire_fault]
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    lcm = DrakeLcm(args.lcm_url)
+    station = build_station(scenario, lcm, wire_rate_hz=args.wire_rate_hz, faults=faults,
+                            missed_limit=args.missed_commands, idle_torque=args.idle_torque)
+    loop = StationLoop(station)
+    duration = scenario.duration_s
+    period = station.wire_period_s
+    n = int(round(duration / period))
+    priority = _priority(args.realtime_priority)
+    progress = _Progress(duration, not args.no_progress, "station")
+    print(f"station: {name} on {args.lcm_url}, {len(station.layout.arms)} arms "
+          f"({', '.join(station.layout.arms)}), {1 / period:g} Hz, {priority}",
+          file=sys.stderr, flush=True)
+    gc.collect()
+    gc.disable()
+    late = 0
+    wall0 = time.perf_counter()
+    for k in range(n + 1):
+        due = wall0 + k * period
+        # Until the tick is due: take the commands as they arrive.
+        while True:
+            rest = due - time.perf_counter()
+            if rest <= 0:
+                break
+            if rest > 1.5e-3:
+                lcm.HandleSubscriptions(1)
+            else:
+                lcm.HandleSubscriptions(0)
+                time.sleep(min(rest, 1e-4))
+        if time.perf_counter() - due > period:
+            late += 1
+        loop.advance(k)
+        progress.update(k * period)
+    wall = time.perf_counter() - wall0
+    gc.enable()
+    log = loop.log()
+    summary = station_summary(station, log, wall, {
+        "scenario": name, "lcm_url": args.lcm_url, "scheduler": priority,
+        "ticks_started_late": late,
+        "wire_faults": [vars(f) for f in faults]})
+    out = write_station_folder(pathlib.Path(args.out) / f"{name}_station", station, log,
+                               summary)
+    print(f"station: {duration:g} s in {wall:.2f} s (real-time factor "
+          f"{summary['realtime_factor']:.3f}); wrote {out}", file=sys.stderr, flush=True)
+    return 0
+
+
+def _merge_truth(log: dict, station_dir: pathlib.Path, wait_s: float) -> str:
+    """object_state_true (and the contact ground truth) from the station's log.npz, matched
+    by time; returns where the truth came from."""
+    import numpy as np
+
+    path = station_dir / "log.npz"
+    end = time.perf_counter() + wait_s
+    while not path.exists() and time.perf_counter() < end:
+        time.sleep(0.2)
+    if path.exists():
+        truth = dict(np.load(path))
+        ts = truth["t"]
+        idx = np.searchsorted(ts, log["t"] - 1e-9)
+        ok = (idx < len(ts))
+        idx = np.minimum(idx, len(ts) - 1)
+        ok &= np.abs(ts[idx] - log["t"]) < 1e-7
+        n = int(np.argmin(ok)) if not ok.all() else len(ok)
+        for key in list(log):
+            log[key] = log[key][:n]
+        for key in ("object_state_true", "object_contact_wrench_true",
+                    "robot_contact_force_true"):
+            if key in truth:
+                log[key] = truth[key][idx[:n]]
+        return str(path)
+    # No station log: the estimate stands in (marked in the summary).
+    pose = log["object_pose_estimated"]
+    vel = log["object_velocity_estimated"]
+    log["object_state_true"] = np.column_stack([pose[:, 3:7], pose[:, :3], vel[:, 3:6],
+                                                vel[:, :3]])
+    return "estimated (no station log.npz: the summary's object numbers are the estimate's)"
+
+
+def controller_main(argv=None, default_out="results") -> int:
+    p = argparse.ArgumentParser(description="The controller on the robot's wire: the object "
+                                "impedance controller fed by the LCM subscribers.")
+    _common(p, default_out)
+    p.add_argument("--stack", choices=("fused", "modular"), default="fused",
+                   help="the controller stack (default fused: ~50 us a tick)")
+    p.add_argument("--lost-after-ms", type=float, default=5.0,
+                   help="no status for this long: stop and exit 1 (default 5)")
+    p.add_argument("--station-out", metavar="DIR",
+                   help="the station's run folder, for the ground truth (default: "
+                        "OUT/<scenario>_station)")
+    p.add_argument("--truth-wait-s", type=float, default=60.0,
+                   help="how long to wait for the station's log after the run (default 60)")
+    p.add_argument("--first-timeout-s", type=float, default=120.0,
+                   help="how long to wait for the first status (default 120)")
+    args = p.parse_args(argv)
+    run = _load(args)
+    if run is None:
+        return 2
+    name, scenario = run
+    from pydrake.lcm import DrakeLcm
+
+    from diagrams.metrics import summarize
+    from diagrams.run import RunResult, write_results
+    from diagrams.wire.controller_node import (ControllerLoop, WireLost,
+                                               build_controller_node, node_log)
+    lcm = DrakeLcm(args.lcm_url)
+    node = build_controller_node(scenario, lcm, wire_rate_hz=args.wire_rate_hz,
+                                 stack=args.stack)
+    loop = ControllerLoop(node, lcm, lost_after_s=args.lost_after_ms * 1e-3)
+    duration = scenario.duration_s
+    # Compile / load the kernels now, not in the first tick.
+    node.experiment.systems["object_impedance_controller"]  # noqa: B018
+    priority = _priority(args.realtime_priority)
+    print(f"controller: {name} on {args.lcm_url}, {node.config.stack} stack, "
+          f"{1 / node.period_s:g} Hz, {priority}; ready", file=sys.stderr, flush=True)
+    gc.collect()
+    gc.disable()
+    stopped, code = "", 0
+    wall0 = None
+    try:
+        loop.run_realtime(duration, first_timeout_s=args.first_timeout_s,
+                          on_first=lambda: None)
+    except WireLost as e:
+        stopped, code = str(e), 1
+    except RuntimeError as e:  # SensorFaultStop, a diverged controller
+        stopped, code = f"stopped at t = {loop.context.get_time():.4f} s: {e}", 1
+    gc.enable()
+    if stopped:
+        print(f"controller: {stopped}", file=sys.stderr, flush=True)
+    recs = loop.records
+    wall = (recs[-1].publish - recs[0].publish) if len(recs) > 1 else 0.0
+    log = node_log(node, loop.context)
+    station_dir = pathlib.Path(args.station_out) if args.station_out else \
+        pathlib.Path(args.out) / f"{name}_station"
+    truth = _merge_truth(log, station_dir, 0.0 if code else args.truth_wait_s)
+    summary = summarize(node.experiment, log, wall, bool(code), stopped)
+    summary.update(scenario=name, role="controller", lcm_url=args.lcm_url,
+                   scheduler=priority, ground_truth_from=truth, **loop.wire_summary())
+    if stopped:
+        summary["wire_stop"] = stopped
+    result = RunResult(node.experiment, log, summary)
+    out = write_results(result, pathlib.Path(args.out) / f"{name}_controller")
+    w = loop.wire_summary()
+    fmt = (lambda v: "n/a" if v is None else f"{v:.0f}")
+    print(f"controller: {w['wire_ticks']} ticks, latency p50 {fmt(w['wire_latency_p50_us'])} "
+          f"p99 {fmt(w['wire_latency_p99_us'])} max {fmt(w['wire_latency_max_us'])} us, "
+          f"{w['wire_missed_deadlines']} missed deadlines; wrote {out}",
+          file=sys.stderr, flush=True)
+    return code

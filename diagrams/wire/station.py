@@ -1,0 +1,243 @@
+"""The station: the simulated world of a scenario and a simulated Panda driver per arm, on the
+robot's wire (docs/wire.md).
+
+    LcmInterfaceSystem --PANDA_COMMAND_<ARM>--> LcmSubscriberSystem per arm
+        --> SimulatedPandaDriver (+ g(q); safe state) --tau--> world (add_simulated_robot)
+    world: measured [q; v], F/T readings (and their injected faults)
+        --> StationPublisher --FT_<ARM>, PANDA_STATUS_<ARM>--> the wire, every wire tick
+
+The world is `diagrams.simulated_robot.add_simulated_robot` of the scenario with its
+sensors at the plant's own rate (controller_rate_hz = 1 / plant.time_step: the driver's
+firmware applies the newest command at every plant step, so no zero-order hold is
+inserted); the wire's rate is `wire_rate_hz` (1 kHz, the Panda's). The station logs the
+ground truth (the object's true state, the true arm state, the torques applied and the
+driver's status) at the wire rate into its own run folder: the controller never sees it
+(its summary reads the station's log after the run, diagrams/wire/controller_node.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from drake import lcmt_panda_command
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from diagrams.experiment import Experiment
+from diagrams.scenario import Scenario
+from diagrams.simulated_robot import SimulatedRobot, add_simulated_robot
+from diagrams.wire.channels import WireLayout, frozen
+from diagrams.wire.panda_driver import (MODE_SAFE, PUBLISH_OFFSET_S, STATUS_FIELDS,
+                                        SimulatedPandaDriver, StationPublisher)
+
+WIRE_RATE_HZ = 1000.0  # the Panda's
+
+
+def world_scenario(scenario: Scenario) -> Scenario:
+    """The scenario as the station's world runs it: sensors at the plant's rate."""
+    return dataclasses.replace(scenario, controller_rate_hz=1.0 / scenario.plant.time_step)
+
+
+@dataclass
+class Station:
+    """Handles to the station in a diagram: the world (``robot``), the ``driver``, the
+    ``publisher``, the command ``subscribers``, ``loggers`` (log key -> VectorLogSink),
+    ``layout``, ``wire_period_s``, and ``experiment`` (an Experiment of the world side
+    only, whose `initialize` sets the initial state)."""
+
+    scenario: Scenario
+    robot: SimulatedRobot
+    layout: WireLayout
+    driver: SimulatedPandaDriver
+    publisher: StationPublisher
+    subscribers: list
+    loggers: dict
+    wire_period_s: float
+    experiment: Experiment = None
+    diagram: object = None
+    systems: dict = field(default_factory=dict)
+
+    def initialize(self, root_context):
+        """The scenario's initial state in `root_context` (the root diagram's)."""
+        self.experiment.initialize(root_context)
+
+
+def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: float = WIRE_RATE_HZ,
+                faults=(), missed_limit: int = 5, idle_torque: str = "hold") -> Station:
+    """The station in `builder` (module docstring): its own LcmInterfaceSystem on `lcm`."""
+    sc = world_scenario(scenario)
+    period = 1.0 / wire_rate_hz
+    ratio = period / sc.plant.time_step
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ValueError(f"the wire period {period:g} s is not a whole multiple of the plant's "
+                         f"time step {sc.plant.time_step:g} s")
+    robot = add_simulated_robot(builder, sc)
+    layout = WireLayout.of(robot.joint_names, robot.world.grasp.contact_types)
+    iface = builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
+    driver = builder.AddNamedSystem("panda_driver", SimulatedPandaDriver(
+        robot.robot_plant, layout, period, missed_limit=missed_limit, idle_torque=idle_torque))
+    subscribers = []
+    for a in range(layout.num_arms):
+        sub = builder.AddNamedSystem(f"subscribe_{layout.command_channel(a)}",
+                                     LcmSubscriberSystem.Make(layout.command_channel(a),
+                                                              frozen(lcmt_panda_command), iface))
+        builder.Connect(sub.get_output_port(), driver.command_inputs[a])
+        subscribers.append(sub)
+    builder.Connect(robot.arm_state_output, driver.arm_state_input)
+    builder.Connect(driver.torque_output, robot.torque_input)
+    publisher = builder.AddNamedSystem("station_publisher", StationPublisher(
+        lcm, layout, period, faults))
+    builder.Connect(robot.arm_state_output, publisher.arm_state_input)
+    builder.Connect(robot.hand_wrench_output, publisher.hand_wrench_input)
+    fresh = robot.hand_wrench_fresh_output
+    if fresh is None:
+        fresh = builder.AddNamedSystem("hand_wrench_fresh", ConstantVectorSource(
+            np.ones(layout.num_arms))).get_output_port()
+    builder.Connect(fresh, publisher.fresh_input)
+    builder.Connect(driver.torque_output, publisher.applied_input)
+    builder.Connect(driver.commanded_output, publisher.commanded_input)
+    builder.Connect(driver.status_output, publisher.driver_status_input)
+    world = robot.world
+    ports = {"arm_state": world.robot_state_output,
+             "object_state_true": world.plant.get_state_output_port(world.object_instance),
+             "joint_torque_applied": driver.torque_output,
+             "joint_torque_commanded_wire": driver.commanded_output,
+             "driver_status": driver.status_output,
+             "hand_wrench_sensed": robot.hand_wrench_output}
+    monitor = robot.systems.get("contact_monitor")
+    if monitor is not None:
+        ports["object_contact_wrench_true"] = monitor.object_wrench_output
+        ports["robot_contact_force_true"] = monitor.robot_force_output
+    loggers = {}
+    for name, port in ports.items():
+        loggers[name] = LogVectorOutput(port, builder, period)
+        loggers[name].set_name(f"log_{name}")
+    systems = dict(robot.systems, panda_driver=driver, station_publisher=publisher,
+                   lcm_interface=iface)
+    # The world side as an Experiment, for its initial state (Experiment.initialize); its
+    # warm-up evaluates the driver's torque.
+    exp = Experiment(world=world, controller_plant=robot.robot_plant, controller=None,
+                     controller_config=None, systems=systems,
+                     ports={"joint_torque_commanded": driver.torque_output}, loggers={},
+                     scenario=sc, q0=None, q_target=None, joint_names=robot.joint_names,
+                     robot=robot)
+    return Station(scenario=sc, robot=robot, layout=layout, driver=driver,
+                   publisher=publisher, subscribers=subscribers, loggers=loggers,
+                   wire_period_s=period, experiment=exp, systems=systems)
+
+
+def build_station(scenario: Scenario, lcm, **kwargs) -> Station:
+    builder = DiagramBuilder()
+    station = add_station(builder, scenario, lcm, **kwargs)
+    station.diagram = builder.Build()
+    station.diagram.set_name("station")
+    return station
+
+
+class StationLoop:
+    """Advances a built station tick by tick: `advance(k)` runs to t_k + PUBLISH_OFFSET_S:
+    it latches the command that arrived for the previous tick (applied from the plant step
+    at t_{k-1} + h on), takes the plant's steps to and from t_k, and publishes the messages
+    of t_k (the state after the plant's step from t_k, as the in-process controller samples
+    it). The controller's command for them is latched by the next `advance`."""
+
+    def __init__(self, station: Station):
+        from pydrake.systems.analysis import Simulator
+
+        self.station = station
+        self.simulator = Simulator(station.diagram)
+        self.context = self.simulator.get_mutable_context()
+        station.initialize(self.context)
+        self.period = station.wire_period_s
+        self.k = -1
+
+    def advance(self, k: int):
+        if k == 0:
+            self.simulator.Initialize()
+        self.simulator.AdvanceTo(k * self.period + PUBLISH_OFFSET_S)
+        self.k = k
+
+    def log(self) -> dict:
+        return station_log(self.station, self.context)
+
+
+def station_log(station: Station, context) -> dict:
+    """The station's logs (key -> (samples, size)) and "t"."""
+    out, t = {}, None
+    for name, logger in station.loggers.items():
+        log = logger.FindLog(context)
+        if t is None:
+            t = log.sample_times().copy()
+        n = min(len(t), log.data().shape[1])
+        out[name] = log.data().T[:n].copy()
+        t = t[:n]
+    for name in out:
+        out[name] = out[name][:len(t)]
+    out["t"] = t
+    return out
+
+
+def station_summary(station: Station, log: dict, wall_s: float, extra: dict) -> dict:
+    """summary.json of the station: the wire's counts, the driver's modes and when the
+    safe state began, the object's height over the run and after the safe state."""
+    t = log["t"]
+    L = station.layout
+    status = log["driver_status"].reshape(len(t), L.num_arms, len(STATUS_FIELDS))
+    z = log["object_state_true"][:, 6]
+    out = {"role": "station", "scenario": "", "arms": list(L.arms),
+           "channels": [list(c) for c in L.channels()],
+           "wire_rate_hz": 1.0 / station.wire_period_s,
+           "plant_time_step_s": station.scenario.plant.time_step,
+           "sim_time_s": float(t[-1]) if len(t) else 0.0, "wall_time_s": wall_s,
+           "realtime_factor": float(t[-1]) / wall_s if len(t) and wall_s > 0 else None,
+           "messages": dict(station.publisher.counts),
+           "driver_refused_commands": {arm: int(status[-1, a, 2]) if len(t) else 0
+                                       for a, arm in enumerate(L.arms)},
+           "object_height_initial_m": float(z[0]) if len(t) else None,
+           "object_height_final_m": float(z[-1]) if len(t) else None}
+    safe = {}
+    for a, arm in enumerate(L.arms):
+        idx = np.nonzero(status[:, a, 0] == MODE_SAFE)[0]
+        if len(idx):
+            k = int(idx[0])
+            t_safe = float(t[k])
+            after = (t >= t_safe) & (t <= t_safe + 2.0)
+            safe[arm] = {"safe_state_from_s": t_safe,
+                         "object_height_change_2s_after_m": float(
+                             np.max(np.abs(z[after] - z[k]))),
+                         "object_height_window_s": float(t[after][-1] - t_safe)}
+    out["driver_safe_state"] = safe
+    out.update(extra)
+    return json.loads(json.dumps(out, default=float).replace("NaN", "null"))
+
+
+def write_station_folder(out_dir, station: Station, log: dict, summary: dict):
+    """log.npz, summary.json, diagram.dot into out_dir (atomically, as diagrams.run)."""
+    out_dir = pathlib.Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
+    try:
+        np.savez_compressed(tmp / "log.npz", **log)
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2))
+        if station.diagram is not None:
+            (tmp / "diagram.dot").write_text(station.diagram.GetGraphvizString(max_depth=1))
+        tmp.chmod(0o755)
+        if out_dir.exists():
+            old = out_dir.with_name(f".{out_dir.name}.old-{time.time_ns()}")
+            out_dir.rename(old)
+            tmp.rename(out_dir)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir

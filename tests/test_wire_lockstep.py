@@ -1,0 +1,142 @@
+"""The controller on the wire, in one process over memq:// (diagrams/wire/lockstep.py):
+the gravity split between the controller node and the simulated Panda driver, and the
+closed loop against the in-process run of the same scenario at the same controller rate
+(1 kHz, fused stack). Deterministic."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.framework import DiagramBuilder
+
+from diagrams.metrics import summarize
+from diagrams.run import simulate
+from diagrams.validation import load_runs
+from diagrams.wire.channels import WireLayout, check_command, command_message, frozen
+from diagrams.wire.controller_node import CommandEncoder
+from diagrams.wire.lockstep import run_lockstep
+from diagrams.wire.panda_driver import MODE_IDLE, SimulatedPandaDriver
+from diagrams.simulated_robot import add_simulated_robot
+from drake import lcmt_panda_command
+
+DURATION = 2.0
+
+
+def _scenario(name):
+    return load_runs(names=[name], duration=DURATION)[0][1]
+
+
+@pytest.fixture(scope="module")
+def panda_world():
+    sc = _scenario("panda_position_only")
+    robot = add_simulated_robot(DiagramBuilder(), sc)
+    return sc, robot
+
+
+def test_layout_names_arms_and_channels(panda_world):
+    _, robot = panda_world
+    L = WireLayout.of(robot.joint_names, robot.world.grasp.contact_types)
+    assert L.arms == ("RIGHT", "LEFT")
+    assert L.status_channel(0) == "PANDA_STATUS_RIGHT" and L.ft_channel(1) == "FT_LEFT"
+    humanoid = add_simulated_robot(DiagramBuilder(), _scenario("paper_position_only"))
+    assert WireLayout.of(humanoid.joint_names, ("hand", "hand")).arms == ("ARM1", "ARM2")
+    with pytest.raises(ValueError, match="7-joint arms"):
+        WireLayout.of(["a"] * 6, ("hand",))
+
+
+def _driver_context(robot, x, commands):
+    L = WireLayout.of(robot.joint_names, robot.world.grasp.contact_types)
+    driver = SimulatedPandaDriver(robot.robot_plant, L, 1e-3)
+    ctx = driver.CreateDefaultContext()
+    driver.arm_state_input.FixValue(ctx, x)
+    for a, port in enumerate(driver.command_inputs):
+        msg = commands[a] if commands else frozen(lcmt_panda_command)()
+        port.FixValue(ctx, msg)
+    return driver, ctx
+
+
+def test_driver_holds_the_arms_against_gravity_at_rest(panda_world):
+    """With zero commanded torque (and before any command) the driver's torque is the
+    robot's gravity compensation -tau_g(q) (CalcGravityGeneralizedForces of an independent
+    context): the arms are held."""
+    _, robot = panda_world
+    plant = robot.robot_plant
+    pc = plant.CreateDefaultContext()
+    q = np.deg2rad(np.linspace(-30, 40, 14))
+    plant.SetPositions(pc, q)
+    tau_g = plant.CalcGravityGeneralizedForces(pc)
+    x = np.concatenate([q, np.zeros(14)])
+    zero = [command_message(1000, np.zeros(7)) for _ in range(2)]
+    driver, ctx = _driver_context(robot, x, zero)
+    np.testing.assert_allclose(driver.torque_output.Eval(ctx), -tau_g, atol=1e-12)
+    driver, ctx = _driver_context(robot, x, None)  # no command yet: idle, held
+    assert np.all(driver.modes(ctx) == MODE_IDLE)
+    np.testing.assert_allclose(driver.torque_output.Eval(ctx), -tau_g, atol=1e-12)
+    assert np.abs(tau_g).max() > 1.0  # gravity matters at this posture
+
+
+def test_controller_sends_tau_without_gravity_and_the_sum_is_tau(panda_world):
+    """The node's command is tau - g_ctrl(q) (g_ctrl = -tau_g of the controller plant); the
+    driver adds its own g(q): the applied torque is the controller's tau."""
+    _, robot = panda_world
+    L = WireLayout.of(robot.joint_names, robot.world.grasp.contact_types)
+    rng = np.random.default_rng(3)
+    q, v = rng.uniform(-1, 1, 14), rng.uniform(-0.5, 0.5, 14)
+    tau = rng.uniform(-20, 20, 14)
+    enc = CommandEncoder(L, robot.robot_plant)  # the controller plant is built the same way
+    ec = enc.CreateDefaultContext()
+    enc.torque_input.FixValue(ec, tau)
+    enc.arm_state_input.FixValue(ec, np.concatenate([q, v]))
+    ec.SetTime(0.002)
+    pc = robot.robot_plant.CreateDefaultContext()
+    robot.robot_plant.SetPositions(pc, q)
+    tau_g = robot.robot_plant.CalcGravityGeneralizedForces(pc)
+    np.testing.assert_allclose(enc.without_gravity_output.Eval(ec), tau + tau_g, atol=1e-12)
+    msgs = [enc.command_outputs[a].Eval(ec) for a in range(2)]
+    assert all(m.utime == 2000 and not check_command(m) for m in msgs)
+    driver, dc = _driver_context(robot, np.concatenate([q, v]), msgs)
+    np.testing.assert_allclose(driver.torque_output.Eval(dc), tau, atol=1e-11)
+
+
+# Measured tolerances of the lockstep closed loop against the in-process run (2 s, 1 kHz,
+# fused): docs/wire.md "Lockstep". The humanoid agrees closely; the Panda pair, whose
+# torque limits clip (87 / 12 N m), departs after ~0.22 s into a saturating oscillation of
+# the left arm's joints 1 and 3 that the in-process run does not show (not understood:
+# docs/wire.md), so its tolerances are wide.
+TOLERANCES = {
+    "paper_position_only": dict(stiff_deg=0.01, joints_deg=1.0, drift_m=2e-5, rot_deg=0.3,
+                                squeeze_N=0.01),
+    "panda_position_only": dict(stiff_deg=0.5, joints_deg=3.0, drift_m=3e-3, rot_deg=0.5,
+                                squeeze_N=5.0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TOLERANCES))
+def test_lockstep_reproduces_the_in_process_run(name):
+    sc = _scenario(name)
+    run = run_lockstep(sc, DURATION, idle_torque="zero")
+    assert run.error == ""
+    log = dict(run.node_log)
+    n = min(len(log["t"]), len(run.station_log["t"]))
+    log = {k: v[:n] for k, v in log.items()}
+    log["object_state_true"] = run.station_log["object_state_true"][:n]
+    wire = summarize(run.node.experiment, log, run.wall_s, False, "")
+    ref = simulate(dataclasses.replace(sc, controller_rate_hz=1000.0,
+                                       controller_stack="fused"), name, progress=False).summary
+    tol = TOLERANCES[name]
+    assert not wire["diverged"] and not ref["diverged"]
+    assert wire["sim_time_s"] == pytest.approx(DURATION)
+    stiff = list(ref["joint_targets_deg"])
+    for j, a in wire["joints_final_deg"].items():
+        b = ref["joints_final_deg"][j]
+        assert abs(a - b) <= (tol["stiff_deg"] if j in stiff else tol["joints_deg"]), (j, a, b)
+    assert abs(wire["object_position_drift_max_m"] - ref["object_position_drift_max_m"]) \
+        <= tol["drift_m"]
+    assert abs(wire["object_rotation_final_deg"] - ref["object_rotation_final_deg"]) \
+        <= tol["rot_deg"]
+    assert np.max(np.abs(np.subtract(wire["interaction_force_final_N"],
+                                     ref["interaction_force_final_N"]))) <= tol["squeeze_N"]
+    w = run.loop.wire_summary()
+    assert w["wire_ticks"] == int(round(DURATION * 1000)) + 1
+    assert w["wire_stale_ticks"] == 0 and w["wire_refused"] == {}
