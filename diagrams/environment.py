@@ -19,8 +19,7 @@ stays at 10.000 N under hydroelastic contact; in `slide` point contact gives 7.9
 and a friction force of 7.3 N (mu N = 5 N), hydroelastic 10.000 N and 5.00 N.
 """
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import (
@@ -35,6 +34,20 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
+from diagrams.schema_fields import (
+    BODY_SIZE_M,
+    DISSIPATION_MAX_S_PER_M,
+    HYDROELASTIC_MODULUS_MAX_PA,
+    Choices,
+    Free,
+    Nested,
+    Range,
+    ScenarioError,
+    Shape,
+    check_fields,
+    spec,
+)
+
 # Drake's contact models (MultibodyPlantConfig.contact_model) that an environment may use.
 CONTACT_MODELS = ("hydroelastic_with_fallback", "point", "hydroelastic")
 COMPLIANCE = ("compliant", "rigid")
@@ -48,15 +61,31 @@ class EnvironmentBody:
     Crossley dissipation of the contact. Under `point` contact the hydroelastic properties
     are not used; the point stiffness is Drake's (from plant.penetration_allowance)."""
 
-    name: str = "table"
-    size_m: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.05])
-    position_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    friction: float = 0.5
-    compliance: str = "compliant"
-    hydroelastic_modulus_Pa: float = 1.0e7
-    dissipation_s_per_m: float = 5.0
-    color_rgba: list[float] = field(default_factory=lambda: [0.55, 0.45, 0.35, 1.0])
+    name: str = spec(default="table", unit="-", bound=Free("a name"),
+                     doc="the body's name (not used twice)")
+    size_m: list[float] = spec(default_factory=lambda: [1.0, 1.0, 0.05], unit="m",
+                               bound=Shape(3, Range(*BODY_SIZE_M)),
+                               doc="the box's sides along its x, y, z")
+    position_m: list[float] = spec(default_factory=lambda: [0.0, 0.0, 0.0], unit="m",
+                                   bound=Shape(3), doc="the box centre's position in the world")
+    rpy_deg: list[float] = spec(default_factory=lambda: [0.0, 0.0, 0.0], unit="deg",
+                                bound=Shape(3),
+                                doc="the box's orientation in the world (xyz Euler angles)")
+    friction: float = spec(default=0.5, unit="1", bound=Range(0.0),
+                           doc="Coulomb friction coefficient (static = dynamic)")
+    compliance: str = spec(default="compliant", unit="-", bound=Choices(COMPLIANCE),
+                           doc="'compliant' (compliant-hydroelastic, of modulus "
+                               "hydroelastic_modulus_Pa) or 'rigid' (rigid-hydroelastic)")
+    hydroelastic_modulus_Pa: float = spec(
+        default=1.0e7, unit="Pa",
+        bound=Range(0.0, HYDROELASTIC_MODULUS_MAX_PA, lo_open=True),
+        doc="the hydroelastic modulus of a compliant box")
+    dissipation_s_per_m: float = spec(
+        default=5.0, unit="s/m", bound=Range(0.0, DISSIPATION_MAX_S_PER_M),
+        doc="Hunt-Crossley dissipation of the contact")
+    color_rgba: list[float] = spec(default_factory=lambda: [0.55, 0.45, 0.35, 1.0],
+                                   unit="1", bound=Shape(4, Range(0.0, 1.0)),
+                                   doc="the visual's colour (red, green, blue, alpha)")
 
 
 @dataclass
@@ -65,70 +94,45 @@ class Environment:
     Drake's contact model (set on the plant when there are bodies), and the direction
     called normal."""
 
-    contact_model: str = "hydroelastic_with_fallback"
-    bodies: list[EnvironmentBody] = field(default_factory=list)
+    contact_model: str = spec(
+        default="hydroelastic_with_fallback", unit="-", bound=Choices(CONTACT_MODELS),
+        doc="Drake's contact model, set on the plant when there are bodies")
+    bodies: list[EnvironmentBody] = spec(
+        default_factory=list, unit="-", bound=Nested(),
+        doc="boxes welded to the world ([]: none, the object touches nothing)")
     # The world direction the figures and summary.json call "normal" (the table's up).
-    normal: list[float] = field(default_factory=lambda: [0.0, 0.0, 1.0])
+    normal: list[float] = spec(
+        default_factory=lambda: [0.0, 0.0, 1.0], unit="1", bound=Shape(3),
+        doc="the world direction the figures and summary.json call normal (non-zero; the "
+            "table's up)")
 
 
-class EnvironmentError(ValueError):
-    """An environment entry that cannot be built, naming the field and the value."""
+class EnvironmentConfigError(ScenarioError):
+    """An environment entry that cannot be built: a ScenarioError whose `field` is the
+    path below `environment` (path: environment.<field>)."""
 
     def __init__(self, field: str, value, expected: str):
-        self.field, self.value, self.expected = field, value, expected
-        super().__init__(f"environment.{field} = {value!r}: {expected}")
+        self.field, self.expected = field, expected
+        super().__init__(f"environment.{field} = {value!r}: expected {expected}",
+                         path=f"environment.{field}", value=value, allowed=expected)
+
+    @classmethod
+    def of_field(cls, path, value, allowed, scenario=None):
+        return cls(path.removeprefix("environment."), value, allowed)
 
 
 def check_environment(env: Environment):
-    """Raises EnvironmentError for a bad entry: unknown contact model or compliance, a size
-    that is not three positive numbers, friction < 0, non-finite poses, a non-positive
-    modulus, negative dissipation, duplicate names."""
-    if env.contact_model not in CONTACT_MODELS:
-        raise EnvironmentError("contact_model", env.contact_model,
-                               f"one of {list(CONTACT_MODELS)}")
-    normal = _vector("normal", env.normal, 3)
-    if np.linalg.norm(normal) == 0:
-        raise EnvironmentError("normal", env.normal, "a non-zero direction")
+    """Raises EnvironmentConfigError for a bad entry: a field outside its declared bound
+    (an unknown contact model or compliance, sizes, friction, modulus, dissipation, colour,
+    non-finite poses), a zero normal, a name used twice."""
+    check_fields(env, "environment", error=EnvironmentConfigError)
+    if np.linalg.norm(np.asarray(env.normal, float)) == 0:
+        raise EnvironmentConfigError("normal", env.normal, "a non-zero direction")
     names = set()
     for i, b in enumerate(env.bodies):
-        where = f"bodies[{i}]"
         if not b.name or b.name in names:
-            raise EnvironmentError(f"{where}.name", b.name, "a name not used twice")
+            raise EnvironmentConfigError(f"bodies[{i}].name", b.name, "a name not used twice")
         names.add(b.name)
-        size = _vector(f"{where}.size_m", b.size_m, 3)
-        if np.any(size <= 0):
-            raise EnvironmentError(f"{where}.size_m", b.size_m, "three sizes > 0")
-        _vector(f"{where}.position_m", b.position_m, 3)
-        _vector(f"{where}.rpy_deg", b.rpy_deg, 3)
-        color = _vector(f"{where}.color_rgba", b.color_rgba, 4)
-        if np.any(color < 0) or np.any(color > 1):
-            raise EnvironmentError(f"{where}.color_rgba", b.color_rgba,
-                                   "four numbers in [0, 1]")
-        if not _number(b.friction) or b.friction < 0:
-            raise EnvironmentError(f"{where}.friction", b.friction, "a number >= 0")
-        if b.compliance not in COMPLIANCE:
-            raise EnvironmentError(f"{where}.compliance", b.compliance,
-                                   f"one of {list(COMPLIANCE)}")
-        if not _number(b.hydroelastic_modulus_Pa) or b.hydroelastic_modulus_Pa <= 0:
-            raise EnvironmentError(f"{where}.hydroelastic_modulus_Pa",
-                                   b.hydroelastic_modulus_Pa, "a number > 0")
-        if not _number(b.dissipation_s_per_m) or b.dissipation_s_per_m < 0:
-            raise EnvironmentError(f"{where}.dissipation_s_per_m", b.dissipation_s_per_m,
-                                   "a number >= 0")
-
-
-def _number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _vector(where, value, n):
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise EnvironmentError(where, value, f"{n} numbers") from None
-    if a.shape != (n,) or not np.all(np.isfinite(a)):
-        raise EnvironmentError(where, value, f"{n} finite numbers")
-    return a
 
 
 def contact_properties(friction: float, compliance: str, modulus_Pa: float,

@@ -2,8 +2,10 @@
 
 The controller's choices a scenario makes by name are listed here as `typing.Literal` types
 and the tuples of their values (the grasp and task names are the library's own,
-`systems.closed_chain.GRASP_TYPES` and `TASK_TYPES`, checked with the grasp geometry); `diagrams/validation.py` checks a scenario against `STRING_OPTIONS` in one
-loop, and the code that dispatches on a choice compares against these names only.
+`systems.closed_chain.GRASP_TYPES` and `TASK_TYPES`, checked with the grasp geometry). Each
+scenario field that takes one declares these values as its bound (`Choices`, in
+diagrams/scenario.py), which the validation checks and the field reference prints; the code
+that dispatches on a choice compares against these names only.
 
 =================== ==================================== ==========================================
 field               values                               what it picks
@@ -24,6 +26,7 @@ field               values                               what it picks
 from dataclasses import dataclass
 from typing import Literal, get_args
 
+from diagrams.schema_fields import describe_choices  # noqa: F401 (the messages' wording)
 from systems import closed_chain_impedance_controller as _controller
 from systems import multibody as _multibody
 from systems import sensor_faults as _sensor_faults
@@ -59,7 +62,7 @@ for _ours, _theirs, _what in ((ANNIHILATORS, _annihilator.METHODS, "annihilator"
         raise ImportError(f"diagrams/options.py lists {_what} values {_ours}, the systems "
                           f"take {_theirs}")
 
-# Scenario field -> its allowed values: the one table validation.py checks.
+# Scenario field -> its allowed values (the fields' Choices bounds in diagrams/scenario.py).
 STRING_OPTIONS: dict[str, tuple[str, ...]] = {
     "controller_stack": CONTROLLER_STACKS,
     "annihilator": ANNIHILATORS,
@@ -69,15 +72,6 @@ STRING_OPTIONS: dict[str, tuple[str, ...]] = {
     "torque_limit_mode": TORQUE_LIMIT_MODES,
     "on_sensor_fault": SENSOR_FAULT_ACTIONS,
 }
-
-
-def describe_choices(values) -> str:
-    """'a' or 'b' for two values, one of ['a', 'b', 'c'] for more (the wording of the
-    validation messages)."""
-    values = list(values)
-    if len(values) == 2:
-        return f"{values[0]!r} or {values[1]!r}"
-    return f"one of {values}"
 
 
 # What needs what: every combination of options that cannot work by construction, in one

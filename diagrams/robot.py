@@ -30,7 +30,7 @@ defaults of the scenario field `grasp`.
 import contextlib
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
@@ -39,17 +39,31 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame
 
+from diagrams.model_files import VISUAL_MESH_OPTIONS
+from diagrams.schema_fields import (
+    Choices,
+    Free,
+    JointMap,
+    Nested,
+    ScenarioError,
+    Shape,
+    spec,
+)
 from systems.closed_chain import CONTACT_SIZE
 
 SCOPE = "::"
 
 
-class RobotDescriptionError(ValueError):
-    """A robot description that cannot be built, with the field and the reason."""
+class RobotDescriptionError(ScenarioError):
+    """A robot description that cannot be built, with the field (below `robot`), the value
+    and what is expected: a ScenarioError (the one error class of a refused scenario)
+    whose path is robot.<field>."""
 
     def __init__(self, field: str, value, expected: str):
-        self.field, self.value, self.expected = field, value, expected
-        super().__init__(f"robot.{field} = {value!r}: {expected}")
+        self.field, self.expected = field, expected
+        super().__init__(f"robot.{field} = {value!r}: {expected}", path=f"robot.{field}",
+                         value=value, allowed=expected)
+
 
 
 @dataclass
@@ -61,11 +75,20 @@ class ModelFile:
     name ("" keeps the file's). base_frame: the model's frame welded to the world at
     (base_position_m, base_rpy_deg) ("": the file welds the model itself)."""
 
-    file: str = ""
-    name: str = ""
-    base_frame: str = ""
-    base_position_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    base_rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    file: str = spec(default="", unit="-", bound=Free("a model file: a path or a URI"),
+                     doc="the model file (URDF, SDFormat or MJCF): relative to models/, "
+                         "absolute, or package://<package>/<path>")
+    name: str = spec(default="", unit="-", bound=Free("a model name"),
+                     doc="the model instance name (\"\": the file's), unique among the models")
+    base_frame: str = spec(default="", unit="-", bound=Free("a frame name of the model"),
+                           doc="the model's frame welded to the world (\"\": the file welds "
+                               "the model itself)")
+    base_position_m: list[float] = spec(
+        default_factory=lambda: [0.0, 0.0, 0.0], unit="m", bound=Shape(3),
+        doc="where base_frame is welded: its position in the world")
+    base_rpy_deg: list[float] = spec(
+        default_factory=lambda: [0.0, 0.0, 0.0], unit="deg", bound=Shape(3),
+        doc="base_frame's orientation in the world (xyz Euler angles)")
 
 
 @dataclass
@@ -76,11 +99,20 @@ class ContactPoint:
     the contact frame is joined to by the bushing (the two coincide when the grasp is
     at rest)."""
 
-    frame: str = ""
-    offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    type: str = "hand"
-    object_frame: str = ""
+    frame: str = spec(default="", unit="-", bound=Free("a frame or body name of the robot"),
+                      doc="the robot frame or body the contact is on (scoped model::name "
+                          "with several models)")
+    offset_m: list[float] = spec(default_factory=lambda: [0.0, 0.0, 0.0], unit="m",
+                                 bound=Shape(3),
+                                 doc="the contact frame's position in `frame`")
+    rpy_deg: list[float] = spec(default_factory=lambda: [0.0, 0.0, 0.0], unit="deg",
+                                bound=Shape(3),
+                                doc="the contact frame's orientation in `frame` (xyz Euler)")
+    type: str = spec(default="hand", unit="-", bound=Choices(tuple(sorted(CONTACT_SIZE))),
+                     doc="'hand' (a 6-D wrench) or 'finger' (a point contact, force only)")
+    object_frame: str = spec(default="", unit="-", bound=Free("a frame name of the object"),
+                             doc="the object model's frame the contact frame is joined to "
+                                 "by the bushing")
 
 
 @dataclass
@@ -88,8 +120,11 @@ class ObjectModel:
     """The held object: a model file with one free body `body`, which carries the
     contacts' object frames."""
 
-    file: str = "object_bar.sdf"
-    body: str = "object"
+    file: str = spec(default="object_bar.sdf", unit="-",
+                     bound=Free("a model file: a path or a URI"),
+                     doc="the object's model file (as robot.models[i].file)")
+    body: str = spec(default="object", unit="-", bound=Free("a body name of the object"),
+                     doc="the object's free body, which carries the contacts' object frames")
 
 
 @dataclass
@@ -100,17 +135,32 @@ class RobotDescription:
     visual_meshes: how meshes Drake cannot load are shown (diagrams/model_files.py):
     "decimated", "full" or "collision"."""
 
-    name: str = ""
-    models: list[ModelFile] = field(default_factory=list)
-    driven_joints: list[str] = field(default_factory=list)
-    locked_joints: dict[str, float] = field(default_factory=dict)
-    contacts: list[ContactPoint] = field(default_factory=list)
-    object: ObjectModel = field(default_factory=ObjectModel)
-    visual_meshes: str = "decimated"
+    name: str = spec(default="", unit="-", bound=Free("a text"),
+                     doc="the name summary.json reports as `grasp`")
+    models: list[ModelFile] = spec(default_factory=list, unit="-", bound=Nested(),
+                                   doc="the model files of the robot (at least one)")
+    driven_joints: list[str] = spec(
+        default_factory=list, unit="-", bound=Free("joint names", many=True),
+        doc="the joints the controller drives, by name ([]: every joint with degrees of "
+            "freedom); the others are locked (welded)")
+    locked_joints: dict[str, float] = spec(
+        default_factory=dict, unit="deg", bound=JointMap(),
+        doc="the positions of the locked joints by name (default 0; m for a prismatic joint)")
+    contacts: list[ContactPoint] = spec(default_factory=list, unit="-", bound=Nested(),
+                                        doc="the contacts with the object (two or more)")
+    object: ObjectModel = spec(default_factory=ObjectModel, unit="-", bound=Nested(),
+                               doc="the held object")
+    visual_meshes: str = spec(
+        default="decimated", unit="-", bound=Choices(VISUAL_MESH_OPTIONS),
+        doc="how meshes Drake cannot load are shown (diagrams/model_files.py)")
     # Constraints the model files declare (a URDF <mimic> becomes a coupler constraint):
     # the controller models none, so "refuse" (the default) refuses such a model and
     # "remove" drops them; use it only when the joints they couple are locked.
-    constraints: str = "refuse"
+    constraints: str = spec(
+        default="refuse", unit="-", bound=Choices(("refuse", "remove")),
+        doc="the model files' constraints (a URDF <mimic>), which the controller does not "
+            "model: 'refuse' such a model, or 'remove' them (when the joints they couple "
+            "are locked)")
 
     @property
     def contact_types(self) -> tuple:

@@ -2,8 +2,9 @@
 
 Loaded from YAML with Drake's ``yaml_load_typed``; unknown keys fail loudly; maps (joint
 dictionaries) replace the defaults instead of merging with them. The defaults are the
-paper's experiment (Table II, Section VII). Every field is documented in the README
-("Scenario fields").
+paper's experiment (Table II, Section VII). Every field is declared once, beside it
+(`spec` of diagrams/schema_fields.py: meaning, unit, default, bound); the validation checks
+those bounds and docs/reference/scenario-fields.md is generated from them.
 """
 
 
@@ -11,7 +12,7 @@ import copy
 import importlib.resources
 import math
 import pathlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -19,11 +20,50 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from diagrams.environment import Environment
+from diagrams.options import (
+    ANNIHILATORS,
+    BUSHING_MODELS,
+    CONTROLLER_STACKS,
+    KINEMATICS_BACKENDS,
+    PROJECTORS,
+    SENSOR_FAULT_ACTIONS,
+    TORQUE_LIMIT_MODES,
+)
 from diagrams.plant import BushingParams, InitialState
-from diagrams.robot import RobotDescription, shipped_description
+from diagrams.robot import SHIPPED, RobotDescription, shipped_description
+from diagrams.schema_fields import (
+    CONTROLLER_RATE_HZ,
+    DURATION_MAX_S,
+    FORCE_DAMPING_MAX,
+    FORCE_GAIN_MAX,
+    FORCE_STIFFNESS_MAX,
+    MASS_MAX_KG,
+    MOMENT_MIN_S,
+    PENETRATION_ALLOWANCE_MAX_M,
+    PRIMARY_DAMPING_MAX,
+    STICTION_TOLERANCE_MAX_M_PER_S,
+    TIME_STEP_S,
+    TORQUE_DAMPING_MAX,
+    TORQUE_STIFFNESS_MAX,
+    Choices,
+    DrakeConfig,
+    FieldSpec,
+    Flag,
+    Free,
+    JointMap,
+    Nested,
+    OrNull,
+    Range,
+    Rows,
+    Shape,
+    SymMatrix,
+    spec,
+)
 from systems.hand_wrench_sensor import SensorNoise
 from systems.sensor_faults import SensorFault
 from systems.interaction_force_pi import InternalWrenchGains
+from systems.closed_chain import TASK_TYPES
+from systems.external_wrench_source import FRAMES
 
 # The shipped scenario files: the package `scenarios` (package data of an installed copy, the
 # folder scenarios/ of a checkout), found through the import system.
@@ -42,23 +82,64 @@ def _diag(values):
             for i in range(len(values))]
 
 
+def _positive(hi=None, allow_zero=False, finite=True):
+    """A number > 0 (>= 0 with allow_zero), at most hi."""
+    return Range(0.0, hi, lo_open=not allow_zero, finite=finite)
+
+
+# A time of a step (a joint target, an object reference step or its ramp): 0, or a knot of
+# a trajectory Drake can make (schema_fields.MOMENT_MIN_S).
+MOMENT = Range(MOMENT_MIN_S, DURATION_MAX_S, or_zero=True)
+
+
 @dataclass
 class Gains:
     """Table II. Matrices are full 6 x 6 (row lists); joint gains are per joint name."""
 
-    M_o: list[list[float]] = field(default_factory=lambda: _diag([1.0] * 6))
-    B_o: list[list[float]] = field(default_factory=lambda: _diag([30.0] * 3 + [3.0] * 3))
-    K_o: list[list[float]] = field(default_factory=lambda: _diag([200.0] * 3 + [5.0] * 3))
-    F_star: list[float] = field(default_factory=lambda: [0.0] * 6)
-    # M_j: "M" is the joint-space inertia matrix (Table II); else a per-joint diagonal.
-    M_j: str = "M"
-    M_j_diagonal: dict[str, float] = field(default_factory=dict)
-    B_j_all: float = 20.0
-    B_j: dict[str, float] = field(default_factory=dict)
-    K_j: dict[str, float] = field(default_factory=lambda: {"q1": 600.0, "q9": 600.0})
-    k_P: float = 0.2
-    k_I: float = 0.0
-    integral_limit_N_s: float = 100.0
+    M_o: list[list[float]] = spec(
+        default_factory=lambda: _diag([1.0] * 6), unit="kg, kg m^2",
+        bound=SymMatrix(6, definite=True, hi=MASS_MAX_KG),
+        doc="object inertia M_o of the impedance (1) (rows 1-3: force, 4-6: moment), "
+            "6 x 6 symmetric positive definite (Table II: I6)")
+    B_o: list[list[float]] = spec(
+        default_factory=lambda: _diag([30.0] * 3 + [3.0] * 3), unit="N s/m, N m s/rad",
+        bound=SymMatrix(6, definite=True, hi=FORCE_DAMPING_MAX),
+        doc="object damping B_o of the impedance (1), 6 x 6 symmetric positive definite")
+    K_o: list[list[float]] = spec(
+        default_factory=lambda: _diag([200.0] * 3 + [5.0] * 3), unit="N/m, N m/rad",
+        bound=SymMatrix(6, definite=False, hi=FORCE_STIFFNESS_MAX),
+        doc="object stiffness K_o of the impedance (1), 6 x 6 symmetric positive "
+            "semi-definite (0: force control along that direction)")
+    F_star: list[float] = spec(
+        default_factory=lambda: [0.0] * 6, unit="N, N m", bound=Shape(6),
+        doc="desired external wrench F* on the object [force; moment about O] (frame N)")
+    M_j: str = spec(
+        default="M", unit="-", bound=Choices(("M", "diagonal")),
+        doc="the joint-space inertia of the secondary task: 'M' (the joint-space inertia "
+            "matrix, Table II) or 'diagonal' (gains.M_j_diagonal)")
+    M_j_diagonal: dict[str, float] = spec(
+        default_factory=dict, unit="kg m^2", bound=JointMap(_positive(MASS_MAX_KG)),
+        doc="per-joint inertia when M_j is 'diagonal' (every driven joint; empty otherwise)")
+    B_j_all: float = spec(
+        default=20.0, unit="N m s/rad", bound=_positive(TORQUE_DAMPING_MAX),
+        doc="joint damping of the secondary task on every joint")
+    B_j: dict[str, float] = spec(
+        default_factory=dict, unit="N m s/rad", bound=JointMap(_positive(TORQUE_DAMPING_MAX)),
+        doc="per-joint damping overrides of B_j_all, by joint name")
+    K_j: dict[str, float] = spec(
+        default_factory=lambda: {"q1": 600.0, "q9": 600.0}, unit="N m/rad",
+        bound=JointMap(_positive(TORQUE_STIFFNESS_MAX, allow_zero=True)),
+        doc="per-joint stiffness of the secondary task (the other joints 0: no position "
+            "reference)")
+    k_P: float = spec(
+        default=0.2, unit="(m/s^2)/N", bound=_positive(FORCE_GAIN_MAX, allow_zero=True),
+        doc="proportional gain of the interaction-force PI (15)")
+    k_I: float = spec(
+        default=0.0, unit="(m/s^3)/N", bound=_positive(FORCE_GAIN_MAX, allow_zero=True),
+        doc="integral gain of the interaction-force PI (15)")
+    integral_limit_N_s: float = spec(
+        default=100.0, unit="N s", bound=_positive(finite=False),
+        doc="clamp on the PI integral of the force error (.inf: none)")
 
 
 @dataclass
@@ -68,10 +149,17 @@ class ObjectReferenceStep:
     ramp_duration_s > 0 the reference moves to it at constant speed over that time instead
     (position linearly, orientation along the shortest rotation)."""
 
-    time_s: float = 1.0
-    position_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    rotation_offset_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    ramp_duration_s: float = 0.0
+    time_s: float = spec(default=1.0, unit="s", bound=MOMENT,
+                         doc="when the step (or the ramp) starts")
+    position_offset_m: list[float] = spec(
+        default_factory=lambda: [0.0, 0.0, 0.0], unit="m", bound=Shape(3),
+        doc="position offset of y* from the initial estimate (frame N)")
+    rotation_offset_deg: list[float] = spec(
+        default_factory=lambda: [0.0, 0.0, 0.0], unit="deg", bound=Shape(3),
+        doc="rotation offset of y* (xyz Euler angles, applied in N)")
+    ramp_duration_s: float = spec(
+        default=0.0, unit="s", bound=MOMENT,
+        doc="0: a step; else the time the reference takes to move there at constant speed")
 
 
 @dataclass
@@ -79,80 +167,177 @@ class ExternalWrench:
     """A wrench [force (N); moment (N m)] on the object, about its origin O, from start_time_s
     for duration_s (inf: stays on), expressed in frame 'world' or 'object'."""
 
-    start_time_s: float = 1.0
-    duration_s: float = math.inf
-    wrench: list[float] = field(default_factory=lambda: [10.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    frame: str = "world"
+    start_time_s: float = spec(default=1.0, unit="s", bound=_positive(allow_zero=True),
+                               doc="when the push starts")
+    duration_s: float = spec(default=math.inf, unit="s", bound=_positive(finite=False),
+                             doc="how long it lasts (.inf: stays on)")
+    wrench: list[float] = spec(
+        default_factory=lambda: [10.0, 0.0, 0.0, 0.0, 0.0, 0.0], unit="N, N m",
+        bound=Shape(6), doc="the wrench [force; moment about the object's origin O]")
+    frame: str = spec(default="world", unit="-", bound=Choices(FRAMES),
+                      doc="the frame the wrench is expressed in")
 
 
 @dataclass
 class OutputOptions:
     """What a run writes besides log.npz and summary.json, and how often it logs."""
 
-    replay: bool = True
-    figures: bool = True
-    log_period_s: float = 0.0  # 0: log every controller tick
+    replay: bool = spec(default=True, unit="-", bound=Flag(),
+                        doc="write replay.html (the Meshcat replay)")
+    figures: bool = spec(default=True, unit="-", bound=Flag(), doc="write the figures")
+    log_period_s: float = spec(
+        default=0.0, unit="s", bound=_positive(allow_zero=True),
+        doc="logger period: 0 logs every controller tick; else at least plant.time_step")
+
+
+# The plant field is Drake's MultibodyPlantConfig: Drake documents it; these are the fields
+# the project checks (Drake aborts the process, a failed C++ condition, on some of them).
+PLANT_CONFIG = DrakeConfig(
+    url="https://drake.mit.edu/doxygen_cxx/structdrake_1_1multibody_1_1_multibody_plant_"
+        "config.html",
+    checked={
+        "time_step": FieldSpec(
+            "the discrete plant's step; the controller's period is a whole multiple of it",
+            "s", Range(*TIME_STEP_S)),
+        "penetration_allowance": FieldSpec(
+            "point contact: the penetration Drake sizes the contact stiffness for", "m",
+            _positive(PENETRATION_ALLOWANCE_MAX_M)),
+        "stiction_tolerance": FieldSpec(
+            "the slip speed below which friction is regularized as stiction", "m/s",
+            _positive(STICTION_TOLERANCE_MAX_M_PER_S)),
+        "sap_near_rigid_threshold": FieldSpec(
+            "SAP's near-rigid regime threshold (0: off)", "1", _positive(allow_zero=True)),
+        "contact_model": FieldSpec(
+            "Drake's contact model (environment.contact_model sets it when there are "
+            "environment bodies)", "-",
+            Choices(("point", "hydroelastic", "hydroelastic_with_fallback"))),
+        "discrete_contact_approximation": FieldSpec(
+            "the discrete solver's contact approximation ('': Drake's default)", "-",
+            Choices(("", "tamsi", "sap", "similar", "lagged"))),
+        "contact_surface_representation": FieldSpec(
+            "hydroelastic contact surfaces as triangles or polygons", "-",
+            Choices(("triangle", "polygon"))),
+    })
 
 
 @dataclass
 class Scenario:
-    """Everything one run needs (README "Scenario fields" documents every field). The string
-    options take the values listed in `diagrams/options.py`; `diagrams/validation.py`
-    checks a loaded scenario before anything runs."""
+    """Everything one run needs (docs/reference/scenario-fields.md lists every field, from
+    the declarations below). The string options take the values listed in
+    `diagrams/options.py`; `diagrams/validation.py` checks a loaded scenario before
+    anything runs."""
 
-    description: str = "Section VII: two-hand grasp, position-only task, q1 -> 30, q9 -> -10"
-    grasp: str = "two_hands"
-    # The robot and the object (diagrams/robot.py); None: the shipped description of `grasp`.
-    robot: Optional[RobotDescription] = None
-    task: str = "position_only"
-    selection_matrix: list[list[float]] = field(default_factory=list)  # task: custom
-    annihilator: str = "explicit"
-    projector: str = "inertia_weighted"
-    primary_damping: float = 0.0
-    gains: Gains = field(default_factory=Gains)
-    joint_targets_deg: dict[str, float] = field(
-        default_factory=lambda: {"q1": 30.0, "q9": -10.0})
-    joint_target_time_s: float = 0.0
-    interaction_force_target_N: list[float] = field(default_factory=lambda: [20.0])
-    internal_wrench: InternalWrenchGains = field(default_factory=InternalWrenchGains)
-    object_reference_step: Optional[ObjectReferenceStep] = None
-    external_wrench: Optional[ExternalWrench] = None
-    initial_state: InitialState = field(default_factory=InitialState)
-    duration_s: float = 10.0
-    controller_rate_hz: float = 2000.0
-    # Bodies the object can touch, and Drake's contact model (diagrams/environment.py).
-    environment: Environment = field(default_factory=Environment)
-    plant: MultibodyPlantConfig = field(
-        default_factory=lambda: MultibodyPlantConfig(
-            time_step=5e-4))
-    bushing: BushingParams = field(default_factory=BushingParams)
-    sensor_noise: SensorNoise = field(default_factory=SensorNoise)
-    # Faults of the hands' F/T sensors and what the controller does about them
-    # (systems/sensor_faults.py): stop, hold_last (at most sensor_fault_hold_max_s), or
-    # safe_hold; a sample jumping by more than sensor_fault_jump_limit_N is a spike.
-    sensor_faults: list[SensorFault] = field(default_factory=list)
-    on_sensor_fault: str = "stop"
-    sensor_fault_hold_max_s: float = 0.05
-    sensor_fault_jump_limit_N: float = 200.0
-    object_mass_kg: Optional[float] = None  # true mass; None: the model file's (2 kg)
-    controller_object_mass_kg: Optional[float] = None  # believed mass; None: true mass
-    torque_limit_N_m: Optional[float] = None
-    # Per-joint torque limits (N m; N for a prismatic joint), beside torque_limit_N_m (the
-    # smaller one applies).
-    torque_limits_N_m: dict[str, float] = field(default_factory=dict)
-    # When the limits bind: "clip" each joint on its own, or keep the task "priority"
-    # (the secondary task scaled down first, then the primary: math/impedance.py).
-    torque_limit_mode: str = "clip"
-    output: OutputOptions = field(default_factory=OutputOptions)
-    # "modular": one system per equation (the reference); "fused": the same computations
-    # in one ControlStack system (faster; systems/control_stack.py).
-    controller_stack: str = "modular"
-    # Which implementation of the arm kinematics (J, Jdot qdot, M, c, contact poses)
-    # ArmKinematics uses: "compiled" (systems/multibody/tree_kinematics.py) or "drake" (Drake's calls).
-    kinematics: str = "compiled"
-    # Which implementation of the bushing force law HandWrenchSensor uses: "compiled"
-    # (systems/multibody/bushing_law.py) or "drake" (CalcBushingSpatialForceOnFrameA).
-    bushing_model: str = "compiled"
+    description: str = spec(
+        default="Section VII: two-hand grasp, position-only task, q1 -> 30, q9 -> -10",
+        unit="-", bound=Free("a text"), doc="one line shown when the run starts")
+    grasp: str = spec(
+        default="two_hands", unit="-", bound=Choices(tuple(SHIPPED)),
+        doc="the shipped robot description used when `robot` is null: 'two_hands' "
+            "(Section VII) or 'three_fingers'")
+    robot: Optional[RobotDescription] = spec(
+        default=None, unit="-", bound=Nested(),
+        doc="the robot and the object (diagrams/robot.py); null: the shipped description "
+            "`grasp` names")
+    task: str = spec(default="position_only", unit="-", bound=Choices(TASK_TYPES),
+                     doc="the primary task: which object directions the impedance controls")
+    selection_matrix: list[list[float]] = spec(
+        default_factory=list, unit="1", bound=Rows(6),
+        doc="the p x 6 selection matrix S for task 'custom' (rows; full row rank); empty "
+            "otherwise")
+    annihilator: str = spec(
+        default="explicit", unit="-", bound=Choices(ANNIHILATORS),
+        doc="'explicit' (Section IV's closed forms where they exist) or 'numerical' (SVD, "
+            "eqs. (7)-(9))")
+    projector: str = spec(
+        default="inertia_weighted", unit="-", bound=Choices(PROJECTORS),
+        doc="the null-space projector: 'plain' (the paper's N = I - J^+ J) or "
+            "'inertia_weighted' (dynamically consistent)")
+    primary_damping: float = spec(
+        default=0.0, unit="m, 1", bound=_positive(PRIMARY_DAMPING_MAX, allow_zero=True),
+        doc="lambda of the damped least-squares J^+ of the primary task (0: none), in the "
+            "units of J's entries (m on position rows, 1 on orientation rows)")
+    gains: Gains = spec(default_factory=Gains, unit="-", bound=Nested(),
+                        doc="the controller's gains (Table II)")
+    joint_targets_deg: dict[str, float] = spec(
+        default_factory=lambda: {"q1": 30.0, "q9": -10.0}, unit="deg", bound=JointMap(),
+        doc="q* of the joints, by name (the others keep their initial angle)")
+    joint_target_time_s: float = spec(default=0.0, unit="s", bound=MOMENT,
+                                      doc="when the joint targets step in")
+    interaction_force_target_N: list[float] = spec(
+        default_factory=lambda: [20.0], unit="N", bound=Shape(),
+        doc="f_ij*, one squeeze force per contact pair (or one for all)")
+    internal_wrench: InternalWrenchGains = spec(
+        default_factory=InternalWrenchGains, unit="-", bound=Nested(),
+        doc="the optional PI on the internal wrench other than the squeeze")
+    object_reference_step: Optional[ObjectReferenceStep] = spec(
+        default=None, unit="-", bound=Nested(),
+        doc="null, or a step (or ramp) of the object reference y*")
+    external_wrench: Optional[ExternalWrench] = spec(
+        default=None, unit="-", bound=Nested(), doc="null, or a push on the object")
+    initial_state: InitialState = spec(default_factory=InitialState, unit="-",
+                                       bound=Nested(), doc="the initial joint angles and "
+                                                           "object pose")
+    duration_s: float = spec(default=10.0, unit="s", bound=_positive(DURATION_MAX_S),
+                             doc="simulated time")
+    controller_rate_hz: float = spec(
+        default=2000.0, unit="Hz", bound=Range(*CONTROLLER_RATE_HZ),
+        doc="the controller's rate; its period must be a whole multiple of plant.time_step")
+    environment: Environment = spec(
+        default_factory=Environment, unit="-", bound=Nested(),
+        doc="bodies the object can touch, and Drake's contact model (diagrams/environment.py)")
+    plant: MultibodyPlantConfig = spec(
+        default_factory=lambda: MultibodyPlantConfig(time_step=5e-4), unit="-",
+        bound=PLANT_CONFIG, doc="Drake's MultibodyPlantConfig of the simulated plant")
+    bushing: BushingParams = spec(default_factory=BushingParams, unit="-", bound=Nested(),
+                                  doc="stiffness and damping of the grasp bushings")
+    sensor_noise: SensorNoise = spec(default_factory=SensorNoise, unit="-", bound=Nested(),
+                                     doc="errors of the F/T sensors and joint velocities")
+    sensor_faults: list[SensorFault] = spec(
+        default_factory=list, unit="-", bound=Nested(),
+        doc="faults of the hands' F/T sensors (systems/sensor_faults.py)")
+    on_sensor_fault: str = spec(
+        default="stop", unit="-", bound=Choices(SENSOR_FAULT_ACTIONS),
+        doc="what the controller does about a sensor fault: stop, hold_last (at most "
+            "sensor_fault_hold_max_s) or safe_hold")
+    sensor_fault_hold_max_s: float = spec(
+        default=0.05, unit="s", bound=_positive(),
+        doc="the longest hold_last holds the last good sample before it stops")
+    sensor_fault_jump_limit_N: float = spec(
+        default=200.0, unit="N", bound=_positive(),
+        doc="a sample jumping by more than this from the last good one is a spike (N m "
+            "on torque rows)")
+    object_mass_kg: Optional[float] = spec(
+        default=None, unit="kg", bound=OrNull(_positive(MASS_MAX_KG)),
+        doc="the true object mass (null: the model file's, 2 kg bar or 0.3 kg sphere)")
+    controller_object_mass_kg: Optional[float] = spec(
+        default=None, unit="kg", bound=OrNull(_positive(MASS_MAX_KG)),
+        doc="the mass the wrench estimator (18) believes (null: the true one)")
+    torque_limit_N_m: Optional[float] = spec(
+        default=None, unit="N m", bound=OrNull(_positive()),
+        doc="per-joint torque saturation on every joint (null: none); the summary counts "
+            "saturated ticks")
+    torque_limits_N_m: dict[str, float] = spec(
+        default_factory=dict, unit="N m", bound=JointMap(_positive()),
+        doc="per-joint torque limits by joint name (N for a prismatic joint), beside "
+            "torque_limit_N_m (the smaller one applies)")
+    torque_limit_mode: str = spec(
+        default="clip", unit="-", bound=Choices(TORQUE_LIMIT_MODES),
+        doc="when the limits bind: 'clip' each joint on its own, or keep the task "
+            "'priority' (the secondary task scaled down first, then the primary)")
+    output: OutputOptions = spec(default_factory=OutputOptions, unit="-", bound=Nested(),
+                                 doc="what a run writes, and how often it logs")
+    controller_stack: str = spec(
+        default="modular", unit="-", bound=Choices(CONTROLLER_STACKS),
+        doc="'modular': one system per equation (the reference); 'fused': the same "
+            "computations in one ControlStack system (faster; systems/control_stack.py)")
+    kinematics: str = spec(
+        default="compiled", unit="-", bound=Choices(KINEMATICS_BACKENDS),
+        doc="the arm kinematics (J, Jdot qdot, M, c, contact poses) ArmKinematics uses: "
+            "'compiled' (systems/multibody/tree_kinematics.py) or 'drake' (Drake's calls)")
+    bushing_model: str = spec(
+        default="compiled", unit="-", bound=Choices(BUSHING_MODELS),
+        doc="the bushing force law HandWrenchSensor uses: 'compiled' "
+            "(systems/multibody/bushing_law.py) or 'drake' (CalcBushingSpatialForceOnFrameA)")
 
     @property
     def controller_period_s(self) -> float:

@@ -1,23 +1,31 @@
 """Loading and checking scenarios before anything runs.
 
-Every check raises ScenarioError with one message naming the scenario, the field, the bad
-value and what was expected. `run_experiment.py` prints it and exits with status 2.
+Every check raises ScenarioError with one message naming the scenario, the field's full
+path, the bad value and what is allowed. `run_experiment.py` prints it and exits with
+status 2.
+
+Two kinds of checks. Each field's own bound is declared beside the field
+(diagrams/schema_fields.py `spec`) and checked by one walk of the loaded scenario
+(`schema_fields.violations`): ranges, shapes, definiteness, the string options. What
+needs the built robot or several fields at once is checked here: the robot description
+builds, joint names exist, the grasp geometry, the initial grasp gap, the selection matrix
+for the task, the count of force targets, the controller period against plant.time_step,
+the log period, the filter cutoff against the Nyquist rate, the sensor faults against the
+contacts, and the table of what needs what (diagrams/options.py REQUIREMENTS).
 """
 
 import dataclasses
 import difflib
-import math
 import pathlib
-import re
 import typing
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlant
 
-from diagrams.environment import EnvironmentError, check_environment
+from diagrams.environment import EnvironmentConfigError, check_environment
 from systems.sensor_faults import check_faults
-from diagrams.options import REQUIREMENTS, STRING_OPTIONS, describe_choices
+from diagrams.options import REQUIREMENTS
 from diagrams.plant import (
     controller_joint_names,
     joint_positions,
@@ -38,9 +46,9 @@ from diagrams.scenario import (
     scenario_names,
     shipped_scenario_files,
 )
+from diagrams.schema_fields import Range, ScenarioError, first_violation
 from systems.closed_chain import (
     FINGER,
-    TASK_TYPES,
     ClosedChainError,
     check_not_collinear,
     contact_types_of,
@@ -48,16 +56,6 @@ from systems.closed_chain import (
     num_constraints,
     task_selection,
 )
-from systems.external_wrench_source import FRAMES
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot run, with a message for the user: one line (the command line
-    prints it as its only line on stderr), so line breaks in a quoted error (Drake's, the
-    YAML parser's) are folded into spaces."""
-
-    def __init__(self, message):
-        super().__init__(re.sub(r"\s*\n\s*", " ", str(message)).strip())
 
 
 _JOINT_NAMES = {}
@@ -67,65 +65,8 @@ _JOINT_NAMES = {}
 # stiffness).
 CONTACT_GAP_M, CONTACT_GAP_DEG = 1e-3, 1.0
 
-# Bounds on the physical magnitudes (units as in the field names). Each comes from the
-# physics of a run, not from the shipped values (which sit far inside them); a value
-# outside is refused with the bound in the message instead of overflowing, hanging or
-# tripping a Drake assertion mid-run.
-#
-# Masses (kg; the same bound for M_o's eigenvalues, kg and kg m^2, and M_j_diagonal,
-# kg m^2): 10 t is far beyond anything a grasp holds (the shipped objects weigh 0.3 to
-# 2 kg). The weight preload already sags the default bushings by m g / k = 4.9 m at
-# 1e4 kg, and at 1e300 kg the bushing forces overflow to NaN in the first tick.
-MASS_MAX_KG = 1e4
-# Translational stiffness (N/m; bushings, K_o): 1e9 N/m is steel-on-steel contact, so a
-# stiffer bushing is a weld. Rotational (N m/rad; bushings, K_o, K_j): the same spring at
-# a 0.1 m lever arm, 1e9 x 0.1^2.
-FORCE_STIFFNESS_MAX, TORQUE_STIFFNESS_MAX = 1e9, 1e7
-# Damping (N s/m; N m s/rad for the torque terms and B_j): the critical damping
-# 2 sqrt(k m) of the stiffest bushing on the heaviest object is 2 sqrt(1e9 x 1e4) = 6e6
-# N s/m; 1e7 bounds every damping that is not a weld. Torque: the same at 0.1 m, 1e5.
-FORCE_DAMPING_MAX, TORQUE_DAMPING_MAX = 1e7, 1e5
-# The damped least-squares lambda of primary_damping: lambda^2 is added to J J^T, whose
-# entries are of the order of the reach squared (1 m^2); at lambda = 1e3 the primary task
-# is scaled down by 1e-6 already (and lambda^2 overflows for lambda > 1e154).
-PRIMARY_DAMPING_MAX = 1e3
-# Force-loop gains: k_P, k_I and the internal-wrench force gains turn a force error (N)
-# into an object acceleration ((m/s^2)/N, and per second for k_I): 1e6 commands 1 km/s^2
-# for a 1 mN error, beyond any stable loop at the fastest controller rate. The torque
-# rows of the internal wrench are scaled by the bushings' force/torque stiffness ratio
-# (1e4 / 1e2 by default), so they get 1e8.
-FORCE_GAIN_MAX, TORQUE_GAIN_MAX = 1e6, 1e8
-# Simulated time (s): the loggers keep every controller tick in memory (about 1.5 kB per
-# tick on the two arms: an hour at 2 kHz is 11 GB), so runs longer than an hour do not
-# fit; the longest shipped scenario is 60 s. The same bound holds for a reference ramp.
-DURATION_MAX_S = 3600.0
-# Plant step (s): below 1 us a 10 s run is 1e7 discrete plant steps (hours; a step of
-# 1e-300 s never ends), above 0.1 s no bushing mode (11 Hz on the default grasp) is
-# resolved. The controller's period is a whole multiple of it, so its rate is at most
-# 1 / time_step = 1e6 Hz; below 1 Hz the controller reacts slower than any grasp mode.
-TIME_STEP_S = (1e-6, 0.1)
-# The times of reference steps and ramps (s) are knots of a trajectory: between 0 and the
-# shortest plant step a time is 0 to the simulation (and 1e-300 s is a knot Drake refuses
-# as too close to the one at 0); later than the longest run, t and t + 1 s are one number
-# at 1e300 s.
-MOMENT_MIN_S = TIME_STEP_S[0]
-CONTROLLER_RATE_HZ = (1.0, 1e6)
-# Environment bodies (m): from 1 mm (the hydroelastic mesh resolution is the smallest
-# side) to 100 m, a floor. Their hydroelastic modulus (Pa) at most 1e12, stiffer than
-# diamond (1.2e12 Pa: rigid is the compliance to use); their Hunt-Crossley dissipation
-# (s/m) at most 1e4, where a 0.1 mm/s approach doubles the contact force.
-BODY_SIZE_M = (1e-3, 100.0)
-HYDROELASTIC_MODULUS_MAX_PA, DISSIPATION_MAX_S_PER_M = 1e12, 1e4
-# Drake's point-contact parameters (m and m/s): a penetration of a metre or a stiction
-# speed of 1 m/s is no contact model at all.
-PENETRATION_ALLOWANCE_MAX_M, STICTION_TOLERANCE_MAX_M_PER_S = 1.0, 1.0
-# The string options of MultibodyPlantConfig that Drake accepts (others abort the run
-# when the plant is built).
-PLANT_OPTIONS = {
-    "contact_model": ("point", "hydroelastic", "hydroelastic_with_fallback"),
-    "discrete_contact_approximation": ("", "tamsi", "sap", "similar", "lagged"),
-    "contact_surface_representation": ("triangle", "polygon"),
-}
+# The bounds on the physical magnitudes (MASS_MAX_KG, DURATION_MAX_S, ...) and the reasons
+# for them live in diagrams/schema_fields.py, beside the declarations that use them.
 
 
 def joint_names_of(robot) -> list[str]:
@@ -172,96 +113,32 @@ def initial_contact_gaps(description: RobotDescription, initial,
 
 
 class _Checker:
+    """The checks across fields, raising ScenarioError for scenario `name`."""
+
     def __init__(self, name):
         self.name = name
 
     def fail(self, field, value, expected):
-        raise ScenarioError(f"scenario {self.name!r}: {field} = {value!r}: expected {expected}")
+        raise ScenarioError.of_field(field, value, expected, scenario=self.name)
 
-    def finite(self, field, value, shape=None):
-        try:
-            a = np.asarray(value, dtype=float)
-        except (TypeError, ValueError, OverflowError):
-            self.fail(field, value, "numbers")
-        if shape is not None and a.shape != shape:
-            self.fail(field, value, f"shape {shape} (got shape {a.shape})")
-        if not np.all(np.isfinite(a)):
-            self.fail(field, value, "finite numbers")
-        return a
+    def bounds(self, obj, path="", skip=(), first=()):
+        """Every declared bound of the fields of `obj` (at `path`; the top-level fields
+        `skip` left out, those in `first` first): the first violation fails."""
+        found = first_violation(obj, path, skip, first)
+        if found is not None:
+            self.fail(*found)
 
-    @staticmethod
-    def _bound(lo, hi, unit, lo_open):
-        """' > 0 and <= 1e+04 kg': the bound as the messages state it."""
-        parts = []
-        if lo is not None:
-            parts.append(f"{'>' if lo_open else '>='} {lo:g}")
-        if hi is not None and hi != math.inf:
-            parts.append(f"<= {hi:g}")
-        text = " and ".join(parts)
-        return f" {text}{' ' + unit if unit and text else ''}" if text else ""
+    def number(self, field, value, bound: Range, unit=""):
+        """`value` within a bound that depends on other fields."""
+        message = bound.check(value, unit)
+        if message is not None:
+            self.fail(field, value, message)
 
-    def number(self, field, value, lo=None, hi=None, unit="", lo_open=False,
-               allow_inf=False):
-        """`value` is a real number in [lo, hi] ((lo, hi] with lo_open), finite unless
-        allow_inf; the message states the bound."""
-        bound = self._bound(lo, hi, unit, lo_open)
-        if (value is None or isinstance(value, bool) or not isinstance(value, (int, float))
-                or math.isnan(value) or (math.isinf(value) and not allow_inf)):
-            self.fail(field, value, f"a finite number{bound}" if not allow_inf
-                      else f"a number{bound}")
-        if ((lo is not None and (value < lo or (lo_open and value == lo)))
-                or (hi is not None and value > hi)):
-            self.fail(field, value, f"a number{bound}")
-
-    def moment(self, field, value):
-        """A time of a reference step (or a ramp's duration): 0, or within [1e-6 s, 3600 s]
-        (the trajectory's knots at t and t + 1 s must be distinct numbers)."""
-        self.number(field, value, 0.0, DURATION_MAX_S, "s")
-        if 0 < value < MOMENT_MIN_S:
-            self.fail(field, value, f"0, or a number >= {MOMENT_MIN_S:g} and <= "
-                                    f"{DURATION_MAX_S:g} s")
-
-    def positive(self, field, value, allow_zero=False, allow_inf=False, hi=None, unit=""):
-        self.number(field, value, 0.0, math.inf if allow_inf and hi is None else hi, unit,
-                    lo_open=not allow_zero, allow_inf=allow_inf)
-
-    def numbers(self, field, value, shape, lo=None, hi=None, unit="", lo_open=False,
-                what="numbers"):
-        """A finite array of `shape` with every entry in [lo, hi] ((lo, hi] with
-        lo_open)."""
-        a = self.finite(field, value, shape)
-        if ((lo is not None and np.any(a < lo if not lo_open else a <= lo))
-                or (hi is not None and np.any(a > hi))):
-            self.fail(field, value, f"{what}{self._bound(lo, hi, unit, lo_open)}")
-        return a
-
-    def matrix(self, field, value, definite, hi, unit):
-        """A symmetric 6 x 6 matrix, positive (semi-)definite, its eigenvalues <= hi."""
-        A = self.finite(field, value, (6, 6))
-        scale = np.abs(A).max()
-        if scale > 1e100:  # before any product of it overflows
-            self.fail(field, value, f"a matrix with eigenvalues <= {hi:g} {unit}")
-        if not np.allclose(A, A.T, rtol=0, atol=1e-12 * max(1.0, scale)):
-            self.fail(field, value, "a symmetric 6 x 6 matrix")
-        eig = np.linalg.eigvalsh(A)
-        if definite and eig.min() <= 0:
-            self.fail(field, value, f"a positive definite matrix (smallest eigenvalue "
-                                    f"{eig.min():g})")
-        if not definite and eig.min() < -1e-12 * max(1.0, eig.max()):
-            self.fail(field, value, f"a positive semi-definite matrix (smallest eigenvalue "
-                                    f"{eig.min():g})")
-        if eig.max() > hi:
-            self.fail(field, value, f"a matrix with eigenvalues <= {hi:g} {unit} (largest "
-                                    f"{eig.max():g})")
-
-    def joints(self, field, mapping, names, allow_zero=True, nonneg=True, hi=None, unit=""):
+    def joint_names(self, field, mapping, names):
+        """Every key of the joint map `mapping` is one of the robot's joint `names`."""
         for joint, v in mapping.items():
             if joint not in names:
                 self.fail(f"{field}.{joint}", v, f"a joint name, one of {names}")
-            if nonneg:
-                self.positive(f"{field}.{joint}", v, allow_zero=allow_zero, hi=hi, unit=unit)
-            else:
-                self.number(f"{field}.{joint}", v)
 
 
 def _object_contact_points(world) -> np.ndarray:
@@ -289,16 +166,17 @@ def check_grasp_geometry(description: RobotDescription, world=None):
 
 def _check_robot(c: _Checker, sc: Scenario):
     """The robot description builds (files, joints, frames, contacts); returns the driven
-    joint names and the description's _bare_world."""
-    if sc.robot is None and sc.grasp not in SHIPPED:
-        c.fail("grasp", sc.grasp, f"one of {sorted(SHIPPED)} (or a `robot` description)")
+    joint names and the description's _bare_world. Building it checks the description
+    first (diagrams/robot.py names the field); then its fields' declared bounds."""
     description = robot_of(sc)
     try:
         names = joint_names_of(description)
         world = _bare_world(description)  # the object side: its file, body, contact frames
         check_grasp_geometry(description, world)
     except RobotDescriptionError as e:
-        c.fail(f"robot.{e.field}", e.value, e.expected)
+        c.fail(e.path, e.value, e.allowed)
+    if sc.robot is not None:
+        c.bounds(sc.robot, "robot")
     try:
         contact_types_of(description.contact_types)  # two contacts or more, known types
     except ClosedChainError as e:
@@ -327,14 +205,6 @@ def _check_initial_grasp(c: _Checker, sc: Scenario, world):
                    f"hands on the object's contact frames (within {1e3 * CONTACT_GAP_M:g} mm "
                    f"and {CONTACT_GAP_DEG:g} deg): change initial_state.joint_positions_deg "
                    "or the object pose")
-
-
-def _check_options(c: _Checker, sc: Scenario):
-    """The string options (diagrams/options.py), all in one place."""
-    for name, allowed in STRING_OPTIONS.items():
-        value = getattr(sc, name)
-        if value not in allowed:
-            c.fail(name, value, describe_choices(allowed))
 
 
 def _tree_kinematics_models(sc: Scenario, world) -> str:
@@ -418,136 +288,74 @@ def _check_requirements(c: _Checker, sc: Scenario, world):
 
 
 def _check_task(c: _Checker, sc: Scenario):
-    if sc.task not in TASK_TYPES:
-        c.fail("task", sc.task, f"one of {list(TASK_TYPES)}")
+    """The selection matrix goes with task 'custom' (and has full row rank)."""
     if sc.task == "custom":
         if not sc.selection_matrix:
             c.fail("selection_matrix", sc.selection_matrix, "a p x 6 matrix for task 'custom'")
-        rows = sc.selection_matrix
-        if any(not isinstance(r, list) or len(r) != 6 for r in rows):
-            c.fail("selection_matrix", rows, "a p x 6 matrix (every row 6 numbers)")
         try:
-            task_selection("custom", rows)
+            task_selection("custom", sc.selection_matrix)
         except ClosedChainError as e:
-            c.fail("selection_matrix", rows, str(e))
+            c.fail("selection_matrix", sc.selection_matrix, str(e))
     elif sc.selection_matrix:
         c.fail("selection_matrix", sc.selection_matrix, "empty unless task is 'custom'")
-    c.positive("primary_damping", sc.primary_damping, allow_zero=True, hi=PRIMARY_DAMPING_MAX)
 
 
 def _check_gains(c: _Checker, sc: Scenario, names):
+    """The joint gains name the robot's joints; M_j_diagonal goes with M_j 'diagonal'."""
     g = sc.gains
-    c.matrix("gains.M_o", g.M_o, definite=True, hi=MASS_MAX_KG, unit="kg (kg m^2)")
-    c.matrix("gains.B_o", g.B_o, definite=True, hi=FORCE_DAMPING_MAX,
-             unit="N s/m (N m s/rad)")
-    c.matrix("gains.K_o", g.K_o, definite=False, hi=FORCE_STIFFNESS_MAX,
-             unit="N/m (N m/rad)")
-    c.finite("gains.F_star", g.F_star, (6,))
-    if g.M_j not in ("M", "diagonal"):
-        c.fail("gains.M_j", g.M_j, "'M' (the joint-space inertia) or 'diagonal'")
     if g.M_j == "diagonal":
-        c.joints("gains.M_j_diagonal", g.M_j_diagonal, names, allow_zero=False,
-                 hi=MASS_MAX_KG, unit="kg m^2")
+        c.joint_names("gains.M_j_diagonal", g.M_j_diagonal, names)
         missing = [n for n in names if n not in g.M_j_diagonal]
         if missing:
             c.fail("gains.M_j_diagonal", g.M_j_diagonal, f"a positive value for every joint "
                                                          f"(missing {missing})")
     elif g.M_j_diagonal:
         c.fail("gains.M_j_diagonal", g.M_j_diagonal, "empty unless gains.M_j is 'diagonal'")
-    c.positive("gains.B_j_all", g.B_j_all, hi=TORQUE_DAMPING_MAX, unit="N m s/rad")
-    c.joints("gains.B_j", g.B_j, names, allow_zero=False, hi=TORQUE_DAMPING_MAX,
-             unit="N m s/rad")
-    c.joints("gains.K_j", g.K_j, names, allow_zero=True, hi=TORQUE_STIFFNESS_MAX,
-             unit="N m/rad")
-    c.positive("gains.k_P", g.k_P, allow_zero=True, hi=FORCE_GAIN_MAX, unit="(m/s^2)/N")
-    c.positive("gains.k_I", g.k_I, allow_zero=True, hi=FORCE_GAIN_MAX, unit="(m/s^3)/N")
-    c.positive("gains.integral_limit_N_s", g.integral_limit_N_s, allow_inf=True)
+    c.joint_names("gains.B_j", g.B_j, names)
+    c.joint_names("gains.K_j", g.K_j, names)
 
 
 def _check_targets(c: _Checker, sc: Scenario, names):
-    """Joint and interaction-force targets, the internal-wrench option, reference steps,
-    pushes and the initial state."""
-    c.joints("joint_targets_deg", sc.joint_targets_deg, names, nonneg=False)
-    c.moment("joint_target_time_s", sc.joint_target_time_s)
+    """Joint targets and the initial joint angles name the robot's joints; one force
+    target per contact pair (or one for all); one other internal-wrench target per
+    internal component."""
+    c.joint_names("joint_targets_deg", sc.joint_targets_deg, names)
     types = robot_of(sc).contact_types
     n_pairs = len(contact_pairs(len(types)))
-    f_t = c.finite("interaction_force_target_N", sc.interaction_force_target_N)
-    if f_t.ndim != 1 or len(f_t) not in (1, n_pairs):
+    if len(sc.interaction_force_target_N) not in (1, n_pairs):
         c.fail("interaction_force_target_N", sc.interaction_force_target_N,
                f"one force per contact pair ({n_pairs}) or a single force for all")
     iw = sc.internal_wrench
-    for field in ("k_P_force", "k_P_torque", "k_I_force", "k_I_torque"):
-        c.positive(f"internal_wrench.{field}", getattr(iw, field), allow_zero=True,
-                   hi=FORCE_GAIN_MAX if field.endswith("force") else TORQUE_GAIN_MAX)
     n_other = max(num_constraints(types) - 6 - n_pairs, 0)
-    if iw.other_target:
-        c.finite("internal_wrench.other_target", iw.other_target, (n_other,))
-    if sc.object_reference_step is not None:
-        s = sc.object_reference_step
-        c.moment("object_reference_step.time_s", s.time_s)
-        c.finite("object_reference_step.position_offset_m", s.position_offset_m, (3,))
-        c.finite("object_reference_step.rotation_offset_deg", s.rotation_offset_deg, (3,))
-        c.moment("object_reference_step.ramp_duration_s", s.ramp_duration_s)
-    if sc.external_wrench is not None:
-        w = sc.external_wrench
-        c.positive("external_wrench.start_time_s", w.start_time_s, allow_zero=True)
-        c.positive("external_wrench.duration_s", w.duration_s, allow_inf=True)
-        c.finite("external_wrench.wrench", w.wrench, (6,))
-        if w.frame not in FRAMES:
-            c.fail("external_wrench.frame", w.frame, f"one of {list(FRAMES)}")
-    ini = sc.initial_state
-    c.joints("initial_state.joint_positions_deg", ini.joint_positions_deg, names, nonneg=False)
-    c.finite("initial_state.object_position_m", ini.object_position_m, (3,))
-    c.finite("initial_state.object_rpy_deg", ini.object_rpy_deg, (3,))
+    if iw.other_target and len(iw.other_target) != n_other:
+        c.fail("internal_wrench.other_target", iw.other_target,
+               f"shape ({n_other},) (got shape ({len(iw.other_target)},)): one target per "
+               f"other internal component, or [] for zero")
+    c.joint_names("initial_state.joint_positions_deg", sc.initial_state.joint_positions_deg,
+                  names)
 
 
 def _check_sensor_faults(c: _Checker, sc: Scenario):
+    """Each fault names one of the robot's contacts, with a value of its kind's length."""
     if not sc.sensor_faults:
         return
     try:
         check_faults(sc.sensor_faults, robot_of(sc).contact_types)
-    except ValueError as e:  # its message names the field, the value and what is expected
-        raise ScenarioError(f"scenario {c.name!r}: {e}") from None
-    c.positive("sensor_fault_hold_max_s", sc.sensor_fault_hold_max_s)
-    c.positive("sensor_fault_jump_limit_N", sc.sensor_fault_jump_limit_N)
+    except ScenarioError as e:  # it names the field, the value and what is allowed
+        c.fail(e.path, e.value, e.allowed)
 
 
 def _check_environment(c: _Checker, sc: Scenario):
+    """Its fields' bounds, body names used once, a non-zero normal (check_environment)."""
     try:
         check_environment(sc.environment)
-    except EnvironmentError as e:
-        c.fail(f"environment.{e.field}", e.value, e.expected)
-    for i, body in enumerate(sc.environment.bodies):
-        where = f"environment.bodies[{i}]"
-        c.numbers(f"{where}.size_m", body.size_m, (3,), *BODY_SIZE_M, unit="m",
-                  what="three sizes")
-        c.positive(f"{where}.hydroelastic_modulus_Pa", body.hydroelastic_modulus_Pa,
-                   hi=HYDROELASTIC_MODULUS_MAX_PA, unit="Pa")
-        c.positive(f"{where}.dissipation_s_per_m", body.dissipation_s_per_m, allow_zero=True,
-                   hi=DISSIPATION_MAX_S_PER_M, unit="s/m")
-
-
-def _check_plant(c: _Checker, sc: Scenario):
-    """Drake's MultibodyPlantConfig: Drake aborts the process (a failed C++ condition) on
-    some of these, so none may reach it unchecked."""
-    p = sc.plant
-    c.positive("plant.time_step", p.time_step, hi=TIME_STEP_S[1], unit="s")
-    c.number("plant.time_step", p.time_step, *TIME_STEP_S, unit="s")
-    c.positive("plant.penetration_allowance", p.penetration_allowance,
-               hi=PENETRATION_ALLOWANCE_MAX_M, unit="m")
-    c.positive("plant.stiction_tolerance", p.stiction_tolerance,
-               hi=STICTION_TOLERANCE_MAX_M_PER_S, unit="m/s")
-    c.positive("plant.sap_near_rigid_threshold", p.sap_near_rigid_threshold, allow_zero=True)
-    for name, allowed in PLANT_OPTIONS.items():
-        if getattr(p, name) not in allowed:
-            c.fail(f"plant.{name}", getattr(p, name), f"one of {list(allowed)}")
+    except EnvironmentConfigError as e:
+        c.fail(e.path, e.value, e.allowed)
 
 
 def _check_timing(c: _Checker, sc: Scenario):
-    c.positive("duration_s", sc.duration_s, hi=DURATION_MAX_S, unit="s")
-    c.positive("controller_rate_hz", sc.controller_rate_hz, hi=CONTROLLER_RATE_HZ[1],
-               unit="Hz")
-    c.number("controller_rate_hz", sc.controller_rate_hz, *CONTROLLER_RATE_HZ, unit="Hz")
+    """The controller period is a whole multiple of plant.time_step; a log period is at
+    least the plant's step."""
     ratio = sc.controller_period_s / sc.plant.time_step
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         c.fail("controller_rate_hz", sc.controller_rate_hz,
@@ -556,57 +364,42 @@ def _check_timing(c: _Checker, sc: Scenario):
     # 0 logs every controller tick; a shorter period than the plant's step logs nothing
     # new (and 1e-300 s never ends).
     if sc.output.log_period_s != 0:
-        c.number("output.log_period_s", sc.output.log_period_s, sc.plant.time_step,
+        c.number("output.log_period_s", sc.output.log_period_s, Range(sc.plant.time_step),
                  unit="s (plant.time_step), or 0 for every controller tick")
 
 
 def _check_physics(c: _Checker, sc: Scenario, names):
-    """Bushings, sensor noise, masses and the torque limit."""
-    b = sc.bushing
-    for field, hi, unit in (("force_stiffness_N_per_m", FORCE_STIFFNESS_MAX, "N/m"),
-                            ("torque_stiffness_N_m_per_rad", TORQUE_STIFFNESS_MAX, "N m/rad")):
-        c.numbers(f"bushing.{field}", getattr(b, field), (3,), 0.0, hi, unit, lo_open=True,
-                  what="three stiffnesses")
-    for field, hi, unit in (("force_damping_N_s_per_m", FORCE_DAMPING_MAX, "N s/m"),
-                            ("torque_damping_N_m_s_per_rad", TORQUE_DAMPING_MAX,
-                             "N m s/rad")):
-        c.numbers(f"bushing.{field}", getattr(b, field), (3,), 0.0, hi, unit,
-                  what="three dampings")
+    """The wrench filter's cutoff below the Nyquist rate; torque limits by joint name."""
     n = sc.sensor_noise
-    c.positive("sensor_noise.force_std_N", n.force_std_N, allow_zero=True)
-    c.positive("sensor_noise.torque_std_N_m", n.torque_std_N_m, allow_zero=True)
-    c.finite("sensor_noise.force_bias_N", n.force_bias_N, (3,))
-    c.finite("sensor_noise.torque_bias_N_m", n.torque_bias_N_m, (3,))
-    if not isinstance(n.seed, int) or n.seed < 0:
-        c.fail("sensor_noise.seed", n.seed, "a seed >= 0")
-    c.positive("sensor_noise.joint_velocity_std_rad_per_s", n.joint_velocity_std_rad_per_s,
-               allow_zero=True)
-    c.positive("sensor_noise.wrench_filter_cutoff_hz", n.wrench_filter_cutoff_hz,
-               allow_zero=True)
     if n.wrench_filter_cutoff_hz >= 0.5 * sc.controller_rate_hz:
         c.fail("sensor_noise.wrench_filter_cutoff_hz", n.wrench_filter_cutoff_hz,
                f"a cutoff below the Nyquist rate {0.5 * sc.controller_rate_hz:g} Hz")
-    for field in ("object_mass_kg", "controller_object_mass_kg"):
-        if getattr(sc, field) is not None:
-            c.positive(field, getattr(sc, field), hi=MASS_MAX_KG, unit="kg")
-    if sc.torque_limit_N_m is not None:
-        c.positive("torque_limit_N_m", sc.torque_limit_N_m)
-    c.joints("torque_limits_N_m", sc.torque_limits_N_m, names, allow_zero=False)
+    c.joint_names("torque_limits_N_m", sc.torque_limits_N_m, names)
+
+
+# The parts of a scenario whose own checks walk their declared bounds, in the order their
+# messages need: the robot description after it builds (diagrams/robot.py names the field
+# it cannot build), the environment in check_environment, the sensor faults in
+# check_faults (a contact number is checked against the robot's contacts first).
+_WALKED_BY_THEIR_CHECKS = ("robot", "environment", "sensor_faults")
+# The plant's step first: the controller's and the logger's periods are checked against it.
+_WALKED_FIRST = ("plant",)
 
 
 def validate(sc: Scenario, name: str) -> Scenario:
-    """Checks every field of `sc` (README "Scenario fields"); raises ScenarioError naming
-    scenario `name`, the field, the bad value and what was expected; returns `sc`."""
+    """Checks every field of `sc` (docs/reference/scenario-fields.md): first every field's
+    declared bound (one walk), then what needs the built robot or several fields; raises
+    ScenarioError naming scenario `name`, the field's full path, the bad value and what is
+    allowed; returns `sc`."""
     c = _Checker(name)
+    c.bounds(sc, skip=_WALKED_BY_THEIR_CHECKS, first=_WALKED_FIRST)
     names, world = _check_robot(c, sc)
     _check_task(c, sc)
-    _check_options(c, sc)
     _check_gains(c, sc, names)
     _check_targets(c, sc, names)
     _check_initial_grasp(c, sc, world)
     _check_environment(c, sc)
     _check_sensor_faults(c, sc)
-    _check_plant(c, sc)
     _check_timing(c, sc)
     _check_physics(c, sc, names)
     _check_requirements(c, sc, world)

@@ -38,11 +38,12 @@ Ports:
 """
 
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from diagrams.schema_fields import Range, Shape, spec
 from systems.closed_chain import hand_flags, num_constraints, stack_contacts
 from systems.faults import check_finite
 from systems.multibody import check_backend
@@ -60,13 +61,23 @@ from systems.multibody.plant_scratch import declare_plant_scratch
 class SensorNoise:
     """Force/torque sensor errors (per axis, frame N)."""
 
-    force_std_N: float = 0.0
-    torque_std_N_m: float = 0.0
-    force_bias_N: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    torque_bias_N_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    wrench_filter_cutoff_hz: float = 0.0  # 0: no filter
-    joint_velocity_std_rad_per_s: float = 0.0  # noise on the measured joint velocities
-    seed: int = 0
+    force_std_N: float = spec(default=0.0, unit="N", bound=Range(0.0),
+                              doc="white noise (standard deviation) on the measured forces")
+    torque_std_N_m: float = spec(default=0.0, unit="N m", bound=Range(0.0),
+                                 doc="white noise on the measured torques")
+    force_bias_N: list[float] = spec(default_factory=lambda: [0.0, 0.0, 0.0], unit="N",
+                                     bound=Shape(3), doc="constant bias of the forces")
+    torque_bias_N_m: list[float] = spec(default_factory=lambda: [0.0, 0.0, 0.0], unit="N m",
+                                        bound=Shape(3), doc="constant bias of the torques")
+    wrench_filter_cutoff_hz: float = spec(
+        default=0.0, unit="Hz", bound=Range(0.0),
+        doc="cutoff of a first-order low-pass on the measured wrenches (0: no filter; "
+            "below the Nyquist rate controller_rate_hz / 2)")
+    joint_velocity_std_rad_per_s: float = spec(
+        default=0.0, unit="rad/s", bound=Range(0.0),
+        doc="white noise on the measured joint velocities")
+    seed: int = spec(default=0, unit="1", bound=Range(0, integer=True),
+                     doc="the seed of all sensor noise")
 
     @property
     def enabled(self) -> bool:

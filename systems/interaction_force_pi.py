@@ -43,12 +43,13 @@ Ports:
 """
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from diagrams.schema_fields import FORCE_GAIN_MAX, TORQUE_GAIN_MAX, Flag, Range, Shape, spec
 from systems.closed_chain import (
     contact_pairs,
     hand_flags,
@@ -72,12 +73,23 @@ from systems.signals import GraspEstimate
 class InternalWrenchGains:
     """The optional PI on the internal wrench other than the squeeze."""
 
-    enabled: bool = False
-    k_P_force: float = 0.2  # (m/s^2)/N on force rows
-    k_P_torque: float = 20.0  # (rad/s^2)/(N m) on torque rows: k_P_force * 1e4 / 1e2
-    k_I_force: float = 0.0
-    k_I_torque: float = 0.0
-    other_target: list[float] = field(default_factory=list)  # empty: all zero
+    enabled: bool = spec(default=False, unit="-", bound=Flag(),
+                         doc="also regulate every internal direction other than the squeeze")
+    k_P_force: float = spec(default=0.2, unit="(m/s^2)/N",
+                            bound=Range(0.0, FORCE_GAIN_MAX),
+                            doc="P gain on the force rows")
+    k_P_torque: float = spec(default=20.0, unit="(rad/s^2)/(N m)",
+                             bound=Range(0.0, TORQUE_GAIN_MAX),
+                             doc="P gain on the torque rows (k_P_force x the bushings' "
+                                 "force/torque stiffness ratio 1e4 / 1e2)")
+    k_I_force: float = spec(default=0.0, unit="(m/s^3)/N", bound=Range(0.0, FORCE_GAIN_MAX),
+                            doc="I gain on the force rows")
+    k_I_torque: float = spec(default=0.0, unit="(rad/s^3)/(N m)",
+                             bound=Range(0.0, TORQUE_GAIN_MAX), doc="I gain on the torque rows")
+    other_target: list[float] = spec(
+        default_factory=list, unit="N, N m", bound=Shape(),
+        doc="targets of the internal components other than the squeeze (empty: all zero; "
+            "else one per component)")
 
 
 @dataclass(frozen=True)

@@ -40,13 +40,14 @@ MONITOR_STATE buffer).
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from diagrams.schema_fields import Choices, Range, ScenarioError, Shape, check_fields, spec
 from systems.closed_chain import CONTACT_SIZE
 from systems.math.layout import BoundLayout
 from systems.math.sensor_monitor import (  # noqa: F401 (FAULT_* and ACTION_* re-exported)
@@ -67,11 +68,20 @@ class SensorFault:
     from start_time_s for duration_s (inf: to the end). value: the wrench a spike or bias
     adds, [force N; torque N m] (3 entries for a finger contact)."""
 
-    sensor: int = 1
-    kind: str = "dropout"
-    start_time_s: float = 1.0
-    duration_s: float = 0.02
-    value: list[float] = field(default_factory=list)
+    sensor: int = spec(default=1, unit="1", bound=Range(1, integer=True),
+                       doc="the contact whose F/T sensor fails (1-based, the robot's contact "
+                           "order)")
+    kind: str = spec(default="dropout", unit="-", bound=Choices(FAULT_KINDS),
+                     doc="'dropout' (the last sample repeats), 'nan', 'spike' or 'bias' "
+                         "(value added)")
+    start_time_s: float = spec(default=1.0, unit="s", bound=Range(0.0),
+                               doc="when the fault starts")
+    duration_s: float = spec(default=0.02, unit="s", bound=Range(0.0, finite=False),
+                             doc="how long it lasts (.inf: to the end)")
+    value: list[float] = spec(
+        default_factory=list, unit="N, N m", bound=Shape(),
+        doc="the wrench a spike or bias adds, [force; torque] (3 entries for a finger "
+            "contact); [] for a dropout or nan")
 
 
 class SensorFaultStop(RuntimeError):
@@ -107,28 +117,26 @@ def contact_row_slices(contact_types) -> list[slice]:
 
 
 def check_faults(faults, contact_types):
-    """ValueError naming the field for a fault that cannot be applied."""
+    """ScenarioError naming the field (sensor_faults[i].<field>), the value and what is
+    allowed for a fault that cannot be applied: a field outside its declared bound, a
+    sensor that is not one of the contacts, a value of the wrong length for its kind."""
     rows = contact_row_slices(contact_types)
     for i, f in enumerate(faults):
         where = f"sensor_faults[{i}]"
-        if f.kind not in FAULT_KINDS:
-            raise ValueError(f"{where}.kind = {f.kind!r}: expected one of {list(FAULT_KINDS)}")
-        if not isinstance(f.sensor, int) or not 1 <= f.sensor <= len(contact_types):
-            raise ValueError(f"{where}.sensor = {f.sensor!r}: expected a contact number "
-                             f"1..{len(contact_types)}")
-        for name in ("start_time_s", "duration_s"):
-            v = getattr(f, name)
-            if not isinstance(v, (int, float)) or math.isnan(v) or v < 0 or (
-                    name == "start_time_s" and math.isinf(v)):
-                raise ValueError(f"{where}.{name} = {v!r}: expected a number >= 0")
+        # The contact number first: its range 1..n is the robot's (its bound says >= 1).
+        if not Range(1, len(contact_types), integer=True).admits(f.sensor):
+            raise ScenarioError.of_field(f"{where}.sensor", f.sensor,
+                                         f"a contact number 1..{len(contact_types)}")
+        # The value by its kind below (its bound, finite numbers, is part of that check).
+        check_fields(f, where, skip=("value",))
         n = rows[f.sensor - 1].stop - rows[f.sensor - 1].start
         if f.kind in ("spike", "bias"):
-            a = np.asarray(f.value, float) if isinstance(f.value, list) else None
-            if a is None or a.shape != (n,) or not np.all(np.isfinite(a)):
-                raise ValueError(f"{where}.value = {f.value!r}: expected {n} finite numbers "
-                                 f"(the wrench a {f.kind} adds to contact {f.sensor})")
+            if Shape(n).check(f.value) is not None:
+                raise ScenarioError.of_field(
+                    f"{where}.value", f.value,
+                    f"{n} finite numbers (the wrench a {f.kind} adds to contact {f.sensor})")
         elif f.value:
-            raise ValueError(f"{where}.value = {f.value!r}: expected [] for a {f.kind}")
+            raise ScenarioError.of_field(f"{where}.value", f.value, f"[] for a {f.kind}")
 
 
 class SensorFaultInjector(LeafSystem):

@@ -253,10 +253,11 @@ def test_robot_feels_no_contact_while_the_object_presses(contact_model, duration
 # 4. Bad environment entries: exit 2, one line naming the field, nothing written.
 
 BAD_ENVIRONMENTS = [
+    # The sizes' bound is one range, [1 mm, 100 m] (not "> 0" first).
     ("size_negative", "bodies: [{size_m: [-0.1, 0.4, 0.05]}]",
-     ["environment.bodies[0].size_m", "> 0"]),
+     ["environment.bodies[0].size_m = [-0.1, 0.4, 0.05]", ">= 0.001 and <= 100 m"]),
     ("size_zero", "bodies: [{size_m: [0.8, 0.0, 0.05]}]",
-     ["environment.bodies[0].size_m", "> 0"]),
+     ["environment.bodies[0].size_m = [0.8, 0.0, 0.05]", ">= 0.001 and <= 100 m"]),
     ("size_two_numbers", "bodies: [{size_m: [0.8, 0.4]}]",
      ["environment.bodies[0].size_m", "3"]),
     ("contact_model_unknown", "contact_model: soft",

@@ -47,8 +47,11 @@ CASES = [
     ("initial_joint_unknown", "initial_state: {joint_positions_deg: {q0: 1}}",
      ["initial_state.joint_positions_deg.q0", "joint name"]),
     ("duration_negative", "duration_s: -1.0", ["duration_s", "> 0"]),
-    ("rate_zero", "controller_rate_hz: 0.0", ["controller_rate_hz", "> 0"]),
-    ("time_step_negative", "plant: {time_step: -0.001}", ["plant.time_step", "> 0"]),
+    # The bound is one range (>= 1 Hz), so a zero rate is refused with it, not as "> 0".
+    ("rate_zero", "controller_rate_hz: 0.0",
+     ["controller_rate_hz = 0.0", ">= 1 and <= 1e+06 Hz"]),
+    ("time_step_negative", "plant: {time_step: -0.001}",
+     ["plant.time_step = -0.001", ">= 1e-06 and <= 0.1 s"]),  # one range, not "> 0" first
     ("rate_not_a_multiple", "controller_rate_hz: 1500.0", ["controller_rate_hz", "multiple"]),
     ("bushing_stiffness_zero", "bushing: {force_stiffness_N_per_m: [0, 1e4, 1e4]}",
      ["bushing.force_stiffness_N_per_m", "> 0"]),
