@@ -116,8 +116,20 @@ def test_the_readme_links_land():
     for link in relative:
         path, _, anchor = link.partition("#")
         target = ROOT / path
-        assert target.exists(), link
+        assert target.exists(), MISSING_FIELDS if target == SCENARIO_FIELDS else link
         if anchor:
             assert anchor in slugs(target.read_text()), link
         if target.suffix == ".png":
             assert target.stat().st_size < 200_000, link
+
+
+def test_the_package_map_names_every_module():
+    """docs/architecture.md "Package map" describes each module of diagrams/ and systems/ by
+    its job: a new module gets a row (or a place in its subpackage's row)."""
+    text = (DOCS / "architecture.md").read_text()
+    section = text.split("\n## Package map\n", 1)[1].split("\n## ", 1)[0]
+    modules = [p for package in ("diagrams", "systems") for p in (ROOT / package).rglob("*.py")
+               if p.name != "__init__.py" and "__pycache__" not in p.parts]
+    assert len(modules) > 40
+    missing = [str(p.relative_to(ROOT)) for p in modules if f"`{p.stem}`" not in section]
+    assert not missing, f"not in docs/architecture.md's package map: {missing}"
