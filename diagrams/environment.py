@@ -34,7 +34,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
-from diagrams.schema_fields import (
+from systems.declared import (
     BODY_SIZE_M,
     DISSIPATION_MAX_S_PER_M,
     HYDROELASTIC_MODULUS_MAX_PA,

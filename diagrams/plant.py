@@ -7,8 +7,6 @@ arm-only model from the same files, as a real robot controller would hold.
 
 
 import copy
-import importlib.resources
-import pathlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,7 +21,7 @@ from pydrake.multibody.tree import LinearBushingRollPitchYaw
 from pydrake.systems.primitives import MatrixGain
 
 from diagrams.environment import Environment, add_environment, filter_grasp_collisions
-from diagrams.schema_fields import (
+from systems.declared import (
     FORCE_DAMPING_MAX,
     FORCE_STIFFNESS_MAX,
     TORQUE_DAMPING_MAX,
@@ -34,6 +32,7 @@ from diagrams.schema_fields import (
     Shape,
     spec,
 )
+from diagrams.model_files import MODELS  # noqa: F401 (re-exported: it lived here)
 from diagrams.robot import (
     SHIPPED,
     RobotDescription,
@@ -43,9 +42,6 @@ from diagrams.robot import (
     shipped_description,
 )
 
-# The SDFormat files: the package `models` (package data of an installed copy, the folder
-# models/ of a checkout), found through the import system, not relative to this file.
-MODELS = pathlib.Path(str(importlib.resources.files("models")))
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
 

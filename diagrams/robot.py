@@ -40,15 +40,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame
 
 from diagrams.model_files import VISUAL_MESH_OPTIONS
-from diagrams.schema_fields import (
-    Choices,
-    Free,
-    JointMap,
-    Nested,
-    ScenarioError,
-    Shape,
-    spec,
-)
+from systems.declared import Choices, Free, JointMap, Nested, ScenarioError, Shape, spec
 from systems.closed_chain import CONTACT_SIZE
 
 SCOPE = "::"

@@ -3,7 +3,7 @@
 Loaded from YAML with Drake's ``yaml_load_typed``; unknown keys fail loudly; maps (joint
 dictionaries) replace the defaults instead of merging with them. The defaults are the
 paper's experiment (Table II, Section VII). Every field is declared once, beside it
-(`spec` of diagrams/schema_fields.py: meaning, unit, default, bound); the validation checks
+(`spec` of systems/declared.py: meaning, unit, default, bound); the validation checks
 those bounds and docs/reference/scenario-fields.md is generated from them.
 """
 
@@ -31,7 +31,7 @@ from diagrams.options import (
 )
 from diagrams.plant import BushingParams, InitialState
 from diagrams.robot import SHIPPED, RobotDescription, shipped_description
-from diagrams.schema_fields import (
+from systems.declared import (
     CONTROLLER_RATE_HZ,
     DURATION_MAX_S,
     FORCE_DAMPING_MAX,
@@ -88,7 +88,7 @@ def _positive(hi=None, allow_zero=False, finite=True):
 
 
 # A time of a step (a joint target, an object reference step or its ramp): 0, or a knot of
-# a trajectory Drake can make (schema_fields.MOMENT_MIN_S).
+# a trajectory Drake can make (systems.declared.MOMENT_MIN_S).
 MOMENT = Range(MOMENT_MIN_S, DURATION_MAX_S, or_zero=True)
 
 

@@ -5,8 +5,8 @@ path, the bad value and what is allowed. `run_experiment.py` prints it and exits
 status 2.
 
 Two kinds of checks. Each field's own bound is declared beside the field
-(diagrams/schema_fields.py `spec`) and checked by one walk of the loaded scenario
-(`schema_fields.violations`): ranges, shapes, definiteness, the string options. What
+(systems/declared.py `spec`) and checked by one walk of the loaded scenario
+(`systems.declared.violations`): ranges, shapes, definiteness, the string options. What
 needs the built robot or several fields at once is checked here: the robot description
 builds, joint names exist, the grasp geometry, the initial grasp gap, the selection matrix
 for the task, the count of force targets, the controller period against plant.time_step,
@@ -46,7 +46,7 @@ from diagrams.scenario import (
     scenario_names,
     shipped_scenario_files,
 )
-from diagrams.schema_fields import Range, ScenarioError, first_violation
+from systems.declared import Range, ScenarioError, first_violation
 from systems.closed_chain import (
     FINGER,
     ClosedChainError,
@@ -66,7 +66,7 @@ _JOINT_NAMES = {}
 CONTACT_GAP_M, CONTACT_GAP_DEG = 1e-3, 1.0
 
 # The bounds on the physical magnitudes (MASS_MAX_KG, DURATION_MAX_S, ...) and the reasons
-# for them live in diagrams/schema_fields.py, beside the declarations that use them.
+# for them live in systems/declared.py, beside the declarations that use them.
 
 
 def joint_names_of(robot) -> list[str]:

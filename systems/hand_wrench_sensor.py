@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from diagrams.schema_fields import Range, Shape, spec
+from systems.declared import Range, Shape, spec
 from systems.closed_chain import hand_flags, num_constraints, stack_contacts
 from systems.faults import check_finite
 from systems.multibody import check_backend

@@ -49,7 +49,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from diagrams.schema_fields import FORCE_GAIN_MAX, TORQUE_GAIN_MAX, Flag, Range, Shape, spec
+from systems.declared import FORCE_GAIN_MAX, TORQUE_GAIN_MAX, Flag, Range, Shape, spec
 from systems.closed_chain import (
     contact_pairs,
     hand_flags,

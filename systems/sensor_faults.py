@@ -47,7 +47,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from diagrams.schema_fields import Choices, Range, ScenarioError, Shape, check_fields, spec
+from systems.declared import Choices, Range, ScenarioError, Shape, check_fields, spec
 from systems.closed_chain import CONTACT_SIZE
 from systems.math.layout import BoundLayout
 from systems.math.sensor_monitor import (  # noqa: F401 (FAULT_* and ACTION_* re-exported)

@@ -1,4 +1,4 @@
-"""The scenario schema is declared once (diagrams/schema_fields.py): every field has its
+"""The scenario schema is declared once (systems/declared.py; the reference: diagrams/schema_fields.py): every field has its
 meaning, unit and bound beside it; the validation checks those bounds, naming the field's
 full path, the value and what is allowed; the committed field reference
 (docs/reference/scenario-fields.md) is the generator's output."""
@@ -12,11 +12,11 @@ import pytest
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from diagrams import schema_fields
+from systems import declared
 from diagrams.environment import EnvironmentBody, EnvironmentConfigError, check_environment
 from diagrams.robot import RobotDescriptionError
 from diagrams.scenario import Scenario, load_scenario_text
-from diagrams.schema_fields import (
-    REFERENCE_PATH,
+from systems.declared import (
     Choices,
     DrakeConfig,
     Flag,
@@ -29,10 +29,13 @@ from diagrams.schema_fields import (
     ScenarioError,
     Shape,
     SymMatrix,
+    spec,
+)
+from diagrams.schema_fields import (
+    REFERENCE_PATH,
     field_reference_markdown,
     missing_declarations,
     schema_tables,
-    spec,
 )
 from diagrams.validation import validate
 from systems.sensor_faults import SensorFault, check_faults
@@ -55,7 +58,7 @@ def test_every_field_of_every_scenario_dataclass_has_doc_unit_and_bound():
     for path, f in fields:
         assert f.metadata["doc"].strip(), path
         assert f.metadata["unit"].strip(), path
-        assert isinstance(f.metadata["bound"], schema_fields.Bound), path
+        assert isinstance(f.metadata["bound"], declared.Bound), path
     # The structures the walk reaches: the scenario's 16 dataclasses and Drake's plant config.
     names = [t.__name__ for t, _ in schema_tables(Scenario)]
     assert names[0] == "Scenario" and len(names) == len(set(names)) == 17, names
@@ -110,7 +113,7 @@ def test_every_shipped_scenario_passes_validation():
     runs = load_runs(None, ["all"])
     assert len(runs) >= 20
     for name, sc in runs:
-        assert schema_fields.first_violation(sc) is None, name
+        assert declared.first_violation(sc) is None, name
 
 
 # -- The generated reference.
