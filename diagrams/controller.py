@@ -1,9 +1,8 @@
 """The two sides of the experiment's boundary, from a Scenario.
 
-- The world's sensors (what a robot offers its controller): `add_arm_state_sensor` (the
-  measured [q; v], with joint-velocity noise if asked) and `add_hand_wrench_sensing` (the
-  F/T sensors: HandWrenchSensor with its noise, bias and filter, then the F/T driver's
-  injected faults, SensorFaultInjector).
+(The world's sensors, what a robot offers its controller, are in
+diagrams/world/simulated_robot.py.)
+
 - The controller: `controller_config`, the one translation of the scenario's fields into a
   `systems.controller_config.ControllerConfig`, from which `add_controller` builds the
   `systems.object_impedance_controller.ObjectImpedanceController` of either stack.
@@ -13,19 +12,16 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import OutputPort
 
 from diagrams.plant import GRAVITY, WorldHandles, object_grasp_model
 from diagrams.scenario import Scenario, as_matrix
 from systems.closed_chain import task_selection
 from systems.closed_chain_impedance_controller import ImpedanceGains, control_params
 from systems.controller_config import ControllerConfig
-from systems.hand_wrench_sensor import HandWrenchSensor
 from systems.interaction_force_pi import squeeze_params
-from systems.joint_state_sensor import JointStateSensor
 from systems.math.layout import TELEMETRY
 from systems.object_impedance_controller import ObjectImpedanceController
-from systems.sensor_faults import SensorFaultInjector, monitor_params
+from systems.sensor_faults import monitor_params
 
 # The controller's telemetry signals the experiment logs (its output ports; with a fault
 # monitor also sensor_fault_status and sensor_fault_action).
@@ -116,40 +112,3 @@ def add_controller(builder, config: ControllerConfig,
     """The controller of `config` in `builder`, named (its ports: the ObjectImpedance-
     Controller docstring)."""
     return builder.AddNamedSystem(name, ObjectImpedanceController(config))
-
-
-def add_arm_state_sensor(builder, scenario: Scenario, world: WorldHandles, nq: int,
-                         systems: dict) -> OutputPort:
-    """The measured arm state [q; v]: the plant's, or through a JointStateSensor that adds
-    velocity noise when the scenario asks for it."""
-    robot_state = world.robot_state_output
-    noise = scenario.sensor_noise
-    if noise.joint_velocity_std_rad_per_s <= 0:
-        return robot_state
-    joint_sensor = builder.AddNamedSystem("joint_state_sensor", JointStateSensor(
-        nq, noise.joint_velocity_std_rad_per_s, noise.seed, scenario.controller_period_s))
-    builder.Connect(robot_state, joint_sensor.arm_state_input)
-    systems["joint_state_sensor"] = joint_sensor
-    return joint_sensor.arm_state_output
-
-
-def add_hand_wrench_sensing(builder, scenario: Scenario, world: WorldHandles, robot_plant,
-                            systems: dict) -> tuple[OutputPort, OutputPort | None]:
-    """The F/T sensors of the world: (the measured hand wrenches, the driver's per-sensor
-    freshness or None when the driver has no faults: every sample is then new). The
-    sensor reads the simulated plant's state; robot_plant is a robot-only model from the
-    same files, which the compiled bushing law needs."""
-    types = world.grasp.contact_types
-    period = scenario.controller_period_s
-    sensor = builder.AddNamedSystem("hand_wrench_sensor", HandWrenchSensor(
-        world.plant, world.bushings, types, scenario.sensor_noise, period, robot_plant,
-        backend=scenario.bushing_model))
-    builder.Connect(world.plant.get_state_output_port(), sensor.plant_state_input)
-    systems["hand_wrench_sensor"] = sensor
-    if not scenario.sensor_faults:
-        return sensor.hand_wrench_output, None
-    injector = builder.AddNamedSystem("sensor_fault_injector", SensorFaultInjector(
-        types, scenario.sensor_faults, period))
-    builder.Connect(sensor.hand_wrench_output, injector.hand_wrench_input)
-    systems["sensor_fault_injector"] = injector
-    return injector.hand_wrench_output, injector.fresh_output

@@ -27,6 +27,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from diagrams.files import write_text_atomic
+from diagrams.robot_description import VISUAL_MESH_OPTIONS
 from diagrams.mesh_conversion import (  # noqa: F401 (DRAKE_MESH_SUFFIXES re-exported)
     CONVERSION_VERSION,
     DRAKE_MESH_SUFFIXES,
@@ -37,7 +38,6 @@ from diagrams.mesh_conversion import (  # noqa: F401 (DRAKE_MESH_SUFFIXES re-exp
     needs_conversion,
 )
 
-VISUAL_MESH_OPTIONS = ("full", "decimated", "collision")
 # Faces per visual mesh file after decimation. For two Pandas, one published Meshcat frame
 # (meshcat.StaticHtml()) is 7.6 MB with it against 26 MB with the full meshes (a recorded
 # replay must stay under ~20 MB), and the links keep their shapes and colors.

@@ -26,7 +26,7 @@ field               values                               what it picks
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-from systems.declared import describe_choices
+from systems.declared import describe_choices  # noqa: F401 (describe_choices re-exported)
 from systems import closed_chain_impedance_controller as _controller
 from systems import multibody as _multibody
 from systems import sensor_faults as _sensor_faults

@@ -20,10 +20,12 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import InputPort, OutputPort
 from pydrake.systems.primitives import ZeroOrderHold
 
-from diagrams.controller import add_arm_state_sensor, add_hand_wrench_sensing
 from diagrams.plant import WorldHandles, add_plant, controller_joint_names, make_controller_plant
 from diagrams.scenario import Scenario, robot_of
 from systems.external_wrench_source import ExternalWrenchSource
+from systems.hand_wrench_sensor import HandWrenchSensor
+from systems.joint_state_sensor import JointStateSensor
+from systems.sensor_faults import SensorFaultInjector
 from systems.object_contact_wrench import ObjectContactWrench
 
 
@@ -51,6 +53,43 @@ class SimulatedRobot:
     hand_wrench_fresh_output: OutputPort | None
     torque_input: InputPort
     systems: dict = field(default_factory=dict)
+
+
+def add_arm_state_sensor(builder, scenario: Scenario, world: WorldHandles, nq: int,
+                         systems: dict) -> OutputPort:
+    """The measured arm state [q; v]: the plant's, or through a JointStateSensor that adds
+    velocity noise when the scenario asks for it."""
+    robot_state = world.robot_state_output
+    noise = scenario.sensor_noise
+    if noise.joint_velocity_std_rad_per_s <= 0:
+        return robot_state
+    joint_sensor = builder.AddNamedSystem("joint_state_sensor", JointStateSensor(
+        nq, noise.joint_velocity_std_rad_per_s, noise.seed, scenario.controller_period_s))
+    builder.Connect(robot_state, joint_sensor.arm_state_input)
+    systems["joint_state_sensor"] = joint_sensor
+    return joint_sensor.arm_state_output
+
+
+def add_hand_wrench_sensing(builder, scenario: Scenario, world: WorldHandles, robot_plant,
+                            systems: dict) -> tuple[OutputPort, OutputPort | None]:
+    """The F/T sensors of the world: (the measured hand wrenches, the driver's per-sensor
+    freshness or None when the driver has no faults: every sample is then new). The
+    sensor reads the simulated plant's state; robot_plant is a robot-only model from the
+    same files, which the compiled bushing law needs."""
+    types = world.grasp.contact_types
+    period = scenario.controller_period_s
+    sensor = builder.AddNamedSystem("hand_wrench_sensor", HandWrenchSensor(
+        world.plant, world.bushings, types, scenario.sensor_noise, period, robot_plant,
+        backend=scenario.bushing_model))
+    builder.Connect(world.plant.get_state_output_port(), sensor.plant_state_input)
+    systems["hand_wrench_sensor"] = sensor
+    if not scenario.sensor_faults:
+        return sensor.hand_wrench_output, None
+    injector = builder.AddNamedSystem("sensor_fault_injector", SensorFaultInjector(
+        types, scenario.sensor_faults, period))
+    builder.Connect(sensor.hand_wrench_output, injector.hand_wrench_input)
+    systems["sensor_fault_injector"] = injector
+    return injector.hand_wrench_output, injector.fresh_output
 
 
 def _add_world(builder, scenario: Scenario):
