@@ -19,7 +19,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from diagrams.environment import Environment
+from diagrams.environment_fields import Environment
 from diagrams.options import (
     ANNIHILATORS,
     BUSHING_MODELS,
@@ -29,8 +29,8 @@ from diagrams.options import (
     SENSOR_FAULT_ACTIONS,
     TORQUE_LIMIT_MODES,
 )
-from diagrams.plant import BushingParams, InitialState
-from diagrams.robot import SHIPPED, RobotDescription, shipped_description
+from diagrams.plant_fields import BushingParams, InitialState
+from diagrams.robot_description import SHIPPED, RobotDescription, shipped_description
 from systems.declared import (
     CONTROLLER_RATE_HZ,
     DURATION_MAX_S,
