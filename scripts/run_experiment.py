@@ -7,7 +7,7 @@ and results/paper_full_pose/.
 
 Exit status: 0 done, 1 a run diverged, 2 bad input (nothing written).
 
-The command line lives in diagrams/cli.py (also the installed console script
+The command line lives in diagrams/apps/cli.py (also the installed console script
 `object-impedance-run`); this wrapper runs it from a checkout, with --out defaulting to the
 checkout's results/.
 """
@@ -20,8 +20,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from diagrams import cli  # noqa: E402
-from diagrams.cli import DEFAULT_SCENARIOS  # noqa: E402,F401
+from diagrams.apps import cli  # noqa: E402
+from diagrams.apps.cli import DEFAULT_SCENARIOS  # noqa: E402,F401
 
 
 def parse_args(argv):

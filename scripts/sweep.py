@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Robustness sweep on Dask: N randomized variants of a scenario (see diagrams/sweep.py).
+"""Robustness sweep on Dask: N randomized variants of a scenario (see diagrams/apps/sweep.py).
 
 The program is diagrams/apps/sweep_cli.py; `python scripts/sweep.py --help` lists its flags."""
 

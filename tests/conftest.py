@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from diagrams.plant import InitialState, add_plant, make_controller_plant, set_initial_state
+from diagrams.world.plant import InitialState, add_plant, make_controller_plant, set_initial_state
 
 
 @pytest.fixture(scope="module")

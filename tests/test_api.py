@@ -14,10 +14,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from diagrams.experiment import Experiment, add_experiment, build_diagram
-from diagrams.run import collect_log
-from diagrams.scenario import load_scenario
-from diagrams.validation import load_runs
+from diagrams.experiment.build import Experiment, add_experiment, build_diagram
+from diagrams.apps.run import collect_log
+from diagrams.scenario.fields import load_scenario
+from diagrams.world.validation import load_runs
 
 USE_FROM_PYTHON = pathlib.Path(__file__).resolve().parent.parent / "docs" / "use-from-python.md"
 DERIVED = {"t", "internal_wrench_other"}  # log.npz keys that are not logged ports
@@ -55,7 +55,7 @@ def test_readme_splice_example_removes_the_bias():
     """The splice example of "Use from Python": a user's calibration between the biased F/T sensors
     and the controller gives the run of unbiased sensors (the same trajectory to rounding),
     and the controller received the calibrated readings."""
-    from diagrams.experiment import build_diagram
+    from diagrams.experiment.build import build_diagram
 
     code = readme_example(1)
     assert "splices=" in code

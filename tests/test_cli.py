@@ -82,8 +82,8 @@ def _pyproject():
 
 
 def test_models_and_scenarios_resolve_through_the_package_api():
-    from diagrams.plant import GRASP_MODELS, MODELS
-    from diagrams.scenario import SCENARIOS_DIR, SCENARIOS_FILE, shipped_scenario_files
+    from diagrams.world.plant import GRASP_MODELS, MODELS
+    from diagrams.scenario.fields import SCENARIOS_DIR, SCENARIOS_FILE, shipped_scenario_files
 
     models = importlib.resources.files("models")
     assert MODELS == pathlib.Path(str(models))
@@ -128,7 +128,7 @@ def test_the_console_script_is_declared_and_resolves():
 
 
 def test_the_cli_defaults_out_to_results_in_the_current_folder():
-    from diagrams import cli
+    from diagrams.apps import cli
 
     assert cli.parse_args([]).out == "results"
     from scripts import run_experiment
@@ -137,7 +137,7 @@ def test_the_cli_defaults_out_to_results_in_the_current_folder():
 
 
 def test_the_paper_line_under_full_pose_says_why_ours_differ():
-    from diagrams.report import PAPER
+    from diagrams.apps.report import PAPER
 
     line = PAPER["paper_full_pose"]
     assert "\n" not in line and "Fig. 2" in line and "30 / -10" in line

@@ -4,9 +4,9 @@ selected object DOFs hold their impedance while the free ones move."""
 import numpy as np
 import pytest
 
-from diagrams.run import simulate
+from diagrams.apps.run import simulate
 from systems.math.so3 import quaternion_to_matrix
-from diagrams.scenario import load_scenario
+from diagrams.scenario.fields import load_scenario
 
 DURATION = 0.4
 
@@ -74,7 +74,7 @@ def test_push_follows_the_object_impedance():
     """A 10 N push on the position-only task: the estimated object point follows the
     closed-form second-order response of (1) with M_o + m (eq. 23: the quasi-static
     estimate (18) adds the object's inertia) and settles at F / K_o = 50 mm."""
-    from diagrams.validation import load_runs
+    from diagrams.world.validation import load_runs
 
     name, sc = load_runs(None, ["push_position_only"])[0]
     r = simulate(sc, name=name, duration_s=2.0, progress=False)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from diagrams.experiment import build_diagram
-from diagrams.scenario import InternalWrenchGains, load_scenario
-from diagrams.scenario import SCENARIOS_DIR
+from diagrams.experiment.build import build_diagram
+from diagrams.scenario.fields import InternalWrenchGains, load_scenario
+from diagrams.scenario.fields import SCENARIOS_DIR
 
 
 def _run(scenario, duration):

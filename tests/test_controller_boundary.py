@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from diagrams.controller import controller_config
-from diagrams.experiment import add_experiment
-from diagrams.validation import load_runs
+from diagrams.experiment.controller import controller_config
+from diagrams.experiment.build import add_experiment
+from diagrams.world.validation import load_runs
 from systems import tick as T
 from systems.control_stack import FusedControllerTick, TickModel, pack
 from systems.math import layout as L
@@ -170,11 +170,11 @@ def test_telemetry_by_name_is_the_same_on_both_stacks(configs, name):
 
 
 def test_what_needs_what_is_one_table_checked_before_building():
-    """Every row of diagrams/options.py REQUIREMENTS has its check; a combination that
+    """Every row of diagrams/scenario/options.py REQUIREMENTS has its check; a combination that
     cannot work is refused by validation naming the field; the combinations only one stack
     used to run now validate on both."""
-    from diagrams.options import REQUIREMENTS
-    from diagrams.validation import REQUIREMENT_CHECKS, ScenarioError, validate
+    from diagrams.scenario.options import REQUIREMENTS
+    from diagrams.world.validation import REQUIREMENT_CHECKS, ScenarioError, validate
 
     assert {r.check for r in REQUIREMENTS} <= set(REQUIREMENT_CHECKS)
     [(_, sc)] = load_runs(names=["paper_position_only"])

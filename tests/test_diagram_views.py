@@ -1,6 +1,6 @@
 """What a run shows a person: diagram_controller.dot (the diagram without its loggers,
-diagrams/diagram_graph.py) and the Meshcat camera and floor of replay.html
-(diagrams/view.py). Neither needs Graphviz nor a browser."""
+diagrams/results/diagram_graph.py) and the Meshcat camera and floor of replay.html
+(diagrams/results/view.py). Neither needs Graphviz nor a browser."""
 
 import copy
 import re
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from diagrams.diagram_graph import controller_graphviz
-from diagrams.experiment import build_diagram
-from diagrams.validation import load_runs
-from diagrams.view import camera_pose, frame_camera, scene_bounds
+from diagrams.results.diagram_graph import controller_graphviz
+from diagrams.experiment.build import build_diagram
+from diagrams.world.validation import load_runs
+from diagrams.results.view import camera_pose, frame_camera, scene_bounds
 
 CONTROLLER_SYSTEMS = ["arm_kinematics", "hand_wrench_sensor", "object_state_estimator",
                       "wrench_estimator", "interaction_force_pi", "controller"]

@@ -29,13 +29,13 @@ def gen_reference():
 
 
 MISSING_FIELDS = (f"{SCENARIO_FIELDS.relative_to(ROOT)} is missing: it is generated from the "
-                  "scenario's field declarations by `python -m diagrams.schema_fields --write` "
-                  "(diagrams/schema_fields.py); mkdocs.yml's nav names it, so the strict docs "
+                  "scenario's field declarations by `python -m diagrams.scenario.reference --write` "
+                  "(diagrams/scenario/reference.py); mkdocs.yml's nav names it, so the strict docs "
                   "build fails until it exists")
 
 
 def test_the_log_keys_page_is_generated_from_LOG_KEYS_DOC():
-    from diagrams.run import LOG_KEYS_DOC
+    from diagrams.apps.run import LOG_KEYS_DOC
 
     g = gen_reference()
     page = g.LOG_KEYS_PAGE.read_text()

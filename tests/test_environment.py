@@ -1,5 +1,5 @@
 """Contact with the environment (README "Contact with the environment";
-diagrams/environment.py, systems/object_contact_wrench.py, diagrams/contact_metrics.py):
+diagrams/world/environment.py, systems/object_contact_wrench.py, diagrams/results/contact_metrics.py):
 the object impedance of eq. (1) / (22a) against its closed forms when the held bar meets a
 table, the robot-object collision filter, the refusal of bad `environment:` entries, and
 the reference ramp.
@@ -26,8 +26,8 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from diagrams.run import simulate
-from diagrams.validation import load_runs
+from diagrams.apps.run import simulate
+from diagrams.world.validation import load_runs
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CONTACT_YAML = ROOT / "scenarios" / "contact.yaml"
@@ -106,7 +106,7 @@ def test_force_control_at_rest_matches_F_star(F_z):
     d = p - p[0]
     lateral = d - np.outer(d @ n, n)
     assert np.max(np.linalg.norm(lateral, axis=1)) < 2e-3
-    # summary.json says the same (diagrams/contact_metrics.py).
+    # summary.json says the same (diagrams/results/contact_metrics.py).
     assert summary["contact_normal_force_final_N"] == pytest.approx(true_n[-1], abs=1e-9)
     assert summary["contact_normal_force_estimated_final_N"] == pytest.approx(est_n[-1],
                                                                               abs=1e-9)
@@ -141,7 +141,7 @@ def test_stiffness_at_rest_matches_K_times_error():
 
 def _panda_missing() -> list[str]:
     """What the `robots` extra lacks here (the Panda's model and its mesh conversion)."""
-    from diagrams.model_files import registry_packages
+    from diagrams.world.model_files import registry_packages
 
     missing = [m for m in ("trimesh", "collada", "fast_simplification")
                if importlib.util.find_spec(m) is None]
@@ -153,14 +153,14 @@ _PANDA_MISSING = _panda_missing()
 
 
 def _panda_world(monkeypatch, filtered: bool):
-    """The Panda pair's world (diagrams.plant.add_plant) with a table under the box and a
+    """The Panda pair's world (diagrams.world.plant.add_plant) with a table under the box and a
     post poking into the box's bottom, at the scenario's initial state: (world, the scene
     graph's QueryObject). filtered=False builds it with filter_grasp_collisions a no-op."""
-    import diagrams.plant as plant_module
+    import diagrams.world.plant as plant_module
     from pydrake.systems.framework import DiagramBuilder
 
-    from diagrams.environment import Environment, EnvironmentBody
-    from diagrams.scenario import robot_of
+    from diagrams.world.environment import Environment, EnvironmentBody
+    from diagrams.scenario.fields import robot_of
 
     sc = _scenario("panda_position_only", PANDA_YAML)
     if not filtered:
@@ -335,7 +335,7 @@ def _angle(R):
 
 @pytest.mark.parametrize("t0", [0.7, 0.0], ids=["delayed", "at_once"])
 def test_pose_ramp(t0):
-    from diagrams.experiment import pose_ramp
+    from diagrams.experiment.build import pose_ramp
 
     duration = 1.3
     pose0 = _pose([0.0, 0.5, -0.4], [90.0, 0.0, 0.0])
@@ -449,7 +449,7 @@ def test_slide_lag_matches_the_closed_form():
 # tests/test_figures.py), from the log and summary alone.
 
 def test_contact_figure_is_drawn_for_a_contact_run(tmp_path):
-    from diagrams.figures import make_all
+    from diagrams.results.figures import make_all
 
     _, result = _press_force()
     written = [p.name for p in make_all(result, tmp_path)]

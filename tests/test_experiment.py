@@ -8,9 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from diagrams.scenario import scenario_names, shipped_scenario_files
-from diagrams.metrics import settling_time
-from diagrams.run import LOG_KEYS_DOC
+from diagrams.scenario.fields import scenario_names, shipped_scenario_files
+from diagrams.results.metrics import settling_time
+from diagrams.apps.run import LOG_KEYS_DOC
 from scripts import run_experiment
 
 SUMMARY_KEYS = {

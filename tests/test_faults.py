@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from diagrams.run import simulate
-from diagrams.scenario import load_scenario
+from diagrams.apps.run import simulate
+from diagrams.scenario.fields import load_scenario
 from scripts import run_experiment
 from systems.closed_chain import annihilator
 from systems.closed_chain_impedance_controller import ClosedChainImpedanceController

@@ -19,12 +19,12 @@ import pytest
 from PIL import Image
 from scipy.integrate import solve_ivp
 
-from diagrams.figures import FIGURES, RunData, load_run, make_all
+from diagrams.results.figures import FIGURES, RunData, load_run, make_all
 
 # A push on a free object: every figure but the contact one (no environment).
 FREE_OBJECT_FIGURES = [f for f in FIGURES if f != "fig_contact.png"]
 from diagrams.files import atomic_path, current_umask, write_text_atomic
-from diagrams.response import second_order_response, second_order_step, signed_peak
+from diagrams.results.response import second_order_response, second_order_step, signed_peak
 
 PUSH_N, T0, DUR = -5.0, 0.5, 1.5  # a push of -5 N along z from 0.5 s for 1.5 s
 PUSH_YAML = f"""
@@ -52,7 +52,7 @@ def umask(mask):
 
 def ode_response(t, M, B, K, force, t0, duration):
     """M x'' + B x' + K x = force on [t0, t0 + duration), from rest: solve_ivp, independent of
-    diagrams/response.py's eigen-decomposition."""
+    diagrams/results/response.py's eigen-decomposition."""
     def rhs(tau, z):
         f = force if t0 <= tau < t0 + duration else 0.0
         return [z[1], (f - B * z[1] - K * z[0]) / M]
@@ -109,8 +109,8 @@ def test_atomic_writes_get_the_mode_open_would_give(tmp_path, mask, mode):
 @pytest.fixture(scope="module")
 def push_run(tmp_path_factory):
     """A short real run of a finite push, written by the normal run path (umask 022)."""
-    from diagrams.run import simulate, write_results
-    from diagrams.validation import load_runs
+    from diagrams.apps.run import simulate, write_results
+    from diagrams.world.validation import load_runs
 
     root = tmp_path_factory.mktemp("push")
     (root / "push.yaml").write_text(PUSH_YAML)
@@ -164,7 +164,7 @@ def test_every_output_of_a_run_is_0644(push_run):
 def test_the_overlaid_fig4_is_0644(push_run, tmp_path):
     # report.py rewrites paper_position_only's Fig. 4 (with the full-pose overlay) through
     # atomic_path: the file that was 0600
-    from diagrams.figures import fig_joint_angles
+    from diagrams.results.figures import fig_joint_angles
 
     result, _ = push_run
     with umask(0o022):

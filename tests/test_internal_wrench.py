@@ -4,8 +4,8 @@ internal wrench"): the projection, and the closed loop."""
 import numpy as np
 import pytest
 
-from diagrams.run import simulate
-from diagrams.scenario import load_scenario
+from diagrams.apps.run import simulate
+from diagrams.scenario.fields import load_scenario
 from systems.closed_chain import (
     contact_pairs,
     grasp_matrix,

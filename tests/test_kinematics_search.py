@@ -1,4 +1,4 @@
-"""The kinematics search (diagrams/kinematics_search.py): candidate models,
+"""The kinematics search (diagrams/apps/kinematics_search.py): candidate models,
 the quasi-static screening's known answers on the shipped arms, its agreement with a real
 controller run on one cheap candidate, and the trajectory bookkeeping."""
 
@@ -8,8 +8,8 @@ import pathlib
 import numpy as np
 import pytest
 
-from diagrams import kinematics_runs as kr
-from diagrams import kinematics_search as ks
+from diagrams.apps import kinematics_runs as kr
+from diagrams.apps import kinematics_search as ks
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 

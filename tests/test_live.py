@@ -1,4 +1,4 @@
-"""The live view (diagrams/live.py, `run_experiment.py --meshcat`), headless: the diagram
+"""The live view (diagrams/apps/live.py, `run_experiment.py --meshcat`), headless: the diagram
 with slider-driven references, sliders changing the reference ports, Ctrl-C still writing
 the results, and the command line's checks. Nothing here needs a browser."""
 
@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import EventStatus
 
-from diagrams import cli, live
-from diagrams.live import JointTargetSliders, ObjectPoseSliders, build_live, make_meshcat
-from diagrams.validation import load_runs
+from diagrams.apps import cli
+from diagrams.apps import live
+from diagrams.apps.live import JointTargetSliders, ObjectPoseSliders, build_live, make_meshcat
+from diagrams.world.validation import load_runs
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""diagrams.model_files: model specs resolve, unloadable meshes convert into a cache that a
+"""diagrams.world.model_files: model specs resolve, unloadable meshes convert into a cache that a
 second run reuses, and the registry Panda loads into Drake with its mesh visuals.
 
 The conversion tests need the extra `robots` (trimesh, pycollada, fast-simplification,
@@ -17,14 +17,14 @@ from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 
-from diagrams import model_files
-from diagrams.model_files import (
+from diagrams.world import model_files
+from diagrams.world.model_files import (
     loadable_model_file,
     register_packages,
     registry_packages,
     resolve_model_file,
 )
-from diagrams.plant import MODELS
+from diagrams.world.plant import MODELS
 
 PANDA = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
 PANDA_LINKS_WITH_MESH_VISUALS = [f"panda_link{i}" for i in range(8)] + [
@@ -380,7 +380,7 @@ def test_interrupted_conversion_leaves_no_model_file(tmp_path, cache, monkeypatc
     write_box_dae(tmp_path / "box.dae")
     write_box_stl(tmp_path / "box.stl")
     urdf = write_urdf(tmp_path)
-    from diagrams import mesh_conversion
+    from diagrams.world import mesh_conversion
 
     real = mesh_conversion._load_parts
     calls = []

@@ -5,7 +5,7 @@ Table I, the initial state, joint signs."""
 import numpy as np
 import pytest
 
-from diagrams.plant import MODELS, InitialState, robot_joint_names, set_initial_state
+from diagrams.world.plant import MODELS, InitialState, robot_joint_names, set_initial_state
 from models import generate_models
 
 TABLE_I = {

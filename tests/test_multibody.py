@@ -19,7 +19,7 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from diagrams.plant import (
+from diagrams.world.plant import (
     GRASP_MODELS,
     BushingParams,
     InitialState,
@@ -389,8 +389,8 @@ def test_plant_scratch_sets_the_state_in_its_calc(arm):
 
 
 def test_experiment_uses_the_compiled_backends():
-    from diagrams.experiment import build_diagram
-    from diagrams.scenario import load_scenario
+    from diagrams.experiment.build import build_diagram
+    from diagrams.scenario.fields import load_scenario
 
     exp = build_diagram(load_scenario("paper_position_only"))
     assert exp.systems["hand_wrench_sensor"].backend == "compiled"

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from diagrams.validation import load_runs
+from diagrams.world.validation import load_runs
 from scripts import run_experiment
 
 WALL_KEYS = {"wall_time_s", "realtime_factor"}

@@ -1,4 +1,4 @@
-"""The robot described in a scenario (diagrams/robot.py), on the shipped Franka Panda pair
+"""The robot described in a scenario (diagrams/world/robot.py), on the shipped Franka Panda pair
 (scenarios/panda.yaml): the plants it builds, the compiled kinematics and bushing law against
 Drake's own calls, the welds with a pose (bases at y = -+0.35 m, fingers locked open 4 cm)
 against the URDF's numbers, the initial grasp, the refusals of bad descriptions by the
@@ -19,8 +19,8 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder
 
-from diagrams.model_files import registry_packages
-from diagrams.plant import (
+from diagrams.world.model_files import registry_packages
+from diagrams.world.plant import (
     add_plant,
     controller_joint_names,
     make_controller_plant,
@@ -28,9 +28,9 @@ from diagrams.plant import (
     object_pose,
     set_initial_state,
 )
-from diagrams.robot import RobotDescriptionError
-from diagrams.scenario import robot_of
-from diagrams.validation import (
+from diagrams.world.robot import RobotDescriptionError
+from diagrams.scenario.fields import robot_of
+from diagrams.world.validation import (
     CONTACT_GAP_M,
     ScenarioError,
     initial_contact_gaps,
@@ -467,7 +467,7 @@ STEPPED = {"right::panda_joint4": +1, "left::panda_joint2": -1}  # the steps' di
 @pytest.fixture(scope="module")
 def panda_runs():
     """The first 0.3 s of SCENARIO on the modular and the fused controller stack."""
-    from diagrams.run import simulate
+    from diagrams.apps.run import simulate
 
     name, sc = _load_panda()
     sc.output.replay = False

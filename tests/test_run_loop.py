@@ -1,4 +1,4 @@
-"""The simulation loop of diagrams/run.py: chunk boundaries counted in integers (the log ends
+"""The simulation loop of diagrams/apps/run.py: chunk boundaries counted in integers (the log ends
 at the requested duration), and the progress output on a terminal and in a log file."""
 
 import io
@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from diagrams.run import Progress, chunk_boundaries, simulate
+from diagrams.apps.run import Progress, chunk_boundaries, simulate
 
 
 @pytest.mark.parametrize("duration", [1.0, 5.0, 6.0, 7.0, 8.0, 10.0, 0.3, 0.05, 0.25])
@@ -23,7 +23,7 @@ def test_chunks_end_at_the_duration_exactly(duration):
 
 
 def test_a_short_run_logs_its_last_tick_at_the_duration():
-    from diagrams.validation import load_runs
+    from diagrams.world.validation import load_runs
 
     sc = load_runs(None, ["paper_position_only"], 0.3)[0][1]
     r = simulate(sc, progress=False)

@@ -33,15 +33,15 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from pydrake.common.yaml import yaml_load_file
 
-from diagrams.scenario import SCENARIOS_DIR, Scenario
-from diagrams.validation import ScenarioError, _field_types, load_runs
+from diagrams.scenario.fields import SCENARIOS_DIR, Scenario
+from diagrams.world.validation import ScenarioError, _field_types, load_runs
 from scripts import run_experiment
 
 SHORT_RUN = ["--duration", "0.002", "--no-replay", "--no-progress"]
 
 
 def _panda_available() -> bool:
-    from diagrams.model_files import registry_packages
+    from diagrams.world.model_files import registry_packages
 
     return "example-robot-data" in registry_packages()
 
@@ -498,7 +498,7 @@ def test_a_non_finite_signal_in_the_warm_up_tick_is_a_divergence(tmp_path, capsy
     """The warm-up tick (one controller evaluation at the initial state, before the
     simulation starts) is inside the run's error handling: a NaN there is reported as a
     divergence at t = 0, with the run folder written, not a traceback."""
-    from diagrams.experiment import Experiment
+    from diagrams.experiment.build import Experiment
     from systems.faults import NonFiniteSignal
 
     def nan_warm_up(self, root_context):
@@ -567,7 +567,7 @@ def test_parser_warnings_are_dropped_when_the_scenario_is_refused(tmp_path, caps
                                                                  monkeypatch):
     """Drake's parser warns about the Panda URDF (held and reported once per file): with a
     refused scenario the error is the only line; with an accepted one the warning is shown."""
-    from diagrams import robot
+    from diagrams.world import robot
 
     raw = yaml_load_file(str(SCENARIOS_DIR / "panda.yaml"), private=True)["panda_push"]
     bad = copy.deepcopy(raw)
@@ -577,7 +577,7 @@ def test_parser_warnings_are_dropped_when_the_scenario_is_refused(tmp_path, caps
     assert status == 2 and err.count("\n") == 1 and "gains.k_P" in err, err
     assert not [r for r in caplog.records if r.name == "drake"], caplog.records
     assert not out.exists()
-    from diagrams.cli import _held_messages
+    from diagrams.apps.cli import _held_messages
 
     monkeypatch.setattr(robot, "_REPORTED", set())
     config = tmp_path / "good.yaml"

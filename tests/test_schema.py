@@ -1,4 +1,4 @@
-"""The scenario schema is declared once (systems/declared.py; the reference: diagrams/schema_fields.py): every field has its
+"""The scenario schema is declared once (systems/declared.py; the reference: diagrams/scenario/reference.py): every field has its
 meaning, unit and bound beside it; the validation checks those bounds, naming the field's
 full path, the value and what is allowed; the committed field reference
 (docs/reference/scenario-fields.md) is the generator's output."""
@@ -11,11 +11,11 @@ import sys
 import pytest
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from diagrams import schema_fields
+from diagrams.scenario import reference as schema_fields
 from systems import declared
-from diagrams.environment import EnvironmentBody, EnvironmentConfigError, check_environment
-from diagrams.robot import RobotDescriptionError
-from diagrams.scenario import Scenario, load_scenario_text
+from diagrams.world.environment import EnvironmentBody, EnvironmentConfigError, check_environment
+from diagrams.world.robot import RobotDescriptionError
+from diagrams.scenario.fields import Scenario, load_scenario_text
 from systems.declared import (
     Choices,
     DrakeConfig,
@@ -31,13 +31,13 @@ from systems.declared import (
     SymMatrix,
     spec,
 )
-from diagrams.schema_fields import (
+from diagrams.scenario.reference import (
     REFERENCE_PATH,
     field_reference_markdown,
     missing_declarations,
     schema_tables,
 )
-from diagrams.validation import validate
+from diagrams.world.validation import validate
 from systems.sensor_faults import SensorFault, check_faults
 
 
@@ -108,7 +108,7 @@ def test_defaults_and_format_are_unchanged_by_the_declarations():
 
 
 def test_every_shipped_scenario_passes_validation():
-    from diagrams.validation import load_runs
+    from diagrams.world.validation import load_runs
 
     runs = load_runs(None, ["all"])
     assert len(runs) >= 20
@@ -121,7 +121,7 @@ def test_every_shipped_scenario_passes_validation():
 def test_the_committed_field_reference_is_the_generators_output():
     assert REFERENCE_PATH.read_text() == field_reference_markdown(), (
         "docs/reference/scenario-fields.md is out of date: run "
-        "python -m diagrams.schema_fields --write")
+        "python -m diagrams.scenario.reference --write")
 
 
 def test_the_reference_lists_every_field_with_its_unit_and_bound():
@@ -138,7 +138,7 @@ def test_the_reference_lists_every_field_with_its_unit_and_bound():
 
 
 def test_the_script_entry_checks_the_reference():
-    proc = subprocess.run([sys.executable, "-m", "diagrams.schema_fields", "--check"],
+    proc = subprocess.run([sys.executable, "-m", "diagrams.scenario.reference", "--check"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
 
@@ -251,7 +251,8 @@ def test_every_refusal_is_a_scenario_error():
     assert issubclass(RobotDescriptionError, ScenarioError)
     assert issubclass(EnvironmentConfigError, ScenarioError)
     assert issubclass(ScenarioError, ValueError)
-    from diagrams import environment, validation
+    from diagrams.world import environment
+    from diagrams.world import validation
 
     assert validation.ScenarioError is ScenarioError
     assert "EnvironmentError" not in vars(environment)  # the builtin is not shadowed
@@ -288,9 +289,9 @@ def test_a_drake_config_bound_lists_the_checked_fields():
 
 
 def test_the_string_options_are_the_fields_choices():
-    """diagrams/options.py lists each string option's values once; the field's Choices
+    """diagrams/scenario/options.py lists each string option's values once; the field's Choices
     bound is that tuple."""
-    from diagrams.options import STRING_OPTIONS
+    from diagrams.scenario.options import STRING_OPTIONS
 
     fields = {f.name: f for f in dataclasses.fields(Scenario)}
     for name, values in STRING_OPTIONS.items():

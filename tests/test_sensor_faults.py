@@ -13,8 +13,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from diagrams.run import simulate
-from diagrams.validation import load_runs
+from diagrams.apps.run import simulate
+from diagrams.world.validation import load_runs
 from scripts import run_experiment
 from systems.closed_chain import interaction_forces
 from systems.sensor_faults import (ACTION_HOLD_LAST, ACTION_NONE, ACTION_SAFE_HOLD,

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from diagrams.experiment import build_diagram
-from diagrams.scenario import scenario_names, shipped_scenario_files
-from diagrams.validation import load_runs
+from diagrams.experiment.build import build_diagram
+from diagrams.scenario.fields import scenario_names, shipped_scenario_files
+from diagrams.world.validation import load_runs
 from systems.sensor_faults import SensorFaultStop
 
 DURATION_S = 0.5

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from diagrams.scenario import SCENARIOS_FILE
-from diagrams.sweep import (EXECUTION_KEYS, SweepError, draw_variant, run_sweep, run_variant,
+from diagrams.scenario.fields import SCENARIOS_FILE
+from diagrams.apps.sweep import (EXECUTION_KEYS, SweepError, draw_variant, run_sweep, run_variant,
                             write_once)
 
 
@@ -33,7 +33,7 @@ def test_small_sweep_and_resume(tmp_path):
         row = json.loads((out / "runs" / f"run_{i:04d}.json").read_text())
         assert row["index"] == i and "stable" in row and "object_drift_max_m" in row
         # each run file points at the resolved scenario it ran: the variant applied
-        from diagrams.validation import load_runs
+        from diagrams.world.validation import load_runs
         [(name, sc)] = load_runs(config=out / "runs" / row["scenario_file"])
         assert name == f"sweep_{i:04d}" and sc.duration_s == 0.05
         assert sc.sensor_noise.seed == row["noise_seed"]
@@ -105,7 +105,7 @@ def test_the_fused_and_modular_stacks_give_the_same_row():
 def test_a_failing_run_is_reported_after_the_others(tmp_path, monkeypatch):
     from dask.distributed import LocalCluster
 
-    import diagrams.sweep as sweep
+    import diagrams.apps.sweep as sweep
 
     real = sweep.run_variant
 

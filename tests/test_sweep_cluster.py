@@ -24,8 +24,8 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from diagrams.scenario import SCENARIOS_FILE  # noqa: E402
-from diagrams.sweep import EXECUTION_KEYS, draw_variant, run_variant  # noqa: E402
+from diagrams.scenario.fields import SCENARIOS_FILE  # noqa: E402
+from diagrams.apps.sweep import EXECUTION_KEYS, draw_variant, run_variant  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SWEEP = ROOT / "scripts" / "sweep.py"

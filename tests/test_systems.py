@@ -9,8 +9,8 @@ from pydrake.multibody.tree import MultibodyForces
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.common.value import AbstractValue
 
-from diagrams.experiment import object_grasp_model
-from diagrams.plant import TWO_HANDS, BushingParams
+from diagrams.experiment.build import object_grasp_model
+from diagrams.world.plant import TWO_HANDS, BushingParams
 from systems.arm_kinematics import ArmKinematics
 from systems.closed_chain import (
     annihilator,

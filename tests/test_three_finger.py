@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from diagrams.plant import THREE_FINGERS, add_plant, set_initial_state
-from diagrams.run import simulate
-from diagrams.validation import load_runs
+from diagrams.world.plant import THREE_FINGERS, add_plant, set_initial_state
+from diagrams.apps.run import simulate
+from diagrams.world.validation import load_runs
 from models import generate_models
 
 

@@ -87,8 +87,8 @@ def test_priority_keeps_the_grasp_where_clipping_loses_it():
     """The paper's step under 100 N m limits for 1 s: both modes bind; with the priority
     kept the object's position and the squeeze hold better than with per-joint clipping,
     and no joint is clipped."""
-    from diagrams.run import simulate
-    from diagrams.validation import load_runs
+    from diagrams.apps.run import simulate
+    from diagrams.world.validation import load_runs
 
     out = {}
     for name in ("paper_torque_limited_clip", "paper_torque_limited_priority"):

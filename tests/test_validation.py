@@ -140,7 +140,7 @@ def test_no_traceback_from_the_command_line(tmp_path):
 
 
 def test_every_shipped_scenario_validates():
-    from diagrams.validation import load_runs
+    from diagrams.world.validation import load_runs
 
     assert len(load_runs(None, ["all"])) >= 6
 
@@ -150,7 +150,7 @@ def test_collinear_finger_contacts_are_refused(tmp_path, capsys):
     robot described in the scenario's `robot` field, the object from a file of its own)."""
     import re
 
-    from diagrams.plant import MODELS
+    from diagrams.world.plant import MODELS
 
     sphere = (MODELS / "object_sphere.sdf").read_text()
     bad = re.sub(r'(<frame name="contact_(\d)".*?<pose relative_to="object">)[^<]*',
@@ -171,14 +171,14 @@ def test_collinear_finger_contacts_are_refused(tmp_path, capsys):
     assert not out.exists()
 
 
-# The string options: one table (diagrams/options.py), checked in one place.
+# The string options: one table (diagrams/scenario/options.py), checked in one place.
 
 @pytest.mark.parametrize("field", ["controller_stack", "annihilator", "projector",
                                    "kinematics", "bushing_model"])
 def test_every_string_option_is_checked_with_its_allowed_values(field):
-    from diagrams.options import STRING_OPTIONS
-    from diagrams.scenario import Scenario
-    from diagrams.validation import ScenarioError, validate
+    from diagrams.scenario.options import STRING_OPTIONS
+    from diagrams.scenario.fields import Scenario
+    from diagrams.world.validation import ScenarioError, validate
 
     sc = Scenario()
     assert getattr(sc, field) in STRING_OPTIONS[field], "the default must be allowed"
@@ -192,8 +192,8 @@ def test_every_string_option_is_checked_with_its_allowed_values(field):
 
 
 def test_string_options_match_what_the_systems_accept():
-    from diagrams.options import KINEMATICS_BACKENDS, PROJECTORS, STRING_OPTIONS
-    from diagrams.scenario import Scenario
+    from diagrams.scenario.options import KINEMATICS_BACKENDS, PROJECTORS, STRING_OPTIONS
+    from diagrams.scenario.fields import Scenario
     from systems import closed_chain_impedance_controller as ctrl
 
     assert set(PROJECTORS) == set(ctrl.PROJECTORS)
@@ -203,7 +203,7 @@ def test_string_options_match_what_the_systems_accept():
 
 
 def test_new_backend_fields_load_from_yaml():
-    from diagrams.scenario import load_scenario_text
+    from diagrams.scenario.fields import load_scenario_text
 
     sc = load_scenario_text("kinematics: drake\nbushing_model: drake\n")
     assert (sc.kinematics, sc.bushing_model) == ("drake", "drake")
@@ -236,7 +236,7 @@ def test_typo_names_the_field_and_the_closest_known_one(tmp_path, capsys, text, 
 
 
 def test_a_file_of_named_scenarios_is_still_read_as_named(tmp_path):
-    from diagrams.validation import load_runs
+    from diagrams.world.validation import load_runs
 
     config = tmp_path / "two.yaml"
     config.write_text("a: {duration_s: 1.0}\nb: {task: full_pose}\n")
@@ -250,7 +250,7 @@ def test_a_file_of_named_scenarios_is_still_read_as_named(tmp_path):
      "did you mean 'paper_position_only'?"),
 ])
 def test_unknown_scenario_name_suggests_the_closest(tmp_path, capsys, argv, suggestion):
-    from diagrams.scenario import SCENARIOS_FILE
+    from diagrams.scenario.fields import SCENARIOS_FILE
 
     argv = [str(SCENARIOS_FILE) if a == "PAPER_YAML" else a for a in argv]
     status, err, out = _run(tmp_path, argv, capsys)

@@ -45,17 +45,17 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from diagrams.experiment import build_diagram
+from diagrams.experiment.build import build_diagram
 from diagrams.files import write_text_atomic
-from diagrams.plant import (
+from diagrams.world.plant import (
     add_plant,
     joint_positions,
     make_controller_plant,
     set_initial_state,
 )
-from diagrams.run import simulate
-from diagrams.scenario import load_scenario, robot_of
-from diagrams.tick_probe import record_states, time_ticks
+from diagrams.apps.run import simulate
+from diagrams.scenario.fields import load_scenario, robot_of
+from diagrams.apps.tick_probe import record_states, time_ticks
 
 CHECKED_KEYS = ["object_position_drift_max_m", "object_rotation_final_deg",
                 "interaction_force_final_N", "joints_final_deg", "interaction_force_settling_s"]

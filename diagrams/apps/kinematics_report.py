@@ -1,8 +1,8 @@
 """Kinematics search for the paper's missing Fig. 2.
 
-Enumerates the arm descriptions the text allows (diagrams/kinematics_search.py: shoulder
+Enumerates the arm descriptions the text allows (diagrams/apps/kinematics_search.py: shoulder
 axis order and signs with q1 about +x, elbow axis, wrist axis order, left arm mirror or
-copy), and for every one: (a) the initial-grasp gap (diagrams/validation.py
+copy), and for every one: (a) the initial-grasp gap (diagrams/world/validation.py
 initial_contact_gaps), (b) the left elbow's response to a q1-only step under position only,
 (c) the full-pose steady state of q1 and q9 by the quasi-static screening, both projectors.
 Sign variants that are reparametrisations fall into one class; one representative per class
@@ -26,8 +26,8 @@ from concurrent.futures import ProcessPoolExecutor
 # The checkout (for the default results/ folders).
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
-from diagrams import kinematics_runs as kr
-from diagrams import kinematics_search as ks
+from diagrams.apps import kinematics_runs as kr
+from diagrams.apps import kinematics_search as ks
 from diagrams.files import write_text_atomic
 
 SIM_KINDS = ("b_q1_only", "d_weighted", "d_plain", "c_weighted", "c_plain")

@@ -1,6 +1,6 @@
 """Redraws a run folder's figures from its log.npz and summary.json, without running it again.
 
-The figures are drawn by the same code as a run's (diagrams/figures.py, `make_all`) and
+The figures are drawn by the same code as a run's (diagrams/results/figures.py, `make_all`) and
 written atomically (a reader sees the old file or the whole new one). As after
 `run_experiment.py` with both runs, paper_position_only's Fig. 4 overlays the full-pose run
 of a sibling paper_full_pose/ folder, and paper_position_only_internal_wrench/ gets
@@ -16,7 +16,7 @@ import sys
 # The checkout (for the default results/ folders).
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
-# A run folder's name -> the sibling whose run Fig. 4 overlays (diagrams/report.py's pairing)
+# A run folder's name -> the sibling whose run Fig. 4 overlays (diagrams/apps/report.py's pairing)
 FIG4_COMPARISON = {"paper_position_only": "paper_full_pose"}
 # A run folder's name -> the sibling it is compared with in fig_internal_wrench_comparison.png
 INTERNAL_COMPARISON = {"paper_position_only_internal_wrench": "paper_position_only_60s"}
@@ -40,7 +40,7 @@ def parse_args(argv):
 
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    from diagrams.figures import RunDirError, fig_internal_comparison, load_run, make_all
+    from diagrams.results.figures import RunDirError, fig_internal_comparison, load_run, make_all
     from diagrams.files import atomic_path
 
     run_dir = pathlib.Path(args.run_dir)

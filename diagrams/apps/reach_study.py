@@ -25,13 +25,13 @@ TOL_DEG = 0.5
 DRIFT_MAX_M = 5e-3
 ROTATION_MAX_DEG = 1.0
 
-from diagrams.options import CONTROLLER_STACKS
+from diagrams.scenario.options import CONTROLLER_STACKS
 
 
 def one_run(args):
     task, q1_cmd, duration, base, stack = args
-    from diagrams.run import simulate
-    from diagrams.validation import load_runs
+    from diagrams.apps.run import simulate
+    from diagrams.world.validation import load_runs
 
     sc = load_runs(None, [base])[0][1]
     sc.controller_stack = stack
@@ -74,8 +74,8 @@ def _parse_args(argv):
 
 def _refusal(args) -> str:
     """Why the study cannot run on --scenario ('' when it can)."""
-    from diagrams.scenario import robot_of
-    from diagrams.validation import ScenarioError, joint_names_of, load_runs
+    from diagrams.scenario.fields import robot_of
+    from diagrams.world.validation import ScenarioError, joint_names_of, load_runs
 
     try:
         (_, base), = load_runs(None, [args.scenario])

@@ -1,4 +1,4 @@
-"""Robustness sweep on Dask: N randomized variants of a scenario (see diagrams/sweep.py).
+"""Robustness sweep on Dask: N randomized variants of a scenario (see diagrams/apps/sweep.py).
 
 Locally (an embedded LocalCluster on all cores):
     python scripts/sweep.py --n 200
@@ -20,7 +20,7 @@ import sys
 # The checkout (for the default results/ folders).
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
-from diagrams.options import CONTROLLER_STACKS
+from diagrams.scenario.options import CONTROLLER_STACKS
 
 
 def main(argv=None):
@@ -53,9 +53,9 @@ def main(argv=None):
               file=sys.stderr)
         return 2
 
-    from diagrams.scenario import scenario_names, shipped_scenario_files
-    from diagrams.sweep import SweepError, run_sweep
-    from diagrams.validation import ScenarioError, load_runs
+    from diagrams.scenario.fields import scenario_names, shipped_scenario_files
+    from diagrams.apps.sweep import SweepError, run_sweep
+    from diagrams.world.validation import ScenarioError, load_runs
 
     try:
         runs = load_runs(args.config, [args.scenario] if args.config is None else None)

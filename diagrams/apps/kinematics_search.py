@@ -19,7 +19,7 @@ search screens every sign variant and checks that a class's variants agree.
 
 Screening (`screen`), per candidate, with the real controller's plant (the arm-only
 MultibodyPlant of the candidate's SDF):
-- (a) `initial_contact_gaps` (diagrams/validation.py) of the paper's initial state;
+- (a) `initial_contact_gaps` (diagrams/world/validation.py) of the paper's initial state;
 - (b) the first-order response of the left elbow to a q1-only step under position only:
   the damping-dominated null-space velocity -P K_j dq / B_j at t = 0 mapped to the left
   elbow's x velocity (+: toward the torso, the text's observation);
@@ -37,7 +37,7 @@ MultibodyPlant of the candidate's SDF):
   it grows from perturbations at the rate `lambda` of the linearisation, reported).
 
 The runs with the real controller (`simulate_job`, `trajectory_summary`) are in
-diagrams/kinematics_runs.py.
+diagrams/apps/kinematics_runs.py.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ import re
 
 import numpy as np
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 AXIS = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]),
         "z": np.array([0.0, 0.0, 1.0])}
@@ -167,7 +167,7 @@ def humanoid_sdf(candidate: Candidate) -> str:
 
 def description(sdf_path) -> "RobotDescription":
     """The two-hand RobotDescription of a humanoid SDF file (absolute path)."""
-    from diagrams.robot import ContactPoint, ModelFile, ObjectModel, RobotDescription
+    from diagrams.world.robot import ContactPoint, ModelFile, ObjectModel, RobotDescription
 
     return RobotDescription(
         name="kinematics_candidate",
@@ -186,7 +186,7 @@ class ArmModel:
     needs (positions in the plant's order; joint names q1..q14)."""
 
     def __init__(self, robot_description):
-        from diagrams.plant import make_controller_plant
+        from diagrams.world.plant import make_controller_plant
 
         plant = make_controller_plant(robot_description)
         self.plant, self.context = plant, plant.CreateDefaultContext()
@@ -400,8 +400,8 @@ def elbow_response(model: ArmModel) -> dict:
 
 def screen(candidate: Candidate, sdf_path) -> dict:
     """(a), (b) screen and (c) for one candidate (its SDF written at sdf_path)."""
-    from diagrams.plant import InitialState
-    from diagrams.validation import CONTACT_GAP_DEG, CONTACT_GAP_M, initial_contact_gaps
+    from diagrams.world.plant import InitialState
+    from diagrams.world.validation import CONTACT_GAP_DEG, CONTACT_GAP_M, initial_contact_gaps
 
     desc = description(sdf_path)
     gaps = initial_contact_gaps(desc, InitialState())

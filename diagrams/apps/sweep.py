@@ -37,10 +37,10 @@ import time
 import numpy as np
 
 from diagrams.files import atomic_path, current_umask, write_text_atomic
-from diagrams.response import settling_time
-from diagrams.plant import object_model_mass
-from diagrams.run import simulate
-from diagrams.scenario import ExternalWrench, load_scenario_text, resolved_scenario_yaml, robot_of
+from diagrams.results.response import settling_time
+from diagrams.world.plant import object_model_mass
+from diagrams.apps.run import simulate
+from diagrams.scenario.fields import ExternalWrench, load_scenario_text, resolved_scenario_yaml, robot_of
 
 PUSH_START_S = 1.0
 PUSH_DURATION_S = 1.0

@@ -1,7 +1,7 @@
 """Figures of a run after the paper's Figs. 3-5 (object pose, joint angles, interaction
 force), and what every figure reads: a run's `log` (log.npz's arrays) and `summary`
-(summary.json's dict), from a `RunResult` of `diagrams.run` right after a run or a `RunData`
-loaded from a results folder by `load_run` (diagrams/figures.py draws them all)."""
+(summary.json's dict), from a `RunResult` of `diagrams.apps.run` right after a run or a `RunData`
+loaded from a results folder by `load_run` (diagrams/results/figures.py draws them all)."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ COMPARISON_COLORS = ["navy", "darkred", "darkgreen", "indigo", "saddlebrown"]
 @dataclass
 class RunData:
     """What the figures need of a run: log.npz's arrays and summary.json's dict (a
-    `diagrams.run.RunResult` has the same two attributes and works as well)."""
+    `diagrams.apps.run.RunResult` has the same two attributes and works as well)."""
 
     log: dict
     summary: dict

@@ -4,7 +4,7 @@ The controller's choices a scenario makes by name are listed here as `typing.Lit
 and the tuples of their values (the grasp and task names are the library's own,
 `systems.closed_chain.GRASP_TYPES` and `TASK_TYPES`, checked with the grasp geometry). Each
 scenario field that takes one declares these values as its bound (`Choices`, in
-diagrams/scenario.py), which the validation checks and the field reference prints; the code
+diagrams/scenario/fields.py), which the validation checks and the field reference prints; the code
 that dispatches on a choice compares against these names only.
 
 =================== ==================================== ==========================================
@@ -59,10 +59,10 @@ for _ours, _theirs, _what in ((ANNIHILATORS, _annihilator.METHODS, "annihilator"
                                "on_sensor_fault"),
                               (KINEMATICS_BACKENDS, _multibody.BACKENDS, "kinematics")):
     if tuple(_ours) != tuple(_theirs):
-        raise ImportError(f"diagrams/options.py lists {_what} values {_ours}, the systems "
+        raise ImportError(f"diagrams/scenario/options.py lists {_what} values {_ours}, the systems "
                           f"take {_theirs}")
 
-# Scenario field -> its allowed values (the fields' Choices bounds in diagrams/scenario.py).
+# Scenario field -> its allowed values (the fields' Choices bounds in diagrams/scenario/fields.py).
 STRING_OPTIONS: dict[str, tuple[str, ...]] = {
     "controller_stack": CONTROLLER_STACKS,
     "annihilator": ANNIHILATORS,
@@ -75,7 +75,7 @@ STRING_OPTIONS: dict[str, tuple[str, ...]] = {
 
 
 # What needs what: every combination of options that cannot work by construction, in one
-# table that diagrams/validation.py checks before anything is built (each row's `check`
+# table that diagrams/world/validation.py checks before anything is built (each row's `check`
 # names a function there). Both controller stacks run every feature, so no row names
 # `controller_stack`.
 @dataclass(frozen=True)
@@ -83,7 +83,7 @@ class Requirement:
     field: str  # the scenario field (dotted)
     value: object  # the value that needs something
     needs: str  # what it needs, as the refusal says it
-    check: str  # the check in diagrams/validation.py (REQUIREMENT_CHECKS)
+    check: str  # the check in diagrams/world/validation.py (REQUIREMENT_CHECKS)
 
 
 REQUIREMENTS: tuple[Requirement, ...] = (

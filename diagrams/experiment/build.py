@@ -1,5 +1,5 @@
 """The whole experiment as Drake systems added to a DiagramBuilder, from a Scenario
-(each string option dispatched in one place; the options are listed in diagrams/options.py).
+(each string option dispatched in one place; the options are listed in diagrams/scenario/options.py).
 
     world                                               | controller (a robot's ports)
     plant (arms + object + bushings) --state--> F/T sensor [-> F/T driver faults]
@@ -39,15 +39,15 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from diagrams.controller import LOGGED_SIGNALS, add_controller, controller_config, impedance_gains
-from diagrams.simulated_robot import SimulatedRobot, add_simulated_robot
-from diagrams.plant import (
+from diagrams.experiment.controller import LOGGED_SIGNALS, add_controller, controller_config, impedance_gains
+from diagrams.world.simulated_robot import SimulatedRobot, add_simulated_robot
+from diagrams.world.plant import (
     WorldHandles,
     joint_positions,
     object_grasp_model,
     set_initial_state,
 )
-from diagrams.scenario import Scenario
+from diagrams.scenario.fields import Scenario
 from systems import kernel_cache
 from systems.controller_config import ControllerConfig
 from systems.object_impedance_controller import ObjectImpedanceController, estimated_object_pose
@@ -75,11 +75,11 @@ class Experiment:
       ``joint_position_desired``, ``object_pose_desired`` and any spliced system.
     - ``controller``: the ObjectImpedanceController; ``controller_config``: its
       ControllerConfig (the scenario's controller parameters); ``robot``: the
-      SimulatedRobot, the world side's ports (diagrams/simulated_robot.py).
+      SimulatedRobot, the world side's ports (diagrams/world/simulated_robot.py).
     - ``ports``: every logged signal's OutputPort, keyed exactly like log.npz (README "What
       a run produces"; ``t`` and the derived ``internal_wrench_other`` are not ports).
     - ``loggers``: the same keys -> the VectorLogSink (or its slice) that logs the signal;
-      `diagrams.run.collect_log(exp, root_context)` reads them all.
+      `diagrams.apps.run.collect_log(exp, root_context)` reads them all.
     - ``world``: the simulated plant and its handles; ``controller_plant``: the controller's
       own arm-only plant; ``q0``, ``q_target``: the initial and target joint positions
       (rad); ``joint_names``: the robot's joints in that order.
@@ -388,7 +388,7 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
     signals, keyed like log.npz), build, create the root context and call
     ``exp.initialize(root_context)`` before simulating. Every system is named, so two
     experiments cannot share one builder. The scenario should have passed
-    `diagrams.validation.validate` (`load_runs` does it).
+    `diagrams.world.validation.validate` (`load_runs` does it).
 
     ``splices``: {splice point: system} puts a system of yours between a sensor and the
     controller: ``"hand_wrench_measured"`` (the F/T readings: a calibration, a filter) or
@@ -401,7 +401,7 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
     the controller's two reference inputs are left unconnected, in
     ``exp.reference_inputs`` (``joint_position_desired``, ``object_pose_desired``), for
     references of the caller's own; connect them with `connect_references`, which also
-    logs them (diagrams/live.py does this with Meshcat sliders).
+    logs them (diagrams/apps/live.py does this with Meshcat sliders).
     """
     robot = add_simulated_robot(builder, scenario)
     world, controller_plant, joint_names, systems = (robot.world, robot.robot_plant,
@@ -461,7 +461,7 @@ def build_diagram(scenario: Scenario, meshcat=None, warm_up: bool = True) -> Exp
         exp.initialize(simulator.get_mutable_context())
         simulator.AdvanceTo(1.0)
 
-    or run it with `diagrams.run.simulate(scenario)`, which also collects the logs and the
+    or run it with `diagrams.apps.run.simulate(scenario)`, which also collects the logs and the
     summary."""
     builder = DiagramBuilder()
     exp = add_experiment(builder, scenario, meshcat)

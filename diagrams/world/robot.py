@@ -7,7 +7,7 @@ the simulated world's and the controller's alike, so both are built from the sam
 the same code:
 
 - every model file is parsed (URDF, SDFormat or MJCF; `package://` paths resolved through
-  diagrams/model_files.py, which converts meshes Drake cannot load), renamed to the model's
+  diagrams/world/model_files.py, which converts meshes Drake cannot load), renamed to the model's
   `name`, and welded to the world at its base pose when `base_frame` is given;
 - every joint with degrees of freedom that is not in `driven_joints` is LOCKED: replaced by
   a weld at its `locked_joints` position (default 0). A weld, not Drake's joint locking,
@@ -40,7 +40,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame
 
 from systems.closed_chain import CONTACT_SIZE
-from diagrams.robot_description import (  # noqa: F401 (re-exported)
+from diagrams.scenario.robot_description import (  # noqa: F401 (re-exported)
     SCOPE,
     SHIPPED,
     ContactPoint,
@@ -64,7 +64,7 @@ class BuiltRobot:
 
 
 def _resolve(spec: str, visual_meshes: str, where: str):
-    from diagrams import model_files
+    from diagrams.world import model_files
 
     try:
         path = model_files.resolve_model_file(spec)
@@ -74,7 +74,7 @@ def _resolve(spec: str, visual_meshes: str, where: str):
 
 
 def _parse(plant: MultibodyPlant, spec: str, visual_meshes: str, where: str):
-    from diagrams import model_files
+    from diagrams.world import model_files
 
     path = _resolve(spec, visual_meshes, where)
     parser = Parser(plant)

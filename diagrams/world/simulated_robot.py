@@ -7,7 +7,7 @@ robot's sensors: the measured arm state (a JointStateSensor with velocity noise 
 the F/T sensors (HandWrenchSensor: noise, bias, filter) and the F/T driver's injected faults
 (SensorFaultInjector). It returns a `SimulatedRobot`: the ports a robot offers its
 controller (arm state, hand wrenches, their freshness) and the one it takes (joint
-torques). The in-process experiment (diagrams/experiment.py) connects the controller to
+torques). The in-process experiment (diagrams/experiment/build.py) connects the controller to
 them; a station process on the robot's wire can serve the same ports over messages.
 """
 
@@ -20,8 +20,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import InputPort, OutputPort
 from pydrake.systems.primitives import ZeroOrderHold
 
-from diagrams.plant import WorldHandles, add_plant, controller_joint_names, make_controller_plant
-from diagrams.scenario import Scenario, robot_of
+from diagrams.world.plant import WorldHandles, add_plant, controller_joint_names, make_controller_plant
+from diagrams.scenario.fields import Scenario, robot_of
 from systems.external_wrench_source import ExternalWrenchSource
 from systems.hand_wrench_sensor import HandWrenchSensor
 from systems.joint_state_sensor import JointStateSensor

@@ -33,7 +33,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
-from diagrams.environment_fields import (  # noqa: F401 (re-exported)
+from diagrams.scenario.environment_fields import (  # noqa: F401 (re-exported)
     COMPLIANCE,
     CONTACT_MODELS,
     Environment,

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from diagrams.response import settling_time
+from diagrams.results.response import settling_time
 from systems.math.impedance import pose_error
 from systems.math.so3 import quaternion_to_matrix
 

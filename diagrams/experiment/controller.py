@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from diagrams.plant import GRAVITY, WorldHandles, object_grasp_model
-from diagrams.scenario import Scenario, as_matrix
+from diagrams.world.plant import GRAVITY, WorldHandles, object_grasp_model
+from diagrams.scenario.fields import Scenario, as_matrix
 from systems.closed_chain import task_selection
 from systems.closed_chain_impedance_controller import ImpedanceGains, control_params
 from systems.controller_config import ControllerConfig

@@ -23,13 +23,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from diagrams.figures import make_all as make_figures
+from diagrams.results.figures import make_all as make_figures
 from diagrams.files import current_umask
-from diagrams.experiment import Experiment, build_diagram
-from diagrams.metrics import internal_other_coordinates, speed_limit_violation, summarize
-from diagrams.scenario import Scenario, resolved_scenario_yaml
-from diagrams.diagram_graph import controller_graphviz
-from diagrams.view import frame_camera
+from diagrams.experiment.build import Experiment, build_diagram
+from diagrams.results.metrics import internal_other_coordinates, speed_limit_violation, summarize
+from diagrams.scenario.fields import Scenario, resolved_scenario_yaml
+from diagrams.results.diagram_graph import controller_graphviz
+from diagrams.results.view import frame_camera
 from systems.sensor_faults import FAULT_NAMES, SensorFaultStop
 
 LOG_KEYS_DOC = {

@@ -2,10 +2,10 @@
 and beyond them.
 
 Every figure reads only a run's `log` (log.npz's arrays) and `summary` (summary.json's
-dict): a `RunResult` of `diagrams.run` right after a run, or a `RunData` loaded from a
+dict): a `RunResult` of `diagrams.apps.run` right after a run, or a `RunData` loaded from a
 results folder by `load_run`, so that `scripts/plot_run.py` redraws a folder's figures
 without running it again, with the same code as the run itself (`make_all`). The paper's
-figures are in diagrams/figures_paper.py, the others in diagrams/figures_beyond.py.
+figures are in diagrams/results/figures_paper.py, the others in diagrams/results/figures_beyond.py.
 """
 
 from __future__ import annotations
@@ -13,13 +13,13 @@ from __future__ import annotations
 import pathlib
 
 from diagrams.files import atomic_path
-from diagrams.figures_beyond import (  # noqa: F401 (re-exported)
+from diagrams.results.figures_beyond import (  # noqa: F401 (re-exported)
     fig_contact,
     fig_internal_comparison,
     fig_internal_forces,
     fig_response,
 )
-from diagrams.figures_paper import (  # noqa: F401 (re-exported)
+from diagrams.results.figures_paper import (  # noqa: F401 (re-exported)
     RunData,
     RunDirError,
     fig_interaction_force,

@@ -1,13 +1,13 @@
-"""The kinematics search's runs with the real controller (diagrams/kinematics_search.py has
+"""The kinematics search's runs with the real controller (diagrams/apps/kinematics_search.py has
 the candidates and the screening): `simulate_job` runs one candidate's arm description
-through `diagrams.run.simulate` (fused stack), for (b), (d) and (c)'s check;
+through `diagrams.apps.run.simulate` (fused stack), for (b), (d) and (c)'s check;
 `trajectory_summary` extracts q1 and q9 at fixed times and the plateau."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from diagrams.kinematics_search import (
+from diagrams.apps.kinematics_search import (
     REACH_TOL_DEG,
     TARGETS_DEG,
     TRAJECTORY_TIMES_S,
@@ -28,7 +28,7 @@ JOBS = {
 def scenario_for(sdf_path, kind: str, duration_s: float):
     """The paper's experiment on the candidate's arms: task, projector and targets of
     JOBS[kind], fused controller stack, no figures or replay."""
-    from diagrams.validation import load_runs
+    from diagrams.world.validation import load_runs
 
     task, projector, targets = JOBS[kind]
     sc = load_runs(None, ["paper_position_only"])[0][1]
@@ -44,7 +44,7 @@ def scenario_for(sdf_path, kind: str, duration_s: float):
 def simulate_job(sdf_path, kind: str, duration_s: float) -> dict:
     """One real-controller run: q1, q9 (deg) every 10 ms, the left elbow's x (m) every
     50 ms, and the summary's key numbers."""
-    from diagrams.run import simulate
+    from diagrams.apps.run import simulate
 
     sc = scenario_for(sdf_path, kind, duration_s)
     r = simulate(sc, name=kind, progress=False)

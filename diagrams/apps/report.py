@@ -3,9 +3,9 @@
 import pathlib
 import sys
 
-from diagrams.figures import fig_internal_comparison, fig_joint_angles
+from diagrams.results.figures import fig_internal_comparison, fig_joint_angles
 from diagrams.files import atomic_path
-from diagrams.run import simulate, write_results
+from diagrams.apps.run import simulate, write_results
 
 PAPER = {
     "paper_position_only": "joints reach 30 / -10 deg with no steady-state error; "

@@ -11,7 +11,7 @@ needs the built robot or several fields at once is checked here: the robot descr
 builds, joint names exist, the grasp geometry, the initial grasp gap, the selection matrix
 for the task, the count of force targets, the controller period against plant.time_step,
 the log period, the filter cutoff against the Nyquist rate, the sensor faults against the
-contacts, and the table of what needs what (diagrams/options.py REQUIREMENTS).
+contacts, and the table of what needs what (diagrams/scenario/options.py REQUIREMENTS).
 """
 
 import dataclasses
@@ -23,23 +23,23 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlant
 
-from diagrams.environment import EnvironmentConfigError, check_environment
+from diagrams.world.environment import EnvironmentConfigError, check_environment
 from systems.sensor_faults import check_faults
-from diagrams.options import REQUIREMENTS
-from diagrams.plant import (
+from diagrams.scenario.options import REQUIREMENTS
+from diagrams.world.plant import (
     controller_joint_names,
     joint_positions,
     make_controller_plant,
     object_pose,
 )
-from diagrams.robot import (
+from diagrams.world.robot import (
     SHIPPED,
     RobotDescription,
     RobotDescriptionError,
     add_robot_models,
     driven_joints,
 )
-from diagrams.scenario import (
+from diagrams.scenario.fields import (
     Scenario,
     load_scenario,
     robot_of,
@@ -167,7 +167,7 @@ def check_grasp_geometry(description: RobotDescription, world=None):
 def _check_robot(c: _Checker, sc: Scenario):
     """The robot description builds (files, joints, frames, contacts); returns the driven
     joint names and the description's _bare_world. Building it checks the description
-    first (diagrams/robot.py names the field); then its fields' declared bounds."""
+    first (diagrams/world/robot.py names the field); then its fields' declared bounds."""
     description = robot_of(sc)
     try:
         names = joint_names_of(description)
@@ -228,7 +228,7 @@ def _bushing_law_models(sc: Scenario, world) -> str:
     """'' when the compiled bushing law models the simulated world, else why not."""
     from pydrake.systems.framework import DiagramBuilder
 
-    from diagrams.plant import add_plant
+    from diagrams.world.plant import add_plant
     from systems.closed_chain import hand_flags
     from systems.multibody import UnsupportedPlant
     from systems.multibody.bushing_law import CompiledBushingLaw
@@ -251,7 +251,7 @@ def _torque_limit_set(sc: Scenario, world) -> str:
     return ""
 
 
-# The checks of diagrams/options.py's REQUIREMENTS, by name: each returns '' when the
+# The checks of diagrams/scenario/options.py's REQUIREMENTS, by name: each returns '' when the
 # requirement holds, else the reason.
 REQUIREMENT_CHECKS = {"tree_kinematics": _tree_kinematics_models,
                       "bushing_law": _bushing_law_models,
@@ -274,7 +274,7 @@ _REQUIREMENT_INPUTS = {"tree_kinematics": ("robot", "grasp"),
 
 
 def _check_requirements(c: _Checker, sc: Scenario, world):
-    """Every row of the table of what needs what (diagrams/options.py REQUIREMENTS)."""
+    """Every row of the table of what needs what (diagrams/scenario/options.py REQUIREMENTS)."""
     for req in REQUIREMENTS:
         value = _field_value(sc, req.field)
         if value != req.value:
@@ -378,7 +378,7 @@ def _check_physics(c: _Checker, sc: Scenario, names):
 
 
 # The parts of a scenario whose own checks walk their declared bounds, in the order their
-# messages need: the robot description after it builds (diagrams/robot.py names the field
+# messages need: the robot description after it builds (diagrams/world/robot.py names the field
 # it cannot build), the environment in check_environment, the sensor faults in
 # check_faults (a contact number is checked against the robot's contacts first).
 _WALKED_BY_THEIR_CHECKS = ("robot", "environment", "sensor_faults")

@@ -27,8 +27,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from diagrams.files import write_text_atomic
-from diagrams.robot_description import VISUAL_MESH_OPTIONS
-from diagrams.mesh_conversion import (  # noqa: F401 (DRAKE_MESH_SUFFIXES re-exported)
+from diagrams.scenario.robot_description import VISUAL_MESH_OPTIONS
+from diagrams.world.mesh_conversion import (  # noqa: F401 (DRAKE_MESH_SUFFIXES re-exported)
     CONVERSION_VERSION,
     DRAKE_MESH_SUFFIXES,
     ROBOTS_EXTRA_HINT,

@@ -113,7 +113,7 @@ def response_metrics(exp, log) -> list:
     (18) feeds the object's own inertia back as a disturbance), and the RMS difference; a
     push of finite length against the pulse response (two steps). Nothing for a run whose
     object touches an environment or follows a ramp (the closed forms assume a free object
-    and a step: diagrams/contact_metrics.py analyses those): []."""
+    and a step: diagrams/results/contact_metrics.py analyses those): []."""
     sc = exp.scenario
     step = sc.object_reference_step
     if sc.environment.bodies or (step is not None and step.ramp_duration_s > 0):

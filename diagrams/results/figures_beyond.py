@@ -1,6 +1,6 @@
 """Figures beyond the paper's: the internal wrench the squeeze leaves unregulated, the
 response to a push or a reference step against eqs. (1) and (23), and the contact with the
-environment; from a run's log and summary alone (as diagrams/figures_paper.py)."""
+environment; from a run's log and summary alone (as diagrams/results/figures_paper.py)."""
 
 from __future__ import annotations
 
@@ -13,14 +13,14 @@ import matplotlib.patches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from diagrams.metrics import internal_other_wrench  # noqa: E402
-from diagrams.response import second_order_response  # noqa: E402
+from diagrams.results.metrics import internal_other_wrench  # noqa: E402
+from diagrams.results.response import second_order_response  # noqa: E402
 from systems.closed_chain import (  # noqa: E402
     CONTACT_SIZE,
     contact_pairs,
     num_constraints,
 )
-from diagrams.figures_paper import (  # noqa: E402
+from diagrams.results.figures_paper import (  # noqa: E402
     DPI,
     LEGEND_FONT,
     contact_types,

@@ -1,4 +1,4 @@
-"""Converting a robot's meshes to .obj files Drake 1.51 loads (diagrams/model_files.py
+"""Converting a robot's meshes to .obj files Drake 1.51 loads (diagrams/world/model_files.py
 decides which meshes and rewrites the model file; this module converts one mesh).
 
 Each mesh is read with trimesh (pycollada for .dae), optionally decimated to a face budget
@@ -172,7 +172,7 @@ def _fmt(values: np.ndarray, decimals: int) -> list[str]:
 def _obj_text(parts, mtl_name: str | None) -> str:
     """A Wavefront .obj of the parts, with positions shared (a closed mesh stays closed),
     crease-aware normals, and one material per part when `mtl_name` is given."""
-    lines = ["# converted by object-impedance (diagrams/model_files.py)"]
+    lines = ["# converted by object-impedance (diagrams/world/model_files.py)"]
     if mtl_name:
         lines.append(f"mtllib {mtl_name}")
     v_base = n_base = 0
@@ -197,7 +197,7 @@ def _obj_text(parts, mtl_name: str | None) -> str:
 
 
 def _mtl_text(parts) -> str:
-    lines = ["# converted by object-impedance (diagrams/model_files.py)"]
+    lines = ["# converted by object-impedance (diagrams/world/model_files.py)"]
     for i, (_v, _f, (r, g, b, a)) in enumerate(parts):
         lines += [f"newmtl m{i}", f"Ka {r} {g} {b}", f"Kd {r} {g} {b}", "Ks 0.1 0.1 0.1",
                   "Ns 20", f"d {a}", ""]

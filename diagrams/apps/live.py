@@ -1,7 +1,7 @@
 """The live view: the experiment at real time in Meshcat, its references on sliders.
 
-`run_experiment.py --meshcat` (diagrams/cli.py) runs one scenario here instead of in
-`diagrams.run.simulate`. The experiment is `add_experiment(builder, scenario, meshcat,
+`run_experiment.py --meshcat` (diagrams/apps/cli.py) runs one scenario here instead of in
+`diagrams.apps.run.simulate`. The experiment is `add_experiment(builder, scenario, meshcat,
 reference_sources=False)` in a builder of this module's own: instead of the scenario's step
 sources, two slider-driven systems feed the controller's inputs
 
@@ -38,11 +38,11 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
-from diagrams.experiment import Experiment, add_experiment, connect_references
-from diagrams.options import FUSED
-from diagrams.run import RunResult, finish_run, write_results
-from diagrams.scenario import Scenario
-from diagrams.view import frame_camera
+from diagrams.experiment.build import Experiment, add_experiment, connect_references
+from diagrams.scenario.options import FUSED
+from diagrams.apps.run import RunResult, finish_run, write_results
+from diagrams.scenario.fields import Scenario
+from diagrams.results.view import frame_camera
 from systems.closed_chain import task_selection
 
 SLIDER_PERIOD_S = 0.02  # how often the reference systems read their sliders

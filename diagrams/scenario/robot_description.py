@@ -36,7 +36,7 @@ class ModelFile:
     """One model file of the robot and where it is welded to the world.
 
     file: a path relative to the shipped models/ folder, an absolute path, or a
-    ``package://<package>/<path>`` URI (diagrams/model_files.py). name: the model instance
+    ``package://<package>/<path>`` URI (diagrams/world/model_files.py). name: the model instance
     name ("" keeps the file's). base_frame: the model's frame welded to the world at
     (base_position_m, base_rpy_deg) ("": the file welds the model itself)."""
 
@@ -97,7 +97,7 @@ class RobotDescription:
     """The robot of a scenario (module docstring). driven_joints: the joints the
     controller drives, by name ([]: every joint with degrees of freedom); locked_joints:
     the positions of the other joints (deg for revolute, m for prismatic; default 0).
-    visual_meshes: how meshes Drake cannot load are shown (diagrams/model_files.py):
+    visual_meshes: how meshes Drake cannot load are shown (diagrams/world/model_files.py):
     "decimated", "full" or "collision"."""
 
     name: str = spec(default="", unit="-", bound=Free("a text"),
@@ -117,7 +117,7 @@ class RobotDescription:
                                doc="the held object")
     visual_meshes: str = spec(
         default="decimated", unit="-", bound=Choices(VISUAL_MESH_OPTIONS),
-        doc="how meshes Drake cannot load are shown (diagrams/model_files.py)")
+        doc="how meshes Drake cannot load are shown (diagrams/world/model_files.py)")
     # Constraints the model files declare (a URDF <mimic> becomes a coupler constraint):
     # the controller models none, so "refuse" (the default) refuses such a model and
     # "remove" drops them; use it only when the joints they couple are locked.

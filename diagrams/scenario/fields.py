@@ -19,8 +19,8 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from diagrams.environment_fields import Environment
-from diagrams.options import (
+from diagrams.scenario.environment_fields import Environment
+from diagrams.scenario.options import (
     ANNIHILATORS,
     BUSHING_MODELS,
     CONTROLLER_STACKS,
@@ -29,8 +29,8 @@ from diagrams.options import (
     SENSOR_FAULT_ACTIONS,
     TORQUE_LIMIT_MODES,
 )
-from diagrams.plant_fields import BushingParams, InitialState
-from diagrams.robot_description import SHIPPED, RobotDescription, shipped_description
+from diagrams.scenario.plant_fields import BushingParams, InitialState
+from diagrams.scenario.robot_description import SHIPPED, RobotDescription, shipped_description
 from systems.declared import (
     CONTROLLER_RATE_HZ,
     DURATION_MAX_S,
@@ -224,7 +224,7 @@ PLANT_CONFIG = DrakeConfig(
 class Scenario:
     """Everything one run needs (docs/reference/scenario-fields.md lists every field, from
     the declarations below). The string options take the values listed in
-    `diagrams/options.py`; `diagrams/validation.py` checks a loaded scenario before
+    `diagrams/scenario/options.py`; `diagrams/world/validation.py` checks a loaded scenario before
     anything runs."""
 
     description: str = spec(
@@ -236,7 +236,7 @@ class Scenario:
             "(Section VII) or 'three_fingers'")
     robot: Optional[RobotDescription] = spec(
         default=None, unit="-", bound=Nested(),
-        doc="the robot and the object (diagrams/robot.py); null: the shipped description "
+        doc="the robot and the object (diagrams/world/robot.py); null: the shipped description "
             "`grasp` names")
     task: str = spec(default="position_only", unit="-", bound=Choices(TASK_TYPES),
                      doc="the primary task: which object directions the impedance controls")
@@ -284,7 +284,7 @@ class Scenario:
         doc="the controller's rate; its period must be a whole multiple of plant.time_step")
     environment: Environment = spec(
         default_factory=Environment, unit="-", bound=Nested(),
-        doc="bodies the object can touch, and Drake's contact model (diagrams/environment.py)")
+        doc="bodies the object can touch, and Drake's contact model (diagrams/world/environment.py)")
     plant: MultibodyPlantConfig = spec(
         default_factory=lambda: MultibodyPlantConfig(time_step=5e-4), unit="-",
         bound=PLANT_CONFIG, doc="Drake's MultibodyPlantConfig of the simulated plant")
@@ -365,7 +365,7 @@ def resolved_scenario_yaml(sc: Scenario, name: str) -> str:
 def load_scenario_text(text: str, name: str | None = None) -> Scenario:
     """The scenario `name` (a top-level key) of a YAML text, or, with name None, the text
     as one scenario. Unknown keys fail; maps replace the defaults. Not validated: see
-    `diagrams.validation.validate`."""
+    `diagrams.world.validation.validate`."""
     return yaml_load_typed(schema=Scenario, data=text, child_name=name,
                            retain_map_defaults=False)
 
@@ -378,7 +378,7 @@ def scenario_names(path: str | pathlib.Path = SCENARIOS_FILE) -> list[str]:
 def load_scenario(name: str | None = None, path: str | pathlib.Path | None = None) -> Scenario:
     """The scenario `name` of a scenario file (default: the shipped scenarios/paper.yaml),
     or, with name None, the whole file as one scenario. Unknown keys fail; maps replace the
-    defaults. Not validated: `diagrams.validation.load_runs` loads and validates."""
+    defaults. Not validated: `diagrams.world.validation.load_runs` loads and validates."""
     path = pathlib.Path(path) if path is not None else SCENARIOS_FILE
     return yaml_load_typed(schema=Scenario, filename=str(path), child_name=name,
                            retain_map_defaults=False)

@@ -20,10 +20,10 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.tree import LinearBushingRollPitchYaw
 from pydrake.systems.primitives import MatrixGain
 
-from diagrams.environment import Environment, add_environment, filter_grasp_collisions
-from diagrams.plant_fields import BushingParams, InitialState  # noqa: F401 (re-exported)
-from diagrams.model_files import MODELS  # noqa: F401 (re-exported: it lived here)
-from diagrams.robot import (
+from diagrams.world.environment import Environment, add_environment, filter_grasp_collisions
+from diagrams.scenario.plant_fields import BushingParams, InitialState  # noqa: F401 (re-exported)
+from diagrams.world.model_files import MODELS  # noqa: F401 (re-exported: it lived here)
+from diagrams.world.robot import (
     SHIPPED,
     RobotDescription,
     add_robot_models,
@@ -40,7 +40,7 @@ class GraspModel:
     """The grasp as the plants hold it: the contact frames' names on the robot (unique in
     the controller's plant), the object's contact frames, the contact types, and the
     object's model instance and body names. Built from a RobotDescription
-    (diagrams/robot.py) by `grasp_of`; TWO_HANDS and THREE_FINGERS are the shipped ones."""
+    (diagrams/world/robot.py) by `grasp_of`; TWO_HANDS and THREE_FINGERS are the shipped ones."""
 
     name: str
     robot_file: str
@@ -66,7 +66,7 @@ def grasp_of(description: RobotDescription, robot_contact_frames,
 
 
 # The shipped descriptions' contacts sit on named frames with no offset: the plants use
-# those frames themselves (diagrams/robot.py), so their names are known without building.
+# those frames themselves (diagrams/world/robot.py), so their names are known without building.
 TWO_HANDS = grasp_of(SHIPPED["two_hands"], [c.frame for c in SHIPPED["two_hands"].contacts])
 THREE_FINGERS = grasp_of(SHIPPED["three_fingers"],
                          [c.frame for c in SHIPPED["three_fingers"].contacts])
@@ -105,7 +105,7 @@ class WorldHandles:
     joints: list = field(default_factory=list)  # the driven Joints of `plant`, same order
     robot_state_output: object = None
     robot_actuation_input: object = None
-    environment_bodies: list = field(default_factory=list)  # diagrams/environment.py
+    environment_bodies: list = field(default_factory=list)  # diagrams/world/environment.py
 
 
 def _build(plant: MultibodyPlant, description: RobotDescription, with_object: bool):

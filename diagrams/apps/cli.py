@@ -40,7 +40,7 @@ def parse_args(argv, default_out="results"):
                    help="skip the Meshcat recording (replay.html)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--meshcat", action="store_true",
-                   help="live view (diagrams/live.py): run one scenario (default "
+                   help="live view (diagrams/apps/live.py): run one scenario (default "
                         "paper_position_only) at real time in Meshcat, fused controller "
                         "stack, with sliders for its joint targets and object reference; "
                         "runs until Ctrl-C (or --duration), then writes OUT/<scenario>_live/")
@@ -56,7 +56,7 @@ def _held_messages():
     """Holds Drake's log records (a model file's parser warnings) and Python warnings while
     the scenarios load: they are shown once the scenarios are accepted, and dropped when one
     is refused, whose message is then the only line on stderr. Held at the handlers, so
-    that the filters on the way (diagrams/robot.py folds a file's parser warnings into one
+    that the filters on the way (diagrams/world/robot.py folds a file's parser warnings into one
     line) still apply."""
     drake_log = logging.getLogger("drake")
     held = _Hold()
@@ -90,7 +90,7 @@ def main(argv=None, default_out="results"):
     """The run: `default_out` is --out's default (the console script: results/ in the
     current folder; scripts/run_experiment.py: the checkout's results/)."""
     args = parse_args(sys.argv[1:] if argv is None else argv, default_out)
-    from diagrams.validation import ScenarioError, load_runs
+    from diagrams.world.validation import ScenarioError, load_runs
 
     try:
         with _held_messages():
@@ -105,14 +105,14 @@ def main(argv=None, default_out="results"):
             print("error: --meshcat runs one scenario; got "
                   + ", ".join(name for name, _ in runs), file=sys.stderr)
             return 2
-        from diagrams.live import main_live
+        from diagrams.apps.live import main_live
 
         name, scenario = runs[0]
         return main_live(scenario, name, pathlib.Path(args.out) / f"{name}_live",
                          host=args.meshcat_host, port=args.meshcat_port,
                          duration_s=args.duration)
 
-    from diagrams.report import run_many
+    from diagrams.apps.report import run_many
 
     return run_many(runs, pathlib.Path(args.out), replay=not args.no_replay,
                     progress=not args.no_progress)

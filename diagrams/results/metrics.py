@@ -2,7 +2,7 @@
 signals (README "What a run produces"), never inside a system.
 
 - `summarize`: every key of summary.json;
-- `settling_time` (diagrams/response.py, re-exported): the 2% settling time of a signal;
+- `settling_time` (diagrams/results/response.py, re-exported): the 2% settling time of a signal;
 - `speed_limit_violation`, `MAX_SPEED`: the joint-speed divergence check;
 - `internal_other`, `internal_other_wrench`, `internal_other_coordinates`: the internal
   wrench other than the squeeze per sample, through `systems/closed_chain.py`'s one
@@ -17,9 +17,9 @@ import math
 import numpy as np
 from pydrake.math import RotationMatrix
 
-from diagrams.experiment import Experiment
-from diagrams.contact_metrics import contact_metrics
-from diagrams.response import response_metrics, settling_time
+from diagrams.experiment.build import Experiment
+from diagrams.results.contact_metrics import contact_metrics
+from diagrams.results.response import response_metrics, settling_time
 from systems.closed_chain import (
     ClosedChainError,
     contact_pairs,
