@@ -154,7 +154,7 @@ def humanoid_sdf():
 # The held objects' collision geometry (README "Contact with the environment"): the shape of
 # the visual, rigid-hydroelastic, Coulomb friction OBJECT_FRICTION (Drake combines two
 # geometries' coefficients as 2 m1 m2 / (m1 + m2): 0.5 against a 0.5 table). The robot's
-# collisions with the object are filtered (diagrams/environment.py): it touches only the
+# collisions with the object are filtered (diagrams/world/environment.py): it touches only the
 # environment.
 OBJECT_FRICTION = 0.5
 

@@ -7,7 +7,7 @@ A robot of the user's own needs no Scenario: build the controller plant (arm onl
 nv), name its contact frames, and fill the parameter objects with their factories
 (`systems.interaction_force_pi.squeeze_params`,
 `systems.closed_chain_impedance_controller.control_params`,
-`systems.sensor_faults.monitor_params`); `diagrams.controller.controller_config` is the one
+`systems.sensor_faults.monitor_params`); `diagrams.experiment.controller.controller_config` is the one
 translation of a scenario's fields into this.
 """
 

@@ -1,15 +1,15 @@
 """Configuration fields declared once: each field's meaning, unit, default and bound.
 
-A field of a configuration dataclass (a scenario's, diagrams/scenario.py and the dataclasses
+A field of a configuration dataclass (a scenario's, diagrams/scenario/fields.py and the dataclasses
 it holds, some of which live beside the systems that take them: SensorNoise, SensorFault,
 InternalWrenchGains) is declared with `spec`, which returns a `dataclasses.field` whose
 metadata holds the field's doc, unit and bound (Drake's `yaml_load_typed` ignores the
 metadata, so the YAML format is the dataclasses' own). The same declarations serve
 
 - the validation: `violations(obj, path)` walks a loaded configuration and checks every
-  field against its bound (diagrams/validation.py raises the first as a `ScenarioError`
+  field against its bound (diagrams/world/validation.py raises the first as a `ScenarioError`
   naming the field's full path, the value and what is allowed); and
-- the documentation: diagrams/schema_fields.py writes the field reference from them
+- the documentation: diagrams/scenario/reference.py writes the field reference from them
   (docs/reference/scenario-fields.md).
 
 It sits at the bottom of the import graph (numpy and the standard library only), so that
@@ -24,7 +24,7 @@ printable (`describe(unit)`, the text of the messages and of the reference):
 ``Rows``       a p x n matrix (row lists), p >= 0, every entry within a Range
 ``SymMatrix``  a symmetric n x n matrix, positive (semi-)definite, eigenvalues bounded
 ``JointMap``   a mapping of joint names to numbers, each within a Range (names: checked
-               against the built robot, diagrams/validation.py)
+               against the built robot, diagrams/world/validation.py)
 ``OrNull``     null, or what the inner bound allows
 ``Nested``     a structure (a dataclass, an optional one, or a list of them): its fields
 ``DrakeConfig`` one of Drake's config structs: the fields the project checks
@@ -34,8 +34,8 @@ printable (`describe(unit)`, the text of the messages and of the reference):
 
 Units are SI strings ("s", "N", "N m", "rad", "deg", "kg", "Hz", "N/m", ...), "1" for a
 dimensionless number, "-" for what is not a number. What needs the built world or several
-fields at once (joint names, grasp geometry, the requirements table of diagrams/options.py,
-the initial grasp gap, ...) is checked in diagrams/validation.py, not here.
+fields at once (joint names, grasp geometry, the requirements table of diagrams/scenario/options.py,
+the initial grasp gap, ...) is checked in diagrams/world/validation.py, not here.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ class ScenarioError(ValueError):
     """A scenario that cannot run, with a message for the user: one line (the command line
     prints it as its only line on stderr), so line breaks in a quoted error (Drake's, the
     YAML parser's) are folded into spaces. The one error class of every refusal (re-exported
-    by diagrams/validation.py; RobotDescriptionError and EnvironmentConfigError are
+    by diagrams/world/validation.py; RobotDescriptionError and EnvironmentConfigError are
     subclasses). A refusal of one field carries `path` (its full dotted path), `value` and
     `allowed` (what is allowed)."""
 
@@ -343,7 +343,7 @@ class SymMatrix(Bound):
 @dataclasses.dataclass(frozen=True)
 class JointMap(Bound):
     """A mapping of joint names to numbers, each within `each` ({} for none). The names
-    are checked against the robot's joints in diagrams/validation.py."""
+    are checked against the robot's joints in diagrams/world/validation.py."""
 
     each: Range = FINITE
 

@@ -27,7 +27,7 @@ The key (sha256, 16 hex characters) covers:
 `kernel_sources(package_dir)` lists the files, `compute_key(package_dir)` gives the key.
 
 Where: `<base>/<checkout>/<key>/`, where <base> is $NUMBA_CACHE_DIR if the user set it,
-else `numba` in the project's cache folder (the one of diagrams/model_files.py:
+else `numba` in the project's cache folder (the one of diagrams/world/model_files.py:
 $OBJECT_IMPEDANCE_CACHE, else $XDG_CACHE_HOME/object-impedance, default
 ~/.cache/object-impedance), and
 <checkout> is the package folder's parent name plus a hash of its absolute path (each

@@ -8,7 +8,7 @@ exactly the ports a robot offers, built from one ControllerConfig.
                                                   --> joint_torque_commanded, telemetry
 
 It reads nothing of a simulation: no plant state, no bushing, no true object. A simulated
-world (diagrams/experiment.py), a process on the robot's wire or a user's own diagram
+world (diagrams/experiment/build.py), a process on the robot's wire or a user's own diagram
 connect the same ports.
 
 Two implementations behind the same ports (`ControllerConfig.stack`), composed by wiring
