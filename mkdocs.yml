@@ -25,7 +25,9 @@ exclude_docs: |
 
 validation:
   nav:
-    omitted_files: warn
+    # A page outside the nav is reported, not fatal (a page being written by one engineer
+    # must not break everyone's build); a nav entry or a link to a missing page is fatal.
+    omitted_files: info
     not_found: warn
     absolute_links: warn
   links:
