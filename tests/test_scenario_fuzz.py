@@ -34,7 +34,8 @@ from hypothesis import strategies as st
 from pydrake.common.yaml import yaml_load_file
 
 from diagrams.scenario.fields import SCENARIOS_DIR, Scenario
-from diagrams.world.validation import ScenarioError, _field_types, load_runs
+from diagrams.scenario.loading import _field_types
+from diagrams.world.validation import ScenarioError, load_runs
 from scripts import run_experiment
 
 SHORT_RUN = ["--duration", "0.002", "--no-replay", "--no-progress"]

@@ -167,15 +167,32 @@ def add_robot_models(plant: MultibodyPlant, robot: RobotDescription,
                      with_object: bool = True) -> BuiltRobot:
     """Adds the robot (and the object, if with_object) of `robot` to `plant`, which must
     not be finalized; locks the non-driven joints and adds the contact frames. Raises
-    RobotDescriptionError naming the field, the value and what was expected."""
+    RobotDescriptionError naming the field, the value and what was expected. The steps:
+    the model files welded at their bases, the files' constraints, the driven and locked
+    joints checked, the locks, the actuators, the contact frames, the object."""
     if not robot.models:
         raise RobotDescriptionError("models", robot.models, "at least one model file")
     if not robot.contacts:
         raise RobotDescriptionError("contacts", robot.contacts, "at least one contact")
+    instances = _add_model_files(plant, robot)
+    _apply_constraints_choice(plant, robot)
+    labels = _moving_joints(plant, instances)
+    driven = _check_joint_choice(robot, labels)
+    _lock_joints(plant, robot, labels, driven)
+    _actuate(plant, [labels[name] for name in driven])
+    contact_frames = _contact_frames(plant, robot, instances)
+    obj, body, object_frames = (_add_object(plant, robot) if with_object
+                                else (None, None, []))
+    return BuiltRobot(list(instances.values()), {n: labels[n].index() for n in driven},
+                      contact_frames, obj, body, object_frames)
+
+
+def _add_model_files(plant: MultibodyPlant, robot: RobotDescription) -> dict:
+    """Each model file parsed, renamed and welded to the world at its base pose; returns
+    model instance name -> instance."""
     instances = {}
     for k, m in enumerate(robot.models):
-        where = f"models[{k}].file"
-        inst = _parse(plant, m.file, robot.visual_meshes, where)
+        inst = _parse(plant, m.file, robot.visual_meshes, f"models[{k}].file")
         if m.name:
             if plant.HasModelInstanceNamed(m.name):
                 raise RobotDescriptionError(f"models[{k}].name", m.name,
@@ -194,23 +211,37 @@ def add_robot_models(plant: MultibodyPlant, robot: RobotDescription,
                                             f"a frame of model {name!r}")
             plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(m.base_frame, inst),
                              RigidTransform(RollPitchYaw(np.deg2rad(rpy)), p))
-    if plant.num_constraints() > 0:
-        if robot.constraints == "refuse":
-            raise RobotDescriptionError(
-                "constraints", robot.constraints,
-                f"the model files declare {plant.num_constraints()} constraints (a URDF "
-                "<mimic> is one), which the controller does not model: set "
-                "robot.constraints to 'remove' to drop them (when the joints they couple "
-                "are locked)")
-        if robot.constraints != "remove":
-            raise RobotDescriptionError("constraints", robot.constraints,
-                                        "'refuse' or 'remove'")
-        for cid in plant.GetConstraintIds():
-            plant.RemoveConstraint(cid)
+    return instances
+
+
+def _apply_constraints_choice(plant: MultibodyPlant, robot: RobotDescription):
+    """The files' constraints (a URDF <mimic> is one): refused, or removed."""
+    if plant.num_constraints() == 0:
+        return
+    if robot.constraints == "refuse":
+        raise RobotDescriptionError(
+            "constraints", robot.constraints,
+            f"the model files declare {plant.num_constraints()} constraints (a URDF "
+            "<mimic> is one), which the controller does not model: set "
+            "robot.constraints to 'remove' to drop them (when the joints they couple "
+            "are locked)")
+    if robot.constraints != "remove":
+        raise RobotDescriptionError("constraints", robot.constraints, "'refuse' or 'remove'")
+    for cid in plant.GetConstraintIds():
+        plant.RemoveConstraint(cid)
+
+
+def _moving_joints(plant: MultibodyPlant, instances: dict) -> dict:
+    """label -> joint of every joint with degrees of freedom (scoped labels with several
+    models)."""
     scoped = len(instances) > 1
     moving = [plant.get_joint(j) for i in instances.values()
               for j in plant.GetJointIndices(i) if plant.get_joint(j).num_velocities() > 0]
-    labels = {joint_label(plant, j, scoped): j for j in moving}
+    return {joint_label(plant, j, scoped): j for j in moving}
+
+
+def _check_joint_choice(robot: RobotDescription, labels: dict) -> list:
+    """The driven joints' labels, after checking driven_joints and locked_joints."""
     driven = list(robot.driven_joints) or list(labels)
     for name in driven:
         if name not in labels:
@@ -231,6 +262,12 @@ def add_robot_models(plant: MultibodyPlant, robot: RobotDescription,
             raise RobotDescriptionError(
                 "driven_joints", name, f"a revolute or prismatic joint (it is "
                 f"{joint.type_name()!r}); lock it by leaving it out of driven_joints")
+    return driven
+
+
+def _lock_joints(plant: MultibodyPlant, robot: RobotDescription, labels: dict, driven):
+    """Every joint not driven replaced by a weld at its locked_joints value (default 0),
+    its actuator removed."""
     for name, joint in labels.items():
         if name in driven:
             continue
@@ -247,12 +284,20 @@ def add_robot_models(plant: MultibodyPlant, robot: RobotDescription,
         X_FM = _joint_pose(joint, value)
         plant.RemoveJoint(joint)
         plant.WeldFrames(F, M, X_FM)
+
+
+def _actuate(plant: MultibodyPlant, joints):
+    """An actuator for each driven joint that has none (URDFs without <transmission>)."""
     actuated = {plant.get_joint_actuator(a).joint().index()
                 for a in plant.GetJointActuatorIndices()}
-    for name in driven:
-        joint = labels[name]
+    for joint in joints:
         if joint.index() not in actuated:
             plant.AddJointActuator(f"{joint.name()}_actuator", joint)
+
+
+def _contact_frames(plant: MultibodyPlant, robot: RobotDescription, instances: dict) -> list:
+    """Each contact's frame on the robot: the named frame, or a FixedOffsetFrame at the
+    offset (or when its name is not unique)."""
     contact_frames = []
     for i, c in enumerate(robot.contacts):
         where = f"contacts[{i}]"
@@ -276,22 +321,23 @@ def add_robot_models(plant: MultibodyPlant, robot: RobotDescription,
                 f"robot_contact_{i + 1}", frame,
                 RigidTransform(RollPitchYaw(np.deg2rad(rpy)), offset)))
         contact_frames.append(frame)
-    obj = body = None
+    return contact_frames
+
+
+def _add_object(plant: MultibodyPlant, robot: RobotDescription):
+    """(the object's model instance, its body, its contact frames)."""
+    obj = _parse(plant, robot.object.file, robot.visual_meshes, "object.file")
+    if not plant.HasBodyNamed(robot.object.body, obj):
+        raise RobotDescriptionError("object.body", robot.object.body,
+                                    f"a body of the object model {robot.object.file!r}")
+    body = plant.GetBodyByName(robot.object.body, obj)
     object_frames = []
-    if with_object:
-        obj = _parse(plant, robot.object.file, robot.visual_meshes, "object.file")
-        if not plant.HasBodyNamed(robot.object.body, obj):
-            raise RobotDescriptionError("object.body", robot.object.body,
-                                        f"a body of the object model {robot.object.file!r}")
-        body = plant.GetBodyByName(robot.object.body, obj)
-        for i, c in enumerate(robot.contacts):
-            if not plant.HasFrameNamed(c.object_frame, obj):
-                raise RobotDescriptionError(f"contacts[{i}].object_frame", c.object_frame,
-                                            f"a frame of the object model "
-                                            f"{robot.object.file!r}")
-            object_frames.append(plant.GetFrameByName(c.object_frame, obj))
-    return BuiltRobot(list(instances.values()), {n: labels[n].index() for n in driven},
-                      contact_frames, obj, body, object_frames)
+    for i, c in enumerate(robot.contacts):
+        if not plant.HasFrameNamed(c.object_frame, obj):
+            raise RobotDescriptionError(f"contacts[{i}].object_frame", c.object_frame,
+                                        f"a frame of the object model {robot.object.file!r}")
+        object_frames.append(plant.GetFrameByName(c.object_frame, obj))
+    return obj, body, object_frames
 
 
 def driven_joints(plant: MultibodyPlant, built: BuiltRobot) -> list[tuple[str, object]]:

@@ -14,102 +14,46 @@ the log period, the filter cutoff against the Nyquist rate, the sensor faults ag
 contacts, and the table of what needs what (diagrams/scenario/options.py REQUIREMENTS).
 """
 
-import dataclasses
-import difflib
 import pathlib
-import typing
 
 import numpy as np
-from pydrake.common.yaml import yaml_dump, yaml_load_file, yaml_load_typed
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.common.yaml import yaml_load_file
 
 from diagrams.world.environment import EnvironmentConfigError, check_environment
 from systems.sensor_faults import check_faults
 from diagrams.scenario.options import REQUIREMENTS
-from diagrams.world.plant import (
-    controller_joint_names,
-    joint_positions,
-    make_controller_plant,
-    object_pose,
-)
-from diagrams.world.robot import (
-    SHIPPED,
-    RobotDescription,
-    RobotDescriptionError,
-    add_robot_models,
-    driven_joints,
-)
+from diagrams.world.robot import RobotDescriptionError
 from diagrams.scenario.fields import (
     Scenario,
-    load_scenario,
     robot_of,
     scenario_names,
     shipped_scenario_files,
 )
 from systems.declared import Range, ScenarioError, first_violation
+from diagrams.scenario.loading import (  # noqa: F401 (re-exported)
+    _load,
+    did_you_mean,
+    known_fields,
+    unknown_field_hint,
+)
+from diagrams.world.checks import (  # noqa: F401 (re-exported)
+    CONTACT_GAP_DEG,
+    CONTACT_GAP_M,
+    REQUIREMENT_CHECKS,
+    _bare_world,
+    _field_value,
+    _object_contact_points,
+    check_grasp_geometry,
+    initial_contact_gaps,
+    joint_names_of,
+)
 from systems.closed_chain import (
-    FINGER,
     ClosedChainError,
-    check_not_collinear,
     contact_types_of,
     contact_pairs,
     num_constraints,
     task_selection,
 )
-
-
-_JOINT_NAMES = {}
-
-# How far a hand's contact frame may be from the object's contact frame in the initial
-# state: the bushings start nearly unstretched (a gap of 1 mm is 10 N at the default
-# stiffness).
-CONTACT_GAP_M, CONTACT_GAP_DEG = 1e-3, 1.0
-
-# The bounds on the physical magnitudes (MASS_MAX_KG, DURATION_MAX_S, ...) and the reasons
-# for them live in systems/declared.py, beside the declarations that use them.
-
-
-def joint_names_of(robot) -> list[str]:
-    """The robot's driven joint names (controller order) of a RobotDescription or a shipped
-    grasp name (cached); RobotDescriptionError for a description that does not build."""
-    description = robot if isinstance(robot, RobotDescription) else SHIPPED.get(robot)
-    if description is None:
-        raise ValueError(f"unknown grasp {robot!r}; expected one of {sorted(SHIPPED)}")
-    key = repr(description)
-    if key not in _JOINT_NAMES:
-        plant = make_controller_plant(description)
-        _JOINT_NAMES[key] = controller_joint_names(plant, description)
-    return _JOINT_NAMES[key]
-
-
-def _bare_world(description: RobotDescription):
-    """(plant, BuiltRobot, context): the robot and the object in a plant without geometry
-    or bushings, for the checks of the initial grasp."""
-    plant = MultibodyPlant(0.0)
-    built = add_robot_models(plant, description, with_object=True)
-    plant.Finalize()
-    return plant, built, plant.CreateDefaultContext()
-
-
-def initial_contact_gaps(description: RobotDescription, initial,
-                         world=None) -> list[tuple[float, float]]:
-    """[(distance m, angle deg)] between each robot contact frame and its object contact
-    frame at the initial state (joint angles and object pose, before the weight preload).
-    `world`: the description's _bare_world, if already built (its context is set here)."""
-    plant, built, context = world or _bare_world(description)
-    named = driven_joints(plant, built)
-    names, joints = [n for n, _ in named], [j for _, j in named]
-    q = plant.GetPositions(context)
-    for joint, value in zip(joints, joint_positions(names, joints, initial.joint_positions_deg)):
-        q[joint.position_start()] = value
-    plant.SetPositions(context, q)
-    plant.SetFreeBodyPose(context, built.object_body, object_pose(initial))
-    gaps = []
-    for A, C in zip(built.contact_frames, built.object_contact_frames):
-        X_AC = C.CalcPose(context, A)
-        angle = np.degrees(X_AC.rotation().ToAngleAxis().angle())
-        gaps.append((float(np.linalg.norm(X_AC.translation())), float(angle)))
-    return gaps
 
 
 class _Checker:
@@ -139,29 +83,6 @@ class _Checker:
         for joint, v in mapping.items():
             if joint not in names:
                 self.fail(f"{field}.{joint}", v, f"a joint name, one of {names}")
-
-
-def _object_contact_points(world) -> np.ndarray:
-    """The object's contact frames' origins in the object frame (a _bare_world)."""
-    plant, built, context = world
-    return np.array([f.CalcPose(context, built.object_body.body_frame()).translation()
-                     for f in built.object_contact_frames])
-
-
-def check_grasp_geometry(description: RobotDescription, world=None):
-    """Finger contacts must span a plane (three or more point contacts on a line cannot
-    hold the object's rotation about that line, and eq. 12-13 needs r1 x r2 != 0).
-    `world`: the description's _bare_world, if already built."""
-    types = description.contact_types
-    if types.count(FINGER) < 3:
-        return
-    p_OC = _object_contact_points(world or _bare_world(description))
-    fingers = p_OC[[i for i, t in enumerate(types) if t == FINGER]]
-    try:
-        check_not_collinear(fingers, f"grasp {description.name or 'robot'!r} "
-                                     f"({description.object.file})")
-    except ClosedChainError as e:
-        raise ScenarioError(str(e)) from None
 
 
 def _check_robot(c: _Checker, sc: Scenario):
@@ -205,64 +126,6 @@ def _check_initial_grasp(c: _Checker, sc: Scenario, world):
                    f"hands on the object's contact frames (within {1e3 * CONTACT_GAP_M:g} mm "
                    f"and {CONTACT_GAP_DEG:g} deg): change initial_state.joint_positions_deg "
                    "or the object pose")
-
-
-def _tree_kinematics_models(sc: Scenario, world) -> str:
-    """'' when the compiled tree kinematics models the controller's plant, else why not."""
-    from systems.closed_chain import hand_flags
-    from systems.multibody import UnsupportedPlant
-    from systems.multibody.tree_kinematics import CompiledTreeKinematics
-
-    description = robot_of(sc)
-    plant = make_controller_plant(description)
-    _, built, _ = world
-    try:
-        frames = [plant.GetFrameByName(f.name()) for f in built.contact_frames]
-        CompiledTreeKinematics.from_plant(plant, frames, hand_flags(description.contact_types))
-    except UnsupportedPlant as e:
-        return str(e)
-    return ""
-
-
-def _bushing_law_models(sc: Scenario, world) -> str:
-    """'' when the compiled bushing law models the simulated world, else why not."""
-    from pydrake.systems.framework import DiagramBuilder
-
-    from diagrams.world.plant import add_plant
-    from systems.closed_chain import hand_flags
-    from systems.multibody import UnsupportedPlant
-    from systems.multibody.bushing_law import CompiledBushingLaw
-
-    description = robot_of(sc)
-    built_world = add_plant(DiagramBuilder(), description, sc.bushing, sc.plant,
-                            sc.environment)
-    try:
-        CompiledBushingLaw.from_world(built_world.plant, built_world.bushings,
-                                      make_controller_plant(description),
-                                      hand_flags(description.contact_types))
-    except UnsupportedPlant as e:
-        return str(e)
-    return ""
-
-
-def _torque_limit_set(sc: Scenario, world) -> str:
-    if sc.torque_limit_N_m is None and not sc.torque_limits_N_m:
-        return "no torque limit is set"
-    return ""
-
-
-# The checks of diagrams/scenario/options.py's REQUIREMENTS, by name: each returns '' when the
-# requirement holds, else the reason.
-REQUIREMENT_CHECKS = {"tree_kinematics": _tree_kinematics_models,
-                      "bushing_law": _bushing_law_models,
-                      "torque_limit_set": _torque_limit_set}
-
-
-def _field_value(sc: Scenario, dotted: str):
-    value = sc
-    for part in dotted.split("."):
-        value = getattr(value, part)
-    return value
 
 
 # (check, the fields it reads) -> its reason: the model checks build plants, and the same
@@ -404,176 +267,6 @@ def validate(sc: Scenario, name: str) -> Scenario:
     _check_physics(c, sc, names)
     _check_requirements(c, sc, world)
     return sc
-
-
-def _locate_bad_field(raw: dict, prefix=""):
-    """The dotted name of the first field that does not load on its own (Drake's loader
-    does not always name it, e.g. for a string where a number belongs)."""
-    for key, value in raw.items():
-        try:
-            yaml_load_typed(schema=Scenario, data=yaml_dump(_nest(prefix, key, value)),
-                            retain_map_defaults=False)
-        except Exception:
-            if isinstance(value, dict) and value:
-                inner = _locate_bad_field(value, prefix + key + ".")
-                if inner:
-                    return inner
-            return prefix + key, value
-    return None
-
-
-def _nest(prefix, key, value):
-    out = {key: value}
-    for part in reversed([p for p in prefix.split(".") if p]):
-        out = {part: out}
-    return out
-
-
-def known_fields(dotted_parent: str = "") -> list[str]:
-    """The field names a scenario accepts under `dotted_parent` ("" for the top level,
-    "gains", "external_wrench", ...); [] where that is not a structure."""
-    schema = Scenario
-    for part in [p for p in dotted_parent.split(".") if p]:
-        schema = _field_types(schema).get(part)
-        if schema is None:
-            return []
-    return list(_field_types(schema))
-
-
-def _field_types(schema) -> dict:
-    if dataclasses.is_dataclass(schema):
-        hints = typing.get_type_hints(schema)
-        out = {}
-        for f in dataclasses.fields(schema):
-            t = hints.get(f.name, f.type)
-            args = [a for a in typing.get_args(t) if a is not type(None)]
-            out[f.name] = args[0] if typing.get_origin(t) is typing.Union and len(args) == 1 \
-                else t
-        return out
-    if hasattr(schema, "__fields__"):  # Drake's bound config structs (MultibodyPlantConfig)
-        return {f.name: f.type for f in schema.__fields__}
-    return {}
-
-
-def unknown_field_hint(dotted: str) -> str:
-    """'' when `dotted` (e.g. "gains.k_Q") is a known field, else "unknown field X" plus
-    the closest known field at its level, if one is close."""
-    parent, _, key = dotted.rpartition(".")
-    known = known_fields(parent)
-    if not known or key in known:
-        return ""
-    close = difflib.get_close_matches(key, known, n=1)
-    where = f" under {parent}" if parent else ""
-    hint = f"did you mean {close[0]!r}?" if close else f"the known fields{where} are {known}"
-    return f" unknown field {dotted!r}; {hint}"
-
-
-def _optional_inner(t):
-    """X for Optional[X], else None."""
-    if typing.get_origin(t) is typing.Union:
-        args = [a for a in typing.get_args(t) if a is not type(None)]
-        if len(args) == 1:
-            return args[0]
-    return None
-
-
-def _kind(t) -> str:
-    """What a YAML value of schema type `t` looks like, for a message."""
-    if _optional_inner(t) is not None:
-        return f"{_kind(_optional_inner(t))} (or null)"
-    fields = _field_types(t)
-    if fields:
-        return f"a mapping of {getattr(t, '__name__', 'its')} fields ({', '.join(fields)})"
-    origin, args = typing.get_origin(t), typing.get_args(t)
-    if origin is dict:
-        if args and args[0] is str and args[1] is float:
-            return "a mapping of joint names to numbers ({name: value, ...}; {} for none)"
-        return "a mapping"
-    if origin is list:
-        inner = _kind(args[0]) if args else "values"
-        plural = {"a number": "numbers", "a string": "strings",
-                  "a whole number": "whole numbers", "true or false": "booleans"}
-        if inner in plural:
-            inner = plural[inner]
-        elif inner.startswith("a "):  # "a mapping of ..." -> "mappings of ..."
-            word, _, rest = inner[2:].partition(" ")
-            inner = f"{word}s {rest}".strip()
-        return f"a list of {inner}"
-    return {float: "a number", int: "a whole number", str: "a string",
-            bool: "true or false"}.get(t, getattr(t, "__name__", str(t)))
-
-
-def _check_kinds(value, t, field, fail):
-    """Calls fail(field, value, expected) for the first value whose kind is not the
-    schema's where the schema wants a container: a mapping for a structure (gains,
-    external_wrench, robot, ...) or a joint map, a list for a list (rows for a matrix,
-    mappings for robot.models, ...). Drake's loader fails on these with bare
-    AssertionErrors and AttributeErrors (or, for a string where a list of strings belongs,
-    splits it into characters); scalars it checks itself, naming the field."""
-    inner = _optional_inner(t)
-    if inner is not None:
-        if value is None:
-            return
-        t = inner
-    fields = _field_types(t)
-    origin = typing.get_origin(t)
-    if fields:
-        if not isinstance(value, dict):
-            fail(field, value, _kind(t))
-        for key, v in value.items():
-            if key in fields:
-                _check_kinds(v, fields[key], f"{field}.{key}" if field else key, fail)
-    elif origin is dict:
-        if not isinstance(value, dict):
-            fail(field, value, _kind(t))
-        element = typing.get_args(t)[1]
-        for key, v in value.items():
-            _check_kinds(v, element, f"{field}.{key}", fail)
-    elif origin is list:
-        if not isinstance(value, list):
-            fail(field, value, _kind(t))
-        (element,) = typing.get_args(t)
-        for i, v in enumerate(value):
-            _check_kinds(v, element, f"{field}[{i}]", fail)
-    elif isinstance(value, (dict, list)):  # a container where a number or a string belongs
-        fail(field, value, _kind(t))
-
-
-def _load(path, name):
-    label = name or path.stem
-
-    def fail(field, value, expected):
-        raise ScenarioError(f"scenario {label!r} in {path}: field {field} = {value!r}: "
-                            f"expected {expected}")
-
-    try:
-        raw = yaml_load_file(str(path), private=True)
-        raw = raw[name] if name is not None else raw
-    except Exception as e:  # noqa: BLE001 - reported with the file, as Drake says it
-        raise ScenarioError(f"scenario {label!r} in {path}: malformed YAML: {e}") from None
-    if not isinstance(raw, dict):
-        fail(name or "(top level)", raw, "a mapping of scenario fields")
-    _check_kinds(raw, Scenario, "", fail)
-    try:
-        return load_scenario(name, path)
-    except Exception as e:  # noqa: BLE001
-        # Drake's yaml reports unknown keys and type errors this way (RuntimeError,
-        # ValueError, TypeError; an AssertionError or AttributeError for a container of
-        # the wrong kind that _check_kinds did not catch).
-        try:
-            found = _locate_bad_field(raw)
-        except Exception:  # noqa: BLE001
-            found = None
-        where = f" field {found[0]} = {found[1]!r}:" if found else ""
-        hint = unknown_field_hint(found[0]) if found else ""
-        detail = f"{hint} (Drake: {e})" if hint else f" {e}"
-        raise ScenarioError(f"scenario {label!r} in {path}:{where}{detail}") from None
-
-
-def did_you_mean(word, choices) -> str:
-    """" did you mean 'X'?" for the closest of `choices` to `word` (difflib), else ''."""
-    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.5)
-    return f" did you mean {close[0]!r}?" if close else ""
 
 
 def load_runs(config=None, names=None, duration=None):
