@@ -62,18 +62,22 @@ def test_missing_late_and_refused_messages_are_stale_at_their_tick(faulty_run):
     log = np.load(pathlib.Path(faulty_run["out"]) / "panda_hold_last_controller" / "log.npz")
     t, status = log["t"], log["sensor_fault_status"]
     action = log["sensor_fault_action"][:, 0]
+    ran = log["wire_tick_times_s"]  # a late controller skips to the newest status
+    observed = 0
     for spec in WIRE_FAULTS:
         kind, channel, start, duration = spec.split(":")[:4]
         start, duration = float(start), float(duration)
         sensors = [0, 1] if channel.startswith("PANDA_STATUS") else (
             [0] if channel.endswith("RIGHT") else [1])
-        window = (t >= start - 1e-6) & (t <= start + duration + 1e-3 + 1e-6)
-        assert window.any(), spec
-        stale = np.all(status[window][:, sensors] == 1, axis=1)
-        assert stale.any(), (spec, t[window], status[window])
-        first = t[window][np.argmax(stale)]
-        assert first <= start + duration + 1e-3 + 1e-6, spec  # within one tick
-        assert np.all(action[window][stale] == 1), spec  # hold_last
+        # The ticks the controller ran while the fault lasted (its messages' ticks).
+        ticks = ran[(ran >= start - 1e-6) & (ran < start + duration - 1e-6)]
+        if len(ticks) == 0:
+            continue
+        observed += 1
+        k = np.searchsorted(t, ticks - 1e-7)
+        assert np.all(status[k][:, sensors] == 1), (spec, ticks, status[k])  # at its tick
+        assert np.all(action[k] == 1), spec  # hold_last
+    assert observed >= 3, ran[(ran > 0.49) & (ran < 1.21)]
     s = faulty_run["controller_summary"]
     assert not s["diverged"] and s["sim_time_s"] == pytest.approx(1.5)
 
@@ -91,14 +95,15 @@ def test_station_killed_controller_stops_within_10_ms(tmp_path, hold_last_scenar
     assert s["wire_lost_at_s"] - s["wire_last_status_arrival_s"] <= 0.010
 
 
-def test_controller_killed_driver_holds_the_arms_and_the_object(tmp_path):
-    r = run_pair("panda_position_only", 6.0, tmp_path, STATION, CONTROLLER,
+def test_controller_killed_driver_holds_the_arms_and_the_object(tmp_path, hold_last_scenario):
+    r = run_pair(hold_last_scenario, 6.0, tmp_path, STATION, CONTROLLER,
                  kill="controller", kill_after_s=3.5, timeout_s=150)
+    assert r["killed"] == "controller" and r["controller_rc"] == -9, r["controller_log"][-2000:]
     assert r["station_rc"] == 0, r["station_log"][-2000:]
     s = r["station_summary"]
     for arm in ("RIGHT", "LEFT"):
         safe = s["driver_safe_state"][arm]
-        noticed = safe["safe_state_from_s"] - s["driver_last_command_s"][arm]
+        noticed = safe["safe_state_from_s"] - s["driver_last_command_taken_s"][arm]
         assert 0 < noticed <= 0.010, (arm, safe, s["driver_last_command_s"])
         assert safe["object_height_window_s"] >= 1.99
         assert safe["object_height_change_2s_after_m"] < 0.01, safe

@@ -99,16 +99,17 @@ def test_controller_sends_tau_without_gravity_and_the_sum_is_tau(panda_world):
     np.testing.assert_allclose(driver.torque_output.Eval(dc), tau, atol=1e-11)
 
 
-# Measured tolerances of the lockstep closed loop against the in-process run (2 s, 1 kHz,
-# fused): docs/wire.md "Lockstep". The humanoid agrees closely; the Panda pair, whose
-# torque limits clip (87 / 12 N m), departs after ~0.22 s into a saturating oscillation of
-# the left arm's joints 1 and 3 that the in-process run does not show (not understood:
-# docs/wire.md), so its tolerances are wide.
+# Tolerances of the lockstep closed loop against the in-process run (2 s, 1 kHz, fused),
+# about twice what was measured (docs/wire.md "Lockstep"): the wire's status is sampled
+# before the station's plant step (the command acts from the next plant step, h = 0.5 ms
+# later than in the in-process run's zero-order hold). The Panda pair at 1 kHz saturates
+# its torque limits in an oscillation of the left arm from about 0.22 s on, in both runs
+# (the in-process run's squeeze is 22.5 N at 2 s), which the half-step delay shifts.
 TOLERANCES = {
-    "paper_position_only": dict(stiff_deg=0.01, joints_deg=1.0, drift_m=2e-5, rot_deg=0.3,
+    "paper_position_only": dict(stiff_deg=0.02, joints_deg=1.0, drift_m=5e-5, rot_deg=0.1,
                                 squeeze_N=0.01),
-    "panda_position_only": dict(stiff_deg=0.5, joints_deg=3.0, drift_m=3e-3, rot_deg=0.5,
-                                squeeze_N=5.0),
+    "panda_position_only": dict(stiff_deg=0.1, joints_deg=1.6, drift_m=2e-3, rot_deg=0.3,
+                                squeeze_N=0.5),
 }
 
 

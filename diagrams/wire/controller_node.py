@@ -21,7 +21,7 @@ the command is ``tau - g_ctrl(q)``, ``g_ctrl(q) = -tau_g(q)``
 station's driver adds g(q) of its model: the sum is tau.
 
 **Staleness and refusals** (WireDecoder; counted in summary.json). At a tick at time t a
-channel's message is *fresh* when it is good and its utime (F/T: timestamp) is t. A
+channel's message is *fresh* when it is good and its utime (F/T: timestamp) is t or later. A
 message is *refused* (never used) when it is malformed: a status without 7 joints or with
 a non-finite q, v or tau, an F/T message with a non-finite value. A stale or refused
 channel's last good values stand in. What the controller does about it is the scenario's
@@ -129,14 +129,16 @@ class WireDecoder(LeafSystem):
                 continue
             x[:nv][j] = msg.joint_position
             x[nv:2 * nv][j] = msg.joint_velocity
-            wire[a] = WIRE_FRESH if abs(msg.utime * 1e-6 - t) < half else WIRE_STALE
+            wire[a] = WIRE_FRESH if msg.utime * 1e-6 > t - half else WIRE_STALE
         for a in range(n):
             msg = self.ft_inputs[a].Eval(context)
             if check_ft(msg):
                 wire[n + a] = WIRE_REFUSED
                 continue
             x[2 * nv + 6 * a: 2 * nv + 6 * a + 6] = ft_wrench(msg)
-            wire[n + a] = WIRE_FRESH if abs(msg.timestamp * 1e-6 - t) < half else WIRE_STALE
+            # A sample of this tick or a newer one (the next tick's may already be in when
+            # the controller is late) is fresh.
+            wire[n + a] = WIRE_FRESH if msg.timestamp * 1e-6 > t - half else WIRE_STALE
         fresh = (wire[n:] == WIRE_FRESH).astype(float)
         if np.any(wire[:n] != WIRE_FRESH):
             fresh[:] = 0.0
@@ -326,12 +328,27 @@ def add_controller_node(builder: DiagramBuilder, scenario: Scenario, lcm,
                           period_s=period, scratch=(scratch_builder, scratch))
 
 
+def warm_up(node: ControllerNode):
+    """One controller tick at the initial posture on a context of the controller alone, so
+    that the compiled kernels are compiled or loaded now, not in the first tick."""
+    c = node.controller
+    ctx = c.CreateDefaultContext()
+    exp = node.experiment
+    c.arm_state_input.FixValue(ctx, np.concatenate([exp.q0, np.zeros(len(exp.q0))]))
+    c.hand_wrench_input.FixValue(ctx, np.zeros(node.config.wrench_size))
+    c.hand_wrench_fresh_input.FixValue(ctx, np.ones(node.config.num_contacts))
+    c.joint_position_desired_input.FixValue(ctx, exp.q0)
+    c.object_pose_desired_input.FixValue(ctx, exp.object_pose0)
+    c.joint_torque_output.Eval(ctx)
+
+
 def build_controller_node(scenario: Scenario, lcm, **kwargs) -> ControllerNode:
     builder = DiagramBuilder()
     node = add_controller_node(builder, scenario, lcm, **kwargs)
     node.diagram = builder.Build()
     node.diagram.set_name("controller_node")
     node.experiment.diagram = node.diagram
+    warm_up(node)
     return node
 
 
@@ -374,8 +391,14 @@ class ControllerLoop:
     `start()` then `step()` / `run_realtime()`; `records` and `refused` hold the wire's
     numbers (`wire_summary`)."""
 
-    def __init__(self, node: ControllerNode, lcm, lost_after_s: float = 5e-3):
+    def __init__(self, node: ControllerNode, lcm, lost_after_s: float = 5e-3,
+                 warmup_ticks: int = 0):
         self.node, self.lcm = node, lcm
+        # The first ticks of a new context allocate its caches (13 and 9 ms here): in real
+        # time the loop runs `warmup_ticks` ticks without publishing (the driver holds the
+        # arms meanwhile), and their numbers are not counted.
+        self.warmup_ticks = int(warmup_ticks)
+        self._ticks = 0
         self.simulator = Simulator(node.diagram)
         self.context = self.simulator.get_mutable_context()
         self.lost_after_s = float(lost_after_s)
@@ -388,9 +411,13 @@ class ControllerLoop:
         self.t_last_us = None
         self.last_arrival = None
         self.started = False
-        self.stopped = None
+        self.stop_wall = None
+        self._tick_end = -math.inf
+        self.join_retries = 0
         for a in range(L.num_arms):
             lcm.Subscribe(L.status_channel(a), lambda data, a=a: self._on_status(a, data))
+            lcm.Subscribe(L.ft_channel(a), lambda data, a=a: self._on_ft(a, data))
+        self._ft_stamp = [-1] * L.num_arms
         self._pub_contexts = [p.GetMyContextFromRoot(self.context) for p in node.publishers]
         self._decoder_context = node.decoder.GetMyContextFromRoot(self.context)
         self._channels = ([L.status_channel(a) for a in range(L.num_arms)]
@@ -406,6 +433,10 @@ class ControllerLoop:
         utime, robot_utime = status_times(data)  # no decoding on the latency path
         self.last_arrival = arrival
         self._pending.setdefault(utime, {})[a] = (arrival, robot_utime * 1e-6)
+
+    def _on_ft(self, a, data):
+        # lcmt_force_torque: the int64 timestamp after the 8-byte fingerprint.
+        self._ft_stamp[a] = int.from_bytes(data[8:16], "big", signed=True)
 
     def _count_refused(self):
         """Counts each refused message once (the decoder's wire_status of this tick and
@@ -434,7 +465,8 @@ class ControllerLoop:
         if not newer:
             return None
         u = max(newer)
-        return u, len(self._pending[u]) == self.node.layout.num_arms
+        return u, (len(self._pending[u]) == self.node.layout.num_arms
+                   and min(self._ft_stamp) >= u)
 
     def _tick_time(self, utime: int) -> float:
         k = int(round(utime / self._period_us))
@@ -447,10 +479,26 @@ class ControllerLoop:
         for u in [u for u in self._pending if u <= utime]:
             del self._pending[u]
         if not self.started:
-            self.simulator.Initialize()  # latches the first messages
+            self.context.SetTime(t)  # the first status heard: the clock starts there
+            try:
+                self.simulator.Initialize()  # latches the first messages
+            except RuntimeError:
+                # Joining mid-burst (a sample of this tick not latched yet): while warming
+                # up, the next tick starts the clock instead.
+                if self.warmup_ticks == 0:
+                    raise
+                self.join_retries += 1
+                self.t_last_us = utime
+                self._tick_end = _now()
+                return
             self.started = True
         else:
             self.simulator.AdvanceTo(t)
+        self._ticks += 1
+        if self._ticks <= self.warmup_ticks:
+            self.t_last_us = utime
+            self._tick_end = _now()
+            return
         for pub, pc in zip(self.node.publishers, self._pub_contexts):
             pub.ForcedPublish(pc)
         published = _now()
@@ -461,6 +509,8 @@ class ControllerLoop:
             [info[a][1] if a in info else math.nan for a in range(n)], published,
             stale or len(info) < n))
         self.t_last_us = utime
+        if info:  # a tick run without any status is not the loop being busy
+            self._tick_end = _now()
 
     def step(self) -> bool:
         """Lockstep: handles what has arrived, ticks if a status tick is there."""
@@ -471,14 +521,20 @@ class ControllerLoop:
         self.tick(r[0], stale=not r[1])
         return True
 
-    def run_realtime(self, duration_s: float, first_timeout_s: float = 60.0, on_first=None):
+    def run_realtime(self, duration_s: float, first_timeout_s: float = 60.0,
+                     realtime_rate: float = 1.0):
         """Until the status of `duration_s` has been handled. Raises WireLost when no
         status arrives for lost_after_s (first_timeout_s before the first one)."""
         end_us = us(duration_s)
-        period = self.node.period_s
+        period = self.node.period_s / realtime_rate  # a wire period of wall time
         while self.t_last_us is None or self.t_last_us < end_us:
             last_tick_wall = self.records[-1].publish if self.records else None
-            limit = first_timeout_s if self.last_arrival is None else self.lost_after_s
+            # Before the first status: first_timeout_s; while joining (warm-up and as many
+            # ticks again) the first ticks of both programs allocate: 100 ms; then
+            # lost_after_s.
+            limit = (first_timeout_s if self.last_arrival is None else
+                     max(self.lost_after_s, 0.1) if self._ticks <= 2 * self.warmup_ticks
+                     else self.lost_after_s)
             while True:
                 r = self.ready()
                 now = _now()
@@ -490,15 +546,26 @@ class ControllerLoop:
                     if now - first > 0.5 * period:
                         self.tick(r[0], stale=True)
                         break
-                ref = self.last_arrival if self.last_arrival is not None else None
+                # Silence since the last status, or since the loop was last busy (a slow
+                # first tick is not the station's silence).
+                ref = self.last_arrival
                 if ref is None:
                     ref = self._wait_start = getattr(self, "_wait_start", now)
+                else:
+                    ref = max(ref, self._tick_end)
                 if now - ref > limit:
+                    self.stop_wall = now
                     raise WireLost(self._lost_text(now - ref))
                 if (self.started and r is None and last_tick_wall is not None
+                        and self._ticks > self.warmup_ticks
                         and now - last_tick_wall > 2 * period):
                     # due one tick ago: run the tick without it (stale)
-                    self.tick(self.t_last_us + self._period_us, stale=True)
+                    try:
+                        self.tick(self.t_last_us + self._period_us, stale=True)
+                    except RuntimeError as e:  # the policy stops on the missing status
+                        self.stop_wall = _now()
+                        raise WireLost(f"{self._lost_text(self.stop_wall - ref)}: {e}") \
+                            from e
                     break
                 self.poll(1)
 
@@ -536,4 +603,11 @@ class ControllerLoop:
             "wire_stale_ticks": int(stale),
             "wire_refused": self.refused,
             "wire_rate_hz": 1.0 / self.node.period_s,
+            "wire_warmup_ticks": self.warmup_ticks,
+            "wire_join_retries": self.join_retries,
+            # CLOCK_MONOTONIC (s): the last status heard, the last command sent, and when
+            # the loop gave the station up (WireLost), if it did
+            "wire_last_status_arrival_s": self.last_arrival,
+            "wire_last_publish_s": recs[-1].publish if recs else None,
+            "wire_lost_at_s": self.stop_wall,
         }

@@ -29,10 +29,11 @@ class LockstepRun:
 
 
 def run_lockstep(scenario: Scenario, duration_s: float, wire_rate_hz: float = 1000.0,
-                 stack: str = "fused", faults=(), idle_torque: str = "hold") -> LockstepRun:
+                 stack: str = "fused", faults=(), idle_torque: str = "hold",
+                 sample: str = "before_step") -> LockstepRun:
     lcm = DrakeLcm("memq://")
     station = build_station(scenario, lcm, wire_rate_hz=wire_rate_hz, faults=faults,
-                            idle_torque=idle_torque)
+                            idle_torque=idle_torque, sample=sample)
     node = build_controller_node(scenario, lcm, wire_rate_hz=wire_rate_hz, stack=stack,
                                  duration_s=duration_s)
     loop = ControllerLoop(node, lcm)

@@ -19,11 +19,14 @@ arm, and the station's publisher of the robot's messages.
   After `missed_limit` (5) consecutive wire ticks without a new good command (5 ms at 1
   kHz) it latches its **safe state** for the rest of the run, as the real Panda stops with
   a communication_constraints_violation reflex after a few lost packets: gravity
-  compensation and joint damping, ``tau = g(q) - M(q) v / T_d`` (T_d = `damping_time_s`,
-  2 ms: every joint's velocity decays with that time constant; M-weighted so that the
-  light wrist and the heavy shoulder are damped alike, and h / T_d < 2 keeps the sampled
-  damping stable). Before the first command the arms are held in the same way (the robot
-  idles); robot_mode reports kIdle, kMove (commands applied) or kReflex (safe state).
+  compensation and joint damping, ``tau = g(q) + J^T w_load - M(q) v / T_d``: the arm's
+  gravity, the configured load's (the grasped object's model mass shared by the hands'
+  contact frames, as Franka's firmware compensates the load given to setLoad; in torque
+  mode the load is left to the controller, which models the object, eq. 18) and a
+  damping of time constant T_d = `damping_time_s` (1 ms: M-weighted so that the light
+  wrist and the heavy shoulder are damped alike; h / T_d < 2 keeps the sampled damping
+  stable). Before the first command the arms are held in the same way (the robot idles);
+  robot_mode reports kIdle, kMove (commands applied) or kReflex (safe state).
 
 Ports: inputs ``lcmt_panda_command_<ARM>`` (abstract, from an LcmSubscriberSystem) per arm,
 ``arm_state_measured`` [q; v] (2 nv); outputs ``joint_torque_applied`` (nv, to the world),
@@ -39,6 +42,7 @@ import time
 import numpy as np
 from drake import lcmt_panda_command, lcmt_panda_status
 from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from diagrams.wire.channels import (ARM_JOINTS, WireLayout, check_command, frozen, ft_message, us)
@@ -56,8 +60,13 @@ class SimulatedPandaDriver(LeafSystem):
     driver's model of the robot (robot only, finalized, nv = the layout's joints)."""
 
     def __init__(self, plant, layout: WireLayout, wire_period_s: float, missed_limit: int = 5,
-                 damping_time_s: float = 2e-3, idle_torque: str = "hold"):
+                 damping_time_s: float = 1e-3, idle_torque: str = "hold",
+                 load_frames=(), load_kg: float = 0.0):
         super().__init__()
+        # The load the safe state's gravity compensation holds (Franka's setLoad): load_kg
+        # shared equally by the frames `load_frames` of `plant` (the hands' contact frames).
+        self._load_frames = [plant.GetFrameByName(f) for f in load_frames]
+        self._load_kg = float(load_kg)
         if idle_torque not in ("hold", "zero"):
             raise ValueError(f"idle_torque = {idle_torque!r}: expected 'hold' or 'zero'")
         # Before the first command: "hold" (gravity compensation and damping, as the robot
@@ -84,7 +93,7 @@ class SimulatedPandaDriver(LeafSystem):
         self._n = n
         self._x = self.DeclareDiscreteState(np.concatenate([
             np.zeros(n), np.full(n, -1.0), np.zeros(n), np.zeros(n), np.zeros(n),
-            np.zeros(nv)]))
+            np.full(n, -1.0), np.zeros(nv)]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.wire_period_s, 0.0, self._update)
         reads = {self.xd_ticket(), self._scratch.ticket(), self.arm_state_input.ticket()} | {
             p.ticket() for p in self.command_inputs}
@@ -106,20 +115,45 @@ class SimulatedPandaDriver(LeafSystem):
     def _views(self, x):
         n = self._n
         return dict(mode=x[0:n], utime=x[n:2 * n], missed=x[2 * n:3 * n],
-                    refused=x[3 * n:4 * n], rate=x[4 * n:5 * n], tau=x[5 * n:])
+                    refused=x[3 * n:4 * n], rate=x[4 * n:5 * n], taken=x[5 * n:6 * n],
+                    tau=x[6 * n:])
 
     def modes(self, context) -> np.ndarray:
         return self._views(context.get_discrete_state(self._x).value())["mode"].copy()
+
+    def last_command_utime(self, context) -> np.ndarray:
+        """Per arm the utime of the newest good command taken (-1: none)."""
+        return self._views(context.get_discrete_state(self._x).value())["utime"].copy()
+
+    def last_command_taken_s(self, context) -> np.ndarray:
+        """Per arm the wire tick (simulated s) at which the newest good command was taken
+        (-1: none): the missed ticks count from there."""
+        return self._views(context.get_discrete_state(self._x).value())["taken"].copy()
 
     def gravity_compensation(self, context) -> np.ndarray:
         """g(q) = -tau_g(q) (N m) at the measured q: what the firmware adds."""
         return -self._plant.CalcGravityGeneralizedForces(self._scratch.Eval(context))
 
+    def load_compensation(self, pc) -> np.ndarray:
+        """J^T of the load's weight: the torque that holds load_kg shared by the hands."""
+        tau = np.zeros(self._plant.num_velocities())
+        if not self._load_frames:
+            return tau
+        plant = self._plant
+        world = plant.world_frame()
+        up = np.array([0.0, 0.0, -plant.gravity_field().gravity_vector()[2]])
+        share = self._load_kg / len(self._load_frames)
+        for frame in self._load_frames:
+            J = plant.CalcJacobianTranslationalVelocity(
+                pc, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)
+            tau += J.T @ (share * up)
+        return tau
+
     def safe_torque(self, context) -> np.ndarray:
-        """The safe state's torque g(q) - M(q) v / T_d."""
+        """The safe state's torque g(q) + J^T w_load - M(q) v / T_d."""
         pc = self._scratch.Eval(context)
         v = self._plant.GetVelocities(pc)
-        return (self.gravity_compensation(context)
+        return (self.gravity_compensation(context) + self.load_compensation(pc)
                 - self._plant.CalcMassMatrix(pc) @ v / self._damping_time)
 
     def _new_command(self, a, context, last_utime):
@@ -154,13 +188,12 @@ class SimulatedPandaDriver(LeafSystem):
         g = -self._plant.CalcGravityGeneralizedForces(pc)
         applied = tau + g
         if np.any(modes != MODE_TORQUE):
-            damping = self._plant.CalcMassMatrix(pc) @ self._plant.GetVelocities(pc) \
-                / self._damping_time
+            safe = self.safe_torque(context)
             for a in range(self._n):
                 if modes[a] != MODE_TORQUE:
                     j = self._layout.joints(a)
                     idle_zero = self._idle_zero and modes[a] == MODE_IDLE
-                    applied[j] = 0.0 if idle_zero else g[j] - damping[j]
+                    applied[j] = 0.0 if idle_zero else safe[j]
                     tau[j] = 0.0
         value.set_value((applied, tau, modes))
 
@@ -183,6 +216,7 @@ class SimulatedPandaDriver(LeafSystem):
                 continue
             if new:
                 s["utime"][a] = self.command_inputs[a].Eval(context).utime
+                s["taken"][a] = context.get_time()
                 s["tau"][self._layout.joints(a)] = cmd
                 s["missed"][a] = 0
                 s["mode"][a] = MODE_TORQUE
@@ -223,12 +257,17 @@ class WireFault:
                 and self.start_time_s <= t + 1e-9 < self.start_time_s + self.duration_s)
 
 
-# The station publishes the messages of tick t_k at t_k + PUBLISH_OFFSET_S: right after
-# the plant's step from t_k (Drake's discrete MultibodyPlant takes its step as an
-# unrestricted update at t_k, before any discrete update at t_k), so a message carries the
-# state the in-process controller samples at t_k (its zero-order hold samples after the
-# plant's step), with utime t_k.
+# When the station samples the messages of tick t_k (utime t_k), `sample`:
+# - "before_step" (the default; the robot's): at t_k, the state x(t_k), before the plant's
+#   step from t_k, which is then computed while the controller computes: the command
+#   answering x(t_k) acts from the next plant step, t_k + h (h the plant's time step);
+# - "after_step": at t_k + PUBLISH_OFFSET_S, right after the plant's step from t_k (Drake's
+#   discrete MultibodyPlant takes its step as an unrestricted update at t_k, before any
+#   discrete update at t_k): the state the in-process controller's zero-order hold samples
+#   at t_k, so the closed loop is the in-process run's, but the station's step and the
+#   controller then run one after the other.
 PUBLISH_OFFSET_S = 1e-6
+SAMPLES = {"before_step": 0.0, "after_step": PUBLISH_OFFSET_S}
 
 
 class StationPublisher(LeafSystem):
@@ -242,8 +281,12 @@ class StationPublisher(LeafSystem):
     repeated sample keeps its old timestamp). Counts what it sent, dropped and delayed
     (``counts``)."""
 
-    def __init__(self, lcm, layout: WireLayout, wire_period_s: float, faults=()):
+    def __init__(self, lcm, layout: WireLayout, wire_period_s: float, faults=(),
+                 sample: str = "before_step"):
         super().__init__()
+        if sample not in SAMPLES:
+            raise ValueError(f"sample = {sample!r}: expected one of {list(SAMPLES)}")
+        self._offset = SAMPLES[sample]
         nv, n = layout.num_joints, layout.num_arms
         self._lcm, self._layout, self._faults = lcm, layout, list(faults)
         self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", 2 * nv)
@@ -255,7 +298,7 @@ class StationPublisher(LeafSystem):
             "driver_status", len(STATUS_FIELDS) * n)
         self._ts = self.DeclareDiscreteState(np.zeros(n))  # newest fresh F/T sample (s)
         self.DeclarePeriodicDiscreteUpdateEvent(wire_period_s, 0.0, self._update)
-        self.DeclarePeriodicPublishEvent(wire_period_s, PUBLISH_OFFSET_S, self._publish)
+        self.DeclarePeriodicPublishEvent(wire_period_s, self._offset, self._publish)
         self._period = float(wire_period_s)
         self._queue = []  # (due time, channel, bytes) of delayed messages
         self.counts = {"sent": 0, "dropped": 0, "delayed": 0, "corrupted": 0}
@@ -263,7 +306,7 @@ class StationPublisher(LeafSystem):
 
     def tick_time(self, context) -> float:
         """t_k: the wire tick at or just before the context's time."""
-        return round((context.get_time() - PUBLISH_OFFSET_S) / self._period) * self._period
+        return round((context.get_time() - self._offset) / self._period) * self._period
 
     def _timestamps(self, context) -> np.ndarray:
         """The newest fresh F/T sample time per hand (the state holds the one before this

@@ -21,8 +21,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 def _common(p: argparse.ArgumentParser, default_out):
-    p.add_argument("--scenario", metavar="NAME", required=True,
-                   help="a scenario of the shipped files or of --config")
+    p.add_argument("--scenario", metavar="NAME",
+                   help="a scenario of the shipped files or of --config (required without "
+                        "--config; a --config file holding one scenario runs as that one)")
     p.add_argument("--config", metavar="FILE.yaml", help="read scenarios from this file")
     p.add_argument("--lcm-url", metavar="URL", default="udpm://239.255.76.67:7667?ttl=0",
                    help="LCM URL (default: LCM's multicast group, ttl 0: this host only)")
@@ -33,6 +34,10 @@ def _common(p: argparse.ArgumentParser, default_out):
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     p.add_argument("--wire-rate-hz", type=float, default=1000.0,
                    help="the wire's rate: status, F/T and commands (default: the Panda's 1000)")
+    p.add_argument("--realtime-rate", type=float, default=1.0, metavar="R",
+                   help="simulated seconds per wall second (default 1: real time); both "
+                        "programs must be given the same (the controller's deadlines are "
+                        "wire periods of wall time, period / R)")
     p.add_argument("--realtime-priority", type=int, default=0, metavar="P",
                    help="run under SCHED_FIFO priority P (1-99; 0: the normal scheduler), as "
                         "libfranka's RealtimeConfig::kEnforce does")
@@ -41,10 +46,18 @@ def _common(p: argparse.ArgumentParser, default_out):
 def _load(args):
     from diagrams.validation import ScenarioError, load_runs
 
+    if args.scenario is None and args.config is None:
+        print("error: --scenario NAME (or --config FILE.yaml) is required", file=sys.stderr)
+        return None
     try:
-        runs = load_runs(args.config, [args.scenario], args.duration)
+        runs = load_runs(args.config, [args.scenario] if args.scenario else None,
+                         args.duration)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
+        return None
+    if len(runs) != 1:
+        print(f"error: one scenario at a time; {args.config} holds "
+              f"{', '.join(n for n, _ in runs)}", file=sys.stderr)
         return None
     return runs[0]
 
@@ -74,6 +87,18 @@ class _Progress:
                   file=sys.stderr, flush=True)
 
 
+def _send_intervals(sends) -> dict:
+    """The wall time between the station's ticks as sent (ms)."""
+    import numpy as np
+
+    d = np.diff(np.asarray(sends[2:], float)) * 1e3  # from the paced ticks on
+    if d.size == 0:
+        return {}
+    return {"send_interval_median_ms": float(np.median(d)),
+            "send_interval_p99_ms": float(np.percentile(d, 99)),
+            "send_interval_max_ms": float(d.max())}
+
+
 def station_main(argv=None, default_out="results") -> int:
     p = argparse.ArgumentParser(description="The station: the simulated world of a scenario "
                                 "and a simulated Panda driver per arm on the robot's wire.")
@@ -87,11 +112,26 @@ def station_main(argv=None, default_out="results") -> int:
     p.add_argument("--idle-torque", choices=("hold", "zero"), default="hold",
                    help="before the first command: hold (gravity compensation and damping; "
                         "default) or zero")
+    p.add_argument("--sample", choices=("before_step", "after_step"), default="before_step",
+                   help="when a tick's messages are sampled: before the plant's step from it "
+                        "(default; the command acts from the next plant step, and the "
+                        "station's step runs while the controller computes) or after it (the "
+                        "in-process run's sampling; the two then run one after the other)")
+    p.add_argument("--plant-time-step", type=float, metavar="S",
+                   help="the world plant's time step, overriding the scenario's (e.g. 0.001: "
+                        "one plant step per wire tick, half the station's work)")
     args = p.parse_args(argv)
     run = _load(args)
     if run is None:
         return 2
     name, scenario = run
+    if args.plant_time_step:
+        import copy
+        import dataclasses
+
+        plant = copy.deepcopy(scenario.plant)
+        plant.time_step = float(args.plant_time_step)
+        scenario = dataclasses.replace(scenario, plant=plant)
     from pydrake.lcm import DrakeLcm
 
     from diagrams.wire.panda_driver import WireFault
@@ -104,7 +144,8 @@ def station_main(argv=None, default_out="results") -> int:
         return 2
     lcm = DrakeLcm(args.lcm_url)
     station = build_station(scenario, lcm, wire_rate_hz=args.wire_rate_hz, faults=faults,
-                            missed_limit=args.missed_commands, idle_torque=args.idle_torque)
+                            missed_limit=args.missed_commands, idle_torque=args.idle_torque,
+                            sample=args.sample)
     loop = StationLoop(station)
     duration = scenario.duration_s
     period = station.wire_period_s
@@ -117,9 +158,13 @@ def station_main(argv=None, default_out="results") -> int:
     gc.collect()
     gc.disable()
     late = 0
-    wall0 = time.perf_counter()
-    for k in range(n + 1):
-        due = wall0 + k * period
+    # The first two ticks allocate the context's caches (22 and 2 ms here): they run
+    # before the real-time clock starts.
+    loop.advance(0)
+    loop.advance(1)
+    wall0 = time.perf_counter() - period / args.realtime_rate
+    for k in range(2, n + 1):
+        due = wall0 + k * period / args.realtime_rate
         # Until the tick is due: take the commands as they arrive.
         while True:
             rest = due - time.perf_counter()
@@ -130,15 +175,23 @@ def station_main(argv=None, default_out="results") -> int:
             else:
                 lcm.HandleSubscriptions(0)
                 time.sleep(min(rest, 1e-4))
-        if time.perf_counter() - due > period:
+        if time.perf_counter() - due > period / args.realtime_rate:
             late += 1
         loop.advance(k)
         progress.update(k * period)
-    wall = time.perf_counter() - wall0
+    wall = time.perf_counter() - wall0 - period / args.realtime_rate  # tick 1 to tick n
     gc.enable()
     log = loop.log()
+    dc = station.driver.GetMyContextFromRoot(loop.context)
     summary = station_summary(station, log, wall, {
+        "driver_last_command_s": dict(zip(station.layout.arms, (
+            float(u) * 1e-6 for u in station.driver.last_command_utime(dc)))),
+        "driver_last_command_taken_s": dict(zip(station.layout.arms, (
+            float(t) for t in station.driver.last_command_taken_s(dc)))),
+        "driver_missed_limit_ticks": args.missed_commands,
+        **_send_intervals(station.publisher.send_wall_s),
         "scenario": name, "lcm_url": args.lcm_url, "scheduler": priority,
+        "target_realtime_rate": args.realtime_rate,
         "ticks_started_late": late,
         "wire_faults": [vars(f) for f in faults]})
     out = write_station_folder(pathlib.Path(args.out) / f"{name}_station", station, log,
@@ -186,13 +239,16 @@ def controller_main(argv=None, default_out="results") -> int:
     _common(p, default_out)
     p.add_argument("--stack", choices=("fused", "modular"), default="fused",
                    help="the controller stack (default fused: ~50 us a tick)")
-    p.add_argument("--lost-after-ms", type=float, default=5.0,
-                   help="no status for this long: stop and exit 1 (default 5)")
+    p.add_argument("--lost-after-ms", type=float, default=8.0,
+                   help="no status for this long (wall): stop and exit 1 (default 8)")
     p.add_argument("--station-out", metavar="DIR",
                    help="the station's run folder, for the ground truth (default: "
                         "OUT/<scenario>_station)")
     p.add_argument("--truth-wait-s", type=float, default=60.0,
                    help="how long to wait for the station's log after the run (default 60)")
+    p.add_argument("--warmup-ticks", type=int, default=20,
+                   help="status ticks handled without publishing at the start (the first "
+                        "ticks of a new context allocate; default 20)")
     p.add_argument("--first-timeout-s", type=float, default=120.0,
                    help="how long to wait for the first status (default 120)")
     args = p.parse_args(argv)
@@ -200,6 +256,7 @@ def controller_main(argv=None, default_out="results") -> int:
     if run is None:
         return 2
     name, scenario = run
+    import numpy as np
     from pydrake.lcm import DrakeLcm
 
     from diagrams.metrics import summarize
@@ -209,7 +266,8 @@ def controller_main(argv=None, default_out="results") -> int:
     lcm = DrakeLcm(args.lcm_url)
     node = build_controller_node(scenario, lcm, wire_rate_hz=args.wire_rate_hz,
                                  stack=args.stack)
-    loop = ControllerLoop(node, lcm, lost_after_s=args.lost_after_ms * 1e-3)
+    loop = ControllerLoop(node, lcm, lost_after_s=args.lost_after_ms * 1e-3,
+                          warmup_ticks=args.warmup_ticks)
     duration = scenario.duration_s
     # Compile / load the kernels now, not in the first tick.
     node.experiment.systems["object_impedance_controller"]  # noqa: B018
@@ -222,22 +280,32 @@ def controller_main(argv=None, default_out="results") -> int:
     wall0 = None
     try:
         loop.run_realtime(duration, first_timeout_s=args.first_timeout_s,
-                          on_first=lambda: None)
+                          realtime_rate=args.realtime_rate)
     except WireLost as e:
         stopped, code = str(e), 1
     except RuntimeError as e:  # SensorFaultStop, a diverged controller
         stopped, code = f"stopped at t = {loop.context.get_time():.4f} s: {e}", 1
+        if os.environ.get("WIRE_DEBUG"):
+            import traceback
+            traceback.print_exc()
+            dc = node.decoder.GetMyContextFromRoot(loop.context)
+            print("debug", node.decoder.wire_status_output.Eval(dc), [
+                (p.Eval(dc).utime, p.Eval(dc).num_joints) for p in node.decoder.status_inputs],
+                [p.Eval(dc).timestamp for p in node.decoder.ft_inputs], file=sys.stderr)
     gc.enable()
     if stopped:
         print(f"controller: {stopped}", file=sys.stderr, flush=True)
     recs = loop.records
     wall = (recs[-1].publish - recs[0].publish) if len(recs) > 1 else 0.0
     log = node_log(node, loop.context)
+    ran = np.array([r.t for r in loop.records])
     station_dir = pathlib.Path(args.station_out) if args.station_out else \
         pathlib.Path(args.out) / f"{name}_station"
     truth = _merge_truth(log, station_dir, 0.0 if code else args.truth_wait_s)
+    log["wire_tick_times_s"] = ran  # the ticks the controller ran (a late one skips)
     summary = summarize(node.experiment, log, wall, bool(code), stopped)
     summary.update(scenario=name, role="controller", lcm_url=args.lcm_url,
+                   target_realtime_rate=args.realtime_rate,
                    scheduler=priority, ground_truth_from=truth, **loop.wire_summary())
     if stopped:
         summary["wire_stop"] = stopped

@@ -71,7 +71,8 @@ class Station:
 
 
 def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: float = WIRE_RATE_HZ,
-                faults=(), missed_limit: int = 5, idle_torque: str = "hold") -> Station:
+                faults=(), missed_limit: int = 5, idle_torque: str = "hold",
+                sample: str = "before_step") -> Station:
     """The station in `builder` (module docstring): its own LcmInterfaceSystem on `lcm`."""
     sc = world_scenario(scenario)
     period = 1.0 / wire_rate_hz
@@ -83,7 +84,9 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: 
     layout = WireLayout.of(robot.joint_names, robot.world.grasp.contact_types)
     iface = builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
     driver = builder.AddNamedSystem("panda_driver", SimulatedPandaDriver(
-        robot.robot_plant, layout, period, missed_limit=missed_limit, idle_torque=idle_torque))
+        robot.robot_plant, layout, period, missed_limit=missed_limit, idle_torque=idle_torque,
+        load_frames=robot.world.grasp.robot_contact_frames,
+        load_kg=robot.world.object_body.default_mass()))
     subscribers = []
     for a in range(layout.num_arms):
         sub = builder.AddNamedSystem(f"subscribe_{layout.command_channel(a)}",
@@ -94,7 +97,7 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: 
     builder.Connect(robot.arm_state_output, driver.arm_state_input)
     builder.Connect(driver.torque_output, robot.torque_input)
     publisher = builder.AddNamedSystem("station_publisher", StationPublisher(
-        lcm, layout, period, faults))
+        lcm, layout, period, faults, sample))
     builder.Connect(robot.arm_state_output, publisher.arm_state_input)
     builder.Connect(robot.hand_wrench_output, publisher.hand_wrench_input)
     fresh = robot.hand_wrench_fresh_output
@@ -144,10 +147,10 @@ def build_station(scenario: Scenario, lcm, **kwargs) -> Station:
 
 class StationLoop:
     """Advances a built station tick by tick: `advance(k)` runs to t_k + PUBLISH_OFFSET_S:
-    it latches the command that arrived for the previous tick (applied from the plant step
-    at t_{k-1} + h on), takes the plant's steps to and from t_k, and publishes the messages
-    of t_k (the state after the plant's step from t_k, as the in-process controller samples
-    it). The controller's command for them is latched by the next `advance`."""
+    it latches the command that arrived for the previous tick (applied from the next plant
+    step on), takes the plant's steps to t_k and from t_k, and publishes the messages of
+    t_k (before or after the step from t_k: StationPublisher's `sample`). The controller's
+    command for them is latched by the next `advance`."""
 
     def __init__(self, station: Station):
         from pydrake.systems.analysis import Simulator
