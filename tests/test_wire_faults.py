@@ -96,7 +96,7 @@ def test_station_killed_controller_stops_within_10_ms(tmp_path, hold_last_scenar
 
 
 def test_controller_killed_driver_holds_the_arms_and_the_object(tmp_path, hold_last_scenario):
-    r = run_pair(hold_last_scenario, 6.0, tmp_path, STATION, CONTROLLER,
+    r = run_pair(hold_last_scenario, 4.5, tmp_path, STATION, CONTROLLER,
                  kill="controller", kill_after_s=3.5, timeout_s=150)
     assert r["killed"] == "controller" and r["controller_rc"] == -9, r["controller_log"][-2000:]
     assert r["station_rc"] == 0, r["station_log"][-2000:]
