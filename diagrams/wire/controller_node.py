@@ -308,9 +308,7 @@ def add_controller_node(builder: DiagramBuilder, scenario: Scenario, lcm,
              "joint_position_desired": refs.joint_position_desired_output,
              "object_pose_desired": refs.object_pose_desired_output,
              "telemetry": controller.telemetry_output,
-             "wire_status": decoder.wire_status_output,
-             "hand_wrench_fresh": decoder.fresh_output,
-             "joint_torque_without_gravity": encoder.without_gravity_output}
+             "wire_status": decoder.wire_status_output}
     loggers = {}
     for name, port in ports.items():
         loggers[name] = LogVectorOutput(port, builder, period)
