@@ -3,6 +3,7 @@
 import contextlib
 import os
 import pathlib
+import shutil
 import tempfile
 
 
@@ -43,3 +44,27 @@ def write_text_atomic(path, text: str):
     """Writes `text` to `path` so that a reader sees the old file or the new one."""
     with atomic_path(path) as tmp:
         pathlib.Path(tmp).write_text(text)
+
+
+@contextlib.contextmanager
+def atomic_folder(out_dir):
+    """A temporary folder beside `out_dir` to write a run folder into; renamed to
+    `out_dir` (replacing an older one) when the block ends, removed if it raises, so an
+    interrupted run leaves nothing that looks complete. Its mode is what mkdir gives."""
+    out_dir = pathlib.Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
+    try:
+        yield tmp
+        tmp.chmod(0o777 & ~current_umask())  # mkdtemp makes it 0700; as mkdir would
+        if out_dir.exists():
+            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
+            out_dir.rename(old)
+            tmp.rename(out_dir)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+

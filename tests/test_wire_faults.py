@@ -9,6 +9,11 @@ import pathlib
 import numpy as np
 import pytest
 
+# Real processes on a shared 2-core machine: their timing decides some assertions (about
+# one run in four failed here with other work on the machine), so they run on request:
+# `pytest -m wire_processes` (docs/wire.md). Issue 23 is open until they hold in CI.
+pytestmark = pytest.mark.wire_processes
+
 from diagrams.wire.netns import run_pair
 
 # The Panda pair's experiment with on_sensor_fault: hold_last (50 ms), written as a
@@ -26,8 +31,8 @@ CONTROLLER = ["--realtime-priority=60", "--realtime-rate=0.5"]
 def hold_last_scenario(tmp_path_factory):
     from pydrake.common.yaml import yaml_dump_typed
 
-    from diagrams.scenario import Scenario
-    from diagrams.validation import load_runs
+    from diagrams.scenario.fields import Scenario
+    from diagrams.world.validation import load_runs
 
     sc = load_runs(names=["panda_position_only"])[0][1]
     path = tmp_path_factory.mktemp("scenario") / "panda_hold_last.yaml"

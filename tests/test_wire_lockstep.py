@@ -7,17 +7,16 @@ import dataclasses
 
 import numpy as np
 import pytest
-from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import DiagramBuilder
 
-from diagrams.metrics import summarize
-from diagrams.run import simulate
-from diagrams.validation import load_runs
+from diagrams.results.metrics import summarize
+from diagrams.apps.run import simulate
+from diagrams.world.validation import load_runs
 from diagrams.wire.channels import WireLayout, check_command, command_message, frozen
 from diagrams.wire.controller_node import CommandEncoder
 from diagrams.wire.lockstep import run_lockstep
 from diagrams.wire.panda_driver import MODE_IDLE, SimulatedPandaDriver
-from diagrams.simulated_robot import add_simulated_robot
+from diagrams.world.simulated_robot import add_simulated_robot
 from drake import lcmt_panda_command
 
 DURATION = 2.0

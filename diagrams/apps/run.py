@@ -11,12 +11,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import pathlib
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 
@@ -24,7 +22,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from diagrams.results.figures import make_all as make_figures
-from diagrams.files import current_umask
+from diagrams.files import atomic_folder
 from diagrams.experiment.build import Experiment, build_diagram
 from diagrams.results.metrics import internal_other_coordinates, speed_limit_violation, summarize
 from diagrams.scenario.fields import Scenario, resolved_scenario_yaml
@@ -250,9 +248,7 @@ def write_results(result: RunResult, out_dir: pathlib.Path, replay_html: str | N
                   comparison: RunResult | None = None, figures: bool = True) -> pathlib.Path:
     """Writes everything into a temporary folder, then renames it to out_dir."""
     out_dir = pathlib.Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = pathlib.Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
-    try:
+    with atomic_folder(out_dir) as tmp:
         np.savez_compressed(tmp / "log.npz", **result.log)
         (tmp / "log_keys.json").write_text(json.dumps(
             {k: v for k, v in LOG_KEYS_DOC.items() if k in result.log}, indent=2))
@@ -278,16 +274,5 @@ def write_results(result: RunResult, out_dir: pathlib.Path, replay_html: str | N
         # <this folder>/scenario.yaml` runs it again.
         (tmp / "scenario.yaml").write_text(resolved_scenario_yaml(
             result.experiment.scenario, result.summary.get("scenario") or out_dir.name))
-        tmp.chmod(0o777 & ~current_umask())  # mkdtemp makes it 0700; as mkdir would
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
-            out_dir.rename(old)
-            tmp.rename(out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     result.out_dir = out_dir
     return out_dir

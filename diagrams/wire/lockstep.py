@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from pydrake.lcm import DrakeLcm
 
-from diagrams.scenario import Scenario
+from diagrams.scenario.fields import Scenario
 from diagrams.wire.controller_node import ControllerLoop, build_controller_node, node_log
 from diagrams.wire.station import StationLoop, build_station
 

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
-import math
 import os
 import pathlib
 import sys
@@ -44,7 +42,7 @@ def _common(p: argparse.ArgumentParser, default_out):
 
 
 def _load(args):
-    from diagrams.validation import ScenarioError, load_runs
+    from diagrams.world.validation import ScenarioError, load_runs
 
     if args.scenario is None and args.config is None:
         print("error: --scenario NAME (or --config FILE.yaml) is required", file=sys.stderr)
@@ -99,7 +97,7 @@ def _send_intervals(sends) -> dict:
             "send_interval_max_ms": float(d.max())}
 
 
-def station_main(argv=None, default_out="results") -> int:
+def _station_parser(default_out) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description="The station: the simulated world of a scenario "
                                 "and a simulated Panda driver per arm on the robot's wire.")
     _common(p, default_out)
@@ -120,18 +118,56 @@ def station_main(argv=None, default_out="results") -> int:
     p.add_argument("--plant-time-step", type=float, metavar="S",
                    help="the world plant's time step, overriding the scenario's (e.g. 0.001: "
                         "one plant step per wire tick, half the station's work)")
-    args = p.parse_args(argv)
+    return p
+
+
+def _with_plant_step(scenario, time_step):
+    """The scenario with the world plant's time step overridden (None: as it is)."""
+    if not time_step:
+        return scenario
+    import copy
+    import dataclasses
+
+    plant = copy.deepcopy(scenario.plant)
+    plant.time_step = float(time_step)
+    return dataclasses.replace(scenario, plant=plant)
+
+
+def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress):
+    """Ticks 2..n of the station at `rate` x real time, taking the commands as they
+    arrive between ticks; returns (wall s from tick 1 to tick n, ticks started late)."""
+    late = 0
+    # The first two ticks allocate the context's caches (22 and 2 ms here): they run
+    # before the real-time clock starts.
+    loop.advance(0)
+    loop.advance(1)
+    wall0 = time.perf_counter() - period / rate
+    for k in range(2, n + 1):
+        due = wall0 + k * period / rate
+        # Until the tick is due: take the commands as they arrive.
+        while True:
+            rest = due - time.perf_counter()
+            if rest <= 0:
+                break
+            if rest > 1.5e-3:
+                lcm.HandleSubscriptions(1)
+            else:
+                lcm.HandleSubscriptions(0)
+                time.sleep(min(rest, 1e-4))
+        if time.perf_counter() - due > period / rate:
+            late += 1
+        loop.advance(k)
+        progress.update(k * period)
+    return time.perf_counter() - wall0 - period / rate, late
+
+
+def station_main(argv=None, default_out="results") -> int:
+    args = _station_parser(default_out).parse_args(argv)
     run = _load(args)
     if run is None:
         return 2
     name, scenario = run
-    if args.plant_time_step:
-        import copy
-        import dataclasses
-
-        plant = copy.deepcopy(scenario.plant)
-        plant.time_step = float(args.plant_time_step)
-        scenario = dataclasses.replace(scenario, plant=plant)
+    scenario = _with_plant_step(scenario, args.plant_time_step)
     from pydrake.lcm import DrakeLcm
 
     from diagrams.wire.panda_driver import WireFault
@@ -149,7 +185,6 @@ def station_main(argv=None, default_out="results") -> int:
     loop = StationLoop(station)
     duration = scenario.duration_s
     period = station.wire_period_s
-    n = int(round(duration / period))
     priority = _priority(args.realtime_priority)
     progress = _Progress(duration, not args.no_progress, "station")
     print(f"station: {name} on {args.lcm_url}, {len(station.layout.arms)} arms "
@@ -157,29 +192,8 @@ def station_main(argv=None, default_out="results") -> int:
           file=sys.stderr, flush=True)
     gc.collect()
     gc.disable()
-    late = 0
-    # The first two ticks allocate the context's caches (22 and 2 ms here): they run
-    # before the real-time clock starts.
-    loop.advance(0)
-    loop.advance(1)
-    wall0 = time.perf_counter() - period / args.realtime_rate
-    for k in range(2, n + 1):
-        due = wall0 + k * period / args.realtime_rate
-        # Until the tick is due: take the commands as they arrive.
-        while True:
-            rest = due - time.perf_counter()
-            if rest <= 0:
-                break
-            if rest > 1.5e-3:
-                lcm.HandleSubscriptions(1)
-            else:
-                lcm.HandleSubscriptions(0)
-                time.sleep(min(rest, 1e-4))
-        if time.perf_counter() - due > period / args.realtime_rate:
-            late += 1
-        loop.advance(k)
-        progress.update(k * period)
-    wall = time.perf_counter() - wall0 - period / args.realtime_rate  # tick 1 to tick n
+    wall, late = _run_station_ticks(loop, lcm, int(round(duration / period)), period,
+                                    args.realtime_rate, progress)
     gc.enable()
     log = loop.log()
     dc = station.driver.GetMyContextFromRoot(loop.context)
@@ -233,7 +247,7 @@ def _merge_truth(log: dict, station_dir: pathlib.Path, wait_s: float) -> str:
     return "estimated (no station log.npz: the summary's object numbers are the estimate's)"
 
 
-def controller_main(argv=None, default_out="results") -> int:
+def _controller_parser(default_out) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description="The controller on the robot's wire: the object "
                                 "impedance controller fed by the LCM subscribers.")
     _common(p, default_out)
@@ -251,7 +265,11 @@ def controller_main(argv=None, default_out="results") -> int:
                         "ticks of a new context allocate; default 20)")
     p.add_argument("--first-timeout-s", type=float, default=120.0,
                    help="how long to wait for the first status (default 120)")
-    args = p.parse_args(argv)
+    return p
+
+
+def controller_main(argv=None, default_out="results") -> int:
+    args = _controller_parser(default_out).parse_args(argv)
     run = _load(args)
     if run is None:
         return 2
@@ -259,8 +277,8 @@ def controller_main(argv=None, default_out="results") -> int:
     import numpy as np
     from pydrake.lcm import DrakeLcm
 
-    from diagrams.metrics import summarize
-    from diagrams.run import RunResult, write_results
+    from diagrams.results.metrics import summarize
+    from diagrams.apps.run import RunResult, write_results
     from diagrams.wire.controller_node import (ControllerLoop, WireLost,
                                                build_controller_node, node_log)
     lcm = DrakeLcm(args.lcm_url)
@@ -277,7 +295,6 @@ def controller_main(argv=None, default_out="results") -> int:
     gc.collect()
     gc.disable()
     stopped, code = "", 0
-    wall0 = None
     try:
         loop.run_realtime(duration, first_timeout_s=args.first_timeout_s,
                           realtime_rate=args.realtime_rate)

@@ -6,7 +6,7 @@ robot's wire (docs/wire.md).
     world: measured [q; v], F/T readings (and their injected faults)
         --> StationPublisher --FT_<ARM>, PANDA_STATUS_<ARM>--> the wire, every wire tick
 
-The world is `diagrams.simulated_robot.add_simulated_robot` of the scenario with its
+The world is `diagrams.world.simulated_robot.add_simulated_robot` of the scenario with its
 sensors at the plant's own rate (controller_rate_hz = 1 / plant.time_step: the driver's
 firmware applies the newest command at every plant step, so no zero-order hold is
 inserted); the wire's rate is `wire_rate_hz` (1 kHz, the Panda's). The station logs the
@@ -20,9 +20,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import pathlib
-import shutil
-import tempfile
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,9 +28,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from diagrams.experiment import Experiment
-from diagrams.scenario import Scenario
-from diagrams.simulated_robot import SimulatedRobot, add_simulated_robot
+from diagrams.experiment.build import Experiment
+from diagrams.files import atomic_folder
+from diagrams.scenario.fields import Scenario
+from diagrams.world.simulated_robot import SimulatedRobot, add_simulated_robot
 from diagrams.wire.channels import WireLayout, frozen
 from diagrams.wire.panda_driver import (MODE_SAFE, PUBLISH_OFFSET_S, STATUS_FIELDS,
                                         SimulatedPandaDriver, StationPublisher)
@@ -223,24 +221,11 @@ def station_summary(station: Station, log: dict, wall_s: float, extra: dict) -> 
 
 
 def write_station_folder(out_dir, station: Station, log: dict, summary: dict):
-    """log.npz, summary.json, diagram.dot into out_dir (atomically, as diagrams.run)."""
+    """log.npz, summary.json, diagram.dot into out_dir (atomically, as diagrams.apps.run)."""
     out_dir = pathlib.Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = pathlib.Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
-    try:
+    with atomic_folder(out_dir) as tmp:
         np.savez_compressed(tmp / "log.npz", **log)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2))
         if station.diagram is not None:
             (tmp / "diagram.dot").write_text(station.diagram.GetGraphvizString(max_depth=1))
-        tmp.chmod(0o755)
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old-{time.time_ns()}")
-            out_dir.rename(old)
-            tmp.rename(out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out_dir

@@ -1,0 +1,53 @@
+"""The real-time measurement of the wire (docs/wire.md "Real time"): the station and the
+controller as two processes over UDP multicast on loopback, in a private network namespace
+(diagrams/wire/netns.py), at 1 kHz; prints the controller's wire numbers and the
+real-time factors against the targets (latency p99 <= 0.5 ms, at least 99.9 % of the
+commands before the next status, both processes at >= 0.99 of real time) and exits 1 when
+a target is not met. A measurement of this machine, not a test: it is not in the test suite
+(on the 2-core machine here the targets are not met; docs/wire.md has the numbers)."""
+
+import argparse
+import json
+import pathlib
+import tempfile
+
+from diagrams.wire.netns import run_pair
+
+# The world's plant at 1 ms steps (one per wire tick), both processes under SCHED_FIFO as
+# libfranka's RealtimeConfig::kEnforce runs the Panda's controller.
+STATION = ["--plant-time-step=0.001", "--realtime-priority=50"]
+CONTROLLER = ["--realtime-priority=60"]
+TARGETS = {"wire_latency_p99_us": 500.0, "on_time_fraction": 0.999, "realtime_factor": 0.99}
+
+
+def verdict(result: dict) -> dict:
+    """The measured numbers and whether each target is met."""
+    c, s = result.get("controller_summary") or {}, result.get("station_summary") or {}
+    ticks = c.get("wire_ticks") or 0
+    on_time = 1.0 - c.get("wire_missed_deadlines", ticks) / ticks if ticks else 0.0
+    p99 = c.get("wire_latency_p99_us")
+    rtf = [s.get("realtime_factor") or 0.0, c.get("realtime_factor") or 0.0]
+    return {"ran_to_the_end": result.get("station_rc") == 0 and result.get("controller_rc") == 0,
+            "wire_ticks": ticks, "wire_latency_p50_us": c.get("wire_latency_p50_us"),
+            "wire_latency_p99_us": p99, "wire_latency_max_us": c.get("wire_latency_max_us"),
+            "on_time_fraction": on_time, "realtime_factor_station": rtf[0],
+            "realtime_factor_controller": rtf[1],
+            "latency_met": p99 is not None and p99 <= TARGETS["wire_latency_p99_us"],
+            "deadlines_met": on_time >= TARGETS["on_time_fraction"],
+            "realtime_met": min(rtf) >= TARGETS["realtime_factor"]}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", default="panda_position_only")
+    p.add_argument("--duration", type=float, default=20.0, help="simulated s (20)")
+    p.add_argument("--out", metavar="DIR", help="the two run folders (default: a temp dir)")
+    args = p.parse_args(argv)
+    out = pathlib.Path(args.out or tempfile.mkdtemp(prefix="wire-realtime-"))
+    v = verdict(run_pair(args.scenario, args.duration, out, STATION, CONTROLLER,
+                         timeout_s=args.duration * 3 + 120))
+    print(json.dumps(v, indent=2))
+    met = v["ran_to_the_end"] and v["latency_met"] and v["deadlines_met"] and v["realtime_met"]
+    print(f"real-time targets {'met' if met else 'NOT met'}; run folders in {out}")
+    return 0 if met else 1
