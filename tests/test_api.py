@@ -217,3 +217,31 @@ def test_backend_options_pick_the_implementation():
     for name, values in logs["compiled"].items():
         np.testing.assert_allclose(logs["drake"][name], values, rtol=1e-7, atol=1e-9,
                                    err_msg=name)
+
+
+def test_the_public_api_imports_from_where_it_did():
+    """The README's, the notebook's and users' imports of before diagrams/ had its floors
+    keep working without a warning; the other old module paths work with a
+    DeprecationWarning naming the new place, and are the same module objects."""
+    import importlib
+    import subprocess
+    import sys
+    import warnings
+
+    code = ("import warnings; warnings.simplefilter('error')\n"
+            "from diagrams.experiment import add_experiment, build_diagram\n"
+            "from diagrams.scenario import load_scenario\n"
+            "import diagrams.run, diagrams.metrics\n"
+            "from diagrams.run import collect_log\n"
+            "from diagrams.metrics import summarize\n"
+            "from diagrams.validation import load_runs\n"
+            "import systems.closed_chain, systems.math\n"
+            "assert diagrams.run.collect_log is collect_log\n")
+    subprocess.run([sys.executable, "-c", code], check=True,
+                   cwd=pathlib.Path(__file__).resolve().parent.parent)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        old = importlib.import_module("diagrams.plant")
+    assert old is importlib.import_module("diagrams.world.plant")
+    assert any(issubclass(w.category, DeprecationWarning) and "diagrams.world.plant" in
+               str(w.message) for w in caught)
