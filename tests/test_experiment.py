@@ -32,6 +32,10 @@ def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
         assert (folder / f).is_file(), f
     summary = json.loads((folder / "summary.json").read_text())
     assert SUMMARY_KEYS <= set(summary)
+    # every key it holds is declared (diagrams/results/summary_keys.py: the reference)
+    from diagrams.results.summary_keys import undeclared
+
+    assert undeclared(summary) == [], name
     assert summary["scenario"] == name
     assert summary["sim_time_s"] == pytest.approx(0.05, abs=1e-3)
     assert not summary["diverged"]
