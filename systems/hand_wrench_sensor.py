@@ -38,6 +38,7 @@ Ports:
 """
 
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -139,6 +140,8 @@ class HandWrenchSensor(LeafSystem):
             self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update_filter)
             self.DeclareInitializationDiscreteUpdateEvent(self._init_filter)
             reads.add(self.xd_ticket())
+        self._plain = (self.bushing_law is not None and not self._noisy
+                       and self._filter is None)
         self.hand_wrench_output = self.DeclareVectorOutputPort(
             "hand_wrench_measured", self._m, self._calc_wrench, prerequisites_of_calc=reads)
 
@@ -201,6 +204,20 @@ class HandWrenchSensor(LeafSystem):
                                 self._raw(context))
 
     def _calc_wrench(self, context, output):
+        if self._plain:
+            # The compiled law with no noise and no filter: the checks run only when the
+            # sum is not finite (a NaN anywhere makes it NaN), which names the input.
+            x = self.plant_state_input.Eval(context)
+            try:
+                f = self.bushing_law.wrenches(x)
+            except BushingOutOfRange as e:
+                check_finite("plant_state", context, x)
+                raise BushingOutOfRange(e.bushing, e.code, context.get_time()) from None
+            if not math.isfinite(np.add.reduce(f)):
+                check_finite("plant_state", context, x)
+                check_finite("hand_wrench_measured", context, f)
+            output.SetFromVector(f)
+            return
         f = self._raw(context) if self._filter is None else self._filtered(context)
         output.SetFromVector(check_finite("hand_wrench_measured", context, f))
 
