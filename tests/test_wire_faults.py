@@ -9,12 +9,12 @@ import pathlib
 import numpy as np
 import pytest
 
-# Real processes on a shared 2-core machine: their timing decides some assertions (about
-# one run in four failed here with other work on the machine), so they run on request:
-# `pytest -m wire_processes` (docs/wire.md). Issue 23 is open until they hold in CI.
-pytestmark = pytest.mark.wire_processes
-
 from diagrams.wire.netns import run_pair
+
+# Real processes on a shared 2-core machine: their timing decides some assertions (about
+# one run in four failed here with other work on the machine), so they run on request,
+# `pytest -m wire_processes` (docs/wire.md "Faults"), until they hold in the default run.
+pytestmark = pytest.mark.wire_processes
 
 # The Panda pair's experiment with on_sensor_fault: hold_last (50 ms), written as a
 # scenario file of its own; the world's plant at 1 ms steps (one per wire tick).

@@ -43,7 +43,9 @@ LOG_KEYS_DOC = {
     "interaction_force_measured": "f_ij per contact pair (N), eq. (15)",
     "object_external_wrench_estimated": "F of eq. (18) [force (N); moment (N m)]",
     "joint_torque_commanded": "tau (N m), one per joint",
-    "torque_saturated": "1 when a joint torque hit its limit",
+    "torque_saturated": "what the torque limits did this tick (math.impedance SAT_*): 0 none, "
+                        "1 clipped, 2 the secondary task scaled, 3 the primary scaled, 4 the "
+                        "bias clipped",
     "contact_positions": "contact points p_i (m, frame N) from forward kinematics",
     "object_contact_wrench_true": "with an environment: the true contact wrench on the "
                                   "object [force (N); moment about O (N m)], world frame, "
