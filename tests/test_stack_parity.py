@@ -5,8 +5,8 @@ signal must agree sample for sample.
 
 Tolerance: 1e-9 relative to each signal's largest magnitude (at least 1), for every signal.
 Both stacks call the same compiled functions in the same order on the same inputs, so they
-agree to rounding (measured: 0 to a few 1e-13 here); what could differ is only the order of
-a few Python-side float operations."""
+agree to rounding; the tolerance leaves room only for the order of a few Python-side float
+operations (the integral update, the checked wrench copy)."""
 
 import dataclasses
 
