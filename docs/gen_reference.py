@@ -33,26 +33,31 @@ def _cell(text: str) -> str:
     return " ".join(str(text).replace("|", "\\|").split())
 
 
-def log_keys_table(log_keys_doc: dict | None = None) -> str:
-    """The log.npz key table, in the order the keys are declared."""
-    if log_keys_doc is None:
-        if str(ROOT) not in sys.path:
-            sys.path.insert(0, str(ROOT))
-        from diagrams.apps.run import LOG_KEYS_DOC as log_keys_doc
+def _key_table(doc: dict) -> str:
+    """A key table, in the order the keys are declared."""
     lines = ["| key | what it holds |", "|---|---|"]
-    lines += [f"| `{key}` | {_cell(doc)} |" for key, doc in log_keys_doc.items()]
+    lines += [f"| `{key}` | {_cell(text)} |" for key, text in doc.items()]
     return "\n".join(lines) + "\n"
+
+
+def _declared(module: str, name: str) -> dict:
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    import importlib
+
+    return getattr(importlib.import_module(module), name)
+
+
+def log_keys_table(log_keys_doc: dict | None = None) -> str:
+    """The log.npz key table (default: diagrams/apps/run.py's LOG_KEYS_DOC)."""
+    return _key_table(log_keys_doc if log_keys_doc is not None
+                      else _declared("diagrams.apps.run", "LOG_KEYS_DOC"))
 
 
 def summary_keys_table(summary_keys: dict | None = None) -> str:
-    """The summary.json key table, in the order the keys are declared."""
-    if summary_keys is None:
-        if str(ROOT) not in sys.path:
-            sys.path.insert(0, str(ROOT))
-        from diagrams.results.summary_keys import SUMMARY_KEYS as summary_keys
-    lines = ["| key | what it holds |", "|---|---|"]
-    lines += [f"| `{key}` | {_cell(doc)} |" for key, doc in summary_keys.items()]
-    return "\n".join(lines) + "\n"
+    """The summary.json key table (default: diagrams/results/summary_keys.py's)."""
+    return _key_table(summary_keys if summary_keys is not None
+                      else _declared("diagrams.results.summary_keys", "SUMMARY_KEYS"))
 
 
 def _between(page_text: str, begin: str, end: str, table: str) -> str:

@@ -33,7 +33,7 @@ from systems.closed_chain import status_error
 from systems.controller_config import ControllerConfig
 from systems.faults import check_finite
 from systems.math import layout as L
-from systems.math.sensor_monitor import monitor_update
+from systems.math.sensor_monitor import monitor_latches, monitor_update
 from systems.math.status import OK, SENSOR_FAULT_STOP
 from systems.multibody.tree_kinematics import CompiledTreeKinematics
 from systems import tick as T
@@ -211,11 +211,13 @@ class FusedControllerTick(LeafSystem):
             self._z = self.DeclareDiscreteState(self._z0.size)
             reads.add(self.discrete_state_ticket(self._z))
         if model.monitor is not None:
+            spare = model.monitor.new()
+            self._unlatched = tuple(spare[model.monitor.slice(k)]
+                                    for k in ("y", "q", "a", "alpha"))
             self._xm = self.DeclareDiscreteState(model.monitor.size)
             reads.add(self.discrete_state_ticket(self._xm))
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.has_update = self._z is not None or self._xm is not None
-        if self.has_update:
+        if self._z is not None or self._xm is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(cfg.period_s, 0.0, self._update)
         self._tick = self.DeclareCacheEntry(
             "one controller tick", ValueProducer(
@@ -298,12 +300,15 @@ class FusedControllerTick(LeafSystem):
         """math.sensor_monitor.monitor_update from this tick's check and latch values."""
         mdl, p = self._model, self._cfg.monitor
         o = mdl.out
-        est = mdl.est.views(out[o.slice("est")])
-        kin = mdl.kin.views(out[o.slice("kin")])
-        sq = mdl.squeeze.views(out[o.slice("squeeze")])
-        monitor_update(out[o.slice("f_in")], out[o.slice("status")].astype(np.int64), xm,
-                       mdl.monitor.offsets, p.rows, p.policy,
-                       np.concatenate([est["p_NO"], est["quaternion"]]),
-                       np.ascontiguousarray(kin["q"]), sq["a_rel"].ravel(),
-                       sq["alpha_rel"].ravel(),
+        status = out[o.slice("status")].astype(np.int64)
+        latch = self._unlatched
+        if monitor_latches(status, xm, mdl.monitor.offsets, p.policy):
+            # monitor_update reads the latch values at the latching tick only
+            est = mdl.est.views(out[o.slice("est")])
+            sq = mdl.squeeze.views(out[o.slice("squeeze")])
+            latch = (np.concatenate([est["p_NO"], est["quaternion"]]),
+                     np.ascontiguousarray(mdl.kin.views(out[o.slice("kin")])["q"]),
+                     sq["a_rel"].ravel(), sq["alpha_rel"].ravel())
+        monitor_update(out[o.slice("f_in")], status, xm, mdl.monitor.offsets, p.rows,
+                       p.policy, *latch,
                        discrete_state.get_mutable_vector(self._xm).get_mutable_value())

@@ -13,7 +13,7 @@ translation of a scenario's fields into this.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -100,5 +100,4 @@ class ControllerConfig:
 
     def with_stack(self, stack: str) -> "ControllerConfig":
         """The same parameters for the other implementation."""
-        from dataclasses import replace
         return replace(self, stack=stack)

@@ -209,10 +209,10 @@ class HandWrenchSensor(LeafSystem):
             # sum is not finite (a NaN anywhere makes it NaN), which names the input.
             x = self.plant_state_input.Eval(context)
             try:
-                f = self.bushing_law.wrenches(x)
-            except BushingOutOfRange as e:
-                check_finite("plant_state", context, x)
-                raise BushingOutOfRange(e.bushing, e.code, context.get_time()) from None
+                f = self.raw_at(x, context.get_time(), None)
+            except BushingOutOfRange:
+                check_finite("plant_state", context, x)  # a NaN state is named as such
+                raise
             if not math.isfinite(np.add.reduce(f)):
                 check_finite("plant_state", context, x)
                 check_finite("hand_wrench_measured", context, f)

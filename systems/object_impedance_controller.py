@@ -51,6 +51,7 @@ from systems.control_stack import FusedControllerTick, telemetry_layout
 from systems.controller_config import ControllerConfig
 from systems.interaction_force_pi import InteractionForcePI
 from systems.object_state_estimator import ObjectStateEstimator
+from systems.sensor_faults import SensorFaultMonitor
 from systems.wrench_estimator import WrenchEstimator
 
 INPUTS = ("arm_state_measured", "hand_wrench_measured", "hand_wrench_fresh",
@@ -98,7 +99,6 @@ def _add_modular(builder: DiagramBuilder, cfg: ControllerConfig) -> tuple[dict, 
         # The controller's check of every F/T sample: the estimators, the PI and the law
         # see the checked wrenches, the law the references and squeeze command the monitor
         # passes (or holds).
-        from systems.sensor_faults import SensorFaultMonitor
         monitor = builder.AddNamedSystem("sensor_fault_monitor", SensorFaultMonitor.from_params(
             cfg.contact_types, cfg.num_joints, cfg.monitor))
         parts["sensor_fault_monitor"] = monitor
