@@ -329,7 +329,8 @@ class Scenario:
     controller_stack: str = spec(
         default="modular", unit="-", bound=Choices(CONTROLLER_STACKS),
         doc="'modular': one system per equation (the reference); 'fused': the same "
-            "computations in one ControlStack system (faster; systems/control_stack.py)")
+            "functions in one compiled tick (FusedControllerTick, systems/control_stack.py; "
+            "faster); every feature runs on both")
     kinematics: str = spec(
         default="compiled", unit="-", bound=Choices(KINEMATICS_BACKENDS),
         doc="the arm kinematics (J, Jdot qdot, M, c, contact poses) ArmKinematics uses: "
