@@ -16,8 +16,12 @@ Ports (names, units and frames as the modular systems'):
   readings, frame N, about each contact point), ``object_pose_desired`` [p; quat wxyz],
   ``joint_position_desired`` (rad); with `kinematics: drake` also ``arm_kinematics``
   (abstract ArmKinematicsData);
-- output ``joint_torque_commanded`` and the other telemetry signals (layout.TELEMETRY,
-  `telemetry_slices`), and ``telemetry``: all of them in one vector.
+- output ``tick_buffer``: the whole tick (TICK_OUTPUT of systems/tick.py), written in place
+  by the compiled call. `tick_selector` builds the C++ Selector that cuts from it
+  ``joint_torque_commanded`` and the other telemetry signals (layout.TELEMETRY,
+  `telemetry_slices`) and ``telemetry``, all of them in one vector: the torque and the
+  loggers then cost no Python callback (one a tick in all, and the discrete update when
+  the PI integrates or a monitor runs).
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import Selector, SelectorParams
 
 from systems.closed_chain import status_error
 from systems.controller_config import ControllerConfig
@@ -54,6 +59,22 @@ def pack(layout: L.Layout, values: dict, dims: dict, dtype=float):
         if view.size:  # an absent part (size 0) may be given as any empty array
             view[...] = values[name]
     return buf, bound
+
+
+def tick_selector(tick: "FusedControllerTick") -> Selector:
+    """A Selector (C++) from the tick's ``tick_buffer`` to one output per non-empty
+    telemetry signal (named as layout.TELEMETRY) and ``telemetry``, all of them."""
+    index, tel = tick.model.telemetry_index, tick.model.telemetry
+
+    def picks(idx):
+        return [SelectorParams.OutputSelection(input_port_index=0, input_offset=int(i))
+                for i in idx]
+
+    outputs = [SelectorParams.OutputPortParams(name=name, selections=picks(index[a:b]))
+               for name, (a, b) in zip(tel.names, tel.slices) if b > a]
+    outputs.append(SelectorParams.OutputPortParams(name="telemetry", selections=picks(index)))
+    return Selector(SelectorParams(inputs=[SelectorParams.InputPortParams(
+        name="tick_buffer", size=tick.model.out.size)], outputs=outputs))
 
 
 def telemetry_layout(cfg: ControllerConfig) -> L.BoundLayout:
@@ -162,8 +183,8 @@ def _telemetry_index(telemetry, out, kin, est, ctrl, squeeze):
 
 
 class FusedControllerTick(LeafSystem):
-    """systems.tick.controller_tick as a LeafSystem: one cache entry computes the tick,
-    every output port reads it (ports: module docstring)."""
+    """systems.tick.controller_tick as a LeafSystem: its one output ``tick_buffer``
+    (TICK_OUTPUT) is the whole tick; `tick_selector` cuts the telemetry ports from it."""
 
     def __init__(self, cfg: ControllerConfig):
         super().__init__()
@@ -219,38 +240,24 @@ class FusedControllerTick(LeafSystem):
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         if self._z is not None or self._xm is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(cfg.period_s, 0.0, self._update)
-        self._tick = self.DeclareCacheEntry(
-            "one controller tick", ValueProducer(
-                allocate=lambda: AbstractValue.Make(None), calc=self._calc_tick), reads)
-        self._declare_outputs()
+        # One Python callback a tick: the whole tick buffer is this one output, written in
+        # place by the compiled call; the telemetry ports are C++ selections of it
+        # (`tick_selector`), so no further Python runs for the torque or the loggers.
+        self.tick_output = self.DeclareVectorOutputPort(
+            "tick_buffer", model.out.size, self._calc_tick, prerequisites_of_calc=reads)
+        self.telemetry_slices = {name: model.telemetry.slices[k]
+                                 for k, name in enumerate(model.telemetry.names)}
 
     @property
     def model(self) -> TickModel:
         return self._model
 
-    def _declare_outputs(self):
-        deps = {self._tick.ticket()}
-        tel = self._model.telemetry
-        index = self._model.telemetry_index
-        self.telemetry_slices = {name: tel.slices[k] for k, name in enumerate(tel.names)}
-        for k, name in enumerate(tel.names):
-            a, b = tel.slices[k]
-            idx = index[a:b]
-            port = self.DeclareVectorOutputPort(
-                name, b - a, lambda c, o, idx=idx: o.SetFromVector(self._tick.Eval(c)[idx]),
-                prerequisites_of_calc=deps)
-            setattr(self, f"{name}_output", port)
-        self.telemetry_output = self.DeclareVectorOutputPort(
-            "telemetry", tel.size,
-            lambda c, o: o.SetFromVector(self._tick.Eval(c)[index]),
-            prerequisites_of_calc=deps)
-
     def _integral(self, context):
         return self._z0 if self._z is None else context.get_discrete_state(self._z).value()
 
-    def _calc_tick(self, context, value):
+    def _calc_tick(self, context, output):
         mdl = self._model
-        out = np.empty(mdl.out.size)
+        out = output.get_mutable_value()
         x_arm = self.arm_state_input.Eval(context)
         out[self._f_in] = self.hand_wrench_input.Eval(context)
         if mdl.kin_given:
@@ -279,10 +286,9 @@ class FusedControllerTick(LeafSystem):
                             (self.joint_position_desired_input, q_des)):
                 check_finite(port.get_name(), context, v)
             check_finite("joint_torque_commanded", context, tau)
-        value.set_value(out)
 
     def _update(self, context, discrete_state):
-        out = self._tick.Eval(context)
+        out = self.tick_output.Eval(context)
         if self._z is not None:
             sq = self._model.squeeze.views(out[self._model.out.slice("squeeze")])
             discrete_state.get_mutable_vector(self._z).SetFromVector(
@@ -293,7 +299,7 @@ class FusedControllerTick(LeafSystem):
 
     def _initialize(self, context, discrete_state):
         # As SensorFaultMonitor: from the zero state (no good sample, no hold).
-        self._update_monitor(context, self._tick.Eval(context),
+        self._update_monitor(context, self.tick_output.Eval(context),
                              self._model.monitor.new(), discrete_state)
 
     def _update_monitor(self, context, out, xm, discrete_state):

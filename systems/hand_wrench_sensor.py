@@ -142,6 +142,8 @@ class HandWrenchSensor(LeafSystem):
             reads.add(self.xd_ticket())
         self._plain = (self.bushing_law is not None and not self._noisy
                        and self._filter is None)
+        self._kin_scratch = (None if self.bushing_law is None
+                             else self.bushing_law.tree.new_buffer())
         self.hand_wrench_output = self.DeclareVectorOutputPort(
             "hand_wrench_measured", self._m, self._calc_wrench, prerequisites_of_calc=reads)
 
@@ -205,18 +207,19 @@ class HandWrenchSensor(LeafSystem):
 
     def _calc_wrench(self, context, output):
         if self._plain:
-            # The compiled law with no noise and no filter: the checks run only when the
-            # sum is not finite (a NaN anywhere makes it NaN), which names the input.
+            # The compiled law with no noise and no filter, straight into the output (it
+            # runs every plant step): the checks run only when the sum is not finite (a
+            # NaN anywhere makes it NaN), which names the input.
             x = self.plant_state_input.Eval(context)
+            f = output.get_mutable_value()
             try:
-                f = self.raw_at(x, context.get_time(), None)
-            except BushingOutOfRange:
+                self.bushing_law.wrenches_into(x, f, self._kin_scratch)
+            except BushingOutOfRange as e:
                 check_finite("plant_state", context, x)  # a NaN state is named as such
-                raise
+                raise BushingOutOfRange(e.bushing, e.code, context.get_time()) from None
             if not math.isfinite(np.add.reduce(f)):
                 check_finite("plant_state", context, x)
                 check_finite("hand_wrench_measured", context, f)
-            output.SetFromVector(f)
             return
         f = self._raw(context) if self._filter is None else self._filtered(context)
         output.SetFromVector(check_finite("hand_wrench_measured", context, f))

@@ -47,7 +47,7 @@ from pydrake.systems.primitives import Multiplexer, PassThrough
 
 from systems.arm_kinematics import ArmKinematics
 from systems.closed_chain_impedance_controller import ClosedChainImpedanceController
-from systems.control_stack import FusedControllerTick, telemetry_layout
+from systems.control_stack import FusedControllerTick, telemetry_layout, tick_selector
 from systems.controller_config import ControllerConfig
 from systems.interaction_force_pi import InteractionForcePI
 from systems.object_state_estimator import ObjectStateEstimator
@@ -157,8 +157,11 @@ def _add_fused(builder: DiagramBuilder, cfg: ControllerConfig) -> tuple[dict, di
         parts["arm_kinematics"] = kin
         inputs["arm_state_measured"].append(kin.arm_state_input)
         builder.Connect(kin.arm_kinematics_output, tick.arm_kinematics_input)
-    telemetry = {name: tick.GetOutputPort(name) for name in tick.telemetry_slices}
-    telemetry["telemetry"] = tick.telemetry_output
+    selector = builder.AddNamedSystem("tick_selector", tick_selector(tick))
+    parts["tick_selector"] = selector
+    builder.Connect(tick.tick_output, selector.get_input_port(0))
+    telemetry = {selector.get_output_port(k).get_name(): selector.get_output_port(k)
+                 for k in range(selector.num_output_ports())}
     return parts, inputs, telemetry
 
 

@@ -40,12 +40,13 @@ def test_controller_dot_has_no_loggers_and_every_controller_system(scenario, mes
     meshcat.Delete()
     exp = build_diagram(sc, meshcat=meshcat)
     full = exp.diagram.GetGraphvizString(max_depth=1)
-    assert full.count("VectorLogSink") >= 5  # what the controller view leaves out
+    assert "VectorLogSink" in full and "logged_signals" in full  # what the view leaves out
     dot = controller_graphviz(exp.diagram)
     assert dot.startswith("digraph ") and dot.rstrip().endswith("}")
     assert dot.count("{") == dot.count("}")
     names = set(_nodes(dot).values())
     assert "VectorLogSink" not in dot and not any(n.startswith("log_") for n in names)
+    assert "logged_signals" not in names
     assert "MeshcatVisualizer" not in dot and "scene_graph" not in names
     wanted = {"plant", "joint_position_desired", "object_pose_desired", "hand_wrench_sensor",
               "object_impedance_controller"}

@@ -35,6 +35,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     LogVectorOutput,
+    Multiplexer,
     TrajectorySource,
 )
 from pydrake.trajectories import PiecewisePolynomial
@@ -168,7 +169,7 @@ def kernel_cache_is_cold(controller_stack: str = "modular") -> bool:
 
 class SlicedLogger:
     """Rows a:b of a VectorLogSink, with the FindLog(context).sample_times() / .data() API
-    (the fused stack logs all its signals through one sink)."""
+    (the experiment logs all its signals through one sink)."""
 
     def __init__(self, logger, a, b):
         self._logger, self._a, self._b = logger, a, b
@@ -285,20 +286,25 @@ def _logged_ports(world: WorldHandles, joint_ref, object_ref,
 
 def _add_loggers(builder, scenario: Scenario, ports: dict,
                  controller: ObjectImpedanceController) -> dict:
-    """A LogVectorOutput per logged signal, at the controller rate (or output.log_period_s);
-    the controller's signals through one logger of its telemetry vector, sliced."""
+    """One VectorLogSink of every logged signal side by side (a Multiplexer of the world's
+    ports and the controller's telemetry vector), at the controller rate (or
+    output.log_period_s), read back per signal through SlicedLogger: one publish event a
+    sample instead of one per signal (the loggers run every tick, so this is most of what
+    logging costs)."""
     period = scenario.output.log_period_s or scenario.controller_period_s
-
-    def log(name, port):
-        logger = LogVectorOutput(port, builder, period)
-        logger.set_name(f"log_{name}")
-        return logger
-
     own = [n for n in ports if n not in controller.telemetry_slices]
-    loggers = {name: log(name, ports[name]) for name in own}
-    telemetry = log("telemetry", controller.telemetry_output)
-    for name, (a, b) in controller.telemetry_slices.items():
-        loggers[name] = SlicedLogger(telemetry, a, b)
+    sources = [ports[n] for n in own] + [controller.telemetry_output]
+    mux = builder.AddNamedSystem("logged_signals", Multiplexer([p.size() for p in sources]))
+    for k, port in enumerate(sources):
+        builder.Connect(port, mux.get_input_port(k))
+    sink = LogVectorOutput(mux.get_output_port(), builder, period)
+    sink.set_name("log_signals")
+    loggers, a = {}, 0
+    for name in own:
+        loggers[name] = SlicedLogger(sink, a, a + ports[name].size())
+        a += ports[name].size()
+    for name, (start, stop) in controller.telemetry_slices.items():
+        loggers[name] = SlicedLogger(sink, a + start, a + stop)
     return loggers
 
 

@@ -2,11 +2,11 @@
 wired to, without the loggers (diagram_controller.dot / .svg of a run folder).
 
 Drake's own `Diagram.GetGraphvizString(max_depth=1)` (diagram.dot / diagram.svg) draws
-every system with every port: twelve VectorLogSink boxes, the Meshcat visualizer and the
-plant's 38 ports, most of them unconnected, which makes it about 3150 x 870 pt. This one
+every system with every port: the loggers (one Multiplexer into one VectorLogSink), the
+Meshcat visualizer and the plant's 38 ports, most of them unconnected, which makes it about 3150 x 870 pt. This one
 draws the same systems and connections from the built diagram's `connection_map()`, but
 
-- leaves out the loggers (VectorLogSink), the visualizer (MeshcatVisualizer) and the
+- leaves out the loggers (VectorLogSink and its Multiplexer), the visualizer (MeshcatVisualizer) and the
   scene graph (the plant's geometry, which no controller system reads);
 - lists only the ports that are connected;
 - groups the systems in three clusters: the simulated world (plant, the scenario's
@@ -23,6 +23,8 @@ import html
 
 # Systems that are not part of the picture of the controller (by their C++/Python type).
 HIDDEN_TYPES = ("VectorLogSink", "MeshcatVisualizer", "SceneGraph")
+# ... and by name: the Multiplexer that gathers the logged signals (experiment/build.py).
+HIDDEN_NAMES = ("logged_signals",)
 # The world side of the boundary: the plant, the scenario's push, the robot's sensors.
 WORLD = ("plant", "external_wrench", "hand_wrench_sensor", "sensor_fault_injector",
          "joint_state_sensor", "contact_monitor", "torque_zero_order_hold")
@@ -38,7 +40,8 @@ def _type_name(system) -> str:
 
 
 def _hidden(system) -> bool:
-    return any(_type_name(system).startswith(t) for t in HIDDEN_TYPES)
+    return (system.get_name() in HIDDEN_NAMES
+            or any(_type_name(system).startswith(t) for t in HIDDEN_TYPES))
 
 
 def _cluster(system) -> str:

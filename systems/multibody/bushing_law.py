@@ -30,6 +30,7 @@ BushingOutOfRange naming the bushing.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numba
 import numpy as np
@@ -194,7 +195,7 @@ class CompiledBushingLaw:
     m: int
     bushing_names: tuple
 
-    @property
+    @cached_property
     def packed(self) -> tuple:
         """(robot_idx, mi, mf, obj_q, obj_v, p_OC, R_OC, constants, hand)."""
         return (self.robot_idx, self.tree.mi, self.tree.mf, self.obj_q, self.obj_v,
@@ -216,11 +217,16 @@ class CompiledBushingLaw:
     def wrenches(self, x) -> np.ndarray:
         """f (m,) at the plant state x; BushingOutOfRange where the law is undefined."""
         f = np.empty(self.m)
+        self.wrenches_into(x, f, self.tree.new_buffer())
+        return f
+
+    def wrenches_into(self, x, f, kin) -> None:
+        """wrenches(x) written into f (m,), with `kin` (kin_size) as scratch: a caller's
+        preallocated buffers, for a sensor that runs every step."""
         code = bushing_wrenches_kernel(np.ascontiguousarray(x, dtype=float), *self.packed,
-                                       self.tree.new_buffer(), f)
+                                       kin, f)
         if code != status.OK:
             raise BushingOutOfRange(self.bushing_names[self.failed_bushing(f)], code)
-        return f
 
     def failed_bushing(self, f) -> int:
         """The bushing a refused kernel call stopped at (its rows of f are NaN)."""
