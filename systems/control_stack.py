@@ -12,9 +12,11 @@ State: the squeeze PI's integral z (when it has integral gains), updated once pe
 with SqueezeParams.integral_next exactly as InteractionForcePI does.
 
 Ports (names, units and frames as the modular systems'):
-- input ``arm_state_measured`` [q; v] (rad, rad/s), ``hand_wrench_measured`` (m: the F/T
-  readings, frame N, about each contact point), ``object_pose_desired`` [p; quat wxyz],
-  ``joint_position_desired`` (rad); with `kinematics: drake` also ``arm_kinematics``
+- input ``tick_inputs``: side by side (`input_names`, `input_sizes`; the Multiplexer of
+  `tick_inputs_multiplexer` in front) ``arm_state_measured`` [q; v] (rad, rad/s),
+  ``hand_wrench_measured`` (m: the F/T readings, frame N, about each contact point),
+  ``object_pose_desired`` [p; quat wxyz], ``joint_position_desired`` (rad), and with a
+  monitor ``hand_wrench_fresh``; with `kinematics: drake` also ``arm_kinematics``
   (abstract ArmKinematicsData);
 - output ``tick_buffer``: the whole tick (TICK_OUTPUT of systems/tick.py), written in place
   by the compiled call. `tick_selector` builds the C++ Selector that cuts from it
@@ -32,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.primitives import Selector, SelectorParams
+from pydrake.systems.primitives import Multiplexer, Selector, SelectorParams
 
 from systems.closed_chain import status_error
 from systems.controller_config import ControllerConfig
@@ -75,6 +77,12 @@ def tick_selector(tick: "FusedControllerTick") -> Selector:
     outputs.append(SelectorParams.OutputPortParams(name="telemetry", selections=picks(index)))
     return Selector(SelectorParams(inputs=[SelectorParams.InputPortParams(
         name="tick_buffer", size=tick.model.out.size)], outputs=outputs))
+
+
+def tick_inputs_multiplexer(tick: "FusedControllerTick") -> Multiplexer:
+    """The Multiplexer (C++) whose output is the tick's ``tick_inputs``: one input port per
+    robot signal, in the tick's `input_names` order."""
+    return Multiplexer(list(tick.input_sizes))
 
 
 def telemetry_layout(cfg: ControllerConfig) -> L.BoundLayout:
@@ -203,19 +211,18 @@ class FusedControllerTick(LeafSystem):
         self._f_in = model.out.slice("f_in")
         self._kin = model.out.slice("kin")
         nq = cfg.num_joints
-        self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", 2 * nq)
-        self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured",
-                                                             cfg.wrench_size)
-        self.object_pose_desired_input = self.DeclareVectorInputPort("object_pose_desired", 7)
-        self.joint_position_desired_input = self.DeclareVectorInputPort(
-            "joint_position_desired", nq)
-        inputs = [self.arm_state_input, self.hand_wrench_input,
-                  self.object_pose_desired_input, self.joint_position_desired_input]
-        self.hand_wrench_fresh_input = None
+        # The robot's signals arrive side by side in one input (a C++ Multiplexer in front,
+        # `tick_inputs_multiplexer`): one port evaluation a tick instead of five.
+        sizes = [("arm_state_measured", 2 * nq), ("hand_wrench_measured", cfg.wrench_size),
+                 ("object_pose_desired", 7), ("joint_position_desired", nq)]
         if model.monitor is not None:
-            self.hand_wrench_fresh_input = self.DeclareVectorInputPort(
-                "hand_wrench_fresh", cfg.num_contacts)
-            inputs.append(self.hand_wrench_fresh_input)
+            sizes.append(("hand_wrench_fresh", cfg.num_contacts))
+        self.input_names = tuple(name for name, _ in sizes)
+        self.input_sizes = tuple(size for _, size in sizes)
+        starts = np.cumsum((0,) + self.input_sizes)
+        self._in = tuple(slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:]))
+        self.tick_inputs_input = self.DeclareVectorInputPort("tick_inputs", int(starts[-1]))
+        inputs = [self.tick_inputs_input]
         self.arm_kinematics_input = None
         if model.kin_given:
             self.arm_kinematics_input = self.DeclareAbstractInputPort(
@@ -258,15 +265,14 @@ class FusedControllerTick(LeafSystem):
     def _calc_tick(self, context, output):
         mdl = self._model
         out = output.get_mutable_value()
-        x_arm = self.arm_state_input.Eval(context)
-        out[self._f_in] = self.hand_wrench_input.Eval(context)
+        u = self.tick_inputs_input.Eval(context)
+        x_arm, f_in, pose_des, q_des = (u[k] for k in self._in[:4])
+        out[self._f_in] = f_in
         if mdl.kin_given:
             out[self._kin] = self.arm_kinematics_input.Eval(context).buffer
-        pose_des = self.object_pose_desired_input.Eval(context)
-        q_des = self.joint_position_desired_input.Eval(context)
         fresh = xm = self._none
         if self._xm is not None:
-            fresh = self.hand_wrench_fresh_input.Eval(context)
+            fresh = u[self._in[4]]
             xm = context.get_discrete_state(self._xm).value()
         status = T.controller_tick(x_arm, fresh, pose_des, q_des, self._integral(context), xm,
                                    mdl.P_f, mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
@@ -277,15 +283,11 @@ class FusedControllerTick(LeafSystem):
         if status != OK:
             est = GraspEstimate.wrap(out[mdl.out.slice("est")], mdl.est)
             raise status_error(status, est.r, est.p_NO + est.r)
-        tau = out[self._tau]
-        if not math.isfinite(np.add.reduce(tau)):
+        if not math.isfinite(np.add.reduce(out[self._tau])):
             # NaN propagates to tau: name the input that carried it.
-            for port, v in ((self.arm_state_input, x_arm),
-                            (self.hand_wrench_input, out[self._f_in]),
-                            (self.object_pose_desired_input, pose_des),
-                            (self.joint_position_desired_input, q_des)):
-                check_finite(port.get_name(), context, v)
-            check_finite("joint_torque_commanded", context, tau)
+            for name, k in zip(self.input_names, self._in):
+                check_finite(name, context, u[k])
+            check_finite("joint_torque_commanded", context, out[self._tau])
 
     def _update(self, context, discrete_state):
         out = self.tick_output.Eval(context)

@@ -47,7 +47,12 @@ from pydrake.systems.primitives import Multiplexer, PassThrough
 
 from systems.arm_kinematics import ArmKinematics
 from systems.closed_chain_impedance_controller import ClosedChainImpedanceController
-from systems.control_stack import FusedControllerTick, telemetry_layout, tick_selector
+from systems.control_stack import (
+    FusedControllerTick,
+    telemetry_layout,
+    tick_inputs_multiplexer,
+    tick_selector,
+)
 from systems.controller_config import ControllerConfig
 from systems.interaction_force_pi import InteractionForcePI
 from systems.object_state_estimator import ObjectStateEstimator
@@ -142,14 +147,12 @@ def _add_modular(builder: DiagramBuilder, cfg: ControllerConfig) -> tuple[dict, 
 def _add_fused(builder: DiagramBuilder, cfg: ControllerConfig) -> tuple[dict, dict, dict]:
     """The fused stack in `builder` (same return values as _add_modular)."""
     tick = builder.AddNamedSystem("fused_controller_tick", FusedControllerTick(cfg))
-    parts = {"fused_controller_tick": tick}
-    inputs = {"arm_state_measured": [tick.arm_state_input],
-              "hand_wrench_measured": [tick.hand_wrench_input],
-              "hand_wrench_fresh": [],
-              "joint_position_desired": [tick.joint_position_desired_input],
-              "object_pose_desired": [tick.object_pose_desired_input]}
-    if tick.hand_wrench_fresh_input is not None:
-        inputs["hand_wrench_fresh"].append(tick.hand_wrench_fresh_input)
+    mux = builder.AddNamedSystem("tick_inputs", tick_inputs_multiplexer(tick))
+    builder.Connect(mux.get_output_port(), tick.tick_inputs_input)
+    parts = {"fused_controller_tick": tick, "tick_inputs": mux}
+    inputs = {name: [] for name in INPUTS}
+    for k, name in enumerate(tick.input_names):
+        inputs[name].append(mux.get_input_port(k))
     if tick.arm_kinematics_input is not None:  # kinematics: drake
         kin = builder.AddNamedSystem("arm_kinematics", ArmKinematics(
             cfg.controller_plant, cfg.contact_frame_names, cfg.contact_types,
