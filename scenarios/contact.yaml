@@ -1,4 +1,4 @@
-# Beyond the paper (README "Contact with the environment"): the held object meets a table
+# Beyond the paper (docs/contact.md "Contact with the environment"): the held object meets a table
 # (Drake's hydroelastic contact; diagrams/environment.py), on the paper's humanoid.
 # The bar (0.4 x 0.05 x 0.05 m, its bottom at z = -0.425 m after the weight preload) is held
 # 1 cm above the table top (z = -0.435 m). Object impedance as Table II but for the axis
@@ -61,6 +61,6 @@ press_null_space:
   description: "Pressing with 10 N while the joint impedance steps q1 -> 30, q9 -> -10 deg: the contact force stays put"
   duration_s: 8.0
   # The paper's step, which the arms' self-motion reaches with the object's full pose held
-  # (README "Faithful where it can be"), after the press has settled.
+  # (docs/reproduction.md "Faithful where it can be"), after the press has settled.
   joint_targets_deg: {q1: 30.0, q9: -10.0}
   joint_target_time_s: 1.5

@@ -1,4 +1,4 @@
-# Beyond the paper (README "Your own robot: two Franka Panda arms"): the paper's experiment
+# Beyond the paper (docs/robots.md "Your own robot: two Franka Panda arms"): the paper's experiment
 # on two Franka Panda arms (example-robot-data's panda_description, the `robots` extra)
 # holding a 0.1 x 0.3 x 0.1 m, 1.5 kg box (models/object_box.sdf) between their hands.
 # Bases 0.7 m apart along y, both facing +x; the box centre at (0.55, 0, 0.30) m.
@@ -59,23 +59,24 @@ _panda: &panda
   # 30 deg, the left shoulder (joint 2) comes back by 10 deg. With the box's full pose
   # held, each arm keeps one self-motion DOF along which right joint 4 cannot pass
   # -120.5 deg and left joint 2 not 18.95 deg; with its orientation free the box turns
-  # about 22 deg and both targets are reachable (README "Choosing the step").
+  # about 22 deg and both targets are reachable (docs/robots.md "Your own robot: two
+  # Franka Panda arms", Choosing the step).
   joint_targets_deg: {right::panda_joint4: -90.5255, left::panda_joint2: 9.0852}
   gains:
-    # Scaled to the Panda (README "Your own robot: gains"): K_j as the paper's, on the
-    # two stepped joints; B_j 60 N m s/rad on joints 1-4 (inertias 1-2 kg m^2, damping
-    # ratio about 1 with K_j = 600) and 10 on the wrist (joint 7: 0.0067 kg m^2, so
-    # B h / I = 0.75 at the 0.5 ms step).
+    # Scaled to the Panda (docs/robots.md "Your own robot: two Franka Panda arms",
+    # Gains): K_j as the paper's, on the two stepped joints; B_j 60 N m s/rad on
+    # joints 1-4 (inertias 1-2 kg m^2, damping ratio about 1 with K_j = 600) and 10
+    # on the wrist (joint 7: 0.0067 kg m^2, so B h / I = 0.75 at the 0.5 ms step).
     K_j: {right::panda_joint4: 600.0, left::panda_joint2: 600.0}
     B_j_all: 10.0
     B_j: {right::panda_joint1: 60.0, right::panda_joint2: 60.0, right::panda_joint3: 60.0,
           right::panda_joint4: 60.0, left::panda_joint1: 60.0, left::panda_joint2: 60.0,
           left::panda_joint3: 60.0, left::panda_joint4: 60.0}
   interaction_force_target_N: [20.0]
-  # The PI on the whole internal wrench (README "Beyond the paper: regulating the whole
+  # The PI on the whole internal wrench (docs/reproduction.md "Beyond the paper: regulating the whole
   # internal wrench"), not only the squeeze: without it the internal moments the joint
   # impedance leaves twist the box in the hands (1.2 deg under full pose in 10 s, growing)
-  # and hold the 12 N m wrists at their limits (README "Your own robot").
+  # and hold the 12 N m wrists at their limits (docs/robots.md "Your own robot").
   internal_wrench: {enabled: true}
   # The Panda's effort limits (its URDF: 87 N m on joints 1-4, 12 N m on 5-7).
   torque_limits_N_m: {right::panda_joint1: 87.0, right::panda_joint2: 87.0,
@@ -107,7 +108,7 @@ panda_push:
     wrench: [10.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     frame: world
 
-# Contact with the environment (README "Contact with the environment"), on the Panda pair:
+# Contact with the environment (docs/contact.md "Contact with the environment"), on the Panda pair:
 # a table top (0.3 x 0.2 m, narrower than the box so the hands clear it) 1 cm below the
 # box, the box pressed onto it with 10 N by force control on z (K_o,z = 0, F*_z = 10 N).
 _panda_table: &panda_table
@@ -176,7 +177,7 @@ panda_press_null_space:
   # Joint 3 of each arm by 10 deg, mirrored: the arm's self-motion absorbs it with the
   # box's full pose held (joints 4 and 2, the position-only step, are at the end of the
   # self-motion; joint 1 by 10 deg is past its reach: the wrists saturate and the box is
-  # pushed 19 cm sideways, README "Contact with the environment").
+  # pushed 19 cm sideways, docs/contact.md "Contact with the environment").
   joint_targets_deg: {right::panda_joint3: 17.2882, left::panda_joint3: -17.2882}
   joint_target_time_s: 1.0
   gains:

@@ -10,13 +10,13 @@ paper_position_only:
 # The paper's comparison: the same step with full-pose control.
 # The paper reports q1 = 1, q9 = -6 deg (stalled) here, on its own arms, whose kinematics
 # (its Fig. 2) it does not show; our reconstruction reaches 30 / -10 under full pose too:
-# README "The robot (Fig. 2 is missing from the paper)" and "Faithful where it can be".
+# docs/robots.md "The robot (Fig. 2 is missing from the paper)" and "Faithful where it can be".
 paper_full_pose:
   description: "Section VII comparison: the same step with full-pose control"
   task: full_pose
 
 # The paper's plain projector N_j = I - J^+ J (the default uses the inertia-weighted one;
-# see README "Faithful where it can be").
+# see docs/reproduction.md "Faithful where it can be").
 paper_position_only_plain_projector:
   description: "The paper's experiment with the paper's plain null-space projector"
   projector: plain
@@ -47,7 +47,7 @@ reference_step_full_pose:
     position_offset_m: [0.05, 0.0, 0.0]
     rotation_offset_deg: [0.0, 0.0, 0.0]
 
-# Beyond the paper (README "Beyond the paper: regulating the whole internal wrench"):
+# Beyond the paper (docs/reproduction.md "Beyond the paper: regulating the whole internal wrench"):
 # the paper's experiment for 60 s, without and with the PI on the whole internal wrench
 # (squeeze plus the five shear/twist directions, targets zero).
 paper_position_only_60s:
@@ -61,7 +61,7 @@ paper_position_only_internal_wrench:
   internal_wrench: {enabled: true}
   output: {replay: false}
 
-# Torque limits that bind (README "Torque limits that keep the priority"): the paper's
+# Torque limits that bind (docs/faults.md "Torque limits that keep the priority"): the paper's
 # experiment with every joint limited to 120 N m. The step asks up to 179 N m of q1 (124 of
 # q8, 102 of q9) in its first ticks; holding the forearms against gravity needs about
 # 28 N m of q4 and q11. (At 100 N m, clipping tears the grasp apart at 8.3 s, at 80 N m
@@ -76,7 +76,7 @@ paper_torque_limited_priority:
   torque_limit_N_m: 120.0
   torque_limit_mode: priority
 
-# Sensor faults (README "Sensor faults"): the paper's experiment with the right hand's F/T
+# Sensor faults (docs/faults.md "Sensor faults"): the paper's experiment with the right hand's F/T
 # sensor failing at 1.0 s, in the middle of the object's turn; the controller holds the
 # last good sample (for at most sensor_fault_hold_max_s = 50 ms, then it would stop).
 paper_sensor_dropout:

@@ -1,4 +1,4 @@
-# Beyond the paper (README "Beyond the paper: three fingers"): a three-finger point-contact
+# Beyond the paper (docs/robots.md "Beyond the paper: three fingers"): a three-finger point-contact
 # grasp of a 0.3 kg sphere, for all three task types. Each finger is a yaw joint and three
 # flexion joints (models/, README).
 # The secondary task commands finger 1's yaw f1_q1 -> 10 deg: with its fingertip held in

@@ -26,7 +26,7 @@ Options:
   ``projector='inertia_weighted'``: J^# = M^-1 J^T (J M^-1 J^T)^-1 for both the primary
   term and N_j = I - J^# J (dynamically consistent: with the plain projector the contact
   term tau_f of the secondary task leaks through M^-1 into the null-space motion and leaves
-  joint errors; README "Faithful where it can be").
+  joint errors; docs/reproduction.md "Faithful where it can be").
 - ``annihilator='explicit'`` uses Section IV's forms where they exist (else numerical;
   math.annihilator.annihilator_mode decides);
   ``'numerical'`` always uses the SVD annihilator.

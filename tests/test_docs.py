@@ -133,3 +133,25 @@ def test_the_package_map_names_every_module():
     assert len(modules) > 40
     missing = [str(p.relative_to(ROOT)) for p in modules if f"`{p.stem}`" not in section]
     assert not missing, f"not in docs/architecture.md's package map: {missing}"
+
+
+def test_cited_docs_sections_exist():
+    """A comment or docstring that cites a docs page's section (``docs/<page>.md "Title"``)
+    names a heading of that page (the title, or the start of it): sections moved out of
+    the README must not leave citations of places that are gone."""
+    cite = re.compile(r'docs/([\w./-]+\.md) \\?"([^"\\]+)\\?"')
+    heading = re.compile(r"^#+ (.+)$", re.M)
+    files = [p for d in ["systems", "diagrams", "scripts", "tests", "scenarios", "models"]
+             for p in (ROOT / d).rglob("*") if p.suffix in {".py", ".yaml"}]
+    seen, bad = 0, []
+    for path in files:
+        # one line of text: comment markers and line breaks inside a citation removed
+        text = re.sub(r"\s*\n\s*(#\s*)?", " ", path.read_text())
+        for page, title in cite.findall(text):
+            seen += 1
+            target = DOCS / page
+            titles = heading.findall(target.read_text()) if target.is_file() else []
+            if not any(t.startswith(title) for t in titles):
+                bad.append(f"{path.relative_to(ROOT)}: docs/{page} \"{title}\"")
+    assert seen >= 20, seen  # the citations are there to check
+    assert not bad, "\n".join(bad)

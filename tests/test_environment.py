@@ -1,4 +1,4 @@
-"""Contact with the environment (README "Contact with the environment";
+"""Contact with the environment (docs/contact.md "Contact with the environment";
 diagrams/world/environment.py, systems/object_contact_wrench.py, diagrams/results/contact_metrics.py):
 the object impedance of eq. (1) / (22a) against its closed forms when the held bar meets a
 table, the robot-object collision filter, the refusal of bad `environment:` entries, and

@@ -1,4 +1,4 @@
-"""End to end (README "What a run produces"): every shipped scenario runs briefly and writes
+"""End to end (docs/getting-started.md "What a run produces"): every shipped scenario runs briefly and writes
 a complete folder."""
 
 import json

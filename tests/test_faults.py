@@ -1,4 +1,4 @@
-"""Faults during a run (README "Robustness"): non-finite signals are caught and reported
+"""Faults during a run (docs/faults.md "Robustness"): non-finite signals are caught and reported
 with the logs so far, singular configurations stay bounded with an exact null space, torque
 limits are counted, and the sensor-realism options behave as specified."""
 

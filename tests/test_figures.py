@@ -1,4 +1,4 @@
-"""Figures and what they compare with (README "What a run produces").
+"""Figures and what they compare with (docs/getting-started.md "What a run produces").
 
 - the closed forms of eqs. (1) and (23) for a push of finite length (a pulse: two steps)
   against an independent numerical solution of the ODE, and against a real run;

@@ -1,4 +1,4 @@
-"""Regulating the whole internal wrench (README "Beyond the paper: regulating the whole
+"""Regulating the whole internal wrench (docs/reproduction.md "Beyond the paper: regulating the whole
 internal wrench"): the projection, and the closed loop."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""The robot and object models (README "The robot (Fig. 2 is missing from the paper)"):
+"""The robot and object models (docs/robots.md "The robot (Fig. 2 is missing from the paper)"):
 Table I, the initial state, joint signs."""
 
 

@@ -1,4 +1,4 @@
-"""Every scenario file is refused cleanly or runs (README "Scenarios: configure a run without
+"""Every scenario file is refused cleanly or runs (docs/scenarios.md "Scenarios: configure a run without
 touching code"): mutated copies of the shipped scenarios (wrong kinds, NaN, inf, huge and
 tiny magnitudes, empty and wrong-shaped lists, unknown keys and joint names, YAML anchors,
 aliases and merge keys, several mutations at once) either

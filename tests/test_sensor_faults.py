@@ -1,4 +1,4 @@
-"""Faults of the hands' F/T sensors (systems/sensor_faults.py, README "Sensor faults"):
+"""Faults of the hands' F/T sensors (systems/sensor_faults.py, docs/faults.md "Sensor faults"):
 the injector (the F/T driver misbehaving), the monitor (what the controller does about a
 bad sample), the shipped closed-loop scenarios, the stop paths of simulate(), and the
 refusal of bad `sensor_faults` entries on the command line."""

@@ -1,4 +1,4 @@
-"""The robustness sweep on a local Dask cluster (README "Robustness"): results per run,
+"""The robustness sweep on a local Dask cluster (docs/faults.md "Robustness"): results per run,
 atomic, written once, resumable; the fused and modular stacks give the same rows. The sweep
 on a cluster of separate processes, with a worker and the client killed:
 tests/test_sweep_cluster.py."""

@@ -1,4 +1,4 @@
-"""The robustness sweep on a real Dask cluster, with faults (README "Robustness").
+"""The robustness sweep on a real Dask cluster, with faults (docs/faults.md "Robustness").
 
 A `dask scheduler` and two `dask worker` processes from the venv's CLI on 127.0.0.1, as on
 a cluster; `scripts/sweep.py --scheduler` run as a subprocess against them. One test kills

@@ -1,4 +1,4 @@
-"""The three-finger point-contact grasp (README "Beyond the paper: three fingers"): model,
+"""The three-finger point-contact grasp (docs/robots.md "Beyond the paper: three fingers"): model,
 initial state, and the same systems serving it through their grasp-type parameter."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Bad input (README "Scenarios: configure a run without touching code"): every case gets
+"""Bad input (docs/scenarios.md "Scenarios: configure a run without touching code"): every case gets
 one clear message naming the field, the bad value and what was expected; run_experiment.py
 exits with status 2, prints no traceback and writes nothing."""
 

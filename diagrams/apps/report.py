@@ -10,10 +10,11 @@ from diagrams.apps.run import simulate, write_results
 PAPER = {
     "paper_position_only": "joints reach 30 / -10 deg with no steady-state error; "
                            "position held; object rotates; f12 -> 20 N",
-    # One line: why ours differ and where the README explains it.
+    # One line: why ours differ and where the docs explain it.
     "paper_full_pose": "joints stall at q1 = 1 deg, q9 = -6 deg on the paper's own arms, whose "
-                       "Fig. 2 is missing; our reconstructed arms reach 30 / -10 (README "
-                       "\"Faithful where it can be\", \"The robot\")",
+                       "Fig. 2 is missing; our reconstructed arms reach 30 / -10 "
+                       "(docs/reproduction.md \"Faithful where it can be\", "
+                       "docs/robots.md \"The robot\")",
 }
 
 

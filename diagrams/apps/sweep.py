@@ -44,7 +44,7 @@ from diagrams.scenario.fields import ExternalWrench, load_scenario_text, resolve
 
 PUSH_START_S = 1.0
 PUSH_DURATION_S = 1.0
-DEFAULT_CONTROLLER_STACK = "fused"  # the same numbers as "modular" (README "Robustness")
+DEFAULT_CONTROLLER_STACK = "fused"  # the same numbers as "modular" (docs/faults.md "Robustness")
 
 
 class SweepError(ValueError):

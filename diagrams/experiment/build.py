@@ -14,7 +14,7 @@ caller's own can be spliced between a sensor and the controller (`splices`).
 
 `add_experiment(builder, scenario)` adds all of it to a builder the caller owns and returns
 an `Experiment` with every system and every logged signal's output port, so a system of the
-caller's own can be connected to any signal (README "Use from Python"). `build_diagram`
+caller's own can be connected to any signal (docs/use-from-python.md "Use from Python"). `build_diagram`
 builds the experiment alone into its own diagram. Both are sequences of small `_add_...`
 steps, one per part of the diagram.
 """
@@ -77,7 +77,7 @@ class Experiment:
     - ``controller``: the ObjectImpedanceController; ``controller_config``: its
       ControllerConfig (the scenario's controller parameters); ``robot``: the
       SimulatedRobot, the world side's ports (diagrams/world/simulated_robot.py).
-    - ``ports``: every logged signal's OutputPort, keyed exactly like log.npz (README "What
+    - ``ports``: every logged signal's OutputPort, keyed exactly like log.npz (docs/getting-started.md "What
       a run produces"; ``t`` and the derived ``internal_wrench_other`` are not ports).
     - ``loggers``: the same keys -> the VectorLogSink (or its slice) that logs the signal;
       `diagrams.apps.run.collect_log(exp, root_context)` reads them all.
@@ -151,7 +151,7 @@ class Experiment:
 
 
 # The warm-up compilation of the modular stack's kernels on a fresh clone, measured on
-# the 2-core reference machine (README "Performance").
+# the 2-core reference machine (docs/performance.md "Performance").
 FIRST_COMPILE_S = 30
 
 

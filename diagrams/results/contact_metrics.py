@@ -1,4 +1,4 @@
-"""What a run with an environment says about contact (README "Contact with the
+"""What a run with an environment says about contact (docs/contact.md "Contact with the
 environment"): summary.json's contact keys, from log.npz's signals after the run.
 
 The true contact wrench (`object_contact_wrench_true`, from Drake's ContactResults) is ground

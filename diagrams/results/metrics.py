@@ -1,5 +1,5 @@
 """What a run's logs say: the numbers of summary.json, computed after the run from log.npz's
-signals (README "What a run produces"), never inside a system.
+signals (docs/getting-started.md "What a run produces"), never inside a system.
 
 - `summarize`: every key of summary.json;
 - `settling_time` (diagrams/results/response.py, re-exported): the 2% settling time of a signal;
@@ -215,7 +215,7 @@ def _internal_metrics(t, other) -> dict:
 
 
 def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason: str) -> dict:
-    """summary.json of a run (README "What a run produces" lists the keys); "scenario" is
+    """summary.json of a run (docs/getting-started.md "What a run produces" lists the keys); "scenario" is
     left empty for the caller to fill; NaN becomes null."""
     sc = exp.scenario
     names = exp.joint_names

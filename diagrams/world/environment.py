@@ -13,7 +13,7 @@ compliant-hydroelastic (a pressure field p = E e over the overlap volume), the o
 rigid-hydroelastic, so the bar's flat face on the table gets a contact patch (0.02 m^2,
 43 faces in `press_force`) and the force varies smoothly with the penetration. Point
 contact between two boxes is one point at the deepest penetration, which jumps between the
-corners of a flat face: measured at the 0.5 ms step (README "Contact with the environment"),
+corners of a flat face: measured at the 0.5 ms step (docs/contact.md "Contact with the environment"),
 `press_force`'s normal force oscillates between 9.88 and 10.12 N under point contact and
 stays at 10.000 N under hydroelastic contact; in `slide` point contact gives 7.9 to 11.3 N
 and a friction force of 7.3 N (mu N = 5 N), hydroelastic 10.000 N and 5.00 N.
