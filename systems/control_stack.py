@@ -263,19 +263,21 @@ class FusedControllerTick(LeafSystem):
         return self._z0 if self._z is None else context.get_discrete_state(self._z).value()
 
     def _calc_tick(self, context, output):
+        # Runs every plant step: plain indexing, no helper calls (see docs/performance.md).
         mdl = self._model
         out = output.get_mutable_value()
         u = self.tick_inputs_input.Eval(context)
-        x_arm, f_in, pose_des, q_des = (u[k] for k in self._in[:4])
-        out[self._f_in] = f_in
+        s = self._in
+        out[self._f_in] = u[s[1]]
         if mdl.kin_given:
             out[self._kin] = self.arm_kinematics_input.Eval(context).buffer
         fresh = xm = self._none
         if self._xm is not None:
-            fresh = u[self._in[4]]
+            fresh = u[s[4]]
             xm = context.get_discrete_state(self._xm).value()
-        status = T.controller_tick(x_arm, fresh, pose_des, q_des, self._integral(context), xm,
-                                   mdl.P_f, mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
+        z = self._z0 if self._z is None else context.get_discrete_state(self._z).value()
+        status = T.controller_tick(u[s[0]], fresh, u[s[2]], u[s[3]], z, xm, mdl.P_f, mdl.fo,
+                                   mdl.P_i, mdl.io, out, mdl.out.offsets)
         if status == SENSOR_FAULT_STOP:
             self._cfg.monitor.raise_if_stopped(
                 out[mdl.out.slice("stop")].astype(np.int64),
