@@ -9,7 +9,9 @@ an ArmKinematics system (Drake's own calls) feeds it the kinematics buffer inste
 compiled tree kinematics (systems/object_impedance_controller.py wires it).
 
 State: the squeeze PI's integral z (when it has integral gains), updated once per period
-with SqueezeParams.integral_next exactly as InteractionForcePI does.
+with SqueezeParams.integral_next exactly as InteractionForcePI does; with a fault monitor
+its MONITOR_STATE; with the object-state filter (estimator: ekf) its FILTER_STATE, the
+next tick's prior that the tick computes (as ObjectStateFilter keeps it).
 
 Ports (names, units and frames as the modular systems'):
 - input ``arm_state_measured`` [q; v] (rad, rad/s), ``hand_wrench_measured`` (m: the F/T
@@ -34,7 +36,7 @@ from systems.controller_config import ControllerConfig
 from systems.faults import check_finite
 from systems.math import layout as L
 from systems.math.sensor_monitor import monitor_latches, monitor_update
-from systems.math.status import OK, SENSOR_FAULT_STOP
+from systems.math.status import FILTER_DIVERGED, OK, SENSOR_FAULT_STOP
 from systems.multibody.tree_kinematics import CompiledTreeKinematics
 from systems import tick as T
 from systems.signals import ArmKinematicsData, GraspEstimate
@@ -80,12 +82,15 @@ class TickModel:
     telemetry_index: np.ndarray  # out's entries of each telemetry entry
     kin_given: bool
     monitor: L.BoundLayout | None  # the monitor's state (MONITOR_STATE), if it has one
+    filter_state: L.BoundLayout | None = None  # the object filter's (FILTER_STATE), if any
 
     @staticmethod
     def pack(cfg: ControllerConfig, tree: CompiledTreeKinematics | None,
              kin_layout: L.BoundLayout) -> "TickModel":
         """The tick's parameters from `cfg`; `tree` None when the kinematics come in."""
         c, s, types, mon = cfg.control, cfg.squeeze, cfg.contact_types, cfg.monitor
+        filt = cfg.object_filter
+        filtered = int(filt is not None)
         n, m, nv = len(types), cfg.wrench_size, c.nv
         monitored = int(mon is not None)
         mon_layout = None if mon is None else mon.state_layout(nv)
@@ -101,30 +106,38 @@ class TickModel:
             target=s.target, row_P=s.row_P, row_I=s.row_I, other_target=s.other_target,
             M_o_inv=c.M_o_inv, F_star=c.F_star, B_o=c.B_o, K_o=c.K_o, SpS=c.SpS,
             S_perp=c.S_perp, B_j=c.B_j, K_j=c.K_j, M_j_inv=c.M_j_inv, limit=c.limit,
-            lambda2=c.lambda2, jump_limit=np.zeros(0) if mon is None else mon.jump_limit)
+            lambda2=c.lambda2, jump_limit=np.zeros(0) if mon is None else mon.jump_limit,
+            filter=np.zeros(0) if filt is None else filt.packed)
         P_f, fb = pack(T.TICK_FLOATS, floats, dict(
             tree_mf=tree_mf.size, n=n, pairs=pairs, m=m, other=s.other_target.size,
-            k=c.S_perp.shape[1], nv=nv, monitored=monitored))
+            k=c.S_perp.shape[1], nv=nv, monitored=monitored,
+            filter=0 if filt is None else filt.packed.size))
         flags, _ = pack(T.FLAGS, dict(
             nv=nv, k=c.S_perp.shape[1], internal=s.internal, projector_only=s.projector_only,
             has_M_j=c.has_M_j, has_limit=c.has_limit, mode=c.mode, weighted=c.weighted,
             priority_limits=c.priority_limits, kin_given=tree is None, monitor=monitored,
             policy=0 if mon is None else mon.policy,
-            hold_ticks=0 if mon is None else mon.hold_ticks), {}, np.int64)
+            hold_ticks=0 if mon is None else mon.hold_ticks, ekf=filtered), {}, np.int64)
         ints = dict(tree_mi=tree_mi, hand=c.hand, flags=flags, kin_offsets=kin_layout.offsets,
                     est_offsets=est.offsets, ctrl_offsets=ctrl.offsets,
                     squeeze_offsets=squeeze.offsets,
                     monitor_rows=np.zeros(0) if mon is None else mon.rows,
-                    monitor_offsets=np.zeros(0) if mon is None else mon_layout.offsets)
-        P_i, ib = pack(T.TICK_INTS, ints, dict(tree_mi=tree_mi.size, n=n, monitored=monitored),
-                       dtype=np.int64)
+                    monitor_offsets=np.zeros(0) if mon is None else mon_layout.offsets,
+                    filter_offsets=np.zeros(0) if filt is None else filt.offsets,
+                    filter_state_offsets=np.zeros(0) if filt is None
+                    else filt.state_layout.offsets)
+        P_i, ib = pack(T.TICK_INTS, ints, dict(
+            tree_mi=tree_mi.size, n=n, monitored=monitored, filtered=filtered,
+            filter_offsets=0 if filt is None else filt.offsets.size), dtype=np.int64)
         out = T.TICK_OUTPUT.bind(kin=kin_layout.size, est=est.size, squeeze=squeeze.size,
-                                 ctrl=ctrl.size, m=m, n=n, nv=nv, monitored=monitored)
+                                 ctrl=ctrl.size, m=m, n=n, nv=nv, monitored=monitored,
+                                 filter_state=0 if filt is None else filt.state_layout.size)
         telemetry = telemetry_layout(cfg)
         return TickModel(P_f, fb.offsets, P_i, ib.offsets, out, kin_layout, est, ctrl,
                          squeeze, telemetry,
                          _telemetry_index(telemetry, out, kin_layout, est, ctrl, squeeze),
-                         tree is None, mon_layout)
+                         tree is None, mon_layout,
+                         None if filt is None else filt.state_layout)
 
 
 # Each telemetry field by name -> (its field of the tick output, the sub-layout there, the
@@ -210,6 +223,11 @@ class FusedControllerTick(LeafSystem):
         if s.integrates:
             self._z = self.DeclareDiscreteState(self._z0.size)
             reads.add(self.discrete_state_ticket(self._z))
+        self._xf = None
+        if model.filter_state is not None:
+            self._filter_next = model.out.slice("filter_next")
+            self._xf = self.DeclareDiscreteState(cfg.object_filter.initial_state())
+            reads.add(self.discrete_state_ticket(self._xf))
         if model.monitor is not None:
             spare = model.monitor.new()
             self._unlatched = tuple(spare[model.monitor.slice(k)]
@@ -217,7 +235,7 @@ class FusedControllerTick(LeafSystem):
             self._xm = self.DeclareDiscreteState(model.monitor.size)
             reads.add(self.discrete_state_ticket(self._xm))
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        if self._z is not None or self._xm is not None:
+        if self._z is not None or self._xm is not None or self._xf is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(cfg.period_s, 0.0, self._update)
         self._tick = self.DeclareCacheEntry(
             "one controller tick", ValueProducer(
@@ -261,8 +279,12 @@ class FusedControllerTick(LeafSystem):
         if self._xm is not None:
             fresh = self.hand_wrench_fresh_input.Eval(context)
             xm = context.get_discrete_state(self._xm).value()
+        xf = self._none if self._xf is None else context.get_discrete_state(self._xf).value()
         status = T.controller_tick(x_arm, fresh, pose_des, q_des, self._integral(context), xm,
-                                   mdl.P_f, mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
+                                   xf, mdl.P_f, mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
+        if status == FILTER_DIVERGED:
+            self._cfg.object_filter.raise_if_diverged(status, out[self._filter_next],
+                                                      context.get_time())
         if status == SENSOR_FAULT_STOP:
             self._cfg.monitor.raise_if_stopped(
                 out[mdl.out.slice("stop")].astype(np.int64),
@@ -290,6 +312,8 @@ class FusedControllerTick(LeafSystem):
         if self._xm is not None:
             self._update_monitor(context, out, context.get_discrete_state(self._xm).value(),
                                  discrete_state)
+        if self._xf is not None:
+            discrete_state.get_mutable_vector(self._xf).SetFromVector(out[self._filter_next])
 
     def _initialize(self, context, discrete_state):
         # As SensorFaultMonitor: from the zero state (no good sample, no hold).

@@ -43,6 +43,9 @@ class ControllerConfig:
     - ``kinematics``: ``"compiled"`` or ``"drake"`` (ArmKinematics' backend).
     - ``monitor``: the F/T fault monitor's MonitorParams, or None for no monitor.
     - ``stack``: ``"modular"`` or ``"fused"`` (STACKS).
+    - ``object_filter``: the object-state filter's ObjectFilterParams
+      (systems/object_state_filter.py; ``estimator: ekf``), or None for the paper's
+      estimates (19) and (18) (``estimator: fit``).
     """
 
     controller_plant: object
@@ -60,6 +63,7 @@ class ControllerConfig:
     kinematics: str = "compiled"
     monitor: object = None  # systems.sensor_faults.MonitorParams | None
     stack: str = "modular"
+    object_filter: object = None  # systems.object_state_filter.ObjectFilterParams | None
 
     def __post_init__(self):
         n = len(self.contact_types)
@@ -84,6 +88,11 @@ class ControllerConfig:
             if value.shape != shape:
                 raise ValueError(f"ControllerConfig.{name} has shape {value.shape}; "
                                  f"expected {shape}")
+
+    @property
+    def estimator(self) -> str:
+        """``"ekf"`` with an object-state filter, else ``"fit"`` ((19) and (18))."""
+        return "fit" if self.object_filter is None else "ekf"
 
     @property
     def num_joints(self) -> int:

@@ -15,7 +15,8 @@ Two implementations behind the same ports (`ControllerConfig.stack`), composed b
 as Drake's InverseDynamicsController is (a Diagram built with `BuildInto`):
 - ``"modular"``: one LeafSystem per equation (ArmKinematics, ObjectStateEstimator,
   WrenchEstimator, InteractionForcePI, ClosedChainImpedanceController, and with a monitor
-  SensorFaultMonitor), wired port to port: the paper's structure;
+  SensorFaultMonitor), wired port to port: the paper's structure; with an object-state
+  filter (``estimator: ekf``) one ObjectStateFilter in place of the two estimators;
 - ``"fused"``: FusedControllerTick, the same functions in one compiled call a tick (with
   ``kinematics: drake`` an ArmKinematics of Drake's calls feeds it).
 
@@ -51,6 +52,7 @@ from systems.control_stack import FusedControllerTick, telemetry_layout
 from systems.controller_config import ControllerConfig
 from systems.interaction_force_pi import InteractionForcePI
 from systems.object_state_estimator import ObjectStateEstimator
+from systems.object_state_filter import ObjectStateFilter
 from systems.sensor_faults import SensorFaultMonitor
 from systems.wrench_estimator import WrenchEstimator
 
@@ -61,12 +63,18 @@ INPUTS = ("arm_state_measured", "hand_wrench_measured", "hand_wrench_fresh",
 def _modular_parts(cfg: ControllerConfig) -> dict:
     """The modular stack's LeafSystems of `cfg`, named, not yet in a builder."""
     types = cfg.contact_types
+    if cfg.object_filter is None:  # estimator: fit, (19) and (18)
+        estimators = dict(
+            estimator=ObjectStateEstimator(cfg.p_OC, cfg.R_OC, types),
+            wrench_estimator=WrenchEstimator(cfg.wrench_size, cfg.object_mass_kg,
+                                             cfg.com_in_object_m, cfg.gravity))
+    else:  # estimator: ekf, both from one filter
+        estimators = dict(object_state_filter=ObjectStateFilter(cfg.p_OC, cfg.R_OC, types,
+                                                                cfg.object_filter))
     parts = dict(
         arm_kinematics=ArmKinematics(cfg.controller_plant, cfg.contact_frame_names, types,
                                      backend=cfg.kinematics),
-        estimator=ObjectStateEstimator(cfg.p_OC, cfg.R_OC, types),
-        wrench_estimator=WrenchEstimator(cfg.wrench_size, cfg.object_mass_kg,
-                                         cfg.com_in_object_m, cfg.gravity),
+        **estimators,
         interaction_force_pi=InteractionForcePI.from_params(types, cfg.squeeze),
         controller=ClosedChainImpedanceController.from_params(types, cfg.task, cfg.control))
     names = dict(estimator="object_state_estimator")
@@ -81,9 +89,10 @@ def _add_modular(builder: DiagramBuilder, cfg: ControllerConfig) -> tuple[dict, 
     parts = _modular_parts(cfg)
     for system in parts.values():
         builder.AddSystem(system)
-    kin, estimator, wrench_est, pi, law = (parts[k] for k in (
-        "arm_kinematics", "estimator", "wrench_estimator", "interaction_force_pi",
-        "controller"))
+    kin, pi, law = (parts[k] for k in ("arm_kinematics", "interaction_force_pi", "controller"))
+    # The estimates the others read: (19) and (18), or the filter's.
+    estimator = parts.get("estimator") or parts["object_state_filter"]
+    wrench_est = parts.get("wrench_estimator") or parts["object_state_filter"]
     wrench_in = builder.AddNamedSystem("hand_wrench_received", PassThrough(cfg.wrench_size))
     parts["hand_wrench_received"] = wrench_in
     connect = builder.Connect
@@ -120,8 +129,10 @@ def _add_modular(builder: DiagramBuilder, cfg: ControllerConfig) -> tuple[dict, 
     inputs["object_pose_desired"].append(references[1])
     for sink in (wrench_est.hand_wrench_input, pi.hand_wrench_input, law.hand_wrench_input):
         connect(wrench, sink)
-    for sink in (wrench_est.grasp_estimate_input, pi.grasp_estimate_input,
-                 law.grasp_estimate_input):
+    grasp_sinks = (pi.grasp_estimate_input, law.grasp_estimate_input)
+    if wrench_est is not estimator:  # (18) reads the fit's grasp estimate
+        grasp_sinks = (wrench_est.grasp_estimate_input,) + grasp_sinks
+    for sink in grasp_sinks:
         connect(estimator.grasp_estimate_output, sink)
     connect(kin.arm_kinematics_output, law.arm_kinematics_input)
     connect(wrench_est.external_wrench_output, law.external_wrench_input)

@@ -59,7 +59,11 @@ from systems.math.sensor_monitor import (  # noqa: F401 (FAULT_* and ACTION_* re
 
 FAULT_KINDS = ("dropout", "nan", "spike", "bias")
 ACTIONS = POLICIES  # on_sensor_fault's values; a policy's code is its position
-FAULT_NAMES = {FAULT_STALE: "stale (dropout)", FAULT_NAN: "non-finite", FAULT_SPIKE: "spike"}
+# A diverged object-state filter (estimator: ekf, systems/object_state_filter.py) is
+# reported as a sensor fault of its own: sensor 0, this code.
+FAULT_FILTER_DIVERGED = 4
+FAULT_NAMES = {FAULT_STALE: "stale (dropout)", FAULT_NAN: "non-finite", FAULT_SPIKE: "spike",
+               FAULT_FILTER_DIVERGED: "object-state filter diverged"}
 
 
 @dataclass

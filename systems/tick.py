@@ -4,7 +4,8 @@ in one compiled call, in the order the modular diagram runs them:
     tree_kinematics_packed       J, Jdot qdot, M, c, contact poses (eqs. 5, 16), unless
                                  the kinematics come in (kinematics: drake)
     estimate_grasp               object pose and twist (19)
-    estimate_external_wrench     F (18)
+    estimate_external_wrench     F (18), or with an object-state filter (estimator: ekf)
+    object_filter_step           the filter's pose, twist and F in place of (19), (18)
     squeeze_command              f_ij, a_rel (15)
     internal_wrench_command      + the internal-wrench PI (when enabled)
     impedance_control            tau (20)-(22)
@@ -33,6 +34,7 @@ import numpy as np
 from systems.math import layout as L
 from systems.math.estimation import estimate_external_wrench, estimate_grasp
 from systems.math.impedance import impedance_control
+from systems.math.object_filter import FILTER_STATE, object_filter_step
 from systems.math.sensor_monitor import (
     MONITOR_STATE,
     monitor_action,
@@ -51,23 +53,24 @@ TICK_FLOATS = L.Layout("tick parameters (float)", [
     ("M_o_inv", (6, 6)), ("F_star", (6,)), ("B_o", (6, 6)), ("K_o", (6, 6)), ("SpS", (6, 6)),
     ("S_perp", (6, "k")), ("B_j", ("nv", "nv")), ("K_j", ("nv", "nv")),
     ("M_j_inv", ("nv", "nv")), ("limit", ("nv",)), ("lambda2", (1,)),
-    ("jump_limit", ("monitored",))])
+    ("jump_limit", ("monitored",)), ("filter", ("filter",))])
 (F_TREE_MF, F_P_OC, F_R_OC, F_MASS, F_P_OG, F_GRAVITY, F_KP, F_KI, F_TARGET, F_ROW_P,
  F_ROW_I, F_OTHER, F_MOINV, F_FSTAR, F_BO, F_KO, F_SPS, F_SPERP, F_BJ, F_KJ, F_MJINV,
- F_LIMIT, F_LAMBDA2, F_JUMP) = TICK_FLOATS.indices(
+ F_LIMIT, F_LAMBDA2, F_JUMP, F_FILTER) = TICK_FLOATS.indices(
     "tree_mf", "p_OC", "R_OC", "mass", "p_OG", "gravity", "k_P", "k_I", "target", "row_P",
     "row_I", "other_target", "M_o_inv", "F_star", "B_o", "K_o", "SpS", "S_perp", "B_j", "K_j",
-    "M_j_inv", "limit", "lambda2", "jump_limit")
+    "M_j_inv", "limit", "lambda2", "jump_limit", "filter")
 
 # The integer switches of one stack, one entry each (kin_given: the kinematics come in;
-# monitor: an F/T fault monitor, with its policy and hold_ticks).
+# monitor: an F/T fault monitor, with its policy and hold_ticks; ekf: the object-state
+# filter in place of (19), (18)).
 FLAGS = L.Layout("tick flags", [(name, (1,)) for name in (
     "nv", "k", "internal", "projector_only", "has_M_j", "has_limit", "mode", "weighted",
-    "priority_limits", "kin_given", "monitor", "policy", "hold_ticks")])
+    "priority_limits", "kin_given", "monitor", "policy", "hold_ticks", "ekf")])
 (FL_NV, FL_K, FL_INTERNAL, FL_PROJ, FL_HAS_MJ, FL_HAS_LIMIT, FL_MODE, FL_WEIGHTED,
- FL_PRIORITY, FL_KIN_GIVEN, FL_MONITOR, FL_POLICY, FL_HOLD_TICKS) = FLAGS.indices(
+ FL_PRIORITY, FL_KIN_GIVEN, FL_MONITOR, FL_POLICY, FL_HOLD_TICKS, FL_EKF) = FLAGS.indices(
     "nv", "k", "internal", "projector_only", "has_M_j", "has_limit", "mode", "weighted",
-    "priority_limits", "kin_given", "monitor", "policy", "hold_ticks")
+    "priority_limits", "kin_given", "monitor", "policy", "hold_ticks", "ekf")
 
 TICK_INTS = L.Layout("tick parameters (int)", [
     ("tree_mi", ("tree_mi",)), ("hand", ("n",)), ("flags", (len(FLAGS.names),)),
@@ -76,24 +79,29 @@ TICK_INTS = L.Layout("tick parameters (int)", [
     ("ctrl_offsets", (2 * len(L.CONTROL_OUTPUT.names),)),
     ("squeeze_offsets", (2 * len(L.SQUEEZE_COMMAND.names),)),
     ("monitor_rows", ("monitored", "n", 2)),
-    ("monitor_offsets", ("monitored", 2 * len(MONITOR_STATE.names)))])
-I_TREE_MI, I_HAND, I_FLAGS, I_KIN, I_EST, I_CTRL, I_SQ, I_MON_ROWS, I_MON = \
-    TICK_INTS.indices("tree_mi", "hand", "flags", "kin_offsets", "est_offsets",
-                      "ctrl_offsets", "squeeze_offsets", "monitor_rows", "monitor_offsets")
+    ("monitor_offsets", ("monitored", 2 * len(MONITOR_STATE.names))),
+    ("filter_offsets", ("filtered", "filter_offsets")),
+    ("filter_state_offsets", ("filtered", 2 * len(FILTER_STATE.names)))])
+I_TREE_MI, I_HAND, I_FLAGS, I_KIN, I_EST, I_CTRL, I_SQ, I_MON_ROWS, I_MON, I_FILTER, \
+    I_FILTER_STATE = TICK_INTS.indices(
+        "tree_mi", "hand", "flags", "kin_offsets", "est_offsets", "ctrl_offsets",
+        "squeeze_offsets", "monitor_rows", "monitor_offsets", "filter_offsets",
+        "filter_state_offsets")
 
 # f_in: the wrenches received (the caller puts them there); f: those the estimators, the
 # PI and the law use (checked by the monitor, else f_in). With a monitor (monitored = 1):
-# its FAULT_* per sensor, ACTION_*, stop code, and the commands the law used.
+# its FAULT_* per sensor, ACTION_*, stop code, and the commands the law used. With the
+# object-state filter (filtered = 1): its state for the next tick (FILTER_STATE).
 TICK_OUTPUT = L.Layout("tick output", [
     ("kin", ("kin",)), ("est", ("est",)), ("F", (6,)), ("squeeze", ("squeeze",)),
     ("ctrl", ("ctrl",)), ("f_in", ("m",)), ("f", ("m",)), ("status", ("monitored", "n")),
     ("action", ("monitored",)), ("stop", ("monitored", 2)), ("y_cmd", ("monitored", 7)),
     ("q_cmd", ("monitored", "nv")), ("a_cmd", ("monitored", "n", 3)),
-    ("alpha_cmd", ("monitored", "n", 3))])
+    ("alpha_cmd", ("monitored", "n", 3)), ("filter_next", ("filter_state",))])
 (O_KIN, O_EST, O_F, O_SQ, O_CTRL, O_WRENCH_IN, O_WRENCH, O_STATUS, O_ACTION, O_STOP, O_Y_CMD,
- O_Q_CMD, O_A_CMD, O_ALPHA_CMD) = TICK_OUTPUT.indices(
+ O_Q_CMD, O_A_CMD, O_ALPHA_CMD, O_FILTER_NEXT) = TICK_OUTPUT.indices(
     "kin", "est", "F", "squeeze", "ctrl", "f_in", "f", "status", "action", "stop", "y_cmd",
-    "q_cmd", "a_cmd", "alpha_cmd")
+    "q_cmd", "a_cmd", "alpha_cmd", "filter_next")
 
 
 @numba.njit(cache=True)
@@ -117,13 +125,14 @@ def _monitor_check(f_in, fresh, xm, P_f, fo, P_i, io, out, oo, n):
 
 
 @numba.njit(cache=True)
-def controller_tick(x_arm, fresh, pose_des, q_des, z, xm, P_f, fo, P_i, io, out, oo):
+def controller_tick(x_arm, fresh, pose_des, q_des, z, xm, xf, P_f, fo, P_i, io, out, oo):
     """One tick into `out` (TICK_OUTPUT, offsets oo); P_f, P_i the packed parameters
     (TICK_FLOATS, TICK_INTS, offsets fo, io). The received wrenches are in out's f_in field
     (the caller puts them there), and so are the kinematics when flags.kin_given; fresh and
-    xm (the monitor's state, MONITOR_STATE) are read only with a monitor. Returns a status
-    (OK, SENSOR_FAULT_STOP, or the first function's refusal, which the caller turns into
-    its error)."""
+    xm (the monitor's state, MONITOR_STATE) are read only with a monitor, xf (the object
+    filter's state, FILTER_STATE) only with the filter. Returns a status (OK,
+    SENSOR_FAULT_STOP, FILTER_DIVERGED, or the first function's refusal, which the caller
+    turns into its error)."""
     fl = L.field(P_i, io, I_FLAGS)
     n = L.field(P_i, io, I_HAND).shape[0]
     hand = L.field(P_i, io, I_HAND) != 0
@@ -146,8 +155,17 @@ def controller_tick(x_arm, fresh, pose_des, q_des, z, xm, P_f, fo, P_i, io, out,
                    L.field(P_f, fo, F_P_OC).reshape((n, 3)),
                    L.field(P_f, fo, F_R_OC).reshape((n, 3, 3)))
     F = L.field(out, oo, O_F)
-    estimate_external_wrench(est, eo, f, L.field(P_f, fo, F_MASS)[0],
-                             L.field(P_f, fo, F_P_OG), L.field(P_f, fo, F_GRAVITY), F)
+    if fl[FL_EKF] != 0:
+        code = object_filter_step(
+            xf, L.field(P_i, io, I_FILTER_STATE), kin, ko, est, eo, f, hand, nv,
+            L.field(P_f, fo, F_P_OC).reshape((n, 3)),
+            L.field(P_f, fo, F_R_OC).reshape((n, 3, 3)), L.field(P_f, fo, F_FILTER),
+            L.field(P_i, io, I_FILTER), L.field(out, oo, O_FILTER_NEXT), F)
+        if code != OK:
+            return code
+    else:
+        estimate_external_wrench(est, eo, f, L.field(P_f, fo, F_MASS)[0],
+                                 L.field(P_f, fo, F_P_OG), L.field(P_f, fo, F_GRAVITY), F)
     sq, so = L.field(out, oo, O_SQ), L.field(P_i, io, I_SQ)
     code = squeeze_command(f, est, eo, hand, L.field(P_f, fo, F_KP)[0],
                            L.field(P_f, fo, F_KI)[0], L.field(P_f, fo, F_TARGET), z, sq, so)

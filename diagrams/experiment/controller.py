@@ -21,6 +21,7 @@ from systems.controller_config import ControllerConfig
 from systems.interaction_force_pi import squeeze_params
 from systems.math.layout import TELEMETRY
 from systems.object_impedance_controller import ObjectImpedanceController
+from systems.object_state_filter import object_filter_params
 from systems.sensor_faults import monitor_params
 
 # The controller's telemetry signals the experiment logs (its output ports; with a fault
@@ -73,6 +74,25 @@ def _believed_mass(scenario: Scenario, world: WorldHandles) -> float:
                  if scenario.controller_object_mass_kg is not None else true_mass)
 
 
+def _believed_inertia(scenario: Scenario, world: WorldHandles, mass: float) -> np.ndarray:
+    """The object's rotational inertia about its centre of mass, in its own axes (kg m^2),
+    that the object-state filter believes: the model file's, scaled to the believed mass."""
+    body = world.object_body
+    M = body.default_spatial_inertia()
+    I_cm = M.Shift(M.get_com()).CalcRotationalInertia().CopyToFullMatrix3()
+    return np.ascontiguousarray(I_cm * (mass / body.default_mass()), float)
+
+
+def object_filter(scenario: Scenario, world: WorldHandles, types, period: float):
+    """The object-state filter's parameters of `estimator: ekf` (None for 'fit')."""
+    if scenario.estimator != "ekf":
+        return None
+    mass = _believed_mass(scenario, world)
+    return object_filter_params(types, scenario.object_filter, mass,
+                                world.object_body.default_com(),
+                                _believed_inertia(scenario, world, mass), GRAVITY, period)
+
+
 def controller_config(scenario: Scenario, world: WorldHandles,
                       controller_plant: MultibodyPlant, joint_names) -> ControllerConfig:
     """The controller's parameters from the scenario: the one place where scenario fields
@@ -104,7 +124,8 @@ def controller_config(scenario: Scenario, world: WorldHandles,
                                scenario.primary_damping, torque_limits(scenario, joint_names),
                                scenario.torque_limit_mode),
         period_s=period, kinematics=scenario.kinematics, monitor=monitor,
-        stack=scenario.controller_stack)
+        stack=scenario.controller_stack,
+        object_filter=object_filter(scenario, world, types, period))
 
 
 def add_controller(builder, config: ControllerConfig,

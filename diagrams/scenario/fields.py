@@ -24,6 +24,7 @@ from diagrams.scenario.options import (
     ANNIHILATORS,
     BUSHING_MODELS,
     CONTROLLER_STACKS,
+    ESTIMATORS,
     KINEMATICS_BACKENDS,
     PROJECTORS,
     SENSOR_FAULT_ACTIONS,
@@ -60,6 +61,7 @@ from systems.declared import (
     spec,
 )
 from systems.hand_wrench_sensor import SensorNoise
+from systems.object_state_filter import ObjectFilterNoise
 from systems.sensor_faults import SensorFault
 from systems.interaction_force_pi import InternalWrenchGains
 from systems.closed_chain import TASK_TYPES
@@ -339,6 +341,17 @@ class Scenario:
         default="compiled", unit="-", bound=Choices(BUSHING_MODELS),
         doc="the bushing force law HandWrenchSensor uses: 'compiled' "
             "(systems/multibody/bushing_law.py) or 'drake' (CalcBushingSpatialForceOnFrameA)")
+
+    estimator: str = spec(
+        default="fit", unit="-", bound=Choices(ESTIMATORS),
+        doc="the object's estimates: 'fit' (the paper's: the rigid fit of the hands' poses, "
+            "its twist (19) and the quasi-static wrench (18)) or 'ekf' (an error-state Kalman "
+            "filter of the pose, twist and external wrench, systems/object_state_filter.py; "
+            "its noise model: object_filter; docs/estimators.md)")
+    object_filter: ObjectFilterNoise = spec(
+        default_factory=ObjectFilterNoise, unit="-", bound=Nested(),
+        doc="the noise model of the estimator 'ekf' (unused by 'fit'); defaults derived "
+            "from the sweep's sensor noise and the grasp's compliance (docs/estimators.md)")
 
     @property
     def controller_period_s(self) -> float:

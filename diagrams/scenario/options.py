@@ -20,6 +20,8 @@ field               values                               what it picks
                                                           kinematics or from Drake's own calls
 ``bushing_model``   ``compiled`` | ``drake``              HandWrenchSensor's bushing law compiled or
                                                           Drake's ``CalcBushingSpatialForceOnFrameA``
+``estimator``       ``fit`` | ``ekf``                     the paper's estimates (19), (18), or the
+                                                          error-state Kalman filter of the object
 =================== ==================================== ==========================================
 """
 
@@ -29,6 +31,7 @@ from typing import Literal, get_args
 from systems.declared import describe_choices  # noqa: F401 (describe_choices re-exported)
 from systems import closed_chain_impedance_controller as _controller
 from systems import multibody as _multibody
+from systems import object_state_filter as _object_state_filter
 from systems import sensor_faults as _sensor_faults
 from systems.math import annihilator as _annihilator
 
@@ -38,6 +41,7 @@ Projector = Literal["plain", "inertia_weighted"]
 Backend = Literal["compiled", "drake"]
 TorqueLimitMode = Literal["clip", "priority"]
 SensorFaultAction = Literal["stop", "hold_last", "safe_hold"]
+Estimator = Literal["fit", "ekf"]
 
 CONTROLLER_STACKS: tuple[str, ...] = get_args(ControllerStack)
 ANNIHILATORS: tuple[str, ...] = get_args(Annihilator)
@@ -46,6 +50,7 @@ KINEMATICS_BACKENDS: tuple[str, ...] = get_args(Backend)
 BUSHING_MODELS: tuple[str, ...] = get_args(Backend)
 TORQUE_LIMIT_MODES: tuple[str, ...] = get_args(TorqueLimitMode)
 SENSOR_FAULT_ACTIONS: tuple[str, ...] = get_args(SensorFaultAction)
+ESTIMATORS: tuple[str, ...] = get_args(Estimator)
 
 MODULAR, FUSED = CONTROLLER_STACKS
 
@@ -57,7 +62,8 @@ for _ours, _theirs, _what in ((ANNIHILATORS, _annihilator.METHODS, "annihilator"
                                "torque_limit_mode"),
                               (SENSOR_FAULT_ACTIONS, _sensor_faults.ACTIONS,
                                "on_sensor_fault"),
-                              (KINEMATICS_BACKENDS, _multibody.BACKENDS, "kinematics")):
+                              (KINEMATICS_BACKENDS, _multibody.BACKENDS, "kinematics"),
+                              (ESTIMATORS, _object_state_filter.ESTIMATORS, "estimator")):
     if tuple(_ours) != tuple(_theirs):
         raise ImportError(f"diagrams/scenario/options.py lists {_what} values {_ours}, the systems "
                           f"take {_theirs}")
@@ -71,6 +77,7 @@ STRING_OPTIONS: dict[str, tuple[str, ...]] = {
     "bushing_model": BUSHING_MODELS,
     "torque_limit_mode": TORQUE_LIMIT_MODES,
     "on_sensor_fault": SENSOR_FAULT_ACTIONS,
+    "estimator": ESTIMATORS,
 }
 
 

@@ -16,6 +16,8 @@ SINGULAR_GRASP = 5            # G^T G singular where the internal-wrench project
 BUSHING_OUT_OF_RANGE = 6      # relative rotation near pi or pitch near 90 deg (bushing law)
 SENSOR_FAULT_STOP = 7         # the F/T fault monitor stops the run (math.sensor_monitor's
                               # stop code says which sensor and why: SensorFaultStop)
+FILTER_DIVERGED = 8           # the object-state filter diverged (math.object_filter's
+                              # reason in its state: ObjectFilterDiverged, a sensor fault)
 
 MESSAGES = {
     COINCIDENT_CONTACTS: "two contact points coincide: no direction for the squeeze (15)",
@@ -27,4 +29,6 @@ MESSAGES = {
     SINGULAR_GRASP: "G^T G is singular: the grasp does not fix the object (internal wrench)",
     BUSHING_OUT_OF_RANGE: "a bushing's relative rotation is near pi or its pitch near "
                           "+-90 deg, outside the compiled bushing law's range",
+    FILTER_DIVERGED: "the object-state filter diverged (its covariance not finite or not "
+                     "positive definite, or its innovation beyond the gate too long)",
 }

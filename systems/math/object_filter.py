@@ -1,0 +1,597 @@
+"""An error-state Kalman filter of the object: its pose, twist and the external wrench on
+it, from the hands' kinematics and F/T readings (`estimator: ekf`; the paper's estimates,
+(19) and (18), are `estimator: fit`, math/estimation.py). No access to the true object.
+
+State. The nominal state is the object pose on SO(3) x R^3 (R_NO and the position p of the
+reference point O, frame N; a pose of SE(3) written as its rotation and translation, the
+error of the translation not coupled to the rotation), its twist [v; w] (v the velocity of
+O, w the angular velocity, both in N: the ydot of eq. 19) and the external wrench
+F = [force; moment about O] on it (frame N, the F of eq. 18), a random walk. Nothing else
+is estimated: an F/T bias is not separable from F by these measurements (both enter the
+object's equation of motion the same way) and stays in F, as in (18).
+The error state (18) is
+
+    dx = [dp; dth; dv; dw; dF],   R = exp(dth^) R_hat (a perturbation in N),
+
+with boxplus x [+] dx and boxminus xa [-] xb (= the dx with xb [+] dx = xa) below.
+
+Process model: the rigid-body (Newton-Euler) equations of eq. (14) about O, with the
+believed mass m, centre of mass c = R p_OG and inertia I = R I_G R^T (about the centre of
+mass), under the measured hand wrenches f (G^T f about the estimated O, r_i = p_i - p from
+the measured contact points), gravity and F:
+
+    [m I3,  -m c^x          ] [a_O  ]   [f_hands + F_f + m g                    ]
+    [m c^x,  I - m c^x c^x  ] [alpha] = [t_hands + F_t + c x m g - w x I w
+                                        - m c x (w x (w x c))] - [m w x (w x c); 0]
+
+integrated over the controller period h with explicit Euler (p+ = p + h v,
+R+ = exp(h w) R, v+ = v + h a_O, w+ = w + h alpha, F+ = F). The covariance follows the
+linearised error dynamics: the Jacobians of [a_O; alpha] by dp, dth, dw and dF by forward
+differences of the same function (the one implementation of the dynamics), and the process
+noise Q = h^2 M^-1 G^T S_f G M^-T (the F/T noise S_f through the dynamics) + h diag(q_a^2,
+q_alpha^2) on [dv; dw] (unmodelled accelerations) + h diag(q_F^2) on dF (the random walk).
+
+Measurements, per contact i through the grasp model (p_OCi, R_OCi: the contact frame's pose
+in O): its position p_i = p + R p_OCi (noise s_p per axis), for a hand its orientation
+R_i = R R_OCi (s_R), and its velocity from the arm kinematics xdot_i = J_i qdot =
+G_i [v; w] with r_i = p_i - p (linear rows v + w x r_i, a hand's angular rows w), of
+covariance s_qd^2 J_i J_i^T (the joint-velocity noise) + diag(s_vc^2, s_wc^2) (the
+contacts' own motion in their compliant grasp). The update is the stacked Kalman update
+computed in information form: Lam = H^T R^-1 H and b = H^T R^-1 nu over the 12 pose and
+twist states (contact by contact, each block whitened by its Cholesky factor), then the
+equivalent measurement z = Lam^-1 b of covariance Lam^-1, H = [I12 0]: the same posterior
+as the stacked update, at a fraction of its cost. The stacked normalised innovation
+squared, NIS = nu^T (H P H^T + R)^-1 nu (2m degrees of freedom), is
+
+    NIS = nu^T R^-1 nu - b^T Lam^-1 b + z^T (P_aa + Lam^-1)^-1 z.
+
+Divergence: a covariance (or Lam, or S) that is not finite or not positive definite, or a
+NIS above `gate` for `gate_ticks` consecutive ticks, returns FILTER_DIVERGED with the
+reason in the state (DIVERGED_*); the Python caller reports it as a sensor fault
+(systems/object_state_filter.py).
+
+Timing: the state holds the prior of this tick; `object_filter_step` updates it with this
+tick's measurements (the posterior is what the controller uses this tick) and predicts the
+prior of the next tick with this tick's hand wrenches. The first tick starts from the fit
+(19) and (18) with the initial covariance.
+"""
+
+import numba
+import numpy as np
+
+from systems.math.estimation import external_wrench
+from systems.math.grasp import contact_rows, grasp_matrix_into
+from systems.math.layout import (
+    EST_G, EST_P, EST_QUAT, EST_R, EST_YDOT, KIN_J, KIN_P, KIN_R, KIN_V, Layout, field,
+)
+from systems.math.small_linalg import (
+    chol_inverse, chol_solve, cholesky, forward_substitution, mv, mv3, cross3,
+)
+from systems.math.so3 import exp3, log3, rotation_to_quaternion_into
+from systems.math.status import FILTER_DIVERGED, OK
+
+ERROR_SIZE = 18  # [dp; dth; dv; dw; dF]
+NOMINAL_SIZE = 24  # R (9), p, v, w, F (6)
+ACTIVE = 12  # the measured states: pose and twist
+
+# Why a filter diverged (the state's "reason").
+DIVERGED_NONE, DIVERGED_COVARIANCE, DIVERGED_GATE = 0, 1, 2
+
+# The filter's state: the nominal x (R, p, v, w, F side by side: `nominal`), the covariance
+# P of the error state, whether it has started, the count of consecutive ticks over the
+# gate, the last NIS and the reason of a divergence.
+FILTER_STATE = Layout("object filter state", [
+    ("R", (3, 3)), ("p", (3,)), ("v", (3,)), ("w", (3,)), ("F", (6,)),
+    ("P", (ERROR_SIZE, ERROR_SIZE)), ("started", (1,)), ("over_gate", (1,)), ("nis", (1,)),
+    ("reason", (1,))])
+FS_R, FS_P, FS_V, FS_W, FS_F, FS_COV, FS_STARTED, FS_OVER, FS_NIS, FS_REASON = \
+    FILTER_STATE.indices("R", "p", "v", "w", "F", "P", "started", "over_gate", "nis",
+                         "reason")
+
+# Its parameters (one float array; systems/object_state_filter.py fills it by name):
+# the believed object, the period h, the noise model, the initial standard deviations and
+# the gate. wrench_std: per row of f (N, N m); accel_density: q_a (m/s^2/sqrt(Hz)),
+# q_alpha (rad/s^2/sqrt(Hz)); wrench_rate: q_F per axis of F (N/sqrt(s), N m/sqrt(s));
+# pose_std: s_p (m), s_R (rad); contact_velocity_std: s_vc (m/s), s_wc (rad/s).
+FILTER_PARAMS = Layout("object filter parameters", [
+    ("mass", (1,)), ("p_OG", (3,)), ("I_G", (3, 3)), ("gravity", (3,)), ("h", (1,)),
+    ("wrench_std", ("m",)), ("accel_density", (2,)), ("wrench_rate", (6,)),
+    ("pose_std", (2,)), ("joint_velocity_std", (1,)), ("contact_velocity_std", (2,)),
+    ("initial_std", (ERROR_SIZE,)), ("gate", (1,)), ("gate_ticks", (1,))])
+(FP_MASS, FP_P_OG, FP_I_G, FP_GRAVITY, FP_H, FP_WSTD, FP_ACC, FP_WRATE, FP_POSE,
+ FP_QD, FP_VC, FP_INIT, FP_GATE, FP_GATE_TICKS) = FILTER_PARAMS.indices(
+    "mass", "p_OG", "I_G", "gravity", "h", "wrench_std", "accel_density", "wrench_rate",
+    "pose_std", "joint_velocity_std", "contact_velocity_std", "initial_std", "gate",
+    "gate_ticks")
+
+
+# --- the error-state algebra ----------------------------------------------------------------
+@numba.njit(cache=True)
+def boxplus(x, dx, out):
+    """out = x [+] dx for nominal states (NOMINAL_SIZE: R row-major, p, v, w, F) and an
+    error dx (ERROR_SIZE: dp, dth, dv, dw, dF): R_out = exp(dth^) R, the rest added."""
+    E = exp3((dx[3], dx[4], dx[5]))
+    for i in range(3):
+        for j in range(3):
+            out[3 * i + j] = E[3 * i] * x[j] + E[3 * i + 1] * x[3 + j] + E[3 * i + 2] * x[6 + j]
+    for k in range(3):
+        out[9 + k] = x[9 + k] + dx[k]
+    for k in range(12):
+        out[12 + k] = x[12 + k] + dx[6 + k]
+
+
+@numba.njit(cache=True)
+def boxminus(xa, xb, dx):
+    """dx = xa [-] xb: dth = log(R_a R_b^T), the rest subtracted (xb [+] dx = xa)."""
+    Ra = (xa[0], xa[1], xa[2], xa[3], xa[4], xa[5], xa[6], xa[7], xa[8])
+    D = np.empty(9)
+    for i in range(3):
+        for j in range(3):
+            D[3 * i + j] = Ra[3 * i] * xb[3 * j] + Ra[3 * i + 1] * xb[3 * j + 1] \
+                + Ra[3 * i + 2] * xb[3 * j + 2]
+    t = log3((D[0], D[1], D[2], D[3], D[4], D[5], D[6], D[7], D[8]))
+    for k in range(3):
+        dx[k] = xa[9 + k] - xb[9 + k]
+        dx[3 + k] = t[k]
+    for k in range(12):
+        dx[6 + k] = xa[12 + k] - xb[12 + k]
+
+
+# --- the process model ----------------------------------------------------------------------
+@numba.njit(cache=True)
+def hand_wrench_about(f, p_contacts, p, hand):
+    """G^T f about the point p: the total wrench [force; moment about p] the hands apply,
+    r_i = p_i - p (frame N)."""
+    W = np.zeros(6)
+    row = 0
+    for i in range(hand.shape[0]):
+        fi = (f[row], f[row + 1], f[row + 2])
+        r = (p_contacts[i, 0] - p[0], p_contacts[i, 1] - p[1], p_contacts[i, 2] - p[2])
+        m = cross3(r, fi)
+        for k in range(3):
+            W[k] += fi[k]
+            W[3 + k] += m[k]
+        if hand[i]:
+            for k in range(3):
+                W[3 + k] += f[row + 3 + k]
+            row += 6
+        else:
+            row += 3
+    return W
+
+
+@numba.njit(cache=True)
+def object_accelerations(R, w, W, mass, p_OG, I_G, gravity):
+    """[a_O; alpha] of the Newton-Euler equations about O (module docstring) for the
+    rotation R (row-major 9-tuple), angular velocity w (3-tuple) and the total applied
+    wrench W = hands + external [force; moment about O] (gravity added here). NaNs when
+    the spatial inertia is not positive definite."""
+    c = mv3(R, (p_OG[0], p_OG[1], p_OG[2]))
+    # I = R I_G R^T
+    RI = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            RI[i, j] = R[3 * i] * I_G[0, j] + R[3 * i + 1] * I_G[1, j] + R[3 * i + 2] * I_G[2, j]
+    I = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            I[i, j] = RI[i, 0] * R[3 * j] + RI[i, 1] * R[3 * j + 1] + RI[i, 2] * R[3 * j + 2]
+    Iw = (I[0, 0] * w[0] + I[0, 1] * w[1] + I[0, 2] * w[2],
+          I[1, 0] * w[0] + I[1, 1] * w[1] + I[1, 2] * w[2],
+          I[2, 0] * w[0] + I[2, 1] * w[1] + I[2, 2] * w[2])
+    wwc = cross3(w, cross3(w, c))
+    gyro = cross3(w, Iw)
+    cwwc = cross3(c, wwc)
+    mg = (mass * gravity[0], mass * gravity[1], mass * gravity[2])
+    cmg = cross3(c, mg)
+    M = np.zeros((6, 6))
+    rhs = np.empty(6)
+    for k in range(3):
+        M[k, k] = mass
+        rhs[k] = W[k] + mg[k] - mass * wwc[k]
+        rhs[3 + k] = W[3 + k] + cmg[k] - gyro[k] - mass * cwwc[k]
+    # m c^x and its transpose; I - m c^x c^x = I + m (|c|^2 I - c c^T)
+    cx = ((0.0, -c[2], c[1]), (c[2], 0.0, -c[0]), (-c[1], c[0], 0.0))
+    cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+    for i in range(3):
+        for j in range(3):
+            M[i, 3 + j] = -mass * cx[i][j]
+            M[3 + i, j] = mass * cx[i][j]
+            M[3 + i, 3 + j] = I[i, j] + mass * ((cc if i == j else 0.0) - c[i] * c[j])
+    L, ok = cholesky(M)
+    if not ok:
+        return np.full(6, np.nan)
+    return chol_solve(L, rhs)
+
+
+@numba.njit(cache=True)
+def _accelerations_at(x, dx, f, p_contacts, hand, mass, p_OG, I_G, gravity):
+    """[a_O; alpha] at x [+] dx (only dp, dth, dw, dF matter)."""
+    y = np.empty(NOMINAL_SIZE)
+    boxplus(x, dx, y)
+    W = hand_wrench_about(f, p_contacts, y[9:12], hand)
+    for k in range(6):
+        W[k] += y[18 + k]
+    return object_accelerations((y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8]),
+                                (y[15], y[16], y[17]), W, mass, p_OG, I_G, gravity)
+
+
+@numba.njit(cache=True)
+def predict_nominal(x, f, p_contacts, hand, mass, p_OG, I_G, gravity, h, out):
+    """The nominal state one period h on (explicit Euler of the Newton-Euler equations);
+    returns [a_O; alpha] at x."""
+    acc = _accelerations_at(x, np.zeros(ERROR_SIZE), f, p_contacts, hand, mass, p_OG, I_G,
+                            gravity)
+    E = exp3((h * x[15], h * x[16], h * x[17]))
+    for i in range(3):
+        for j in range(3):
+            out[3 * i + j] = E[3 * i] * x[j] + E[3 * i + 1] * x[3 + j] + E[3 * i + 2] * x[6 + j]
+    for k in range(3):
+        out[9 + k] = x[9 + k] + h * x[12 + k]
+        out[12 + k] = x[12 + k] + h * acc[k]
+        out[15 + k] = x[15 + k] + h * acc[3 + k]
+    for k in range(6):
+        out[18 + k] = x[18 + k]
+    return acc
+
+
+@numba.njit(cache=True)
+def _sparse_mm(A, B, out):
+    """out = A B, skipping the zeros of A (the transition matrix is mostly zero)."""
+    n, k, c = A.shape[0], A.shape[1], B.shape[1]
+    for i in range(n):
+        for j in range(c):
+            out[i, j] = 0.0
+        for q in range(k):
+            a = A[i, q]
+            if a != 0.0:
+                for j in range(c):
+                    out[i, j] += a * B[q, j]
+
+
+@numba.njit(cache=True)
+def transition_and_noise(x, f, p_contacts, hand, prm, po):
+    """(A, Q): the error-state transition over one period and the process noise
+    (module docstring), at the nominal state x."""
+    mass = field(prm, po, FP_MASS)[0]
+    p_OG = field(prm, po, FP_P_OG)
+    I_G = field(prm, po, FP_I_G).reshape((3, 3))
+    gravity = field(prm, po, FP_GRAVITY)
+    h = field(prm, po, FP_H)[0]
+    dx = np.zeros(ERROR_SIZE)
+    acc0 = _accelerations_at(x, dx, f, p_contacts, hand, mass, p_OG, I_G, gravity)
+    # d[a; alpha] / d[dp, dth, dw, dF] by forward differences (columns of the error state)
+    Jac = np.zeros((6, ERROR_SIZE))
+    for col in (0, 1, 2, 3, 4, 5, 9, 10, 11, 12, 13, 14, 15, 16, 17):
+        eps = 1e-6 * (1.0 + abs(x[9 + col])) if col < 3 else (
+            1e-7 if col < 6 else 1e-6 * (1.0 + abs(x[12 + col - 6])))
+        dx[col] = eps
+        acc = _accelerations_at(x, dx, f, p_contacts, hand, mass, p_OG, I_G, gravity)
+        dx[col] = 0.0
+        for r in range(6):
+            Jac[r, col] = (acc[r] - acc0[r]) / eps
+    A = np.zeros((ERROR_SIZE, ERROR_SIZE))
+    for k in range(ERROR_SIZE):
+        A[k, k] = 1.0
+    E = exp3((h * x[15], h * x[16], h * x[17]))
+    for i in range(3):
+        A[i, 6 + i] = h  # dp+ = dp + h dv
+        A[3 + i, 9 + i] = h  # dth+ = exp(h w^) dth + h dw
+        for j in range(3):
+            A[3 + i, 3 + j] = E[3 * i + j]
+    for r in range(6):
+        for col in range(ERROR_SIZE):
+            A[6 + r, col] += h * Jac[r, col]
+    # process noise
+    Q = np.zeros((ERROR_SIZE, ERROR_SIZE))
+    n = hand.shape[0]
+    r_c = np.empty((n, 3))
+    for i in range(n):
+        for k in range(3):
+            r_c[i, k] = p_contacts[i, k] - x[9 + k]
+    _, m = contact_rows(hand)
+    G = np.empty((m, 6))
+    grasp_matrix_into(r_c, hand, G)
+    s = field(prm, po, FP_WSTD)
+    CW = np.zeros((6, 6))  # G^T S_f G
+    for i in range(6):
+        for j in range(6):
+            t = 0.0
+            for k in range(m):
+                t += G[k, i] * s[k] * s[k] * G[k, j]
+            CW[i, j] = t
+    Minv = Jac[:, 12:18]  # d[a; alpha] / dF = M^-1
+    T = np.zeros((6, 6))
+    for i in range(6):
+        for j in range(6):
+            t = 0.0
+            for k in range(6):
+                t += Minv[i, k] * CW[k, j]
+            T[i, j] = t
+    for i in range(6):
+        for j in range(6):
+            t = 0.0
+            for k in range(6):
+                t += T[i, k] * Minv[j, k]
+            Q[6 + i, 6 + j] = h * h * t
+    qa = field(prm, po, FP_ACC)
+    qF = field(prm, po, FP_WRATE)
+    for k in range(3):
+        Q[6 + k, 6 + k] += h * qa[0] * qa[0]
+        Q[9 + k, 9 + k] += h * qa[1] * qa[1]
+    for k in range(6):
+        Q[12 + k, 12 + k] += h * qF[k] * qF[k]
+    return A, Q
+
+
+@numba.njit(cache=True)
+def predict(x, P, f, p_contacts, hand, prm, po, x_out, P_out):
+    """The prior of the next tick: x_out = the nominal one period on, P_out = A P A^T + Q."""
+    A, Q = transition_and_noise(x, f, p_contacts, hand, prm, po)
+    predict_nominal(x, f, p_contacts, hand, field(prm, po, FP_MASS)[0],
+                    field(prm, po, FP_P_OG), field(prm, po, FP_I_G).reshape((3, 3)),
+                    field(prm, po, FP_GRAVITY), field(prm, po, FP_H)[0], x_out)
+    AP = np.empty((ERROR_SIZE, ERROR_SIZE))
+    _sparse_mm(A, P, AP)
+    APT = np.ascontiguousarray(AP.T)  # P A^T (P symmetric)
+    _sparse_mm(A, APT, P_out)
+    for i in range(ERROR_SIZE):
+        for j in range(i, ERROR_SIZE):
+            s = 0.5 * (P_out[i, j] + P_out[j, i]) + Q[i, j]
+            P_out[i, j] = s
+            P_out[j, i] = s
+
+
+# --- the measurement update -----------------------------------------------------------------
+@numba.njit(cache=True)
+def _accumulate(Hb, nu, Rb, Lam, b):
+    """Adds one block's H^T R^-1 H and H^T R^-1 nu (Hb: d x ACTIVE, Rb: d x d) to Lam and
+    b; returns (nu^T R^-1 nu, ok)."""
+    d = nu.shape[0]
+    L, ok = cholesky(Rb)
+    if not ok:
+        return 0.0, False
+    Wm = np.empty((d, ACTIVE))  # L^-1 H
+    for c in range(ACTIVE):
+        col = forward_substitution(L, np.ascontiguousarray(Hb[:, c]))
+        for r in range(d):
+            Wm[r, c] = col[r]
+    u = forward_substitution(L, nu)
+    for i in range(ACTIVE):
+        t = 0.0
+        for r in range(d):
+            t += Wm[r, i] * u[r]
+        b[i] += t
+        for j in range(i, ACTIVE):
+            s = 0.0
+            for r in range(d):
+                s += Wm[r, i] * Wm[r, j]
+            Lam[i, j] += s
+            if j != i:
+                Lam[j, i] += s
+    c0 = 0.0
+    for r in range(d):
+        c0 += u[r] * u[r]
+    return c0, True
+
+
+@numba.njit(cache=True)
+def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po):
+    """(Lam, b, nu^T R^-1 nu, degrees of freedom, ok) of the contacts' poses and velocities
+    at the prior x (module docstring), over the error states [dp; dth; dv; dw]."""
+    n = hand.shape[0]
+    s_p, s_R = field(prm, po, FP_POSE)[0], field(prm, po, FP_POSE)[1]
+    s_qd = field(prm, po, FP_QD)[0]
+    s_vc, s_wc = field(prm, po, FP_VC)[0], field(prm, po, FP_VC)[1]
+    Rh = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
+    p = (x[9], x[10], x[11])
+    v = (x[12], x[13], x[14])
+    w = (x[15], x[16], x[17])
+    Lam = np.zeros((ACTIVE, ACTIVE))
+    b = np.zeros(ACTIVE)
+    c0 = 0.0
+    dof = 0
+    start, _ = contact_rows(hand)
+    nv = J.shape[1]
+    for i in range(n):
+        d = 6 if hand[i] else 3
+        # pose: p_i = p + R p_OC, R_i = R R_OC
+        rO = mv3(Rh, (p_OC[i, 0], p_OC[i, 1], p_OC[i, 2]))
+        Hb = np.zeros((d, ACTIVE))
+        nu = np.empty(d)
+        Rb = np.zeros((d, d))
+        for k in range(3):
+            nu[k] = p_contacts[i, k] - p[k] - rO[k]
+            Hb[k, k] = 1.0
+            Rb[k, k] = s_p * s_p
+        # dp_i = dp + dth x rO = dp - rO^x dth
+        Hb[0, 4], Hb[0, 5] = rO[2], -rO[1]
+        Hb[1, 3], Hb[1, 5] = -rO[2], rO[0]
+        Hb[2, 3], Hb[2, 4] = rO[1], -rO[0]
+        if hand[i]:
+            # log(R_i R_OC^T R^T)
+            D = np.empty(9)
+            for a in range(3):
+                for c in range(3):
+                    # (R_i R_OC^T)[a, c]
+                    D[3 * a + c] = R_contacts[i, a, 0] * R_OC[i, c, 0] \
+                        + R_contacts[i, a, 1] * R_OC[i, c, 1] + R_contacts[i, a, 2] * R_OC[i, c, 2]
+            E = np.empty(9)
+            for a in range(3):
+                for c in range(3):
+                    E[3 * a + c] = D[3 * a] * Rh[3 * c] + D[3 * a + 1] * Rh[3 * c + 1] \
+                        + D[3 * a + 2] * Rh[3 * c + 2]
+            t = log3((E[0], E[1], E[2], E[3], E[4], E[5], E[6], E[7], E[8]))
+            for k in range(3):
+                nu[3 + k] = t[k]
+                Hb[3 + k, 3 + k] = 1.0
+                Rb[3 + k, 3 + k] = s_R * s_R
+        cp, ok = _accumulate(Hb, nu, Rb, Lam, b)
+        if not ok:
+            return Lam, b, c0, dof, False
+        c0 += cp
+        # velocity: xdot_i = [v + w x r_i; w], r_i = p_i - p
+        r = (p_contacts[i, 0] - p[0], p_contacts[i, 1] - p[1], p_contacts[i, 2] - p[2])
+        wr = cross3(w, r)
+        Hv = np.zeros((d, ACTIVE))
+        nv_ = np.empty(d)
+        Rv = np.zeros((d, d))
+        row = start[i]
+        for k in range(3):
+            nv_[k] = xdot[row + k] - v[k] - wr[k]
+            Hv[k, 6 + k] = 1.0
+        # d(w x r) = -r^x dw
+        Hv[0, 10], Hv[0, 11] = r[2], -r[1]
+        Hv[1, 9], Hv[1, 11] = -r[2], r[0]
+        Hv[2, 9], Hv[2, 10] = r[1], -r[0]
+        if hand[i]:
+            for k in range(3):
+                nv_[3 + k] = xdot[row + 3 + k] - w[k]
+                Hv[3 + k, 9 + k] = 1.0
+        for a in range(d):
+            for c in range(a, d):
+                s = 0.0
+                for q in range(nv):
+                    s += J[row + a, q] * J[row + c, q]
+                s *= s_qd * s_qd
+                Rv[a, c] = s
+                Rv[c, a] = s
+            Rv[a, a] += s_vc * s_vc if a < 3 else s_wc * s_wc
+        cv, ok = _accumulate(Hv, nv_, Rv, Lam, b)
+        if not ok:
+            return Lam, b, c0, dof, False
+        c0 += cv
+        dof += 2 * d
+    return Lam, b, c0, dof, True
+
+
+@numba.njit(cache=True)
+def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_out, P_out):
+    """The posterior of this tick (x_out, P_out) from the prior (x, P) and the contacts'
+    measured poses and velocities; returns (NIS, its degrees of freedom, ok)."""
+    Lam, b, c0, dof, ok = measurement_information(x, p_contacts, R_contacts, xdot, J, hand,
+                                                  p_OC, R_OC, prm, po)
+    if not ok:
+        return np.nan, dof, False
+    LL, ok = cholesky(Lam)
+    if not ok:
+        return np.nan, dof, False
+    Linv = chol_inverse(LL)  # Lam^-1: the equivalent measurement's covariance
+    z = chol_solve(LL, b)
+    S = np.empty((ACTIVE, ACTIVE))
+    for i in range(ACTIVE):
+        for j in range(ACTIVE):
+            S[i, j] = P[i, j] + Linv[i, j]
+    LS, ok = cholesky(S)
+    if not ok:
+        return np.nan, dof, False
+    # K = P[:, a] S^-1: solve S K^T = P[a, :]
+    Kt = np.empty((ACTIVE, ERROR_SIZE))
+    for c in range(ERROR_SIZE):
+        col = chol_solve(LS, np.ascontiguousarray(P[:ACTIVE, c]))
+        for r in range(ACTIVE):
+            Kt[r, c] = col[r]
+    dx = np.zeros(ERROR_SIZE)
+    for r in range(ERROR_SIZE):
+        t = 0.0
+        for k in range(ACTIVE):
+            t += Kt[k, r] * z[k]
+        dx[r] = t
+    boxplus(x, dx, x_out)
+    for i in range(ERROR_SIZE):
+        for j in range(i, ERROR_SIZE):
+            t = 0.0
+            for k in range(ACTIVE):
+                t += Kt[k, i] * P[k, j]
+            s = P[i, j] - t
+            P_out[i, j] = s
+            P_out[j, i] = s
+    Sz = chol_solve(LS, z)
+    bz = 0.0
+    zz = 0.0
+    for k in range(ACTIVE):
+        bz += b[k] * z[k]
+        zz += z[k] * Sz[k]
+    return c0 - bz + zz, dof, True
+
+
+@numba.njit(cache=True)
+def _finite_spd_diagonal(P):
+    for i in range(P.shape[0]):
+        if not P[i, i] > 0.0 or not np.isfinite(P[i, i]):
+            return False
+        for j in range(P.shape[1]):
+            if not np.isfinite(P[i, j]):
+                return False
+    return True
+
+
+@numba.njit(cache=True)
+def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, po,
+                       xf_next, F_out):
+    """One tick of the filter (module docstring): from its state xf (FILTER_STATE, offsets
+    xo; the prior of this tick), the arm kinematics buffer and the hand wrenches f, with the
+    grasp estimate est already holding the fit (19) (estimate_grasp): writes the posterior
+    pose, quaternion and twist into est (its r, G, v_rel and w_rel stay the fit's: the
+    geometry and relative motion of the measured contacts), the posterior external wrench
+    into F_out, and the prior of the next tick into xf_next. Returns OK or FILTER_DIVERGED
+    (xf_next's reason says why)."""
+    n = hand.shape[0]
+    _, m = contact_rows(hand)
+    p_c = field(kin, ko, KIN_P).reshape((n, 3))
+    R_c = field(kin, ko, KIN_R).reshape((n, 3, 3))
+    J = field(kin, ko, KIN_J).reshape((m, nv))
+    xdot = mv(J, field(kin, ko, KIN_V))
+    P = field(xf, xo, FS_COV).reshape((ERROR_SIZE, ERROR_SIZE))
+    x = np.empty(NOMINAL_SIZE)
+    x_post = np.empty(NOMINAL_SIZE)
+    P_post = np.empty((ERROR_SIZE, ERROR_SIZE))
+    over = field(xf, xo, FS_OVER)[0]
+    nis = 0.0
+    ok = True
+    if field(xf, xo, FS_STARTED)[0] < 0.5:
+        # the first tick: the fit (19), (18) and the initial covariance
+        x_post[0:9] = field(est, eo, EST_R)
+        x_post[9:12] = field(est, eo, EST_P)
+        x_post[12:18] = field(est, eo, EST_YDOT)
+        R_NO = field(est, eo, EST_R).reshape((3, 3))
+        G = field(est, eo, EST_G).reshape((m, 6))
+        x_post[18:24] = external_wrench(G, f, field(prm, po, FP_MASS)[0],
+                                        mv(R_NO, field(prm, po, FP_P_OG)),
+                                        field(prm, po, FP_GRAVITY))
+        s0 = field(prm, po, FP_INIT)
+        P_post[:, :] = 0.0
+        for k in range(ERROR_SIZE):
+            P_post[k, k] = s0[k] * s0[k]
+    else:
+        x[:] = xf[xo[2 * FS_R]:xo[2 * FS_F + 1]]
+        nis, dof, ok = update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po, x_post,
+                              P_post)
+        if not ok:
+            x_post[:] = x
+            P_post[:, :] = P
+        else:
+            over = over + 1.0 if nis > field(prm, po, FP_GATE)[0] else 0.0
+    field(est, eo, EST_R)[:] = x_post[0:9]
+    field(est, eo, EST_P)[:] = x_post[9:12]
+    rotation_to_quaternion_into(x_post[0:9].reshape((3, 3)), field(est, eo, EST_QUAT))
+    field(est, eo, EST_YDOT)[:] = x_post[12:18]
+    F_out[:] = x_post[18:24]
+    x_next = xf_next[xo[2 * FS_R]:xo[2 * FS_F + 1]]
+    P_next = field(xf_next, xo, FS_COV).reshape((ERROR_SIZE, ERROR_SIZE))
+    reason = DIVERGED_NONE
+    if ok and _finite_spd_diagonal(P_post):
+        predict(x_post, P_post, f, p_c, hand, prm, po, x_next, P_next)
+        if not _finite_spd_diagonal(P_next):
+            reason = DIVERGED_COVARIANCE
+    else:
+        reason = DIVERGED_COVARIANCE
+        x_next[:] = x_post
+        P_next[:, :] = P_post
+    if reason == DIVERGED_NONE and over >= field(prm, po, FP_GATE_TICKS)[0]:
+        reason = DIVERGED_GATE
+    field(xf_next, xo, FS_STARTED)[0] = 1.0
+    field(xf_next, xo, FS_OVER)[0] = over
+    field(xf_next, xo, FS_NIS)[0] = nis
+    field(xf_next, xo, FS_REASON)[0] = reason
+    return OK if reason == DIVERGED_NONE else FILTER_DIVERGED
