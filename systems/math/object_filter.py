@@ -64,9 +64,7 @@ from systems.math.grasp import contact_rows, grasp_matrix_into
 from systems.math.layout import (
     EST_G, EST_P, EST_QUAT, EST_R, EST_YDOT, KIN_J, KIN_P, KIN_R, KIN_V, Layout, field,
 )
-from systems.math.small_linalg import (
-    chol_inverse, chol_solve, cholesky, forward_substitution, mv, mv3, cross3,
-)
+from systems.math.small_linalg import chol_inverse, chol_solve, cholesky, cross3, mv, mv3
 from systems.math.so3 import exp3, log3, rotation_to_quaternion_into
 from systems.math.status import FILTER_DIVERGED, OK
 
@@ -161,67 +159,66 @@ def hand_wrench_about(f, p_contacts, p, hand):
 
 
 @numba.njit(cache=True)
-def object_accelerations(R, w, W, mass, p_OG, I_G, gravity):
-    """[a_O; alpha] of the Newton-Euler equations about O (module docstring) for the
-    rotation R (row-major 9-tuple), angular velocity w (3-tuple) and the total applied
-    wrench W = hands + external [force; moment about O] (gravity added here). NaNs when
-    the spatial inertia is not positive definite."""
+def spatial_inertia_and_bias(R, w, mass, p_OG, I_G, gravity):
+    """(M, k) of the Newton-Euler equations about O (module docstring), M [a_O; alpha] =
+    W + k for the applied wrench W = hands + external [force; moment about O]: M the
+    spatial inertia about O in N, k gravity and the velocity terms; R the rotation
+    (row-major 9-tuple), w the angular velocity (3-tuple)."""
     c = mv3(R, (p_OG[0], p_OG[1], p_OG[2]))
-    # I = R I_G R^T
-    RI = np.empty((3, 3))
+    RI = np.empty((3, 3))  # R I_G
     for i in range(3):
         for j in range(3):
             RI[i, j] = R[3 * i] * I_G[0, j] + R[3 * i + 1] * I_G[1, j] + R[3 * i + 2] * I_G[2, j]
-    I = np.empty((3, 3))
-    for i in range(3):
+    M = np.zeros((6, 6))
+    for i in range(3):  # I = R I_G R^T into M's lower right block
         for j in range(3):
-            I[i, j] = RI[i, 0] * R[3 * j] + RI[i, 1] * R[3 * j + 1] + RI[i, 2] * R[3 * j + 2]
-    Iw = (I[0, 0] * w[0] + I[0, 1] * w[1] + I[0, 2] * w[2],
-          I[1, 0] * w[0] + I[1, 1] * w[1] + I[1, 2] * w[2],
-          I[2, 0] * w[0] + I[2, 1] * w[1] + I[2, 2] * w[2])
+            M[3 + i, 3 + j] = RI[i, 0] * R[3 * j] + RI[i, 1] * R[3 * j + 1] + RI[i, 2] * R[3 * j + 2]
+    Iw = (M[3, 3] * w[0] + M[3, 4] * w[1] + M[3, 5] * w[2],
+          M[4, 3] * w[0] + M[4, 4] * w[1] + M[4, 5] * w[2],
+          M[5, 3] * w[0] + M[5, 4] * w[1] + M[5, 5] * w[2])
     wwc = cross3(w, cross3(w, c))
     gyro = cross3(w, Iw)
     cwwc = cross3(c, wwc)
     mg = (mass * gravity[0], mass * gravity[1], mass * gravity[2])
     cmg = cross3(c, mg)
-    M = np.zeros((6, 6))
-    rhs = np.empty(6)
-    for k in range(3):
-        M[k, k] = mass
-        rhs[k] = W[k] + mg[k] - mass * wwc[k]
-        rhs[3 + k] = W[3 + k] + cmg[k] - gyro[k] - mass * cwwc[k]
-    # m c^x and its transpose; I - m c^x c^x = I + m (|c|^2 I - c c^T)
-    cx = ((0.0, -c[2], c[1]), (c[2], 0.0, -c[0]), (-c[1], c[0], 0.0))
+    k = np.empty(6)
+    for q in range(3):
+        M[q, q] = mass
+        k[q] = mg[q] - mass * wwc[q]
+        k[3 + q] = cmg[q] - gyro[q] - mass * cwwc[q]
+    # m c^x above right, its transpose below left; I - m c^x c^x = I + m (|c|^2 I - c c^T)
     cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+    cx = (0.0, -c[2], c[1], c[2], 0.0, -c[0], -c[1], c[0], 0.0)
     for i in range(3):
         for j in range(3):
-            M[i, 3 + j] = -mass * cx[i][j]
-            M[3 + i, j] = mass * cx[i][j]
-            M[3 + i, 3 + j] = I[i, j] + mass * ((cc if i == j else 0.0) - c[i] * c[j])
-    L, ok = cholesky(M)
-    if not ok:
-        return np.full(6, np.nan)
-    return chol_solve(L, rhs)
+            M[i, 3 + j] = -mass * cx[3 * i + j]
+            M[3 + i, j] = mass * cx[3 * i + j]
+            M[3 + i, 3 + j] += mass * ((cc if i == j else 0.0) - c[i] * c[j])
+    return M, k
 
 
 @numba.njit(cache=True)
-def _accelerations_at(x, dx, f, p_contacts, hand, mass, p_OG, I_G, gravity):
-    """[a_O; alpha] at x [+] dx (only dp, dth, dw, dF matter)."""
-    y = np.empty(NOMINAL_SIZE)
-    boxplus(x, dx, y)
-    W = hand_wrench_about(f, p_contacts, y[9:12], hand)
-    for k in range(6):
-        W[k] += y[18 + k]
-    return object_accelerations((y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8]),
-                                (y[15], y[16], y[17]), W, mass, p_OG, I_G, gravity)
+def object_accelerations(R, w, W, mass, p_OG, I_G, gravity):
+    """[a_O; alpha] = M^-1 (W + k) (spatial_inertia_and_bias); NaNs when M is not
+    positive definite."""
+    M, k = spatial_inertia_and_bias(R, w, mass, p_OG, I_G, gravity)
+    L, ok = cholesky(M)
+    if not ok:
+        return np.full(6, np.nan)
+    for q in range(6):
+        k[q] += W[q]
+    return chol_solve(L, k)
 
 
 @numba.njit(cache=True)
 def predict_nominal(x, f, p_contacts, hand, mass, p_OG, I_G, gravity, h, out):
     """The nominal state one period h on (explicit Euler of the Newton-Euler equations);
     returns [a_O; alpha] at x."""
-    acc = _accelerations_at(x, np.zeros(ERROR_SIZE), f, p_contacts, hand, mass, p_OG, I_G,
-                            gravity)
+    W = hand_wrench_about(f, p_contacts, x[9:12], hand)
+    for k in range(6):
+        W[k] += x[18 + k]
+    acc = object_accelerations((x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]),
+                               (x[15], x[16], x[17]), W, mass, p_OG, I_G, gravity)
     E = exp3((h * x[15], h * x[16], h * x[17]))
     for i in range(3):
         for j in range(3):
@@ -252,24 +249,65 @@ def _sparse_mm(A, B, out):
 @numba.njit(cache=True)
 def transition_and_noise(x, f, p_contacts, hand, prm, po):
     """(A, Q): the error-state transition over one period and the process noise
-    (module docstring), at the nominal state x."""
+    (module docstring), at the nominal state x. The Jacobian of [a_O; alpha]: by dF
+    M^-1; by dp M^-1 [0; f_hands^x] (the hands' moment about O moves with O); by dw
+    M^-1 dk/dw and by dth, where M and k both turn with R, forward differences of
+    spatial_inertia_and_bias (the one implementation of the dynamics)."""
     mass = field(prm, po, FP_MASS)[0]
     p_OG = field(prm, po, FP_P_OG)
     I_G = field(prm, po, FP_I_G).reshape((3, 3))
     gravity = field(prm, po, FP_GRAVITY)
     h = field(prm, po, FP_H)[0]
-    dx = np.zeros(ERROR_SIZE)
-    acc0 = _accelerations_at(x, dx, f, p_contacts, hand, mass, p_OG, I_G, gravity)
-    # d[a; alpha] / d[dp, dth, dw, dF] by forward differences (columns of the error state)
+    R = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
+    w = (x[15], x[16], x[17])
+    M0, k0 = spatial_inertia_and_bias(R, w, mass, p_OG, I_G, gravity)
+    L0, ok = cholesky(M0)
     Jac = np.zeros((6, ERROR_SIZE))
-    for col in (0, 1, 2, 3, 4, 5, 9, 10, 11, 12, 13, 14, 15, 16, 17):
-        eps = 1e-6 * (1.0 + abs(x[9 + col])) if col < 3 else (
-            1e-7 if col < 6 else 1e-6 * (1.0 + abs(x[12 + col - 6])))
-        dx[col] = eps
-        acc = _accelerations_at(x, dx, f, p_contacts, hand, mass, p_OG, I_G, gravity)
-        dx[col] = 0.0
+    if not ok:
+        Jac[:, :] = np.nan
+    Minv = chol_inverse(L0)
+    W = hand_wrench_about(f, p_contacts, x[9:12], hand)
+    fh = (W[0], W[1], W[2])
+    for q in range(6):
+        W[q] += x[18 + q]
+    acc0 = np.empty(6)
+    for r in range(6):
+        t = 0.0
+        for q in range(6):
+            t += Minv[r, q] * (W[q] + k0[q])
+        acc0[r] = t
+    fx = (0.0, -fh[2], fh[1], fh[2], 0.0, -fh[0], -fh[1], fh[0], 0.0)
+    eps_th, eps_w = 1e-7, 1e-6 * (1.0 + abs(w[0]) + abs(w[1]) + abs(w[2]))
+    for j in range(3):
+        e = (1.0 if j == 0 else 0.0, 1.0 if j == 1 else 0.0, 1.0 if j == 2 else 0.0)
+        # dth: R -> exp(eps e_j) R
+        E = exp3((eps_th * e[0], eps_th * e[1], eps_th * e[2]))
+        Rj = (E[0] * R[0] + E[1] * R[3] + E[2] * R[6], E[0] * R[1] + E[1] * R[4] + E[2] * R[7],
+              E[0] * R[2] + E[1] * R[5] + E[2] * R[8], E[3] * R[0] + E[4] * R[3] + E[5] * R[6],
+              E[3] * R[1] + E[4] * R[4] + E[5] * R[7], E[3] * R[2] + E[4] * R[5] + E[5] * R[8],
+              E[6] * R[0] + E[7] * R[3] + E[8] * R[6], E[6] * R[1] + E[7] * R[4] + E[8] * R[7],
+              E[6] * R[2] + E[7] * R[5] + E[8] * R[8])
+        acc = object_accelerations(Rj, w, W, mass, p_OG, I_G, gravity)
         for r in range(6):
-            Jac[r, col] = (acc[r] - acc0[r]) / eps
+            Jac[r, 3 + j] = (acc[r] - acc0[r]) / eps_th
+        # dw: only k changes
+        _, kj = spatial_inertia_and_bias(
+            R, (w[0] + eps_w * e[0], w[1] + eps_w * e[1], w[2] + eps_w * e[2]), mass, p_OG,
+            I_G, gravity)
+        for r in range(6):
+            t = 0.0
+            for q in range(6):
+                t += Minv[r, q] * (kj[q] - k0[q])
+            Jac[r, 9 + j] = t / eps_w
+        # dp: M^-1 [0; f_hands^x]
+        for r in range(6):
+            t = 0.0
+            for q in range(3):
+                t += Minv[r, 3 + q] * fx[3 * q + j]
+            Jac[r, j] = t
+    for r in range(6):
+        for q in range(6):
+            Jac[r, 12 + q] = Minv[r, q]
     A = np.zeros((ERROR_SIZE, ERROR_SIZE))
     for k in range(ERROR_SIZE):
         A[k, k] = 1.0
@@ -300,7 +338,6 @@ def transition_and_noise(x, f, p_contacts, hand, prm, po):
             for k in range(m):
                 t += G[k, i] * s[k] * s[k] * G[k, j]
             CW[i, j] = t
-    Minv = Jac[:, 12:18]  # d[a; alpha] / dF = M^-1
     T = np.zeros((6, 6))
     for i in range(6):
         for j in range(6):
@@ -344,34 +381,56 @@ def predict(x, P, f, p_contacts, hand, prm, po, x_out, P_out):
 
 # --- the measurement update -----------------------------------------------------------------
 @numba.njit(cache=True)
+def _lower_solve_inplace(L, B):
+    """B <- L^-1 B (L lower triangular d x d, B d x k)."""
+    d, k = B.shape[0], B.shape[1]
+    for i in range(d):
+        inv = 1.0 / L[i, i]
+        for c in range(k):
+            s = B[i, c]
+            for q in range(i):
+                s -= L[i, q] * B[q, c]
+            B[i, c] = s * inv
+
+
+@numba.njit(cache=True)
+def _upper_solve_inplace(L, B):
+    """B <- L^-T B."""
+    d, k = B.shape[0], B.shape[1]
+    for i in range(d - 1, -1, -1):
+        inv = 1.0 / L[i, i]
+        for c in range(k):
+            s = B[i, c]
+            for q in range(i + 1, d):
+                s -= L[q, i] * B[q, c]
+            B[i, c] = s * inv
+
+
+@numba.njit(cache=True)
 def _accumulate(Hb, nu, Rb, Lam, b):
-    """Adds one block's H^T R^-1 H and H^T R^-1 nu (Hb: d x ACTIVE, Rb: d x d) to Lam and
-    b; returns (nu^T R^-1 nu, ok)."""
+    """Adds one block's H^T R^-1 H and H^T R^-1 nu (Hb: d x ACTIVE, nu: d x 1, Rb: d x d)
+    to Lam and b, whitening Hb and nu in place; returns (nu^T R^-1 nu, ok)."""
     d = nu.shape[0]
     L, ok = cholesky(Rb)
     if not ok:
         return 0.0, False
-    Wm = np.empty((d, ACTIVE))  # L^-1 H
-    for c in range(ACTIVE):
-        col = forward_substitution(L, np.ascontiguousarray(Hb[:, c]))
-        for r in range(d):
-            Wm[r, c] = col[r]
-    u = forward_substitution(L, nu)
+    _lower_solve_inplace(L, Hb)
+    _lower_solve_inplace(L, nu)
     for i in range(ACTIVE):
         t = 0.0
         for r in range(d):
-            t += Wm[r, i] * u[r]
+            t += Hb[r, i] * nu[r, 0]
         b[i] += t
         for j in range(i, ACTIVE):
             s = 0.0
             for r in range(d):
-                s += Wm[r, i] * Wm[r, j]
+                s += Hb[r, i] * Hb[r, j]
             Lam[i, j] += s
             if j != i:
                 Lam[j, i] += s
     c0 = 0.0
     for r in range(d):
-        c0 += u[r] * u[r]
+        c0 += nu[r, 0] * nu[r, 0]
     return c0, True
 
 
@@ -398,10 +457,10 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
         # pose: p_i = p + R p_OC, R_i = R R_OC
         rO = mv3(Rh, (p_OC[i, 0], p_OC[i, 1], p_OC[i, 2]))
         Hb = np.zeros((d, ACTIVE))
-        nu = np.empty(d)
+        nu = np.empty((d, 1))
         Rb = np.zeros((d, d))
         for k in range(3):
-            nu[k] = p_contacts[i, k] - p[k] - rO[k]
+            nu[k, 0] = p_contacts[i, k] - p[k] - rO[k]
             Hb[k, k] = 1.0
             Rb[k, k] = s_p * s_p
         # dp_i = dp + dth x rO = dp - rO^x dth
@@ -423,7 +482,7 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
                         + D[3 * a + 2] * Rh[3 * c + 2]
             t = log3((E[0], E[1], E[2], E[3], E[4], E[5], E[6], E[7], E[8]))
             for k in range(3):
-                nu[3 + k] = t[k]
+                nu[3 + k, 0] = t[k]
                 Hb[3 + k, 3 + k] = 1.0
                 Rb[3 + k, 3 + k] = s_R * s_R
         cp, ok = _accumulate(Hb, nu, Rb, Lam, b)
@@ -434,11 +493,11 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
         r = (p_contacts[i, 0] - p[0], p_contacts[i, 1] - p[1], p_contacts[i, 2] - p[2])
         wr = cross3(w, r)
         Hv = np.zeros((d, ACTIVE))
-        nv_ = np.empty(d)
+        nv_ = np.empty((d, 1))
         Rv = np.zeros((d, d))
         row = start[i]
         for k in range(3):
-            nv_[k] = xdot[row + k] - v[k] - wr[k]
+            nv_[k, 0] = xdot[row + k] - v[k] - wr[k]
             Hv[k, 6 + k] = 1.0
         # d(w x r) = -r^x dw
         Hv[0, 10], Hv[0, 11] = r[2], -r[1]
@@ -446,7 +505,7 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
         Hv[2, 9], Hv[2, 10] = r[1], -r[0]
         if hand[i]:
             for k in range(3):
-                nv_[3 + k] = xdot[row + 3 + k] - w[k]
+                nv_[3 + k, 0] = xdot[row + 3 + k] - w[k]
                 Hv[3 + k, 9 + k] = 1.0
         for a in range(d):
             for c in range(a, d):
@@ -476,21 +535,30 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
     LL, ok = cholesky(Lam)
     if not ok:
         return np.nan, dof, False
-    Linv = chol_inverse(LL)  # Lam^-1: the equivalent measurement's covariance
-    z = chol_solve(LL, b)
+    # Lam^-1 (the equivalent measurement's covariance) and z = Lam^-1 b together
+    Linv = np.zeros((ACTIVE, ACTIVE + 1))
+    for i in range(ACTIVE):
+        Linv[i, i] = 1.0
+        Linv[i, ACTIVE] = b[i]
+    _lower_solve_inplace(LL, Linv)
+    _upper_solve_inplace(LL, Linv)
+    z = np.empty(ACTIVE)
     S = np.empty((ACTIVE, ACTIVE))
     for i in range(ACTIVE):
+        z[i] = Linv[i, ACTIVE]
         for j in range(ACTIVE):
             S[i, j] = P[i, j] + Linv[i, j]
     LS, ok = cholesky(S)
     if not ok:
         return np.nan, dof, False
-    # K = P[:, a] S^-1: solve S K^T = P[a, :]
-    Kt = np.empty((ACTIVE, ERROR_SIZE))
-    for c in range(ERROR_SIZE):
-        col = chol_solve(LS, np.ascontiguousarray(P[:ACTIVE, c]))
-        for r in range(ACTIVE):
-            Kt[r, c] = col[r]
+    # K = P[:, a] S^-1: solve S K^T = P[a, :] (and S^-1 z beside it)
+    Kt = np.empty((ACTIVE, ERROR_SIZE + 1))
+    for r in range(ACTIVE):
+        for c in range(ERROR_SIZE):
+            Kt[r, c] = P[r, c]
+        Kt[r, ERROR_SIZE] = z[r]
+    _lower_solve_inplace(LS, Kt)
+    _upper_solve_inplace(LS, Kt)
     dx = np.zeros(ERROR_SIZE)
     for r in range(ERROR_SIZE):
         t = 0.0
@@ -506,12 +574,11 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
             s = P[i, j] - t
             P_out[i, j] = s
             P_out[j, i] = s
-    Sz = chol_solve(LS, z)
     bz = 0.0
     zz = 0.0
     for k in range(ACTIVE):
         bz += b[k] * z[k]
-        zz += z[k] * Sz[k]
+        zz += z[k] * Kt[k, ERROR_SIZE]
     return c0 - bz + zz, dof, True
 
 
