@@ -88,15 +88,18 @@ class ObjectFilterNoise:
         doc="how far a contact frame sits from its nominal place on the object (the "
             "bushing's deflection under the 10 N squeeze per hand: 10 N / 1e4 N/m)")
     contact_rotation_std_rad: float = spec(
-        default=0.01, unit="rad", bound=Range(0.0, lo_open=True),
-        doc="the same for a hand's orientation (1 N m / 100 N m/rad)")
+        default=0.05, unit="rad", bound=Range(0.0, lo_open=True),
+        doc="the same for a hand's orientation: its rotation in the bushing under the "
+            "internal moments that build up where nothing regulates them (up to 5 N m / "
+            "100 N m/rad)")
     contact_velocity_std_m_per_s: float = spec(
-        default=2e-3, unit="m/s", bound=Range(0.0, lo_open=True),
-        doc="a contact's own velocity in the compliant grasp (the deflection above at "
-            "the closed loop's ~2 rad/s)")
+        default=5e-3, unit="m/s", bound=Range(0.0, lo_open=True),
+        doc="a contact's own velocity in the compliant grasp (measured in the paper's "
+            "experiment under the sweep's noise: 3-4 mm/s per axis)")
     contact_angular_velocity_std_rad_per_s: float = spec(
-        default=0.02, unit="rad/s", bound=Range(0.0, lo_open=True),
-        doc="the same for a hand's angular velocity")
+        default=0.05, unit="rad/s", bound=Range(0.0, lo_open=True),
+        doc="the same for a hand's angular velocity (the translational one over the "
+            "0.1 m of a hand)")
     acceleration_density: float = spec(
         default=0.01, unit="m/s^2/sqrt(Hz)", bound=Range(0.0, lo_open=True),
         doc="unmodelled linear acceleration of O (white, spectral density q_a)")
@@ -113,9 +116,9 @@ class ObjectFilterNoise:
         doc="the same for the external moment (s_W = 0.16 N m: the torque noise and the "
             "force noise at 0.2 m)")
     gate_probability: float = spec(
-        default=0.9999, unit="1", bound=Range(0.5, 1.0, hi_open=True),
-        doc="the chi-square gate on the normalised innovation squared (2m degrees of "
-            "freedom): its quantile")
+        default=0.999999, unit="1", bound=Range(0.5, 1.0, hi_open=True),
+        doc="the chi-square gate on the innovation's normalised squared (NIS, 12 degrees "
+            "of freedom: the pose and twist): its quantile")
     gate_time_s: float = spec(
         default=0.1, unit="s", bound=Range(0.0, lo_open=True),
         doc="how long the NIS may stay above the gate before the filter counts as "
@@ -128,7 +131,7 @@ class ObjectFilterDiverged(SensorFaultStop):
     def __init__(self, reason: int, time: float, nis: float, gate: float, gate_s: float):
         RuntimeError.__init__(self, (
             f"sensor fault: the object-state filter diverged at t = {time:.4f} s: "
-            + ("its covariance is not finite or not positive definite"
+            + ("its state or covariance is not finite or not positive definite"
                if reason == DIVERGED_COVARIANCE else
                f"its normalised innovation squared {nis:.4g} stayed above the gate "
                f"{gate:.4g} for {gate_s:g} s (object_filter.gate_time_s)")
@@ -209,8 +212,8 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
     std = []
     for is_hand in hand:
         std += [noise.force_std_N] * 3 + ([noise.torque_std_N_m] * 3 if is_hand else [])
-    dof = 2 * m
-    gate = float(chi2.ppf(noise.gate_probability, dof))
+    # the innovation's NIS: 12 degrees of freedom (math.object_filter's docstring)
+    gate = float(chi2.ppf(noise.gate_probability, 12))
     gate_ticks = max(1, int(math.ceil(noise.gate_time_s / period_s - 1e-9)))
     values = dict(
         mass=mass_kg, p_OG=p_OG, I_G=I_G, gravity=g, h=period_s,

@@ -24,8 +24,9 @@ the measured contact points), gravity and F:
     [m c^x,  I - m c^x c^x  ] [alpha] = [t_hands + F_t + c x m g - w x I w
                                         - m c x (w x (w x c))] - [m w x (w x c); 0]
 
-integrated over the controller period h with explicit Euler (p+ = p + h v,
-R+ = exp(h w) R, v+ = v + h a_O, w+ = w + h alpha, F+ = F). The covariance follows the
+integrated over the controller period h with the accelerations held over it
+(p+ = p + h v + h^2/2 a_O, R+ = exp(h w + h^2/2 alpha) R, v+ = v + h a_O,
+w+ = w + h alpha, F+ = F). The covariance follows the
 linearised error dynamics: the Jacobians of [a_O; alpha] by dp, dth, dw and dF by forward
 differences of the same function (the one implementation of the dynamics), and the process
 noise Q = h^2 M^-1 G^T S_f G M^-T (the F/T noise S_f through the dynamics) + h diag(q_a^2,
@@ -33,7 +34,8 @@ q_alpha^2) on [dv; dw] (unmodelled accelerations) + h diag(q_F^2) on dF (the ran
 
 Measurements, per contact i through the grasp model (p_OCi, R_OCi: the contact frame's pose
 in O): its position p_i = p + R p_OCi (noise s_p per axis), for a hand its orientation
-R_i = R R_OCi (s_R), and its velocity from the arm kinematics xdot_i = J_i qdot =
+R_i = R R_OCi (s_R; residual log(R_i R_OCi^T R^T), its Jacobian the inverse right
+Jacobian of SO(3)), and its velocity from the arm kinematics xdot_i = J_i qdot =
 G_i [v; w] with r_i = p_i - p (linear rows v + w x r_i, a hand's angular rows w), of
 covariance s_qd^2 J_i J_i^T (the joint-velocity noise) + diag(s_vc^2, s_wc^2) (the
 contacts' own motion in their compliant grasp). The update is the stacked Kalman update
@@ -43,10 +45,16 @@ equivalent measurement z = Lam^-1 b of covariance Lam^-1, H = [I12 0]: the same 
 as the stacked update, at a fraction of its cost. The stacked normalised innovation
 squared, NIS = nu^T (H P H^T + R)^-1 nu (2m degrees of freedom), is
 
-    NIS = nu^T R^-1 nu - b^T Lam^-1 b + z^T (P_aa + Lam^-1)^-1 z.
+    NIS = nu^T R^-1 nu - b^T Lam^-1 b + z^T (P_aa + Lam^-1)^-1 z:
 
-Divergence: a covariance (or Lam, or S) that is not finite or not positive definite, or a
-NIS above `gate` for `gate_ticks` consecutive ticks, returns FILTER_DIVERGED with the
+the least-squares residual of the contacts among themselves (2m - 12 degrees of freedom:
+how far the grasp is from rigid, its bushings deforming under the internal wrenches, not an
+error of the filter) plus the innovation's NIS z^T S^-1 z (12 degrees of freedom: the
+prediction against what the contacts say together), which the gate tests.
+
+Divergence: a state or covariance (or Lam, or S) that is not finite or not positive
+definite, or a
+innovation NIS (below) above `gate` for `gate_ticks` consecutive ticks, returns FILTER_DIVERGED with the
 reason in the state (DIVERGED_*); the Python caller reports it as a sensor fault
 (systems/object_state_filter.py).
 
@@ -212,19 +220,21 @@ def object_accelerations(R, w, W, mass, p_OG, I_G, gravity):
 
 @numba.njit(cache=True)
 def predict_nominal(x, f, p_contacts, hand, mass, p_OG, I_G, gravity, h, out):
-    """The nominal state one period h on (explicit Euler of the Newton-Euler equations);
-    returns [a_O; alpha] at x."""
+    """The nominal state one period h on (the Newton-Euler equations' accelerations held
+    over the period: p+ = p + h v + h^2/2 a_O, R+ = exp(h w + h^2/2 alpha) R, v+ = v + h a_O,
+    w+ = w + h alpha); returns [a_O; alpha] at x."""
     W = hand_wrench_about(f, p_contacts, x[9:12], hand)
     for k in range(6):
         W[k] += x[18 + k]
     acc = object_accelerations((x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]),
                                (x[15], x[16], x[17]), W, mass, p_OG, I_G, gravity)
-    E = exp3((h * x[15], h * x[16], h * x[17]))
+    hh = 0.5 * h * h
+    E = exp3((h * x[15] + hh * acc[3], h * x[16] + hh * acc[4], h * x[17] + hh * acc[5]))
     for i in range(3):
         for j in range(3):
             out[3 * i + j] = E[3 * i] * x[j] + E[3 * i + 1] * x[3 + j] + E[3 * i + 2] * x[6 + j]
     for k in range(3):
-        out[9 + k] = x[9 + k] + h * x[12 + k]
+        out[9 + k] = x[9 + k] + h * x[12 + k] + hh * acc[k]
         out[12 + k] = x[12 + k] + h * acc[k]
         out[15 + k] = x[15 + k] + h * acc[3 + k]
     for k in range(6):
@@ -262,9 +272,10 @@ def transition_and_noise(x, f, p_contacts, hand, prm, po):
     w = (x[15], x[16], x[17])
     M0, k0 = spatial_inertia_and_bias(R, w, mass, p_OG, I_G, gravity)
     L0, ok = cholesky(M0)
+    if not ok:  # a non-finite state: a non-finite transition (the caller's check)
+        return (np.full((ERROR_SIZE, ERROR_SIZE), np.nan),
+                np.full((ERROR_SIZE, ERROR_SIZE), np.nan))
     Jac = np.zeros((6, ERROR_SIZE))
-    if not ok:
-        Jac[:, :] = np.nan
     Minv = chol_inverse(L0)
     W = hand_wrench_about(f, p_contacts, x[9:12], hand)
     fh = (W[0], W[1], W[2])
@@ -311,14 +322,16 @@ def transition_and_noise(x, f, p_contacts, hand, prm, po):
     A = np.zeros((ERROR_SIZE, ERROR_SIZE))
     for k in range(ERROR_SIZE):
         A[k, k] = 1.0
-    E = exp3((h * x[15], h * x[16], h * x[17]))
+    hh = 0.5 * h * h
+    E = exp3((h * w[0] + hh * acc0[3], h * w[1] + hh * acc0[4], h * w[2] + hh * acc0[5]))
     for i in range(3):
-        A[i, 6 + i] = h  # dp+ = dp + h dv
-        A[3 + i, 9 + i] = h  # dth+ = exp(h w^) dth + h dw
+        A[i, 6 + i] = h  # dp+ = dp + h dv + h^2/2 da
+        A[3 + i, 9 + i] = h  # dth+ = exp((h w + h^2/2 alpha)^) dth + h dw + h^2/2 dalpha
         for j in range(3):
             A[3 + i, 3 + j] = E[3 * i + j]
     for r in range(6):
         for col in range(ERROR_SIZE):
+            A[r, col] += hh * Jac[r, col]
             A[6 + r, col] += h * Jac[r, col]
     # process noise
     Q = np.zeros((ERROR_SIZE, ERROR_SIZE))
@@ -481,10 +494,21 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
                     E[3 * a + c] = D[3 * a] * Rh[3 * c] + D[3 * a + 1] * Rh[3 * c + 1] \
                         + D[3 * a + 2] * Rh[3 * c + 2]
             t = log3((E[0], E[1], E[2], E[3], E[4], E[5], E[6], E[7], E[8]))
+            # log(exp(t^) exp(-dth^)) = t - Jr^-1(t) dth: H = Jr^-1(t), the inverse right
+            # Jacobian of SO(3), I + t^/2 + c t^ t^
+            th2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2]
+            if th2 < 1e-8:
+                cj = 1.0 / 12.0
+            else:
+                th = np.sqrt(th2)
+                cj = 1.0 / th2 - (1.0 + np.cos(th)) / (2.0 * th * np.sin(th))
+            tx = (0.0, -t[2], t[1], t[2], 0.0, -t[0], -t[1], t[0], 0.0)
             for k in range(3):
                 nu[3 + k, 0] = t[k]
-                Hb[3 + k, 3 + k] = 1.0
                 Rb[3 + k, 3 + k] = s_R * s_R
+                for j in range(3):
+                    txx = tx[3 * k] * tx[j] + tx[3 * k + 1] * tx[3 + j] + tx[3 * k + 2] * tx[6 + j]
+                    Hb[3 + k, 3 + j] = (1.0 if k == j else 0.0) + 0.5 * tx[3 * k + j] + cj * txx
         cp, ok = _accumulate(Hb, nu, Rb, Lam, b)
         if not ok:
             return Lam, b, c0, dof, False
@@ -499,10 +523,13 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
         for k in range(3):
             nv_[k, 0] = xdot[row + k] - v[k] - wr[k]
             Hv[k, 6 + k] = 1.0
-        # d(w x r) = -r^x dw
+        # d(w x r) = -r^x dw + w^x dp (r_i = p_i - p moves with O): H = [-w^x, 0, I, -r^x]
         Hv[0, 10], Hv[0, 11] = r[2], -r[1]
         Hv[1, 9], Hv[1, 11] = -r[2], r[0]
         Hv[2, 9], Hv[2, 10] = r[1], -r[0]
+        Hv[0, 1], Hv[0, 2] = w[2], -w[1]
+        Hv[1, 0], Hv[1, 2] = -w[2], w[0]
+        Hv[2, 0], Hv[2, 1] = w[1], -w[0]
         if hand[i]:
             for k in range(3):
                 nv_[3 + k, 0] = xdot[row + 3 + k] - w[k]
@@ -527,14 +554,15 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
 @numba.njit(cache=True)
 def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_out, P_out):
     """The posterior of this tick (x_out, P_out) from the prior (x, P) and the contacts'
-    measured poses and velocities; returns (NIS, its degrees of freedom, ok)."""
+    measured poses and velocities; returns (the stacked NIS, the innovation's NIS z^T S^-1 z
+    (ACTIVE degrees of freedom: the gate's), ok)."""
     Lam, b, c0, dof, ok = measurement_information(x, p_contacts, R_contacts, xdot, J, hand,
                                                   p_OC, R_OC, prm, po)
     if not ok:
-        return np.nan, dof, False
+        return np.nan, np.nan, False
     LL, ok = cholesky(Lam)
     if not ok:
-        return np.nan, dof, False
+        return np.nan, np.nan, False
     # Lam^-1 (the equivalent measurement's covariance) and z = Lam^-1 b together
     Linv = np.zeros((ACTIVE, ACTIVE + 1))
     for i in range(ACTIVE):
@@ -550,7 +578,7 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
             S[i, j] = P[i, j] + Linv[i, j]
     LS, ok = cholesky(S)
     if not ok:
-        return np.nan, dof, False
+        return np.nan, np.nan, False
     # K = P[:, a] S^-1: solve S K^T = P[a, :] (and S^-1 z beside it)
     Kt = np.empty((ACTIVE, ERROR_SIZE + 1))
     for r in range(ACTIVE):
@@ -579,11 +607,15 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
     for k in range(ACTIVE):
         bz += b[k] * z[k]
         zz += z[k] * Kt[k, ERROR_SIZE]
-    return c0 - bz + zz, dof, True
+    return c0 - bz + zz, zz, True
 
 
 @numba.njit(cache=True)
-def _finite_spd_diagonal(P):
+def _finite_spd_diagonal(P, x):
+    """P finite with a positive diagonal, and the state x finite."""
+    for v in x:
+        if not np.isfinite(v):
+            return False
     for i in range(P.shape[0]):
         if not P[i, i] > 0.0 or not np.isfinite(P[i, i]):
             return False
@@ -632,8 +664,8 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
             P_post[k, k] = s0[k] * s0[k]
     else:
         x[:] = xf[xo[2 * FS_R]:xo[2 * FS_F + 1]]
-        nis, dof, ok = update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po, x_post,
-                              P_post)
+        _, nis, ok = update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po, x_post,
+                            P_post)
         if not ok:
             x_post[:] = x
             P_post[:, :] = P
@@ -647,9 +679,9 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
     x_next = xf_next[xo[2 * FS_R]:xo[2 * FS_F + 1]]
     P_next = field(xf_next, xo, FS_COV).reshape((ERROR_SIZE, ERROR_SIZE))
     reason = DIVERGED_NONE
-    if ok and _finite_spd_diagonal(P_post):
+    if ok and _finite_spd_diagonal(P_post, x_post):
         predict(x_post, P_post, f, p_c, hand, prm, po, x_next, P_next)
-        if not _finite_spd_diagonal(P_next):
+        if not _finite_spd_diagonal(P_next, x_next):
             reason = DIVERGED_COVARIANCE
     else:
         reason = DIVERGED_COVARIANCE
