@@ -1,0 +1,363 @@
+"""The paper's estimates (`estimator: fit`: the rigid fit and its twist (19), the
+quasi-static wrench (18)) and the object-state filter (`estimator: ekf`) side by side
+(`scripts/compare_estimators.py --out DIR`; docs/estimators.md shows its table and figure).
+
+1. Estimation errors: the paper's experiment, the push and the contact press under the
+   sweep's sensor noise (F/T 0.5 N and 0.05 N m, joint velocities 0.01 rad/s), 2x and 5x
+   that, and the sweep's noise with an F/T bias (0.5 N and 0.05 N m on every axis of both
+   sensors): the RMS errors of the estimated pose (position, rotation angle), twist
+   (linear, angular) and external wrench (force, moment about O) against the true object,
+   from the logs (the true state and, for scoring only, the push and the true contact
+   wrench; the controller never sees them). The filter's noise model is its default scaled
+   with the sensors' noise (F/T and joint-velocity noise and the wrench random walk: the
+   default's derivation applied to the noise at hand); the bias is not in its model.
+2. The closed loop with each estimator, noise-free: the paper's experiment (q1, q9, drift,
+   f12), the push (peak and final displacement), the contact press (normal force).
+3. The randomized sweep's stable count with each (the paper's law and with the
+   internal-wrench PI; the sweep's variants, a reduced number, with the joint-velocity
+   noise added).
+4. The cost of one controller tick (fused stack) with each, and of the filter's step alone.
+
+Writes DIR/compare_estimators.json, DIR/compare_estimators.md and
+DIR/fig_compare_estimators.png.
+"""
+
+import argparse
+import json
+import math
+import pathlib
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+NOISE = {"force_std_N": 0.5, "torque_std_N_m": 0.05, "joint_velocity_std_rad_per_s": 0.01}
+LEVELS = {"sweep": (1.0, False), "2x": (2.0, False), "5x": (5.0, False),
+          "sweep + bias": (1.0, True)}
+ESTIMATORS = ("fit", "ekf")
+SCENARIOS = (("paper_position_only", "paper.yaml", 4.0), ("push_position_only", "paper.yaml", 3.0),
+             ("press_force", "contact.yaml", 4.0))
+SKIP_S = 0.05  # the first ticks: both start from the fit
+
+
+def _scenario(name, file, duration, estimator, level=None):
+    from diagrams.scenario.fields import SCENARIOS_DIR, load_scenario
+
+    sc = load_scenario(name, SCENARIOS_DIR / file)
+    sc.duration_s = float(duration)
+    sc.estimator = estimator
+    sc.controller_stack = "fused"
+    sc.output.replay = False
+    if level is not None:
+        scale, bias = LEVELS[level]
+        n = sc.sensor_noise
+        n.force_std_N = NOISE["force_std_N"] * scale
+        n.torque_std_N_m = NOISE["torque_std_N_m"] * scale
+        n.joint_velocity_std_rad_per_s = NOISE["joint_velocity_std_rad_per_s"] * scale
+        n.seed = 7
+        if bias:
+            n.force_bias_N = [0.5, 0.5, 0.5]
+            n.torque_bias_N_m = [0.05, 0.05, 0.05]
+        f = sc.object_filter
+        for key in ("force_std_N", "torque_std_N_m", "joint_velocity_std_rad_per_s",
+                    "external_force_rate_N_per_sqrt_s", "external_torque_rate_N_m_per_sqrt_s"):
+            setattr(f, key, getattr(f, key) * scale)
+    return sc
+
+
+def _quat_matrix(q):
+    from scipy.spatial.transform import Rotation
+    return Rotation.from_quat(np.asarray(q)[:, [1, 2, 3, 0]]).as_matrix()
+
+
+def _true_external_wrench(sc, log):
+    """The push (scenario) and the true contact wrench (log), [force; moment about O] in
+    the world frame, at the log's times."""
+    t = log["t"]
+    F = np.zeros((len(t), 6))
+    push = sc.external_wrench
+    if push is not None:
+        on = (t >= push.start_time_s) & (t < push.start_time_s + push.duration_s)
+        w = np.asarray(push.wrench, float)
+        if push.frame == "object":
+            R = _quat_matrix(log["object_state_true"][:, 0:4])
+            w = np.concatenate([np.einsum("kij,j->ki", R, w[:3]),
+                                np.einsum("kij,j->ki", R, w[3:])], axis=1)
+        F[on] += w if w.ndim == 1 else w[on]
+    if "object_contact_wrench_true" in log:
+        F += log["object_contact_wrench_true"]
+    return F
+
+
+def estimation_errors(sc, log) -> dict:
+    """RMS errors of the logged estimates against the true object (after SKIP_S)."""
+    t = log["t"]
+    keep = t >= SKIP_S
+    true = log["object_state_true"][keep]
+    R_true = _quat_matrix(true[:, 0:4])
+    p_true, w_true, v_true = true[:, 4:7], true[:, 7:10], true[:, 10:13]
+    pose = log["object_pose_estimated"][keep]
+    R_est = _quat_matrix(pose[:, 3:7])
+    dR = np.einsum("kji,kjl->kil", R_true, R_est)
+    angle = np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1) / 2, -1, 1))
+    ydot = log["object_velocity_estimated"][keep]
+    F = log["object_external_wrench_estimated"][keep]
+    F_true = _true_external_wrench(sc, log)[keep]
+
+    def rms(a):
+        return float(np.sqrt(np.mean(np.sum(np.atleast_2d(a) ** 2, axis=-1))))
+
+    return {"position_mm": 1e3 * rms(pose[:, :3] - p_true),
+            "rotation_deg": math.degrees(float(np.sqrt(np.mean(angle ** 2)))),
+            "velocity_mm_s": 1e3 * rms(ydot[:, :3] - v_true),
+            "angular_velocity_deg_s": math.degrees(rms(ydot[:, 3:] - w_true)),
+            "force_N": rms(F[:, :3] - F_true[:, :3]),
+            "moment_N_m": rms(F[:, 3:] - F_true[:, 3:])}
+
+
+def _run(args):
+    """One run (a worker's task): (key, its summary's numbers, errors or None)."""
+    from diagrams.apps.run import simulate
+
+    key, name, file, duration, estimator, level = args
+    sc = _scenario(name, file, duration, estimator, level)
+    res = simulate(sc, name=name, progress=False)
+    s = res.summary
+    out = {"diverged": s["diverged"], "diverged_reason": s.get("diverged_reason", "")}
+    for k in ("joint_errors_final_deg", "joints_final_deg", "object_position_drift_max_m",
+              "object_position_drift_final_m", "interaction_force_final_N",
+              "contact_normal_force_final_N", "contact_normal_force_peak_N",
+              "internal_force_other_max_N", "realtime_factor"):
+        if k in s:
+            out[k] = s[k]
+    for r in s.get("response", []) or []:
+        out["push_peak_m"], out["push_final_m"] = r["peak_m"], r["final_m"]
+        out["push_eq1_peak_m"], out["push_eq23_peak_m"] = r["eq1_peak_m"], r["eq23_peak_m"]
+    errors = None
+    if level is not None and len(res.log["t"]) > 10:
+        errors = estimation_errors(sc, res.log)
+    series = None
+    if level == "sweep" and name == "push_position_only":
+        t = res.log["t"]
+        series = {"t": t[::4].tolist(),
+                  "F_est_x": res.log["object_external_wrench_estimated"][::4, 0].tolist(),
+                  "F_true_x": _true_external_wrench(sc, res.log)[::4, 0].tolist(),
+                  "v_est_x": res.log["object_velocity_estimated"][::4, 0].tolist(),
+                  "v_true_x": res.log["object_state_true"][::4, 10].tolist()}
+    return key, out, errors, series
+
+
+def _sweep_task(args):
+    from diagrams.apps.sweep import draw_variant, run_variant
+    from diagrams.scenario.fields import load_scenario, resolved_scenario_yaml
+
+    base, estimator, index, seed, duration = args
+    sc = load_scenario(base)
+    sc.estimator = estimator
+    sc.sensor_noise.joint_velocity_std_rad_per_s = NOISE["joint_velocity_std_rad_per_s"]
+    text = resolved_scenario_yaml(sc, base)
+    row = run_variant(text, base, draw_variant(seed, index), duration)
+    return (base, estimator), index, bool(row["stable"]), row.get("diverged_reason", "")
+
+
+def tick_cost(samples=2000) -> dict:
+    """Median cost (us) of one fused controller tick with each estimator (the tick's
+    compiled call at a recorded state, repeated), and of the filter's step alone."""
+    from diagrams.apps.benchmark import controller_tick  # noqa: F401 (the same recording)
+    from diagrams.experiment.build import build_diagram
+    from pydrake.systems.analysis import Simulator
+    from systems import tick as T
+
+    out = {}
+    for estimator in ESTIMATORS:
+        sc = _scenario("paper_position_only", "paper.yaml", 0.3, estimator)
+        exp = build_diagram(sc)
+        sim = Simulator(exp.diagram)
+        ctx = sim.get_mutable_context()
+        exp.initialize(ctx)
+        sim.Initialize()
+        sim.AdvanceTo(0.3)
+        tick = exp.diagram.GetSubsystemByName("object_impedance_controller") \
+            .GetSubsystemByName("fused_controller_tick")
+        c = tick.GetMyContextFromRoot(ctx)
+        mdl = tick.model
+        x_arm = np.array(tick.arm_state_input.Eval(c))
+        pose_des = np.array(tick.object_pose_desired_input.Eval(c))
+        q_des = np.array(tick.joint_position_desired_input.Eval(c))
+        xf = (np.zeros(0) if tick._xf is None
+              else np.array(c.get_discrete_state(tick._xf).value()))
+        z = np.array(tick._integral(c))
+        buf = np.empty(mdl.out.size)
+        buf[tick._f_in] = tick.hand_wrench_input.Eval(c)
+        none = np.zeros(0)
+
+        def call():
+            T.controller_tick(x_arm, none, pose_des, q_des, z, none, xf, mdl.P_f, mdl.fo,
+                              mdl.P_i, mdl.io, buf, mdl.out.offsets)
+        call()
+        times = []
+        for _ in range(samples):
+            t0 = time.perf_counter()
+            call()
+            times.append(time.perf_counter() - t0)
+        out[f"tick_{estimator}_us"] = 1e6 * statistics.median(times)
+    out["filter_step_us"] = out["tick_ekf_us"] - out["tick_fit_us"]
+    return out
+
+
+def _fmt(v, digits=3):
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def markdown(result) -> str:
+    lines = ["## Estimation errors (RMS against the true object)", "",
+             "| scenario | noise | estimator | position (mm) | rotation (deg) | velocity (mm/s) "
+             "| angular velocity (deg/s) | force (N) | moment (N m) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for key, e in result["errors"].items():
+        name, level, est = key.split("|")
+        if e is None:
+            lines.append(f"| {name} | {level} | {est} | diverged | | | | | |")
+            continue
+        lines.append(f"| {name} | {level} | {est} | " + " | ".join(_fmt(e[k]) for k in (
+            "position_mm", "rotation_deg", "velocity_mm_s", "angular_velocity_deg_s",
+            "force_N", "moment_N_m")) + " |")
+    lines += ["", "Ratios fit / ekf at the sweep's noise (> 1: the filter is better):", "",
+              "| scenario | position | rotation | velocity | angular velocity | force | moment |",
+              "|---|---|---|---|---|---|---|"]
+    for name, r in result["ratios_at_sweep_noise"].items():
+        lines.append(f"| {name} | " + " | ".join(_fmt(r[k]) for k in (
+            "position_mm", "rotation_deg", "velocity_mm_s", "angular_velocity_deg_s",
+            "force_N", "moment_N_m")) + " |")
+    lines += ["", "## Closed loop, noise-free", "",
+              "| scenario | estimator | result |", "|---|---|---|"]
+    for key, s in result["closed_loop"].items():
+        name, est = key.split("|")
+        if s["diverged"]:
+            text = "diverged: " + s["diverged_reason"]
+        elif name == "paper_position_only":
+            j = s["joints_final_deg"]
+            text = (f"q1 {j['q1']:.2f} deg, q9 {j['q9']:.2f} deg, drift max "
+                    f"{1e3 * s['object_position_drift_max_m']:.3f} mm, f12 "
+                    f"{s['interaction_force_final_N'][0]:.3f} N")
+        elif name == "push_position_only":
+            text = (f"peak {1e3 * s['push_peak_m']:.1f} mm, final {1e3 * s['push_final_m']:.1f}"
+                    f" mm (eq. 1: peak {1e3 * s['push_eq1_peak_m']:.1f} mm; eq. 23, M_o + m: "
+                    f"{1e3 * s['push_eq23_peak_m']:.1f} mm)")
+        else:
+            text = (f"normal force final {s['contact_normal_force_final_N']:.3f} N, peak "
+                    f"{s['contact_normal_force_peak_N']:.0f} N")
+        lines.append(f"| {name} | {est} | {text} |")
+    lines += ["", "## Randomized sweep (the sweep's variants, joint-velocity noise 0.01 rad/s "
+              "added)", "", "| law | estimator | stable |", "|---|---|---|"]
+    for key, s in result["sweep"].items():
+        base, est = key.split("|")
+        lines.append(f"| {base} | {est} | {s['stable']} of {s['runs']} |")
+    c = result["tick_cost"]
+    lines += ["", "## Cost of one fused controller tick (median)", "",
+              f"fit {c['tick_fit_us']:.1f} us, ekf {c['tick_ekf_us']:.1f} us: the filter's "
+              f"step {c['filter_step_us']:.1f} us.", ""]
+    return "\n".join(lines)
+
+
+def figure(result, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    keys = ["velocity_mm_s", "force_N", "position_mm"]
+    titles = ["twist: linear velocity RMS (mm/s)", "external force RMS (N)",
+              "position RMS (mm)"]
+    levels = list(LEVELS)
+    for ax, k, title in zip(axes[:2], keys[:2], titles[:2]):
+        for est, style in (("fit", "o-"), ("ekf", "s-")):
+            for name, _, _ in SCENARIOS:
+                vals = [(result["errors"].get(f"{name}|{lv}|{est}") or {}).get(k, np.nan)
+                        for lv in levels]
+                ax.plot(levels, vals, style, label=f"{est}: {name}")
+        ax.set_yscale("log")
+        ax.set_title(title)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    s = result.get("series", {})
+    ax = axes[2]
+    if s:
+        for est, color in (("fit", "C0"), ("ekf", "C1")):
+            if est in s:
+                ax.plot(s[est]["t"], s[est]["F_est_x"], color=color, lw=0.6,
+                        label=f"{est}: estimated F_x")
+        ref = s.get("ekf") or s.get("fit")
+        ax.plot(ref["t"], ref["F_true_x"], "k", lw=1.5, label="true F_x (the push)")
+        ax.set_title("the push at the sweep's noise: F_x (N)")
+        ax.set_xlabel("t (s)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--sweep-runs", type=int, default=16,
+                   help="variants of the randomized sweep per law and estimator (16)")
+    p.add_argument("--sweep-duration", type=float, default=4.0)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--skip-sweep", action="store_true")
+    args = p.parse_args(argv)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = []
+    for name, file, duration in SCENARIOS:
+        for level in LEVELS:
+            for est in ESTIMATORS:
+                tasks.append((f"{name}|{level}|{est}", name, file, duration, est, level))
+        for est in ESTIMATORS:
+            full = {"paper_position_only": 10.0}.get(name, duration)
+            tasks.append((f"closed|{name}|{est}", name, file, full, est, None))
+    result = {"noise": NOISE, "levels": {k: list(v) for k, v in LEVELS.items()},
+              "errors": {}, "closed_loop": {}, "series": {}, "sweep": {}}
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.workers) as pool:
+        for key, summary, errors, series in pool.map(_run, tasks):
+            print(f"  {key}: {'diverged' if summary['diverged'] else 'ok'}", flush=True)
+            if key.startswith("closed|"):
+                result["closed_loop"][key[len("closed|"):]] = summary
+            else:
+                result["errors"][key] = None if summary["diverged"] and errors is None \
+                    else errors
+                if summary["diverged"]:
+                    result.setdefault("diverged_runs", {})[key] = summary["diverged_reason"]
+            if series is not None:
+                result["series"][key.split("|")[2]] = series
+        if not args.skip_sweep:
+            sweep_tasks = [(base, est, i, 0, args.sweep_duration)
+                           for base in ("paper_position_only",
+                                        "paper_position_only_internal_wrench")
+                           for est in ESTIMATORS for i in range(args.sweep_runs)]
+            for (base, est), index, stable, reason in pool.map(_sweep_task, sweep_tasks):
+                s = result["sweep"].setdefault(f"{base}|{est}",
+                                               {"runs": 0, "stable": 0, "diverged": {}})
+                s["runs"] += 1
+                s["stable"] += int(stable)
+                if not stable:
+                    s["diverged"][index] = reason
+    ratios = {}
+    for name, _, _ in SCENARIOS:
+        a, b = (result["errors"].get(f"{name}|sweep|{e}") for e in ESTIMATORS)
+        if a and b:
+            ratios[name] = {k: a[k] / b[k] if b[k] > 0 else None for k in a}
+    result["ratios_at_sweep_noise"] = ratios
+    result["tick_cost"] = tick_cost()
+    result["wall_time_s"] = time.perf_counter() - t0
+    (out / "compare_estimators.json").write_text(json.dumps(result, indent=1))
+    (out / "compare_estimators.md").write_text(markdown(result))
+    figure(result, out / "fig_compare_estimators.png")
+    print(markdown(result))
+    return 0
