@@ -79,6 +79,7 @@ nav:
   - Robots: robots.md
   - Contact: contact.md
   - Faults and robustness: faults.md
+  - Estimators: estimators.md
   - Performance: performance.md
   - The controller on a robot's wire: wire.md
   - Reference:

@@ -90,3 +90,9 @@ paper_sensor_nan:
   sensor_faults:
     - {sensor: 1, kind: nan, start_time_s: 1.0, duration_s: 0.005}
   on_sensor_fault: hold_last
+
+# The paper's experiment with the object-state filter (estimator: ekf) in place of the
+# paper's estimates (19) and (18): docs/estimators.md compares the two.
+paper_position_only_ekf:
+  description: "The paper's experiment, the object's pose, twist and external wrench from the error-state Kalman filter (estimator: ekf)"
+  estimator: ekf
