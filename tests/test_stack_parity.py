@@ -58,9 +58,18 @@ def _shorter(scenario):
     return sc
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+# Shipped scenarios run again with the object-state filter (estimator: ekf; the shipped
+# paper_position_only_ekf is in SHIPPED): with a fault monitor (the filter reads the checked
+# wrenches), a push and an environment contact, both stacks from the same filter step.
+EKF_VARIANTS = ["paper_sensor_dropout", "push_position_only", "press_force"]
+
+
+@pytest.mark.parametrize("name", SHIPPED + [f"{n}+ekf" for n in EKF_VARIANTS])
 def test_both_stacks_log_the_same_run(name):
-    [(_, scenario)] = load_runs(None, [name], DURATION_S)
+    base, _, variant = name.partition("+")
+    [(_, scenario)] = load_runs(None, [base], DURATION_S)
+    if variant == "ekf":
+        scenario = dataclasses.replace(scenario, estimator="ekf")
     scenario = _shorter(scenario)
     exp_m, log_m, stop_m = _run(dataclasses.replace(scenario, controller_stack="modular"))
     exp_f, log_f, stop_f = _run(dataclasses.replace(scenario, controller_stack="fused"))
