@@ -9,8 +9,8 @@ quasi-static wrench (18)) and the object-state filter (`estimator: ekf`) side by
    (linear, angular) and external wrench (force, moment about O) against the true object,
    from the logs (the true state and, for scoring only, the push and the true contact
    wrench; the controller never sees them). The filter's noise model is its default scaled
-   with the sensors' noise (F/T and joint-velocity noise and the wrench random walk: the
-   default's derivation applied to the noise at hand); the bias is not in its model.
+   with the sensors' noise (SCALED: the default's derivation applied to the noise at
+   hand); the bias is not in its model.
 2. The closed loop with each estimator, noise-free: the paper's experiment (q1, q9, drift,
    f12), the push (peak and final displacement), the contact press (normal force).
 3. The randomized sweep's stable count with each (the paper's law and with the
@@ -39,6 +39,13 @@ ESTIMATORS = ("fit", "ekf")
 SCENARIOS = (("paper_position_only", "paper.yaml", 4.0), ("push_position_only", "paper.yaml", 3.0),
              ("press_force", "contact.yaml", 4.0))
 SKIP_S = 0.05  # the first ticks: both start from the fit
+# The filter's noise terms scaled with the sensors' noise: the sensors' own, the wrench's
+# random walk derived from them, and the grasp's deformation, which the noise drives (the
+# paper's law leaves the internal wrench other than the squeeze to drift).
+SCALED = ("force_std_N", "torque_std_N_m", "joint_velocity_std_rad_per_s",
+          "external_force_rate_N_per_sqrt_s", "external_torque_rate_N_m_per_sqrt_s",
+          "contact_position_std_m", "contact_rotation_std_rad",
+          "contact_velocity_std_m_per_s", "contact_angular_velocity_std_rad_per_s")
 
 
 def _scenario(name, file, duration, estimator, level=None):
@@ -60,8 +67,7 @@ def _scenario(name, file, duration, estimator, level=None):
             n.force_bias_N = [0.5, 0.5, 0.5]
             n.torque_bias_N_m = [0.05, 0.05, 0.05]
         f = sc.object_filter
-        for key in ("force_std_N", "torque_std_N_m", "joint_velocity_std_rad_per_s",
-                    "external_force_rate_N_per_sqrt_s", "external_torque_rate_N_m_per_sqrt_s"):
+        for key in SCALED:
             setattr(f, key, getattr(f, key) * scale)
     return sc
 
@@ -310,6 +316,8 @@ def main(argv=None):
     p.add_argument("--sweep-duration", type=float, default=4.0)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--skip-sweep", action="store_true")
+    p.add_argument("--sweep-from", metavar="JSON",
+                   help="take the sweep's counts from an earlier compare_estimators.json")
     args = p.parse_args(argv)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -348,6 +356,8 @@ def main(argv=None):
                 s["stable"] += int(stable)
                 if not stable:
                     s["diverged"][index] = reason
+    if args.sweep_from:
+        result["sweep"] = json.loads(pathlib.Path(args.sweep_from).read_text())["sweep"]
     ratios = {}
     for name, _, _ in SCENARIOS:
         a, b = (result["errors"].get(f"{name}|sweep|{e}") for e in ESTIMATORS)
