@@ -99,14 +99,15 @@ def _float_dims(model: TickModel, cfg):
     return dict(tree_mf=int(model.fo[2 * T.F_TREE_MF + 1] - model.fo[2 * T.F_TREE_MF]),
                 n=cfg.num_contacts, pairs=s.target.shape[0], m=cfg.wrench_size,
                 other=s.other_target.size, k=c.S_perp.shape[1], nv=c.nv,
-                monitored=int(cfg.monitor is not None))
+                monitored=int(cfg.monitor is not None),
+                filter=0 if cfg.object_filter is None else cfg.object_filter.packed.size)
 
 
 def test_pack_places_every_field_by_name():
     """pack() puts each named value where the bound layout's view of that name reads it,
     for every field of every tick layout, and refuses a missing or unknown name."""
     rng = np.random.default_rng(0)
-    dims = dict(tree_mf=5, n=2, pairs=1, m=12, other=5, k=3, nv=14, monitored=1)
+    dims = dict(tree_mf=5, n=2, pairs=1, m=12, other=5, k=3, nv=14, monitored=1, filter=4)
     for layout, dtype in ((T.TICK_FLOATS, float), (L.TELEMETRY, float)):
         bound = layout.bind(**dims)
         values = {name: rng.standard_normal(shape) for name, shape in
@@ -129,6 +130,9 @@ def test_indices_are_derived_by_name():
     pairs = [(T.F_MASS, T.TICK_FLOATS, "mass"), (T.F_JUMP, T.TICK_FLOATS, "jump_limit"),
              (T.FL_KIN_GIVEN, T.FLAGS, "kin_given"), (T.FL_HOLD_TICKS, T.FLAGS, "hold_ticks"),
              (T.I_MON, T.TICK_INTS, "monitor_offsets"), (T.O_WRENCH_IN, T.TICK_OUTPUT, "f_in"),
+             (T.F_FILTER, T.TICK_FLOATS, "filter"), (T.FL_EKF, T.FLAGS, "ekf"),
+             (T.I_FILTER_STATE, T.TICK_INTS, "filter_state_offsets"),
+             (T.O_FILTER_NEXT, T.TICK_OUTPUT, "filter_next"),
              (L.EST_QUAT, L.GRASP_ESTIMATE, "quaternion"), (L.CTRL_SAT, L.CONTROL_OUTPUT,
                                                                "saturated")]
     for index, layout, name in pairs:
