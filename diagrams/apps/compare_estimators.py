@@ -26,6 +26,7 @@ import argparse
 import json
 import math
 import pathlib
+import re
 import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -225,14 +226,22 @@ def markdown(result) -> str:
              "| scenario | noise | estimator | position (mm) | rotation (deg) | velocity (mm/s) "
              "| angular velocity (deg/s) | force (N) | moment (N m) |",
              "|---|---|---|---|---|---|---|---|---|"]
+    stopped = result.get("diverged_runs", {})
     for key, e in result["errors"].items():
         name, level, est = key.split("|")
+        why = stopped.get(key)
+        if why is not None:
+            t = re.search(r"t = ([0-9.]+) s", why)
+            kind = ("filter gate" if "ObjectFilterDiverged" in why else
+                    "non-finite" if "NonFinite" in why else "unstable")
+            est = f"{est} (stopped at {t.group(1) if t else '?'} s: {kind})"
         if e is None:
-            lines.append(f"| {name} | {level} | {est} | diverged | | | | | |")
+            lines.append(f"| {name} | {level} | {est} | - | - | - | - | - | - |")
             continue
         lines.append(f"| {name} | {level} | {est} | " + " | ".join(_fmt(e[k]) for k in (
             "position_mm", "rotation_deg", "velocity_mm_s", "angular_velocity_deg_s",
             "force_N", "moment_N_m")) + " |")
+    lines += ["", "A run that stopped is scored up to its stop.", ""]
     lines += ["", "Ratios fit / ekf at the sweep's noise (> 1: the filter is better):", "",
               "| scenario | position | rotation | velocity | angular velocity | force | moment |",
               "|---|---|---|---|---|---|---|"]
@@ -263,7 +272,12 @@ def markdown(result) -> str:
               "added)", "", "| law | estimator | stable |", "|---|---|---|"]
     for key, s in result["sweep"].items():
         base, est = key.split("|")
-        lines.append(f"| {base} | {est} | {s['stable']} of {s['runs']} |")
+        kinds = sorted({("filter gate" if "ObjectFilterDiverged" in r else "diverged")
+                        for r in s["diverged"].values()})
+        lines.append(f"| {base} | {est} | {s['stable']} of {s['runs']}"
+                     + (f" (the others: {', '.join(kinds)})" if kinds else "") + " |")
+    if not result["sweep"]:
+        lines.append("| (not run) | | |")
     c = result["tick_cost"]
     lines += ["", "## Cost of one fused controller tick (median)", "",
               f"fit {c['tick_fit_us']:.1f} us, ekf {c['tick_ekf_us']:.1f} us: the filter's "
