@@ -51,8 +51,7 @@ from systems.declared import Range, spec
 from systems.math.estimation import estimate_grasp
 from systems.math.layout import GRASP_ESTIMATE, BoundLayout
 from systems.math.object_filter import (
-    DIVERGED_COVARIANCE, DIVERGED_GATE, ERROR_SIZE, FILTER_PARAMS, FILTER_STATE,
-    object_filter_step,
+    DIVERGED_COVARIANCE, FILTER_PARAMS, FILTER_STATE, object_filter_step,
 )
 from systems.math.status import FILTER_DIVERGED, OK
 from systems.sensor_faults import FAULT_FILTER_DIVERGED, SensorFaultStop
@@ -320,15 +319,3 @@ class ObjectStateFilter(LeafSystem):
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._state).SetFromVector(
             self._tick.Eval(context)[2])
-
-    @property
-    def state_size(self) -> int:
-        return self.params.state_layout.size
-
-    @staticmethod
-    def error_size() -> int:
-        return ERROR_SIZE
-
-
-__all__ = ["ESTIMATORS", "ObjectFilterNoise", "ObjectFilterParams", "ObjectStateFilter",
-           "ObjectFilterDiverged", "object_filter_params", "DIVERGED_GATE"]

@@ -150,7 +150,6 @@ def _scene(seed=0):
 
 
 def _filter_steps(x, f, p_contacts, T, h):
-    prm = _params(period=h)
     for _ in range(int(round(T / h))):
         nxt = np.empty(24)
         OF.predict_nominal(x, f, p_contacts, HAND, MASS, P_OG, I_G, GRAVITY, h, nxt)

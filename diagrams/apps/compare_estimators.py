@@ -171,7 +171,6 @@ def _sweep_task(args):
 def tick_cost(samples=2000) -> dict:
     """Median cost (us) of one fused controller tick with each estimator (the tick's
     compiled call at a recorded state, repeated), and of the filter's step alone."""
-    from diagrams.apps.benchmark import controller_tick  # noqa: F401 (the same recording)
     from diagrams.experiment.build import build_diagram
     from pydrake.systems.analysis import Simulator
     from systems import tick as T

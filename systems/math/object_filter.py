@@ -53,10 +53,9 @@ error of the filter) plus the innovation's NIS z^T S^-1 z (12 degrees of freedom
 prediction against what the contacts say together), which the gate tests.
 
 Divergence: a state or covariance (or Lam, or S) that is not finite or not positive
-definite, or a
-innovation NIS (below) above `gate` for `gate_ticks` consecutive ticks, returns FILTER_DIVERGED with the
-reason in the state (DIVERGED_*); the Python caller reports it as a sensor fault
-(systems/object_state_filter.py).
+definite, or an innovation NIS (below) above `gate` for `gate_ticks` consecutive ticks,
+returns FILTER_DIVERGED with the reason in the state (DIVERGED_*); the Python caller
+reports it as a sensor fault (systems/object_state_filter.py).
 
 Timing: the state holds the prior of this tick; `object_filter_step` updates it with this
 tick's measurements (the posterior is what the controller uses this tick) and predicts the
@@ -180,7 +179,8 @@ def spatial_inertia_and_bias(R, w, mass, p_OG, I_G, gravity):
     M = np.zeros((6, 6))
     for i in range(3):  # I = R I_G R^T into M's lower right block
         for j in range(3):
-            M[3 + i, 3 + j] = RI[i, 0] * R[3 * j] + RI[i, 1] * R[3 * j + 1] + RI[i, 2] * R[3 * j + 2]
+            M[3 + i, 3 + j] = (RI[i, 0] * R[3 * j] + RI[i, 1] * R[3 * j + 1]
+                               + RI[i, 2] * R[3 * j + 2])
     Iw = (M[3, 3] * w[0] + M[3, 4] * w[1] + M[3, 5] * w[2],
           M[4, 3] * w[0] + M[4, 4] * w[1] + M[4, 5] * w[2],
           M[5, 3] * w[0] + M[5, 4] * w[1] + M[5, 5] * w[2])
