@@ -11,7 +11,8 @@
   chi-square bounds (on average; the filter is slightly conservative);
 - the zero-noise limit: at rest it converges to the fit (19) and the wrench (18); with
   the LeafSystem on a Drake context (fixed inputs, one discrete step at a time);
-- divergence reported as a sensor fault; bad parameters refused with their names.
+- divergence reported as a sensor fault (by the LeafSystem, and by a whole run on both
+  stacks); bad parameters refused with their names.
 """
 
 import numpy as np
@@ -508,3 +509,25 @@ def test_the_kinematics_layout_is_the_one_the_filter_reads():
     # the filter cuts the arm kinematics buffer by ARM_KINEMATICS' fields, by name
     kin = _kinematics(_nominal(np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(6)))
     assert kin.layout.names == ARM_KINEMATICS.names
+
+
+@pytest.mark.parametrize("stack", ["modular", "fused"])
+def test_a_run_whose_filter_diverges_stops_and_reports_a_sensor_fault(stack):
+    """A filter that believes its contacts a hundred thousand times better than they are:
+    its innovation leaves the gate within milliseconds; the run ends as a sensor-fault stop
+    (summary's sensor_fault_stop names the filter), not with a traceback."""
+    from diagrams.apps.run import simulate
+    from diagrams.scenario.fields import load_scenario
+
+    sc = load_scenario("paper_position_only_ekf")
+    sc.controller_stack = stack
+    f = sc.object_filter
+    f.contact_position_std_m = f.contact_velocity_std_m_per_s = 1e-7
+    f.joint_velocity_std_rad_per_s = 1e-7
+    f.gate_time_s = 0.005
+    summary = simulate(sc, duration_s=0.3, progress=False).summary
+    assert summary["diverged"]
+    assert "ObjectFilterDiverged" in summary["diverged_reason"]
+    stop = summary["sensor_fault_stop"]
+    assert stop["fault"] == "object-state filter diverged" and stop["sensor"] == 0
+    assert 0 < stop["time_s"] < 0.3
