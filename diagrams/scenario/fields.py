@@ -24,6 +24,7 @@ from diagrams.scenario.options import (
     ANNIHILATORS,
     BUSHING_MODELS,
     CONTROLLER_STACKS,
+    CONTROLLERS,
     KINEMATICS_BACKENDS,
     PROJECTORS,
     SENSOR_FAULT_ACTIONS,
@@ -331,6 +332,17 @@ class Scenario:
         doc="'modular': one system per equation (the reference); 'fused': the same "
             "functions in one compiled tick (FusedControllerTick, systems/control_stack.py; "
             "faster); every feature runs on both")
+    controller: str = spec(
+        default="paper", unit="-", bound=Choices(CONTROLLERS),
+        doc="the control law: 'paper' (eqs. (20)-(22)), 'qp' (a task-priority QP on the "
+            "same closed-chain J~: torque limits, joint limits and friction cones as "
+            "constraints) or 'admittance' (motion-based: the object admittance integrated "
+            "to joint velocities through J~, followed by a joint servo); docs/controllers.md")
+    friction_coefficient: Optional[float] = spec(
+        default=None, unit="1", bound=OrNull(_positive()),
+        doc="the Coulomb friction coefficient of the point (finger) contacts, which "
+            "controller 'qp' keeps the planned contact forces within (linearised pyramid); "
+            "null: none (refused for 'qp' with point contacts)")
     kinematics: str = spec(
         default="compiled", unit="-", bound=Choices(KINEMATICS_BACKENDS),
         doc="the arm kinematics (J, Jdot qdot, M, c, contact poses) ArmKinematics uses: "

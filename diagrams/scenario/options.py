@@ -20,6 +20,8 @@ field               values                               what it picks
                                                           kinematics or from Drake's own calls
 ``bushing_model``   ``compiled`` | ``drake``              HandWrenchSensor's bushing law compiled or
                                                           Drake's ``CalcBushingSpatialForceOnFrameA``
+``controller``      ``paper`` | ``qp`` | ``admittance``   the paper's law (20)-(22), a task-priority
+                                                          QP, or an object admittance (docs/controllers.md)
 =================== ==================================== ==========================================
 """
 
@@ -38,6 +40,7 @@ Projector = Literal["plain", "inertia_weighted"]
 Backend = Literal["compiled", "drake"]
 TorqueLimitMode = Literal["clip", "priority"]
 SensorFaultAction = Literal["stop", "hold_last", "safe_hold"]
+Controller = Literal["paper", "qp", "admittance"]
 
 CONTROLLER_STACKS: tuple[str, ...] = get_args(ControllerStack)
 ANNIHILATORS: tuple[str, ...] = get_args(Annihilator)
@@ -46,6 +49,7 @@ KINEMATICS_BACKENDS: tuple[str, ...] = get_args(Backend)
 BUSHING_MODELS: tuple[str, ...] = get_args(Backend)
 TORQUE_LIMIT_MODES: tuple[str, ...] = get_args(TorqueLimitMode)
 SENSOR_FAULT_ACTIONS: tuple[str, ...] = get_args(SensorFaultAction)
+CONTROLLERS: tuple[str, ...] = get_args(Controller)
 
 MODULAR, FUSED = CONTROLLER_STACKS
 
@@ -71,13 +75,14 @@ STRING_OPTIONS: dict[str, tuple[str, ...]] = {
     "bushing_model": BUSHING_MODELS,
     "torque_limit_mode": TORQUE_LIMIT_MODES,
     "on_sensor_fault": SENSOR_FAULT_ACTIONS,
+    "controller": CONTROLLERS,
 }
 
 
 # What needs what: every combination of options that cannot work by construction, in one
 # table that diagrams/world/validation.py checks before anything is built (each row's `check`
-# names a function there). Both controller stacks run every feature, so no row names
-# `controller_stack`.
+# names a function there). Both controller stacks run every feature of the paper's law; the
+# other controllers (`controller`) run on the modular stack only.
 @dataclass(frozen=True)
 class Requirement:
     field: str  # the scenario field (dotted)
@@ -96,4 +101,13 @@ REQUIREMENTS: tuple[Requirement, ...] = (
     Requirement("torque_limit_mode", "priority",
                 "a torque limit to keep the priority under (torque_limit_N_m or "
                 "torque_limits_N_m)", "torque_limit_set"),
+    Requirement("controller", "qp",
+                "controller_stack: 'modular' (the QP is not in the fused tick)",
+                "modular_stack"),
+    Requirement("controller", "admittance",
+                "controller_stack: 'modular' (the admittance is not in the fused tick)",
+                "modular_stack"),
+    Requirement("controller", "qp",
+                "a friction_coefficient for the point contacts' friction cones",
+                "friction_for_point_contacts"),
 )

@@ -139,11 +139,25 @@ def _torque_limit_set(sc: Scenario, world) -> str:
     return ""
 
 
+def _modular_stack(sc: Scenario, world) -> str:
+    if sc.controller_stack != "modular":
+        return f"controller_stack is {sc.controller_stack!r}"
+    return ""
+
+
+def _friction_for_point_contacts(sc: Scenario, world) -> str:
+    if sc.friction_coefficient is None and "finger" in robot_of(sc).contact_types:
+        return "the grasp has point contacts and friction_coefficient is null"
+    return ""
+
+
 # The checks of diagrams/scenario/options.py's REQUIREMENTS, by name: each returns '' when the
 # requirement holds, else the reason.
 REQUIREMENT_CHECKS = {"tree_kinematics": _tree_kinematics_models,
                       "bushing_law": _bushing_law_models,
-                      "torque_limit_set": _torque_limit_set}
+                      "torque_limit_set": _torque_limit_set,
+                      "modular_stack": _modular_stack,
+                      "friction_for_point_contacts": _friction_for_point_contacts}
 
 
 def _field_value(sc: Scenario, dotted: str):

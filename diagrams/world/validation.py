@@ -133,7 +133,10 @@ def _check_initial_grasp(c: _Checker, sc: Scenario, world):
 _REQUIREMENT_CACHE: dict = {}
 _REQUIREMENT_INPUTS = {"tree_kinematics": ("robot", "grasp"),
                        "bushing_law": ("robot", "grasp", "bushing", "plant", "environment"),
-                       "torque_limit_set": ("torque_limit_N_m", "torque_limits_N_m")}
+                       "torque_limit_set": ("torque_limit_N_m", "torque_limits_N_m"),
+                       "modular_stack": ("controller_stack",),
+                       "friction_for_point_contacts": ("robot", "grasp",
+                                                       "friction_coefficient")}
 
 
 def _check_requirements(c: _Checker, sc: Scenario, world):

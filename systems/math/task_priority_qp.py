@@ -1,0 +1,327 @@
+"""The task-priority QP: the paper's two impedance tasks as a strict hierarchy of two QPs over
+the joint accelerations, with the torque limits, joint-limit avoidance and (for point
+contacts) friction cones as hard constraints. Plain functions; the solver is called through
+`solve_qp` (DAQP, chosen by measurement: docs/controllers.md).
+
+The tasks are the paper's, built by the same compiled functions the law (20)-(22) uses
+(`task_terms`: eqs. (18)/(19) estimates in, (22a), (22b), h of (3)-(4) with the squeeze's
+a_rel of (15), the closed-chain J~, (E Jdot) qdot and G~ of (10) from
+math.annihilator.closed_chain_terms):
+
+    primary     J~ qdd = rhs,   rhs = G~ ydd* + h~ - (E Jdot) qdot             (11), (21)
+    secondary   qdd = qdd_ns*                                                   (22b)
+    dynamics    tau = M qdd + c - tau_f,   tau_f = -J^T f                       (16), (20)
+
+The torque is affine in qdd (the equality (20) with the measured f substituted), so the QPs
+are over qdd alone and every torque bound is a row of M qdd: this is the QP over (qdd, tau)
+with its equality eliminated, the same problem with half the variables.
+
+    QP1:  min_qdd  1/2 |J~ qdd - rhs|^2 + 1/2 eps qdd^T W qdd
+          s.t.     tau_lo - b <= M qdd <= tau_hi - b,   b = c - tau_f           (torque)
+                   qdd_lo <= qdd <= qdd_hi                                      (joint limits)
+    QP2:  min_qdd  1/2 (qdd - qdd_ns*)^T W (qdd - qdd_ns*)
+          s.t.     J~ qdd = J~ qdd_1                                            (keeps QP1's
+                   the same torque and joint-limit rows                          optimal task)
+
+QP1's optimal set is {qdd feasible : J~ qdd = J~ qdd_1} (its objective is strictly convex in
+J~ qdd), so QP2's equality keeps the primary task's optimal residual exactly: the secondary
+task never changes J~ qdd (the strict hierarchy of TSID / mc_rtc's cascade). W = I for the
+paper's plain projector, W = M for the inertia-weighted one; eps = max(primary_damping^2,
+EPS_MIN). With no constraint active the cascade is eq. (21) exactly: QP1 gives the damped
+least-squares J^# rhs ((J^T J + eps W)^-1 J^T rhs = W^-1 J^T (J W^-1 J^T + eps I)^-1 rhs),
+QP2 adds the W-orthogonal projection N_j qdd_ns* (tests/test_task_priority_qp.py checks both
+against math.impedance.impedance_control).
+
+Joint-limit avoidance (TSID's position bounds as acceleration bounds): over a horizon T the
+position q + v T + qdd T^2 / 2 stays within [lower + margin, upper - margin] on the joints
+that have limits.
+
+Friction cones (point contacts): the planned contact forces f_c (3 per finger, ON the object)
+solve the force-distribution QP
+
+    QPf:  min_fc  1/2 |P f_c - f*|^2 + 1/2 w |f_c - f|^2
+          s.t.     G^T f_c = G^T f                    (the measured net wrench on the object)
+                   |t_k . f_ci| <= mu / sqrt(2) (n_i . f_ci)   k = 1, 2 (linearised pyramid,
+                   n_i . f_ci >= f_n,min                        inscribed in the cone)
+
+with P f_c the pair interaction forces (15) and f* their targets. It is independent of qdd
+(the torque (20) uses the measured f), so it is solved before QP1 in the same tick; its
+interaction forces P f_c are the squeeze targets the squeeze servo (15) tracks (they rise
+above f* where the cones bind). n_i: the inward unit vector from contact i to the contacts'
+centroid (the fingertip normal of a sphere grasp); t_1, t_2 complete the frame.
+
+Fallbacks (counted per tick, QP_* codes below): QP1 infeasible with the joint-limit bounds:
+solved again without them (QP_RELAXED); QP2 failed: qdd_1 (QP_SECONDARY_FAILED); QP1 failed
+even so: the paper's law with its torque priority scaling (QP_FALLBACK, the caller's);
+QPf failed: the targets f* unchanged (QP_FRICTION_FAILED).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from systems.math.annihilator import closed_chain_terms
+from systems.math.grasp import contact_rows, velocity_product
+from systems.math.impedance import null_space_acceleration, object_acceleration, pose_error
+from systems.math.layout import (
+    EST_G, EST_P, EST_R, EST_VREL, EST_YDOT, EST_r, KIN_C, KIN_J, KIN_JDV, KIN_M, KIN_Q,
+    KIN_V, field,
+)
+from systems.math.small_linalg import cholesky, mtv, mv
+from systems.math.status import INERTIA_NOT_SPD, OK
+
+EPS_MIN = 1e-8  # QP1's smallest regulariser (rad^-2: the damped least squares' lambda^2)
+INF = 1e30  # DAQP's "no bound"
+# The torque_saturated codes of the QP (beside math.impedance's SAT_* 0-4): a torque bound
+# active at the solution, then the fallbacks, the most severe of a tick reported.
+QP_TORQUE_BOUND, QP_RELAXED, QP_SECONDARY_FAILED, QP_FALLBACK, QP_FRICTION_FAILED = (
+    5, 6, 7, 8, 9)
+QP_CODE_NAMES = {QP_TORQUE_BOUND: "torque_bound_active", QP_RELAXED: "joint_limits_relaxed",
+                 QP_SECONDARY_FAILED: "secondary_failed", QP_FALLBACK: "fallback_to_paper",
+                 QP_FRICTION_FAILED: "friction_qp_failed"}
+
+
+@numba.njit(cache=True)
+def task_terms(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel,
+               pose_des, q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv,
+               has_M_j, mode):
+    """The paper's tasks at one sample, by the law's own functions: (J~, rhs, qdd_ns*, M,
+    b = c - tau_f, ydd*, dy, status) with rhs = G~ ydd* + h~ - (E Jdot) qdot of (21) and
+    qdd_ns* of (22b)."""
+    n = hand.shape[0]
+    _, m = contact_rows(hand)
+    J = field(kin, kin_offsets, KIN_J).reshape((m, nv))
+    M = field(kin, kin_offsets, KIN_M).reshape((nv, nv)).copy()
+    R_NO = field(est, est_offsets, EST_R).reshape((3, 3))
+    r = field(est, est_offsets, EST_r).reshape((n, 3))
+    G = field(est, est_offsets, EST_G).reshape((m, 6))
+    ydot = field(est, est_offsets, EST_YDOT)
+    dy = pose_error(field(est, est_offsets, EST_P), R_NO, pose_des)
+    ydd = object_acceleration(M_o_inv, F, F_star, B_o, K_o, ydot, dy)
+    h = velocity_product(ydot[3:6], r, field(est, est_offsets, EST_VREL).reshape((n, 3)),
+                         a_rel, alpha_rel, hand)
+    Jh, rhs0, G_hat, status = closed_chain_terms(
+        mode, J, field(kin, kin_offsets, KIN_JDV), G, SpS, h, r, S_perp)
+    b = np.zeros(nv)
+    qdd_ns = np.zeros(nv)
+    rhs = np.zeros(Jh.shape[0])
+    if status != OK:
+        return Jh, rhs, qdd_ns, M, b, ydd, dy, status
+    L_M, ok = cholesky(M)
+    if not ok:
+        return Jh, rhs, qdd_ns, M, b, ydd, dy, INERTIA_NOT_SPD
+    tau_f = -mtv(J, f)
+    qdd_ns = null_space_acceleration(L_M, M_j_inv, has_M_j, tau_f, B_j, K_j,
+                                     field(kin, kin_offsets, KIN_Q),
+                                     field(kin, kin_offsets, KIN_V), q_des)
+    rhs = mv(G_hat, ydd) + rhs0
+    b = field(kin, kin_offsets, KIN_C) - tau_f
+    return Jh, rhs, qdd_ns, M, b, ydd, dy, OK
+
+
+def joint_limit_bounds(q, v, lower, upper, horizon_s, margin):
+    """(qdd_lo, qdd_hi): the accelerations that keep q + v T + qdd T^2 / 2 within
+    [lower + margin, upper - margin] over the horizon T (INF where a joint has no limit;
+    lo <= hi always: beyond a limit both push back)."""
+    T2 = 0.5 * horizon_s * horizon_s
+    pred = q + v * horizon_s
+    lo = np.where(np.isfinite(lower), (lower + margin - pred) / T2, -INF)
+    hi = np.where(np.isfinite(upper), (upper - margin - pred) / T2, INF)
+    return np.minimum(lo, hi), np.maximum(lo, hi)
+
+
+def solve_qp(H, g, A, lo, hi, n_bounds, n_eq=0, solver="daqp", primal_start=None):
+    """min 1/2 x^T H x + g^T x  s.t. lo[:n_bounds] <= x[:n_bounds] <= hi[:n_bounds] (simple
+    bounds on the first variables) and lo[n_bounds:] <= A x <= hi[n_bounds:], the first n_eq
+    rows of A equalities (lo = hi). Returns (x, ok). `solver`: "daqp" (the controller's),
+    "quadprog" (a second, independent solver for the tests and the benchmark)."""
+    if solver == "daqp":
+        import daqp
+
+        sense = np.zeros(lo.shape[0], dtype=np.int32)
+        sense[n_bounds:n_bounds + n_eq] = 5
+        args = (np.ascontiguousarray(H), np.ascontiguousarray(g), np.ascontiguousarray(A),
+                np.ascontiguousarray(hi), np.ascontiguousarray(lo), sense)
+        if primal_start is not None:
+            x, _, flag, _ = daqp.solve(*args, primal_start=np.ascontiguousarray(primal_start))
+        else:
+            x, _, flag, _ = daqp.solve(*args)
+        return np.asarray(x), flag == 1
+    if solver == "quadprog":
+        import quadprog
+
+        nx = H.shape[0]
+        rows, rhs = [], []
+        I = np.eye(nx)
+        Aall = np.vstack([I[:n_bounds], A]) if n_bounds else A
+        for k in range(lo.shape[0]):
+            a = Aall[k]
+            if n_bounds <= k < n_bounds + n_eq:
+                continue
+            if hi[k] < INF:
+                rows.append(-a)
+                rhs.append(-hi[k])
+            if lo[k] > -INF:
+                rows.append(a)
+                rhs.append(lo[k])
+        eq = Aall[n_bounds:n_bounds + n_eq]
+        C = np.vstack([eq] + ([np.array(rows)] if rows else [])).T if (n_eq or rows) else \
+            np.zeros((nx, 0))
+        bvec = np.concatenate([lo[n_bounds:n_bounds + n_eq], np.array(rhs)])
+        try:
+            x = quadprog.solve_qp(H, -g, C, bvec, n_eq)[0]
+        except ValueError:
+            return np.zeros(nx), False
+        return x, True
+    raise ValueError(f"solve_qp: unknown solver {solver!r}; expected 'daqp' or 'quadprog'")
+
+
+def torque_rows(M, b, tau_lo, tau_hi):
+    """(A, lo, hi) of tau_lo <= M qdd + b <= tau_hi, only the rows of joints that have a
+    finite limit."""
+    rows = np.flatnonzero(np.isfinite(tau_lo) | np.isfinite(tau_hi))
+    lo = np.where(np.isfinite(tau_lo[rows]), tau_lo[rows] - b[rows], -INF)
+    hi = np.where(np.isfinite(tau_hi[rows]), tau_hi[rows] - b[rows], INF)
+    return M[rows], lo, hi
+
+
+def primary_qp(Jh, rhs, W, eps):
+    """QP1's objective (H, g): 1/2 |J~ qdd - rhs|^2 + 1/2 eps qdd^T W qdd."""
+    return Jh.T @ Jh + eps * W, -(Jh.T @ rhs)
+
+
+def secondary_qp(W, qdd_ns):
+    """QP2's objective (H, g): 1/2 (qdd - qdd_ns*)^T W (qdd - qdd_ns*)."""
+    return W, -(W @ qdd_ns)
+
+
+def cascade(Jh, rhs, qdd_ns, M, b, W, eps, tau_lo, tau_hi, qdd_lo, qdd_hi, solver="daqp",
+            warm=None):
+    """The two QPs of the module docstring. Returns (qdd, qdd_1, code): code 0 (solved), or
+    QP_RELAXED, QP_SECONDARY_FAILED, QP_FALLBACK (QP1 failed: qdd None)."""
+    nv = M.shape[0]
+    A_t, lo_t, hi_t = torque_rows(M, b, tau_lo, tau_hi)
+    H1, g1 = primary_qp(Jh, rhs, W, eps)
+    code = 0
+    lo = np.concatenate([qdd_lo, lo_t])
+    hi = np.concatenate([qdd_hi, hi_t])
+    w1 = None if warm is None else warm[0]
+    qdd1, ok = solve_qp(H1, g1, A_t, lo, hi, nv, 0, solver, w1)
+    if not ok:
+        code = QP_RELAXED
+        lo = np.concatenate([np.full(nv, -INF), lo_t])
+        hi = np.concatenate([np.full(nv, INF), hi_t])
+        qdd1, ok = solve_qp(H1, g1, A_t, lo, hi, nv, 0, solver)
+        if not ok:
+            return None, None, QP_FALLBACK
+    t1 = Jh @ qdd1
+    H2, g2 = secondary_qp(W, qdd_ns)
+    A2 = np.vstack([Jh, A_t])
+    lo2 = np.concatenate([lo[:nv], t1, lo[nv:]])
+    hi2 = np.concatenate([hi[:nv], t1, hi[nv:]])
+    w2 = qdd1 if warm is None else warm[1]
+    qdd2, ok = solve_qp(H2, g2, A2, lo2, hi2, nv, Jh.shape[0], solver, w2)
+    if not ok:
+        return qdd1, qdd1, QP_SECONDARY_FAILED
+    return qdd2, qdd1, code
+
+
+def saturate(tau, tau_lo, tau_hi):
+    """tau within its bounds (the QP keeps them to its tolerance, 1e-6 relative; this
+    removes the rounding so the limits hold exactly). Returns (tau, any bound active)."""
+    out = np.minimum(np.maximum(tau, tau_lo), tau_hi)
+    tol = 1e-6 * np.maximum(1.0, np.abs(out))
+    active = bool(np.any((out >= tau_hi - tol) | (out <= tau_lo + tol)))
+    return out, active
+
+
+# --- friction cones (point contacts) -------------------------------------------------
+
+def contact_frames(p):
+    """Per contact (n x 3 points p) the inward unit normal n_i (toward the centroid) and two
+    tangents t_1, t_2: an (n, 3, 3) array of rows [n; t1; t2]."""
+    p = np.asarray(p, float)
+    c = p.mean(axis=0)
+    out = np.empty((p.shape[0], 3, 3))
+    for i in range(p.shape[0]):
+        nrm = c - p[i]
+        length = np.linalg.norm(nrm)
+        if not length > 1e-9:
+            raise ValueError(f"contact_frames: contact {i + 1} at {p[i].tolist()} is at the "
+                             "contacts' centroid; no inward normal")
+        nrm = nrm / length
+        a = np.array([1.0, 0.0, 0.0]) if abs(nrm[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        t1 = np.cross(nrm, a)
+        t1 /= np.linalg.norm(t1)
+        out[i] = [nrm, t1, np.cross(nrm, t1)]
+    return out
+
+
+def pyramid_rows(frames, mu, f_n_min=0.0):
+    """(A, lo) of the linearised friction pyramids A f_c >= lo, 5 rows per contact:
+    n.f >= f_n_min and +-t_k.f <= mu/sqrt(2) n.f (the pyramid inscribed in the cone
+    |f_t| <= mu n.f, so every force it allows is inside the cone)."""
+    if not (np.isfinite(mu) and mu > 0):
+        raise ValueError(f"pyramid_rows: friction coefficient mu = {mu!r}; expected a "
+                         "finite number > 0")
+    n = frames.shape[0]
+    k = mu / math.sqrt(2.0)
+    A = np.zeros((5 * n, 3 * n))
+    lo = np.zeros(5 * n)
+    for i in range(n):
+        nrm, t1, t2 = frames[i]
+        s = slice(3 * i, 3 * i + 3)
+        A[5 * i, s] = nrm
+        lo[5 * i] = f_n_min
+        for j, t in enumerate((t1, t1, t2, t2)):
+            sign = 1.0 if j % 2 == 0 else -1.0
+            A[5 * i + 1 + j, s] = k * nrm - sign * t
+    return A, lo
+
+
+def cone_violation(f_lin, frames, mu):
+    """The largest amount by which the forces f_lin (n x 3, ON the object) leave their
+    friction cones |f_t| <= mu f_n (N; <= 0 inside), the exact cone, not the pyramid."""
+    worst = -np.inf
+    for i in range(frames.shape[0]):
+        fn = frames[i, 0] @ f_lin[i]
+        ft = math.hypot(frames[i, 1] @ f_lin[i], frames[i, 2] @ f_lin[i])
+        worst = max(worst, ft - mu * fn)
+    return float(worst)
+
+
+def pair_matrix(p):
+    """P (pairs x 3n): P f = the interaction forces (15) f_ij = (f_i - f_j) . u_ij of the
+    contacts' linear forces stacked, u_ij from contact i to j (closed_chain.contact_pairs
+    order)."""
+    n = p.shape[0]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    P = np.zeros((len(pairs), 3 * n))
+    for k, (i, j) in enumerate(pairs):
+        u = p[j] - p[i]
+        u = u / np.linalg.norm(u)
+        P[k, 3 * i:3 * i + 3] = u
+        P[k, 3 * j:3 * j + 3] = -u
+    return P
+
+
+def force_distribution(G, f, p, targets, mu, weight=1e-3, f_n_min=0.1, solver="daqp"):
+    """QPf of the module docstring for point contacts: (f_c, ok), the planned forces ON the
+    object (3n), within the friction pyramids, with the measured net wrench G^T f and
+    their interaction forces as near the targets as the cones allow."""
+    frames = contact_frames(p)
+    P = pair_matrix(p)
+    nx = f.shape[0]
+    H = P.T @ P + weight * np.eye(nx)
+    g = -(P.T @ np.asarray(targets, float)) - weight * f
+    A_c, lo_c = pyramid_rows(frames, mu, f_n_min)
+    GT = G.T
+    w = GT @ f
+    A = np.vstack([GT, A_c])
+    lo = np.concatenate([w, lo_c])
+    hi = np.concatenate([w, np.full(lo_c.shape[0], INF)])
+    x, ok = solve_qp(H, g, A, lo, hi, 0, GT.shape[0], solver)
+    return x, ok
