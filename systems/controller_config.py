@@ -23,6 +23,10 @@ from systems.interaction_force_pi import SqueezeParams
 from systems.multibody import BACKENDS
 
 STACKS = ("modular", "fused")
+# The control law in the modular stack: the paper's (20)-(22), the task-priority QP
+# (systems/task_priority_qp_controller.py) or the object admittance
+# (systems/object_admittance_controller.py).
+LAWS = ("paper", "qp", "admittance")
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,9 @@ class ControllerConfig:
     - ``kinematics``: ``"compiled"`` or ``"drake"`` (ArmKinematics' backend).
     - ``monitor``: the F/T fault monitor's MonitorParams, or None for no monitor.
     - ``stack``: ``"modular"`` or ``"fused"`` (STACKS).
+    - ``law``: ``"paper"``, ``"qp"`` or ``"admittance"`` (LAWS; the last two on the modular
+      stack only); ``qp``: the QP's QPParams (systems.task_priority_qp_controller) for
+      ``"qp"``; ``admittance``: the AdmittanceParams for ``"admittance"``.
     """
 
     controller_plant: object
@@ -60,6 +67,9 @@ class ControllerConfig:
     kinematics: str = "compiled"
     monitor: object = None  # systems.sensor_faults.MonitorParams | None
     stack: str = "modular"
+    law: str = "paper"
+    qp: object = None  # systems.task_priority_qp_controller.QPParams | None
+    admittance: object = None  # systems.object_admittance_controller.AdmittanceParams | None
 
     def __post_init__(self):
         n = len(self.contact_types)
@@ -69,6 +79,17 @@ class ControllerConfig:
         if self.stack not in STACKS:
             raise ValueError(f"ControllerConfig.stack = {self.stack!r}: expected one of "
                              f"{list(STACKS)}")
+        if self.law not in LAWS:
+            raise ValueError(f"ControllerConfig.law = {self.law!r}: expected one of "
+                             f"{list(LAWS)}")
+        if self.law != "paper" and self.stack != "modular":
+            raise ValueError(f"ControllerConfig.law = {self.law!r} runs on the modular stack "
+                             f"only; got stack {self.stack!r}")
+        if self.law == "qp" and self.qp is None:
+            raise ValueError("ControllerConfig.law = 'qp' needs its QPParams (qp)")
+        if self.law == "admittance" and self.admittance is None:
+            raise ValueError("ControllerConfig.law = 'admittance' needs its AdmittanceParams "
+                             "(admittance)")
         if self.kinematics not in BACKENDS:
             raise ValueError(f"ControllerConfig.kinematics = {self.kinematics!r}: expected "
                              f"one of {list(BACKENDS)}")

@@ -58,6 +58,16 @@ INPUTS = ("arm_state_measured", "hand_wrench_measured", "hand_wrench_fresh",
           "joint_position_desired", "object_pose_desired")
 
 
+def _law(cfg: ControllerConfig):
+    """The modular stack's control law of `cfg.law`: the paper's (20)-(22) or the
+    task-priority QP (the same ports)."""
+    if cfg.law == "qp":
+        from systems.task_priority_qp_controller import TaskPriorityQPController
+        return TaskPriorityQPController.from_params(cfg.contact_types, cfg.control, cfg.qp)
+    return ClosedChainImpedanceController.from_params(cfg.contact_types, cfg.task,
+                                                      cfg.control)
+
+
 def _modular_parts(cfg: ControllerConfig) -> dict:
     """The modular stack's LeafSystems of `cfg`, named, not yet in a builder."""
     types = cfg.contact_types
@@ -68,7 +78,7 @@ def _modular_parts(cfg: ControllerConfig) -> dict:
         wrench_estimator=WrenchEstimator(cfg.wrench_size, cfg.object_mass_kg,
                                          cfg.com_in_object_m, cfg.gravity),
         interaction_force_pi=InteractionForcePI.from_params(types, cfg.squeeze),
-        controller=ClosedChainImpedanceController.from_params(types, cfg.task, cfg.control))
+        controller=_law(cfg))
     names = dict(estimator="object_state_estimator")
     for key, system in parts.items():
         system.set_name(names.get(key, key))

@@ -61,7 +61,7 @@ from systems.math.task_priority_qp import (
     cascade,
     force_distribution,
     joint_limit_bounds,
-    saturate,
+    joint_torque_within,
     task_terms,
 )
 from systems.signals import ArmKinematicsData, GraspEstimate
@@ -77,7 +77,8 @@ class QPParams:
       fingers);
     - ``squeeze_gain``: k_P of (15), for the cone correction of a_rel;
     - ``squeeze_target`` (pairs, N): f_ij*;
-    - ``solver``: "daqp" (or "quadprog", for comparison).
+    - ``solver``: "daqp" (or "quadprog", for comparison); ``warm_start``: DAQP starts from
+      the last tick's active sets.
     """
 
     joint_lower: np.ndarray
@@ -88,6 +89,7 @@ class QPParams:
     squeeze_gain: float = 0.0
     squeeze_target: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     solver: str = "daqp"
+    warm_start: bool = True
 
 
 def qp_params(contact_types, num_joints, joint_lower, joint_upper, squeeze_gain,
@@ -139,6 +141,9 @@ class TaskPriorityQPController(LeafSystem):
         self._tau_lo, self._tau_hi = -lim, lim.copy()
         self._fallback = dataclasses.replace(control, priority_limits=True)
         self.solve_times_s: list[float] = []  # an instrument: each tick's wall time
+        # DAQP's warm start: the last tick's active sets (a solver hint, not state: the QPs
+        # are strictly convex, their optimum the same from any start, to the tolerance).
+        self._warm = None
         self.arm_kinematics_input = self.DeclareAbstractInputPort(
             "arm_kinematics", AbstractValue.Make(ArmKinematicsData.empty(self._types, nq)))
         self.grasp_estimate_input = self.DeclareAbstractInputPort(
@@ -235,8 +240,11 @@ class TaskPriorityQPController(LeafSystem):
         W = M if self._W_is_M else np.eye(nv)
         lo, hi = joint_limit_bounds(kin.q, kin.v, self.qp.joint_lower,
                                     self.qp.joint_upper, self.qp.horizon_s, self.qp.margin_rad)
-        qdd, _, code = cascade(Jh, rhs, qdd_ns, M, b, W, self._eps, self._tau_lo,
-                               self._tau_hi, lo, hi, self.qp.solver)
+        qdd, _, code, active = cascade(Jh, rhs, qdd_ns, M, b, W, self._eps, self._tau_lo,
+                                       self._tau_hi, lo, hi, self.qp.solver,
+                                       self._warm if self.qp.warm_start else None)
+        if self.qp.warm_start and self.qp.solver == "daqp":
+            self._warm = active
         if qdd is None:  # QP1 failed: the paper's law with priority torque limits
             status, out = control_law(self._fallback, kin, est, F, f, a_rel.ravel(),
                                       alpha_rel, pose_des, q_des)
@@ -244,7 +252,7 @@ class TaskPriorityQPController(LeafSystem):
                 raise status_error(status, est.r, est.p_NO + est.r)
             view = p.output_layout.views(out)
             return view["tau"].copy(), view["qdd"].copy(), QP_FALLBACK
-        tau, active = saturate(M @ qdd + b, self._tau_lo, self._tau_hi)
+        tau, active = joint_torque_within(M, qdd, b, self._tau_lo, self._tau_hi)
         if code == 0 and not planned_ok:
             code = QP_FRICTION_FAILED
         elif code == 0 and active and p.has_limit:

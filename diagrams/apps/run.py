@@ -45,7 +45,10 @@ LOG_KEYS_DOC = {
     "joint_torque_commanded": "tau (N m), one per joint",
     "torque_saturated": "what the torque limits did this tick (math.impedance SAT_*): 0 none, "
                         "1 clipped, 2 the secondary task scaled, 3 the primary scaled, 4 the "
-                        "bias clipped",
+                        "bias clipped; with controller qp the QP's outcome "
+                        "(math.task_priority_qp QP_*: 5 a torque bound active, 6 joint-limit "
+                        "bounds relaxed, 7 secondary failed, 8 fallback, 9 force "
+                        "distribution failed)",
     "contact_positions": "contact points p_i (m, frame N) from forward kinematics",
     "object_contact_wrench_true": "with an environment: the true contact wrench on the "
                                   "object [force (N); moment about O (N m)], world frame, "

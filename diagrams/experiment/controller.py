@@ -73,6 +73,22 @@ def _believed_mass(scenario: Scenario, world: WorldHandles) -> float:
                  if scenario.controller_object_mass_kg is not None else true_mass)
 
 
+def qp_config(scenario: Scenario, controller_plant: MultibodyPlant, joint_names, types):
+    """The task-priority QP's parameters of `controller: qp` (None otherwise): the
+    controller plant's joint limits, the squeeze gain and targets, the friction
+    coefficient."""
+    if scenario.controller != "qp":
+        return None
+    from systems.closed_chain import contact_pairs
+    from systems.task_priority_qp_controller import qp_params
+
+    pairs = len(contact_pairs(len(types)))
+    return qp_params(types, len(joint_names), controller_plant.GetPositionLowerLimits(),
+                     controller_plant.GetPositionUpperLimits(), scenario.gains.k_P,
+                     np.broadcast_to(np.asarray(scenario.interaction_force_target_N, float),
+                                     (pairs,)), scenario.friction_coefficient)
+
+
 def controller_config(scenario: Scenario, world: WorldHandles,
                       controller_plant: MultibodyPlant, joint_names) -> ControllerConfig:
     """The controller's parameters from the scenario: the one place where scenario fields
@@ -104,7 +120,8 @@ def controller_config(scenario: Scenario, world: WorldHandles,
                                scenario.primary_damping, torque_limits(scenario, joint_names),
                                scenario.torque_limit_mode),
         period_s=period, kinematics=scenario.kinematics, monitor=monitor,
-        stack=scenario.controller_stack)
+        stack=scenario.controller_stack, law=scenario.controller,
+        qp=qp_config(scenario, controller_plant, joint_names, types))
 
 
 def add_controller(builder, config: ControllerConfig,

@@ -19,6 +19,7 @@ from pydrake.math import RotationMatrix
 
 from diagrams.experiment.build import Experiment
 from diagrams.results.contact_metrics import contact_metrics
+from diagrams.results.controller_metrics import controller_metrics
 from diagrams.results.response import response_metrics, settling_time
 from systems.closed_chain import (
     ClosedChainError,
@@ -272,6 +273,7 @@ def summarize(exp: Experiment, log: dict, wall_s: float, diverged: bool, reason:
         "response": response_metrics(exp, log),
         **contact_metrics(exp, log),
         **sensor_fault_metrics(exp, log),
+        **controller_metrics(exp, log),
         "diverged": bool(diverged or not finite),
         "diverged_reason": reason,
     }

@@ -78,6 +78,16 @@ SUMMARY_KEYS = {
                                  "nothing)",
     "slide": "for a ramped reference with contact: lag_m, lag_closed_form_m, friction_force_N, "
              "normal_force_N, friction_coefficient, the window, K, B and the speed v",
+    "controller": "with controller qp or admittance: which (absent for the paper's law)",
+    "torque_limit_violation_ticks": "with controller qp or admittance: ticks on which a "
+                                    "commanded torque exceeded its limit by more than 1e-9",
+    "qp_ticks": "with controller qp: ticks per QP outcome (a torque bound active, joint-limit "
+                "bounds relaxed, the secondary QP failed, the fallback to the paper's law, "
+                "the force distribution failed; math.task_priority_qp QP_*)",
+    "friction_cone_violation_ticks": "with friction_coefficient and point contacts: ticks on "
+                                     "which a measured contact force left its friction cone "
+                                     "by more than 1e-6 N",
+    "friction_cone_excess_max_N": "the largest |f_t| - mu f_n over the run (N; <= 0: inside)",
     "live": "a live-view run: controller_stack, target_realtime_rate, realtime_factor, "
             "stopped_by, log_period_s, final_slider_values",
 }

@@ -122,120 +122,164 @@ def task_terms(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_
     return Jh, rhs, qdd_ns, M, b, ydd, dy, OK
 
 
+@numba.njit(cache=True)
 def joint_limit_bounds(q, v, lower, upper, horizon_s, margin):
     """(qdd_lo, qdd_hi): the accelerations that keep q + v T + qdd T^2 / 2 within
-    [lower + margin, upper - margin] over the horizon T (INF where a joint has no limit;
+    [lower + margin, upper - margin] over the horizon T (-+INF where a joint has no limit;
     lo <= hi always: beyond a limit both push back)."""
+    nv = q.shape[0]
     T2 = 0.5 * horizon_s * horizon_s
-    pred = q + v * horizon_s
-    lo = np.where(np.isfinite(lower), (lower + margin - pred) / T2, -INF)
-    hi = np.where(np.isfinite(upper), (upper - margin - pred) / T2, INF)
-    return np.minimum(lo, hi), np.maximum(lo, hi)
+    lo = np.full(nv, -INF)
+    hi = np.full(nv, INF)
+    for i in range(nv):
+        pred = q[i] + v[i] * horizon_s
+        if np.isfinite(lower[i]):
+            lo[i] = (lower[i] + margin - pred) / T2
+        if np.isfinite(upper[i]):
+            hi[i] = (upper[i] - margin - pred) / T2
+        if lo[i] > hi[i]:
+            lo[i], hi[i] = hi[i], lo[i]
+    return lo, hi
 
 
-def solve_qp(H, g, A, lo, hi, n_bounds, n_eq=0, solver="daqp", primal_start=None):
+@numba.njit(cache=True)
+def primary_problem(Jh, rhs, M, b, W, eps, tau_lo, tau_hi, has_limit, qdd_lo, qdd_hi):
+    """QP1 in solve_qp's form: (H, g, A, lo, hi) with H = J~^T J~ + eps W, g = -J~^T rhs,
+    the simple bounds qdd_lo <= qdd <= qdd_hi first, then (with limits) the torque rows
+    tau_lo - b <= M qdd <= tau_hi - b of every joint (+-INF where a joint has none)."""
+    nv = M.shape[0]
+    H = Jh.T @ Jh + eps * W
+    g = -(Jh.T @ rhs)
+    rows = nv if has_limit else 0
+    A = np.zeros((rows, nv))
+    lo = np.empty(nv + rows)
+    hi = np.empty(nv + rows)
+    lo[:nv] = qdd_lo
+    hi[:nv] = qdd_hi
+    for i in range(rows):
+        A[i] = M[i]
+        lo[nv + i] = tau_lo[i] - b[i] if np.isfinite(tau_lo[i]) else -INF
+        hi[nv + i] = tau_hi[i] - b[i] if np.isfinite(tau_hi[i]) else INF
+    return H, g, A, lo, hi
+
+
+@numba.njit(cache=True)
+def secondary_problem(Jh, qdd1, W, qdd_ns, A, lo, hi):
+    """QP2 in solve_qp's form: (H, g, A2, lo2, hi2) with H = W, g = -W qdd_ns*, QP1's
+    simple bounds, then the equalities J~ qdd = J~ qdd_1, then QP1's rows."""
+    nv = W.shape[0]
+    p = Jh.shape[0]
+    t1 = Jh @ qdd1
+    A2 = np.empty((p + A.shape[0], nv))
+    A2[:p] = Jh
+    A2[p:] = A
+    lo2 = np.empty(lo.shape[0] + p)
+    hi2 = np.empty(lo.shape[0] + p)
+    lo2[:nv] = lo[:nv]
+    hi2[:nv] = hi[:nv]
+    lo2[nv:nv + p] = t1
+    hi2[nv:nv + p] = t1
+    lo2[nv + p:] = lo[nv:]
+    hi2[nv + p:] = hi[nv:]
+    return W.copy(), -(W @ qdd_ns), A2, lo2, hi2
+
+
+_SENSE_CACHE: dict = {}
+
+
+def _sense(n_rows, n_bounds, n_eq):
+    key = (n_rows, n_bounds, n_eq)
+    sense = _SENSE_CACHE.get(key)
+    if sense is None:
+        sense = np.zeros(n_rows, dtype=np.int32)
+        sense[n_bounds:n_bounds + n_eq] = 5
+        _SENSE_CACHE[key] = sense
+    return sense.copy()  # DAQP writes the active set into it
+
+
+def solve_qp(H, g, A, lo, hi, n_bounds, n_eq=0, solver="daqp", warm=None):
     """min 1/2 x^T H x + g^T x  s.t. lo[:n_bounds] <= x[:n_bounds] <= hi[:n_bounds] (simple
     bounds on the first variables) and lo[n_bounds:] <= A x <= hi[n_bounds:], the first n_eq
-    rows of A equalities (lo = hi). Returns (x, ok). `solver`: "daqp" (the controller's),
-    "quadprog" (a second, independent solver for the tests and the benchmark)."""
+    rows of A equalities (lo = hi); +-INF: no bound. Returns (x, ok, active): active the
+    rows (bounds, then A's) with a nonzero multiplier at the solution. `warm`: such a
+    boolean array of a previous solve (DAQP's warm start: its active set the initial guess;
+    the solution is the same, unique optimum, only found in fewer iterations). `solver`:
+    "daqp" (the controller's), "quadprog" (a second, independent solver for the tests and
+    the benchmark; no warm start)."""
     if solver == "daqp":
         import daqp
 
-        sense = np.zeros(lo.shape[0], dtype=np.int32)
-        sense[n_bounds:n_bounds + n_eq] = 5
-        args = (np.ascontiguousarray(H), np.ascontiguousarray(g), np.ascontiguousarray(A),
-                np.ascontiguousarray(hi), np.ascontiguousarray(lo), sense)
-        if primal_start is not None:
-            x, _, flag, _ = daqp.solve(*args, primal_start=np.ascontiguousarray(primal_start))
-        else:
-            x, _, flag, _ = daqp.solve(*args)
-        return np.asarray(x), flag == 1
+        sense = _sense(lo.shape[0], n_bounds, n_eq)
+        if warm is not None and warm.shape[0] == sense.shape[0]:
+            sense[warm & (sense == 0)] = 1
+        x, _, flag, info = daqp.solve(H, g, A, hi, lo, sense)
+        return np.asarray(x), flag == 1, info["lam"] != 0.0
     if solver == "quadprog":
         import quadprog
 
         nx = H.shape[0]
+        Aall = np.vstack([np.eye(nx)[:n_bounds], A])
+        eq = Aall[n_bounds:n_bounds + n_eq]
+        ineq = [k for k in range(lo.shape[0]) if not n_bounds <= k < n_bounds + n_eq]
         rows, rhs = [], []
-        I = np.eye(nx)
-        Aall = np.vstack([I[:n_bounds], A]) if n_bounds else A
-        for k in range(lo.shape[0]):
-            a = Aall[k]
-            if n_bounds <= k < n_bounds + n_eq:
-                continue
+        for k in ineq:
             if hi[k] < INF:
-                rows.append(-a)
+                rows.append(-Aall[k])
                 rhs.append(-hi[k])
             if lo[k] > -INF:
-                rows.append(a)
+                rows.append(Aall[k])
                 rhs.append(lo[k])
-        eq = Aall[n_bounds:n_bounds + n_eq]
-        C = np.vstack([eq] + ([np.array(rows)] if rows else [])).T if (n_eq or rows) else \
-            np.zeros((nx, 0))
-        bvec = np.concatenate([lo[n_bounds:n_bounds + n_eq], np.array(rhs)])
+        C = np.vstack([eq] + ([np.array(rows)] if rows else []))
+        bvec = np.concatenate([lo[n_bounds:n_bounds + n_eq], np.array(rhs, float)])
         try:
-            x = quadprog.solve_qp(H, -g, C, bvec, n_eq)[0]
-        except ValueError:
-            return np.zeros(nx), False
-        return x, True
+            x = quadprog.solve_qp(np.ascontiguousarray(H), -g, np.ascontiguousarray(C.T),
+                                  bvec, n_eq)[0]
+        except ValueError:  # quadprog: "constraints are inconsistent, no solution"
+            return np.zeros(nx), False, np.zeros(lo.shape[0], bool)
+        return x, True, None
     raise ValueError(f"solve_qp: unknown solver {solver!r}; expected 'daqp' or 'quadprog'")
-
-
-def torque_rows(M, b, tau_lo, tau_hi):
-    """(A, lo, hi) of tau_lo <= M qdd + b <= tau_hi, only the rows of joints that have a
-    finite limit."""
-    rows = np.flatnonzero(np.isfinite(tau_lo) | np.isfinite(tau_hi))
-    lo = np.where(np.isfinite(tau_lo[rows]), tau_lo[rows] - b[rows], -INF)
-    hi = np.where(np.isfinite(tau_hi[rows]), tau_hi[rows] - b[rows], INF)
-    return M[rows], lo, hi
-
-
-def primary_qp(Jh, rhs, W, eps):
-    """QP1's objective (H, g): 1/2 |J~ qdd - rhs|^2 + 1/2 eps qdd^T W qdd."""
-    return Jh.T @ Jh + eps * W, -(Jh.T @ rhs)
-
-
-def secondary_qp(W, qdd_ns):
-    """QP2's objective (H, g): 1/2 (qdd - qdd_ns*)^T W (qdd - qdd_ns*)."""
-    return W, -(W @ qdd_ns)
 
 
 def cascade(Jh, rhs, qdd_ns, M, b, W, eps, tau_lo, tau_hi, qdd_lo, qdd_hi, solver="daqp",
             warm=None):
-    """The two QPs of the module docstring. Returns (qdd, qdd_1, code): code 0 (solved), or
-    QP_RELAXED, QP_SECONDARY_FAILED, QP_FALLBACK (QP1 failed: qdd None)."""
+    """The two QPs of the module docstring. Returns (qdd, qdd_1, code, active): code 0
+    (solved), or QP_RELAXED, QP_SECONDARY_FAILED, QP_FALLBACK (QP1 failed: qdd None);
+    active: both QPs' active sets (solve_qp), which `warm` takes back the next tick.
+    tau_lo, tau_hi: +-inf where a joint has no limit."""
+    w1, w2 = (None, None) if warm is None else warm
     nv = M.shape[0]
-    A_t, lo_t, hi_t = torque_rows(M, b, tau_lo, tau_hi)
-    H1, g1 = primary_qp(Jh, rhs, W, eps)
+    has_limit = bool(np.any(np.isfinite(tau_lo)) or np.any(np.isfinite(tau_hi)))
+    H1, g1, A, lo, hi = primary_problem(Jh, rhs, M, b, W, float(eps), tau_lo, tau_hi,
+                                        has_limit, qdd_lo, qdd_hi)
     code = 0
-    lo = np.concatenate([qdd_lo, lo_t])
-    hi = np.concatenate([qdd_hi, hi_t])
-    w1 = None if warm is None else warm[0]
-    qdd1, ok = solve_qp(H1, g1, A_t, lo, hi, nv, 0, solver, w1)
+    qdd1, ok, act1 = solve_qp(H1, g1, A, lo, hi, nv, 0, solver, w1)
     if not ok:
         code = QP_RELAXED
-        lo = np.concatenate([np.full(nv, -INF), lo_t])
-        hi = np.concatenate([np.full(nv, INF), hi_t])
-        qdd1, ok = solve_qp(H1, g1, A_t, lo, hi, nv, 0, solver)
+        lo[:nv] = -INF
+        hi[:nv] = INF
+        qdd1, ok, act1 = solve_qp(H1, g1, A, lo, hi, nv, 0, solver)
         if not ok:
-            return None, None, QP_FALLBACK
-    t1 = Jh @ qdd1
-    H2, g2 = secondary_qp(W, qdd_ns)
-    A2 = np.vstack([Jh, A_t])
-    lo2 = np.concatenate([lo[:nv], t1, lo[nv:]])
-    hi2 = np.concatenate([hi[:nv], t1, hi[nv:]])
-    w2 = qdd1 if warm is None else warm[1]
-    qdd2, ok = solve_qp(H2, g2, A2, lo2, hi2, nv, Jh.shape[0], solver, w2)
+            return None, None, QP_FALLBACK, None
+    H2, g2, A2, lo2, hi2 = secondary_problem(Jh, qdd1, W, qdd_ns, A, lo, hi)
+    qdd2, ok, act2 = solve_qp(H2, g2, A2, lo2, hi2, nv, Jh.shape[0], solver, w2)
     if not ok:
-        return qdd1, qdd1, QP_SECONDARY_FAILED
-    return qdd2, qdd1, code
+        return qdd1, qdd1, QP_SECONDARY_FAILED, (act1, None)
+    return qdd2, qdd1, code, (act1, act2)
 
 
-def saturate(tau, tau_lo, tau_hi):
-    """tau within its bounds (the QP keeps them to its tolerance, 1e-6 relative; this
-    removes the rounding so the limits hold exactly). Returns (tau, any bound active)."""
-    out = np.minimum(np.maximum(tau, tau_lo), tau_hi)
-    tol = 1e-6 * np.maximum(1.0, np.abs(out))
-    active = bool(np.any((out >= tau_hi - tol) | (out <= tau_lo + tol)))
-    return out, active
+@numba.njit(cache=True)
+def joint_torque_within(M, qdd, b, tau_lo, tau_hi):
+    """tau = M qdd + b (eq. 20), within its bounds (the QP keeps them to its tolerance,
+    1e-6 relative; this removes the rounding so the limits hold exactly). Returns (tau, any
+    bound active)."""
+    tau = M @ qdd + b
+    active = False
+    for i in range(tau.shape[0]):
+        tau[i] = min(max(tau[i], tau_lo[i]), tau_hi[i])
+        tol = 1e-6 * max(1.0, abs(tau[i]))
+        if tau[i] >= tau_hi[i] - tol or tau[i] <= tau_lo[i] + tol:
+            active = True
+    return tau, active
 
 
 # --- friction cones (point contacts) -------------------------------------------------
@@ -323,5 +367,4 @@ def force_distribution(G, f, p, targets, mu, weight=1e-3, f_n_min=0.1, solver="d
     A = np.vstack([GT, A_c])
     lo = np.concatenate([w, lo_c])
     hi = np.concatenate([w, np.full(lo_c.shape[0], INF)])
-    x, ok = solve_qp(H, g, A, lo, hi, 0, GT.shape[0], solver)
-    return x, ok
+    return solve_qp(H, g, A, lo, hi, 0, GT.shape[0], solver)[:2]
