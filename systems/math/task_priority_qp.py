@@ -217,26 +217,37 @@ def solve_qp(H, g, A, lo, hi, n_bounds, n_eq=0, solver="daqp", warm=None):
     if solver == "quadprog":
         import quadprog
 
+        # Equalities eliminated first (x = x0 + Z z, Z a basis of their null space, from
+        # the SVD): quadprog (Goldfarb-Idnani) needs linearly independent active rows,
+        # which equalities beside active bounds at a vertex are not.
         nx = H.shape[0]
         Aall = np.vstack([np.eye(nx)[:n_bounds], A])
-        eq = Aall[n_bounds:n_bounds + n_eq]
+        x0, Z = np.zeros(nx), np.eye(nx)
+        if n_eq:
+            Aeq = Aall[n_bounds:n_bounds + n_eq]
+            x0 = np.linalg.lstsq(Aeq, lo[n_bounds:n_bounds + n_eq], rcond=None)[0]
+            _, sv, Vt = np.linalg.svd(Aeq)
+            rank = int(np.sum(sv > 1e-10 * sv[0]))
+            Z = Vt[rank:].T
         ineq = [k for k in range(lo.shape[0]) if not n_bounds <= k < n_bounds + n_eq]
         rows, rhs = [], []
         for k in ineq:
+            a, off = Aall[k] @ Z, Aall[k] @ x0
             if hi[k] < INF:
-                rows.append(-Aall[k])
-                rhs.append(-hi[k])
+                rows.append(-a)
+                rhs.append(off - hi[k])
             if lo[k] > -INF:
-                rows.append(Aall[k])
-                rhs.append(lo[k])
-        C = np.vstack([eq] + ([np.array(rows)] if rows else []))
-        bvec = np.concatenate([lo[n_bounds:n_bounds + n_eq], np.array(rhs, float)])
+                rows.append(a)
+                rhs.append(lo[k] - off)
+        Hz = Z.T @ H @ Z
+        gz = Z.T @ (g + H @ x0)
+        C = np.array(rows).reshape(-1, Z.shape[1])
         try:
-            x = quadprog.solve_qp(np.ascontiguousarray(H), -g, np.ascontiguousarray(C.T),
-                                  bvec, n_eq)[0]
+            z = quadprog.solve_qp(np.ascontiguousarray(Hz), -gz, np.ascontiguousarray(C.T),
+                                  np.array(rhs, float), 0)[0]
         except ValueError:  # quadprog: "constraints are inconsistent, no solution"
             return np.zeros(nx), False, np.zeros(lo.shape[0], bool)
-        return x, True, None
+        return x0 + Z @ z, True, None
     raise ValueError(f"solve_qp: unknown solver {solver!r}; expected 'daqp' or 'quadprog'")
 
 
@@ -352,7 +363,7 @@ def pair_matrix(p):
     return P
 
 
-def force_distribution(G, f, p, targets, mu, weight=1e-3, f_n_min=0.1, solver="daqp"):
+def force_distribution(G, f, p, targets, mu, weight=1e-6, f_n_min=0.1, solver="daqp"):
     """QPf of the module docstring for point contacts: (f_c, ok), the planned forces ON the
     object (3n), within the friction pyramids, with the measured net wrench G^T f and
     their interaction forces as near the targets as the cones allow."""
