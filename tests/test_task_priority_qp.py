@@ -4,6 +4,7 @@ alone, with Drake contexts and fixed inputs, against independent references: the
 (quadprog), the hierarchy's null-space property, the hard torque limits, the friction
 pyramids."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -320,3 +321,23 @@ def test_bad_inputs_give_clear_errors():
     with pytest.raises(ValueError, match="unknown solver 'x'"):
         T.solve_qp(np.eye(2), np.zeros(2), np.zeros((0, 2)), -np.ones(2), np.ones(2), 2,
                    solver="x")
+
+
+def test_validation_refuses_point_contacts_without_a_friction_coefficient():
+    """In one line, naming the field and what is missing (never a traceback)."""
+    from diagrams.world.validation import ScenarioError, load_runs, validate
+
+    (name, sc), = load_runs(names=["three_finger_position_only"],
+                            config=_three_finger_file())
+    sc = dataclasses.replace(sc, controller="qp")
+    with pytest.raises(ScenarioError) as e:
+        validate(sc, name)
+    message = str(e.value)
+    assert "\n" not in message
+    assert "controller = 'qp'" in message and "friction_coefficient" in message
+    validate(dataclasses.replace(sc, friction_coefficient=0.5), name)  # then accepted
+
+
+def _three_finger_file():
+    from diagrams.scenario.fields import SCENARIOS_DIR
+    return SCENARIOS_DIR / "three_finger.yaml"

@@ -86,6 +86,12 @@ CASES = [
     ("reference_step_wrong_length", "object_reference_step: {position_offset_m: [0.1]}",
      ["object_reference_step.position_offset_m", "(3,)"]),
     ("malformed_yaml", "gains: {k_P: [0.2\n", ["malformed YAML", "line 1"]),
+    ("controller_unknown", "controller: mpc", ["controller = 'mpc'", "'paper', 'qp', 'admittance'"]),
+    ("qp_on_fused_stack", "controller: qp\ncontroller_stack: fused",
+     ["controller = 'qp'", "controller_stack: 'modular'", "is 'fused'"]),
+    ("admittance_on_fused_stack", "controller: admittance\ncontroller_stack: fused",
+     ["controller = 'admittance'", "controller_stack: 'modular'"]),
+    ("friction_negative", "friction_coefficient: -0.5", ["friction_coefficient", "> 0"]),
 ]
 
 
