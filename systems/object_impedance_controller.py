@@ -60,7 +60,12 @@ INPUTS = ("arm_state_measured", "hand_wrench_measured", "hand_wrench_fresh",
 
 def _law(cfg: ControllerConfig):
     """The modular stack's control law of `cfg.law`: the paper's (20)-(22) or the
-    task-priority QP (the same ports)."""
+    task-priority QP (the same ports), or the object admittance (the same inputs; its
+    command is ``joint_state_commanded`` for the robot's joint servo)."""
+    if cfg.law == "admittance":
+        from systems.object_admittance_controller import ObjectAdmittanceController
+        return ObjectAdmittanceController.from_params(cfg.contact_types, cfg.control,
+                                                      cfg.admittance)
     if cfg.law == "qp":
         from systems.task_priority_qp_controller import TaskPriorityQPController
         return TaskPriorityQPController.from_params(cfg.contact_types, cfg.control, cfg.qp)
@@ -213,6 +218,9 @@ class ObjectImpedanceController(Diagram):
                 builder.Connect(telemetry[name], mux.get_input_port(k))
             vector = mux.get_output_port()
         builder.ExportOutput(vector, "telemetry")
+        if config.law == "admittance":  # the joint command of a position interface
+            builder.ExportOutput(self.parts["controller"].joint_state_commanded_output,
+                                 "joint_state_commanded")
         builder.BuildInto(self)
         self.telemetry_slices = {n: layout.slices[layout.index(n)] for n in names}
         self.arm_state_input = self.GetInputPort("arm_state_measured")
@@ -224,6 +232,9 @@ class ObjectImpedanceController(Diagram):
             setattr(self, f"{name}_output", self.GetOutputPort(name))
         self.joint_torque_output = self.GetOutputPort("joint_torque_commanded")
         self.telemetry_output = self.GetOutputPort("telemetry")
+        # controller 'admittance': [q_c; qdot_c] for the robot's joint servo (else None)
+        self.joint_state_commanded_output = (self.GetOutputPort("joint_state_commanded")
+                                             if config.law == "admittance" else None)
 
     @property
     def num_joints(self) -> int:

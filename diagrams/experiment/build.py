@@ -40,7 +40,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams.experiment.controller import LOGGED_SIGNALS, add_controller, controller_config, impedance_gains
-from diagrams.world.simulated_robot import SimulatedRobot, add_simulated_robot
+from diagrams.world.simulated_robot import SimulatedRobot, add_joint_servo, add_simulated_robot
 from diagrams.world.plant import (
     WorldHandles,
     joint_positions,
@@ -372,7 +372,15 @@ def _add_controller(builder, scenario: Scenario, robot: SimulatedRobot, splices:
         ones = builder.AddNamedSystem("hand_wrench_fresh", ConstantVectorSource(
             np.ones(config.num_contacts)))
         builder.Connect(ones.get_output_port(), controller.hand_wrench_fresh_input)
-    builder.Connect(controller.joint_torque_output, robot.torque_input)
+    if config.law == "admittance":  # a position interface: the arm's servo takes it
+        q0, _ = _joint_targets(scenario, robot.world, robot.robot_plant, robot.joint_names)
+        servo = add_joint_servo(builder, scenario, robot, q0, config.control.limit
+                                if config.control.has_limit else None)
+        builder.Connect(controller.joint_state_commanded_output,
+                        servo.joint_state_commanded_input)
+        builder.Connect(controller.joint_torque_output, servo.feedforward_input)
+    else:
+        builder.Connect(controller.joint_torque_output, robot.torque_input)
     return config, controller
 
 

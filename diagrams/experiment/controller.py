@@ -89,6 +89,19 @@ def qp_config(scenario: Scenario, controller_plant: MultibodyPlant, joint_names,
                                      (pairs,)), scenario.friction_coefficient)
 
 
+def admittance_config(scenario: Scenario, control, types):
+    """The admittance's parameters of `controller: admittance` (None otherwise)."""
+    if scenario.controller != "admittance":
+        return None
+    from systems.closed_chain import contact_pairs
+    from systems.object_admittance_controller import admittance_params
+
+    pairs = len(contact_pairs(len(types)))
+    return admittance_params(control, scenario.admittance, np.broadcast_to(
+        np.asarray(scenario.interaction_force_target_N, float), (pairs,)),
+        scenario.controller_period_s)
+
+
 def controller_config(scenario: Scenario, world: WorldHandles,
                       controller_plant: MultibodyPlant, joint_names) -> ControllerConfig:
     """The controller's parameters from the scenario: the one place where scenario fields
@@ -106,6 +119,10 @@ def controller_config(scenario: Scenario, world: WorldHandles,
         monitor = monitor_params(types, scenario.on_sensor_fault, period,
                                  scenario.sensor_fault_hold_max_s,
                                  scenario.sensor_fault_jump_limit_N)
+    control = control_params(types, task, impedance_gains(scenario, joint_names),
+                             len(joint_names), scenario.annihilator, scenario.projector,
+                             scenario.primary_damping, torque_limits(scenario, joint_names),
+                             scenario.torque_limit_mode)
     return ControllerConfig(
         controller_plant=controller_plant,
         contact_frame_names=tuple(grasp.robot_contact_frames), contact_types=types,
@@ -115,13 +132,11 @@ def controller_config(scenario: Scenario, world: WorldHandles,
         gravity=np.ascontiguousarray(GRAVITY, float), task=task,
         squeeze=squeeze_params(types, scenario.interaction_force_target_N, g.k_P, g.k_I,
                                g.integral_limit_N_s, period, scenario.internal_wrench),
-        control=control_params(types, task, impedance_gains(scenario, joint_names),
-                               len(joint_names), scenario.annihilator, scenario.projector,
-                               scenario.primary_damping, torque_limits(scenario, joint_names),
-                               scenario.torque_limit_mode),
+        control=control,
         period_s=period, kinematics=scenario.kinematics, monitor=monitor,
         stack=scenario.controller_stack, law=scenario.controller,
-        qp=qp_config(scenario, controller_plant, joint_names, types))
+        qp=qp_config(scenario, controller_plant, joint_names, types),
+        admittance=admittance_config(scenario, control, types))
 
 
 def add_controller(builder, config: ControllerConfig,

@@ -63,6 +63,7 @@ from systems.declared import (
 from systems.hand_wrench_sensor import SensorNoise
 from systems.sensor_faults import SensorFault
 from systems.interaction_force_pi import InternalWrenchGains
+from systems.object_admittance_controller import AdmittanceGains
 from systems.closed_chain import TASK_TYPES
 from systems.external_wrench_source import FRAMES
 
@@ -338,6 +339,10 @@ class Scenario:
             "same closed-chain J~: torque limits, joint limits and friction cones as "
             "constraints) or 'admittance' (motion-based: the object admittance integrated "
             "to joint velocities through J~, followed by a joint servo); docs/controllers.md")
+    admittance: AdmittanceGains = spec(
+        default_factory=AdmittanceGains, unit="-", bound=Nested(),
+        doc="controller 'admittance': its tracking and squeeze gains and the world side's "
+            "joint servo (the object admittance itself is gains.M_o, B_o, K_o)")
     friction_coefficient: Optional[float] = spec(
         default=None, unit="1", bound=OrNull(_positive()),
         doc="the Coulomb friction coefficient of the point (finger) contacts, which "

@@ -149,6 +149,25 @@ def _add_contact_monitor(builder, scenario: Scenario, world: WorldHandles, syste
     systems["contact_monitor"] = monitor
 
 
+def add_joint_servo(builder, scenario: Scenario, robot: "SimulatedRobot", q0,
+                    torque_limit=None):
+    """The arm's own joint servo (systems/joint_servo.py) for a controller that commands
+    joint positions and velocities (`controller: admittance`): it reads the encoders (the
+    plant's robot state) and drives `robot.torque_input`. Returns it (named
+    "joint_servo"); connect the command to its ``joint_state_commanded_input`` and a
+    feedforward torque to its ``feedforward_input``."""
+    from systems.joint_servo import JointServo, servo_gains
+
+    a = scenario.admittance
+    K_p, K_d = servo_gains(robot.robot_plant, q0, a.servo_frequency_hz, a.servo_damping_ratio)
+    servo = builder.AddNamedSystem("joint_servo", JointServo(robot.robot_plant, K_p, K_d,
+                                                             torque_limit))
+    builder.Connect(robot.world.robot_state_output, servo.arm_state_input)
+    builder.Connect(servo.torque_output, robot.torque_input)
+    robot.systems["joint_servo"] = servo
+    return servo
+
+
 def add_simulated_robot(builder, scenario: Scenario, systems: dict | None = None
                         ) -> SimulatedRobot:
     """The world side of the experiment in `builder` (module docstring); its systems are

@@ -295,24 +295,58 @@ def joint_torque_within(M, qdd, b, tau_lo, tau_hi):
 
 # --- friction cones (point contacts) -------------------------------------------------
 
-def contact_frames(p):
-    """Per contact (n x 3 points p) the inward unit normal n_i (toward the centroid) and two
-    tangents t_1, t_2: an (n, 3, 3) array of rows [n; t1; t2]."""
-    p = np.asarray(p, float)
-    c = p.mean(axis=0)
-    out = np.empty((p.shape[0], 3, 3))
-    for i in range(p.shape[0]):
+@numba.njit(cache=True)
+def _contact_frames(p, out):
+    """Fills out (n, 3, 3) with rows [n; t1; t2]; returns the index of a contact at the
+    centroid (no inward normal), or -1."""
+    n = p.shape[0]
+    c = np.zeros(3)
+    for i in range(n):
+        c += p[i]
+    c /= n
+    for i in range(n):
         nrm = c - p[i]
-        length = np.linalg.norm(nrm)
+        length = np.sqrt(nrm[0] ** 2 + nrm[1] ** 2 + nrm[2] ** 2)
         if not length > 1e-9:
-            raise ValueError(f"contact_frames: contact {i + 1} at {p[i].tolist()} is at the "
-                             "contacts' centroid; no inward normal")
+            return i
         nrm = nrm / length
         a = np.array([1.0, 0.0, 0.0]) if abs(nrm[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         t1 = np.cross(nrm, a)
-        t1 /= np.linalg.norm(t1)
-        out[i] = [nrm, t1, np.cross(nrm, t1)]
+        t1 /= np.sqrt(t1[0] ** 2 + t1[1] ** 2 + t1[2] ** 2)
+        out[i, 0] = nrm
+        out[i, 1] = t1
+        out[i, 2] = np.cross(nrm, t1)
+    return -1
+
+
+def contact_frames(p):
+    """Per contact (n x 3 points p) the inward unit normal n_i (toward the centroid) and two
+    tangents t_1, t_2: an (n, 3, 3) array of rows [n; t1; t2]."""
+    p = np.ascontiguousarray(p, float)
+    out = np.empty((p.shape[0], 3, 3))
+    bad = _contact_frames(p, out)
+    if bad >= 0:
+        raise ValueError(f"contact_frames: contact {bad + 1} at {p[bad].tolist()} is at the "
+                         "contacts' centroid; no inward normal")
     return out
+
+
+@numba.njit(cache=True)
+def _pyramid_rows(frames, k, f_n_min):
+    n = frames.shape[0]
+    A = np.zeros((5 * n, 3 * n))
+    lo = np.zeros(5 * n)
+    for i in range(n):
+        nrm = frames[i, 0]
+        for c in range(3):
+            A[5 * i, 3 * i + c] = nrm[c]
+        lo[5 * i] = f_n_min
+        for j in range(4):
+            t = frames[i, 1 + j // 2]
+            sign = 1.0 if j % 2 == 0 else -1.0
+            for c in range(3):
+                A[5 * i + 1 + j, 3 * i + c] = k * nrm[c] - sign * t[c]
+    return A, lo
 
 
 def pyramid_rows(frames, mu, f_n_min=0.0):
@@ -322,19 +356,8 @@ def pyramid_rows(frames, mu, f_n_min=0.0):
     if not (np.isfinite(mu) and mu > 0):
         raise ValueError(f"pyramid_rows: friction coefficient mu = {mu!r}; expected a "
                          "finite number > 0")
-    n = frames.shape[0]
-    k = mu / math.sqrt(2.0)
-    A = np.zeros((5 * n, 3 * n))
-    lo = np.zeros(5 * n)
-    for i in range(n):
-        nrm, t1, t2 = frames[i]
-        s = slice(3 * i, 3 * i + 3)
-        A[5 * i, s] = nrm
-        lo[5 * i] = f_n_min
-        for j, t in enumerate((t1, t1, t2, t2)):
-            sign = 1.0 if j % 2 == 0 else -1.0
-            A[5 * i + 1 + j, s] = k * nrm - sign * t
-    return A, lo
+    return _pyramid_rows(np.ascontiguousarray(frames, float), mu / math.sqrt(2.0),
+                         float(f_n_min))
 
 
 def cone_violation(f_lin, frames, mu):
@@ -348,34 +371,51 @@ def cone_violation(f_lin, frames, mu):
     return float(worst)
 
 
+@numba.njit(cache=True)
 def pair_matrix(p):
     """P (pairs x 3n): P f = the interaction forces (15) f_ij = (f_i - f_j) . u_ij of the
     contacts' linear forces stacked, u_ij from contact i to j (closed_chain.contact_pairs
     order)."""
     n = p.shape[0]
-    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
-    P = np.zeros((len(pairs), 3 * n))
-    for k, (i, j) in enumerate(pairs):
-        u = p[j] - p[i]
-        u = u / np.linalg.norm(u)
-        P[k, 3 * i:3 * i + 3] = u
-        P[k, 3 * j:3 * j + 3] = -u
+    P = np.zeros((n * (n - 1) // 2, 3 * n))
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            u = p[j] - p[i]
+            u = u / np.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)
+            P[k, 3 * i:3 * i + 3] = u
+            P[k, 3 * j:3 * j + 3] = -u
+            k += 1
     return P
+
+
+@numba.njit(cache=True)
+def distribution_problem(G, f, P, targets, A_c, lo_c, weight):
+    """QPf in solve_qp's form: (H, g, A, lo, hi), the equalities G^T f_c = G^T f first."""
+    nx = f.shape[0]
+    H = P.T @ P + weight * np.eye(nx)
+    g = -(P.T @ targets) - weight * f
+    GT = G.T.copy()
+    w = GT @ f
+    A = np.empty((GT.shape[0] + A_c.shape[0], nx))
+    A[:GT.shape[0]] = GT
+    A[GT.shape[0]:] = A_c
+    lo = np.empty(A.shape[0])
+    hi = np.full(A.shape[0], INF)
+    lo[:GT.shape[0]] = w
+    hi[:GT.shape[0]] = w
+    lo[GT.shape[0]:] = lo_c
+    return H, g, A, lo, hi
 
 
 def force_distribution(G, f, p, targets, mu, weight=1e-6, f_n_min=0.1, solver="daqp"):
     """QPf of the module docstring for point contacts: (f_c, ok), the planned forces ON the
     object (3n), within the friction pyramids, with the measured net wrench G^T f and
     their interaction forces as near the targets as the cones allow."""
-    frames = contact_frames(p)
-    P = pair_matrix(p)
-    nx = f.shape[0]
-    H = P.T @ P + weight * np.eye(nx)
-    g = -(P.T @ np.asarray(targets, float)) - weight * f
-    A_c, lo_c = pyramid_rows(frames, mu, f_n_min)
-    GT = G.T
-    w = GT @ f
-    A = np.vstack([GT, A_c])
-    lo = np.concatenate([w, lo_c])
-    hi = np.concatenate([w, np.full(lo_c.shape[0], INF)])
-    return solve_qp(H, g, A, lo, hi, 0, GT.shape[0], solver)[:2]
+    p = np.ascontiguousarray(p, float)
+    A_c, lo_c = pyramid_rows(contact_frames(p), mu, f_n_min)
+    H, g, A, lo, hi = distribution_problem(np.ascontiguousarray(G, float),
+                                           np.ascontiguousarray(f, float), pair_matrix(p),
+                                           np.ascontiguousarray(targets, float), A_c, lo_c,
+                                           weight)
+    return solve_qp(H, g, A, lo, hi, 0, G.shape[1], solver)[:2]
