@@ -52,7 +52,7 @@ class AdmittanceGains:
         default=20.0, unit="1/s", bound=Range(0.0, 1e4),
         doc="k_t: the reference twist's correction by the pose error y - y_d (19)")
     squeeze_gain_m_per_s_per_N: float = spec(
-        default=1e-3, unit="(m/s)/N", bound=Range(0.0, 1.0),
+        default=2e-3, unit="(m/s)/N", bound=Range(0.0, 1.0),
         doc="k_v: relative contact velocity per newton of squeeze error (15)")
     servo_frequency_hz: float = spec(
         default=15.0, unit="Hz", bound=Range(0.1, 200.0, lo_open=False),

@@ -142,7 +142,7 @@ def test_joint_command_satisfies_the_first_order_closed_chain(sample, task):
     ydot_r = ydot_d - 20.0 * SpS @ pose_error(est.p_NO, est.R_NO, pose_d)
     p = est.p_NO + est.r
     f_ij, u = interaction_forces(f.reshape(2, 6)[:, :3], p)
-    v_rel = np.stack([u[0], -u[0]]) * 1e-3 * (20.0 - f_ij[0])
+    v_rel = np.stack([u[0], -u[0]]) * AdmittanceGains().squeeze_gain_m_per_s_per_N * (20.0 - f_ij[0])
     x_rel = stack_contacts(v_rel, np.zeros((2, 3)), TYPES)
     E = annihilator("two_hands", sel, est.G, est.r)
     cc = closed_chain(E, k.J, np.zeros(12), est.G, sel, x_rel)

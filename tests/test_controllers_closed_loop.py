@@ -1,0 +1,56 @@
+"""The controllers beside the paper's law in closed loop (docs/controllers.md): the
+task-priority QP reproduces the paper's experiment and holds the object's task under
+80 and 50 N m torque limits (where clipping the paper's law tears the grasp), exceeding
+no limit; the admittance gives the push's second-order response and reaches the joint
+targets. Physical tolerances on the logs of full runs (about 15 s of wall time each)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from diagrams.apps.run import simulate
+from diagrams.world.validation import load_runs, validate
+
+
+def _run(name, duration=None, **fields):
+    (_, sc), = load_runs(names=[name])
+    sc = validate(dataclasses.replace(sc, **fields), name)
+    return simulate(sc, name=name, duration_s=duration, progress=False).summary
+
+
+def _paper_targets_met(s):
+    assert not s["diverged"], s["diverged_reason"]
+    err = s["joint_errors_final_deg"]
+    assert abs(err["q1"]) <= 0.5 and abs(err["q9"]) <= 0.5
+    assert s["object_position_drift_max_m"] <= 1e-3
+    assert abs(s["interaction_force_final_N"][0] - 20.0) <= 0.2
+
+
+def test_qp_reproduces_the_paper_experiment():
+    s = _run("paper_position_only", controller="qp")
+    _paper_targets_met(s)
+    assert s["qp_ticks"]["fallback_to_paper"] == 0
+    assert s["torque_limit_violation_ticks"] == 0
+
+
+@pytest.mark.parametrize("limit", [80.0, 50.0])
+def test_qp_holds_the_task_under_torque_limits(limit):
+    s = _run("paper_position_only", controller="qp", torque_limit_N_m=limit)
+    _paper_targets_met(s)
+    assert s["torque_limit_violation_ticks"] == 0
+    assert s["qp_ticks"]["torque_bound_active"] > 0  # the limits did bind
+    assert s["qp_ticks"]["fallback_to_paper"] == 0
+
+
+def test_admittance_push_is_the_second_order_response():
+    s = _run("push_position_only", controller="admittance")
+    assert not s["diverged"], s["diverged_reason"]
+    (x,) = [r for r in s["response"] if r["axis"] == "x"]
+    assert abs(x["final_m"] - 0.05) <= 0.01 * 0.05
+    assert x["rms_vs_eq23_m"] < x["rms_vs_eq1_m"]
+
+
+def test_admittance_reaches_the_joint_targets_under_position_only():
+    s = _run("paper_position_only", controller="admittance")
+    _paper_targets_met(s)
