@@ -242,7 +242,8 @@ class TaskPriorityQPController(LeafSystem):
                                     self.qp.joint_upper, self.qp.horizon_s, self.qp.margin_rad)
         qdd, _, code, active = cascade(Jh, rhs, qdd_ns, M, b, W, self._eps, self._tau_lo,
                                        self._tau_hi, lo, hi, self.qp.solver,
-                                       self._warm if self.qp.warm_start else None)
+                                       self._warm if self.qp.warm_start else None,
+                                       fast=True, W_is_M=self._W_is_M)
         if self.qp.warm_start and self.qp.solver == "daqp":
             self._warm = active
         if qdd is None:  # QP1 failed: the paper's law with priority torque limits

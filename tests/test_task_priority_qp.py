@@ -127,6 +127,14 @@ def test_unconstrained_qp_is_the_law(kinematics, estimator, rng, task, projector
     np.testing.assert_allclose(qdd_qp, qdd_law, atol=1e-6 * max(1.0, np.abs(qdd_law).max()))
     np.testing.assert_allclose(tau_qp, tau_law, atol=1e-5 * max(1.0, np.abs(tau_law).max()))
     assert qp.torque_saturated_output.Eval(qp.ctx)[0] == 0.0
+    # the system takes the closed form when nothing binds; DAQP's cascade is the same
+    Jh, rhs, qdd_ns, M, b, *_ = _terms(qp, s)
+    W = M if projector == "inertia_weighted" else np.eye(NV)
+    free = np.full(NV, T.INF)
+    qdd_daqp, _, code, _ = T.cascade(Jh, rhs, qdd_ns, M, b, W, qp._eps, -FREE, FREE,
+                                     -free, free)
+    assert code == 0
+    np.testing.assert_allclose(qdd_daqp, qdd_law, atol=1e-5 * max(1.0, np.abs(qdd_law).max()))
 
 
 def _limited_problem(kinematics, estimator, rng, limit=20.0, gains=None):

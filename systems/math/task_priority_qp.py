@@ -65,7 +65,9 @@ import numpy as np
 
 from systems.math.annihilator import closed_chain_terms
 from systems.math.grasp import contact_rows, velocity_product
-from systems.math.impedance import null_space_acceleration, object_acceleration, pose_error
+from systems.math.impedance import (
+    null_space_acceleration, object_acceleration, pose_error, task_priority_acceleration,
+)
 from systems.math.layout import (
     EST_G, EST_P, EST_R, EST_VREL, EST_YDOT, EST_r, KIN_C, KIN_J, KIN_JDV, KIN_M, KIN_Q,
     KIN_V, field,
@@ -184,6 +186,34 @@ def secondary_problem(Jh, qdd1, W, qdd_ns, A, lo, hi):
     return W.copy(), -(W @ qdd_ns), A2, lo2, hi2
 
 
+@numba.njit(cache=True)
+def _feasible(qdd, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi):
+    tau = M @ qdd + b
+    for i in range(qdd.shape[0]):
+        if qdd[i] < qdd_lo[i] or qdd[i] > qdd_hi[i] or tau[i] < tau_lo[i] or tau[i] > tau_hi[i]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def unconstrained_cascade(Jh, rhs, qdd_ns, M, b, weighted, eps, tau_lo, tau_hi, qdd_lo,
+                          qdd_hi):
+    """(qdd, solved): the cascade in closed form when no constraint binds. QP1's
+    unconstrained optimum is the damped least squares J^#_eps rhs and QP2's is
+    J^#_eps rhs + N qdd_ns*, eq. (21) (math.impedance.task_priority_acceleration, W = M
+    for `weighted`); when both satisfy every bound they are the QPs' optima (the KKT
+    conditions hold with zero multipliers), so no solver is called. solved False: a bound
+    would bind, solve the QPs."""
+    L_M, ok = cholesky(M)
+    if not ok:
+        return np.zeros(M.shape[0]), False
+    qdd1 = task_priority_acceleration(Jh, L_M, weighted, rhs, np.zeros(M.shape[0]), eps)
+    if not _feasible(qdd1, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi):
+        return qdd1, False
+    qdd = task_priority_acceleration(Jh, L_M, weighted, rhs, qdd_ns, eps)
+    return qdd, _feasible(qdd, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi)
+
+
 _SENSE_CACHE: dict = {}
 
 
@@ -252,13 +282,20 @@ def solve_qp(H, g, A, lo, hi, n_bounds, n_eq=0, solver="daqp", warm=None):
 
 
 def cascade(Jh, rhs, qdd_ns, M, b, W, eps, tau_lo, tau_hi, qdd_lo, qdd_hi, solver="daqp",
-            warm=None):
+            warm=None, fast=False, W_is_M=False):
     """The two QPs of the module docstring. Returns (qdd, qdd_1, code, active): code 0
     (solved), or QP_RELAXED, QP_SECONDARY_FAILED, QP_FALLBACK (QP1 failed: qdd None);
     active: both QPs' active sets (solve_qp), which `warm` takes back the next tick.
-    tau_lo, tau_hi: +-inf where a joint has no limit."""
+    tau_lo, tau_hi: +-inf where a joint has no limit. `fast`: first the closed form
+    (unconstrained_cascade; W must then be M if W_is_M, else I), the solver only where a
+    bound binds (qdd_1 is then not formed: None)."""
     w1, w2 = (None, None) if warm is None else warm
     nv = M.shape[0]
+    if fast:
+        qdd, solved = unconstrained_cascade(Jh, rhs, qdd_ns, M, b, W_is_M, float(eps),
+                                            tau_lo, tau_hi, qdd_lo, qdd_hi)
+        if solved:
+            return qdd, None, 0, warm
     has_limit = bool(np.any(np.isfinite(tau_lo)) or np.any(np.isfinite(tau_hi)))
     H1, g1, A, lo, hi = primary_problem(Jh, rhs, M, b, W, float(eps), tau_lo, tau_hi,
                                         has_limit, qdd_lo, qdd_hi)
