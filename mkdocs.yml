@@ -80,6 +80,7 @@ nav:
   - Contact: contact.md
   - Faults and robustness: faults.md
   - Performance: performance.md
+  - Other controllers on J~: controllers.md
   - The controller on a robot's wire: wire.md
   - Reference:
       - Scenario fields: reference/scenario-fields.md
