@@ -26,7 +26,6 @@ flag), updated every period h; until the first update the command is the measure
 rest.
 """
 
-from __future__ import annotations
 
 import math
 from dataclasses import dataclass

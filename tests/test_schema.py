@@ -59,9 +59,10 @@ def test_every_field_of_every_scenario_dataclass_has_doc_unit_and_bound():
         assert f.metadata["doc"].strip(), path
         assert f.metadata["unit"].strip(), path
         assert isinstance(f.metadata["bound"], declared.Bound), path
-    # The structures the walk reaches: the scenario's 16 dataclasses and Drake's plant config.
+    # The structures the walk reaches: the scenario's 17 dataclasses (AdmittanceGains
+    # the 17th) and Drake's plant config.
     names = [t.__name__ for t, _ in schema_tables(Scenario)]
-    assert names[0] == "Scenario" and len(names) == len(set(names)) == 17, names
+    assert names[0] == "Scenario" and len(names) == len(set(names)) == 18, names
     assert {"Gains", "ObjectReferenceStep", "ExternalWrench", "OutputOptions",
             "BushingParams", "InitialState", "RobotDescription", "ModelFile", "ContactPoint",
             "ObjectModel", "Environment", "EnvironmentBody", "SensorNoise", "SensorFault",
