@@ -92,6 +92,8 @@ CASES = [
     ("admittance_on_fused_stack", "controller: admittance\ncontroller_stack: fused",
      ["controller = 'admittance'", "controller_stack: 'modular'"]),
     ("friction_negative", "friction_coefficient: -0.5", ["friction_coefficient", "> 0"]),
+    ("admittance_with_internal_wrench", "controller: admittance\ninternal_wrench: {enabled: true}",
+     ["internal_wrench.enabled = True", "controller 'paper' or 'qp'", "is 'admittance'"]),
 ]
 
 

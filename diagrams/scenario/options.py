@@ -110,4 +110,7 @@ REQUIREMENTS: tuple[Requirement, ...] = (
     Requirement("controller", "qp",
                 "a friction_coefficient for the point contacts' friction cones",
                 "friction_for_point_contacts"),
+    Requirement("internal_wrench.enabled", True,
+                "controller 'paper' or 'qp' (the admittance commands the squeeze alone, as "
+                "relative velocity)", "internal_wrench_controller"),
 )

@@ -151,13 +151,20 @@ def _friction_for_point_contacts(sc: Scenario, world) -> str:
     return ""
 
 
+def _internal_wrench_controller(sc: Scenario, world) -> str:
+    if sc.controller == "admittance":
+        return "controller is 'admittance'"
+    return ""
+
+
 # The checks of diagrams/scenario/options.py's REQUIREMENTS, by name: each returns '' when the
 # requirement holds, else the reason.
 REQUIREMENT_CHECKS = {"tree_kinematics": _tree_kinematics_models,
                       "bushing_law": _bushing_law_models,
                       "torque_limit_set": _torque_limit_set,
                       "modular_stack": _modular_stack,
-                      "friction_for_point_contacts": _friction_for_point_contacts}
+                      "friction_for_point_contacts": _friction_for_point_contacts,
+                      "internal_wrench_controller": _internal_wrench_controller}
 
 
 def _field_value(sc: Scenario, dotted: str):

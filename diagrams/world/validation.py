@@ -136,7 +136,8 @@ _REQUIREMENT_INPUTS = {"tree_kinematics": ("robot", "grasp"),
                        "torque_limit_set": ("torque_limit_N_m", "torque_limits_N_m"),
                        "modular_stack": ("controller_stack",),
                        "friction_for_point_contacts": ("robot", "grasp",
-                                                       "friction_coefficient")}
+                                                       "friction_coefficient"),
+                       "internal_wrench_controller": ("controller",)}
 
 
 def _check_requirements(c: _Checker, sc: Scenario, world):
