@@ -60,9 +60,8 @@ from systems.math.task_priority_qp import (
     QP_TORQUE_BOUND,
     cascade,
     force_distribution,
-    joint_limit_bounds,
     joint_torque_within,
-    task_terms,
+    qp_tick,
 )
 from systems.signals import ArmKinematicsData, GraspEstimate
 
@@ -221,39 +220,41 @@ class TaskPriorityQPController(LeafSystem):
         return self._solve(kin, est, *vectors, planned=planned, planned_ok=ok)
 
     def _solve(self, kin, est, F, f, a_rel, alpha_rel, pose_des, q_des, planned, planned_ok):
-        p, n, nv = self.params, self._n, self._nq
+        p, n, nv, qp = self.params, self._n, self._nq, self.qp
         a_rel = a_rel.reshape((n, 3))
-        extra = planned - self.qp.squeeze_target
-        if self.qp.friction_coefficient is not None and np.any(extra != 0.0):
-            pts = np.ascontiguousarray(np.asarray(est.p_NO) + np.asarray(est.r))
-            _, u, status = interaction_forces(f, pts, self._hand)
-            if status != OK:
-                raise status_error(status, est.r, pts)
-            a_rel = a_rel + squeeze_accelerations(u, self.qp.squeeze_gain * extra, n)
-        a_rel = np.ascontiguousarray(a_rel)
-        Jh, rhs, qdd_ns, M, b, _, _, status = task_terms(
+        if qp.friction_coefficient is not None:
+            extra = planned - qp.squeeze_target
+            if np.any(extra != 0.0):
+                pts = np.ascontiguousarray(np.asarray(est.p_NO) + np.asarray(est.r))
+                _, u, status = interaction_forces(f, pts, self._hand)
+                if status != OK:
+                    raise status_error(status, est.r, pts)
+                a_rel = np.ascontiguousarray(
+                    a_rel + squeeze_accelerations(u, qp.squeeze_gain * extra, n))
+        solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, lo, hi, status = qp_tick(
             kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, nv, F, f,
             a_rel, alpha_rel.reshape((n, 3)), pose_des, q_des, p.M_o_inv, p.F_star, p.B_o,
-            p.K_o, p.SpS, p.S_perp, p.B_j, p.K_j, p.M_j_inv, p.has_M_j, p.mode)
+            p.K_o, p.SpS, p.S_perp, p.B_j, p.K_j, p.M_j_inv, p.has_M_j, p.mode,
+            self._W_is_M, self._eps, self._tau_lo, self._tau_hi, qp.joint_lower,
+            qp.joint_upper, qp.horizon_s, qp.margin_rad)
         if status != OK:
             raise status_error(status, est.r, est.p_NO + est.r)
-        W = M if self._W_is_M else np.eye(nv)
-        lo, hi = joint_limit_bounds(kin.q, kin.v, self.qp.joint_lower,
-                                    self.qp.joint_upper, self.qp.horizon_s, self.qp.margin_rad)
-        qdd, _, code, active = cascade(Jh, rhs, qdd_ns, M, b, W, self._eps, self._tau_lo,
-                                       self._tau_hi, lo, hi, self.qp.solver,
-                                       self._warm if self.qp.warm_start else None,
-                                       fast=True, W_is_M=self._W_is_M)
-        if self.qp.warm_start and self.qp.solver == "daqp":
-            self._warm = active
-        if qdd is None:  # QP1 failed: the paper's law with priority torque limits
-            status, out = control_law(self._fallback, kin, est, F, f, a_rel.ravel(),
-                                      alpha_rel, pose_des, q_des)
-            if status != OK:
-                raise status_error(status, est.r, est.p_NO + est.r)
-            view = p.output_layout.views(out)
-            return view["tau"].copy(), view["qdd"].copy(), QP_FALLBACK
-        tau, active = joint_torque_within(M, qdd, b, self._tau_lo, self._tau_hi)
+        code = 0
+        if not solved:  # a bound binds: the two QPs
+            W = M if self._W_is_M else np.eye(nv)
+            qdd, _, code, active_sets = cascade(Jh, rhs, qdd_ns, M, b, W, self._eps,
+                                                self._tau_lo, self._tau_hi, lo, hi, qp.solver,
+                                                self._warm if qp.warm_start else None)
+            if qp.warm_start and qp.solver == "daqp":
+                self._warm = active_sets
+            if qdd is None:  # QP1 failed: the paper's law with priority torque limits
+                status, out = control_law(self._fallback, kin, est, F, f, a_rel.ravel(),
+                                          alpha_rel, pose_des, q_des)
+                if status != OK:
+                    raise status_error(status, est.r, est.p_NO + est.r)
+                view = p.output_layout.views(out)
+                return view["tau"].copy(), view["qdd"].copy(), QP_FALLBACK
+            tau, active = joint_torque_within(M, qdd, b, self._tau_lo, self._tau_hi)
         if code == 0 and not planned_ok:
             code = QP_FRICTION_FAILED
         elif code == 0 and active and p.has_limit:

@@ -123,29 +123,46 @@ def _series(result):
             "f_ij": log["interaction_force_measured"][::k]}
 
 
-def overlay_figure(label, series: dict, path):
+COLORS = {"paper": "tab:blue", "qp": "tab:green", "admittance": "tab:purple",
+          PAPER_PRIORITY: "tab:orange"}
+
+
+def overlay_figure(label, series: dict, path, diverged: dict | None = None):
+    """One figure per scenario: the stiff joints' errors (one line style per joint), the
+    drift and the interaction forces, one colour per controller; a diverged run is drawn
+    up to where it stopped, the axes scaled to the runs that did not diverge."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    diverged = diverged or {}
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
+    ranges = [[], [], []]
     for controller, s in series.items():
         if s is None:
             continue
-        line = axes[0].plot(s["t"], s["joint_errors_deg"], lw=1.2)
-        for ln in line[1:]:
-            ln.set_label("_")
-        if line:
-            line[0].set_label(controller)
-        axes[1].plot(s["t"], s["drift_mm"], lw=1.2, label=controller,
-                     color=line[0].get_color() if line else None)
-        axes[2].plot(s["t"], s["f_ij"], lw=1.0,
-                     color=line[0].get_color() if line else None)
+        color = COLORS.get(controller)
+        name = controller + (" (diverged)" if diverged.get(controller) else "")
+        styles = ["-", "--", ":", "-."]
+        for k in range(s["joint_errors_deg"].shape[1]):
+            axes[0].plot(s["t"], s["joint_errors_deg"][:, k], styles[k % 4], color=color,
+                         lw=1.2, label=f"{name}: {s['stiff'][k]}")
+        axes[1].plot(s["t"], s["drift_mm"], color=color, lw=1.2, label=name)
+        axes[2].plot(s["t"], s["f_ij"], color=color, lw=1.0)
+        if not diverged.get(controller):
+            for a, y in enumerate((s["joint_errors_deg"], s["drift_mm"], s["f_ij"])):
+                if np.size(y):
+                    ranges[a] += [float(np.nanmin(y)), float(np.nanmax(y))]
+    for ax, r in zip(axes, ranges):
+        if r:
+            lo, hi = min(r), max(r)
+            pad = 0.1 * (hi - lo) if hi > lo else 1.0
+            ax.set_ylim(lo - pad, hi + pad)
+        ax.grid(alpha=0.3)
     axes[0].set(title="stiff joints' errors q - q* (deg)", xlabel="t (s)")
     axes[1].set(title="object drift |p - p(0)| (mm)", xlabel="t (s)")
     axes[2].set(title="interaction forces f_ij (N)", xlabel="t (s)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
     axes[1].legend(fontsize=8)
     fig.suptitle(label)
     fig.tight_layout()
@@ -323,7 +340,7 @@ def main(argv=None) -> int:
         if args.only and not any(o in label for o in args.only):
             continue
         (_, base), = load_runs(names=[name])
-        series = {}
+        series, diverged = {}, {}
         for controller in controllers:
             if controller not in wanted:
                 continue
@@ -345,6 +362,7 @@ def main(argv=None) -> int:
                           "fields": _fields(controller, overrides), "duration_s": duration,
                           "numbers": numbers})
             series[controller] = _series(result)
+            diverged[controller] = bool(numbers["diverged"])
             print(f"{label:40s} {controller:17s} {time.perf_counter() - t0:6.1f} s  "
                   f"joint err {_fmt(numbers['joint_error_max_deg'], '.3f')} deg  drift "
                   f"{_fmt(numbers['drift_max_mm'], '.3f')} mm  diverged {numbers['diverged']}",
@@ -352,7 +370,10 @@ def main(argv=None) -> int:
         slug = name + ("".join(f"_{k}_{v}" for k, v in overrides.items()
                                if k != "friction_coefficient")
                        .replace(" ", "").replace("[", "").replace("]", "").replace(",", "-"))
-        overlay_figure(label, series, out / f"{slug}.png")
+        overlay_figure(label, series, out / f"{slug}.png", diverged)
+        np.savez_compressed(out / f"{slug}.npz", **{
+            f"{c}/{k}": np.asarray(v) for c, sr in series.items() if sr is not None
+            for k, v in sr.items()})
     bench = None if args.no_solver_benchmark else solver_benchmark()
     result = {"cells": cells, "solver_benchmark": bench,
               "duration_cap_s": args.duration, "wall_s": time.perf_counter() - started}

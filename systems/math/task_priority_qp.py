@@ -214,6 +214,31 @@ def unconstrained_cascade(Jh, rhs, qdd_ns, M, b, weighted, eps, tau_lo, tau_hi, 
     return qdd, _feasible(qdd, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi)
 
 
+@numba.njit(cache=True)
+def qp_tick(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel, pose_des,
+            q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode,
+            weighted, eps, tau_lo, tau_hi, joint_lower, joint_upper, horizon_s, margin):
+    """One tick's compiled part in one call: task_terms, the joint-limit bounds and the
+    closed-form cascade (unconstrained_cascade) with its torque (joint_torque_within).
+    Returns (solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, status):
+    solved False when a bound binds (then solve the QPs from Jh ... qdd_hi)."""
+    Jh, rhs, qdd_ns, M, b, _, _, status = task_terms(
+        kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel, pose_des,
+        q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode)
+    qdd_lo, qdd_hi = joint_limit_bounds(field(kin, kin_offsets, KIN_Q),
+                                        field(kin, kin_offsets, KIN_V), joint_lower,
+                                        joint_upper, horizon_s, margin)
+    tau = np.zeros(nv)
+    if status != OK:
+        return False, np.zeros(nv), tau, False, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, status
+    qdd, solved = unconstrained_cascade(Jh, rhs, qdd_ns, M, b, weighted, eps, tau_lo, tau_hi,
+                                        qdd_lo, qdd_hi)
+    active = False
+    if solved:
+        tau, active = joint_torque_within(M, qdd, b, tau_lo, tau_hi)
+    return solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, OK
+
+
 _SENSE_CACHE: dict = {}
 
 
