@@ -51,7 +51,6 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from systems.closed_chain import contact_types_of, num_constraints, status_error
 from systems.closed_chain_impedance_controller import ControlParams, control_law
 from systems.faults import check_finite
-from systems.math.squeeze import interaction_forces, squeeze_accelerations
 from systems.math.status import OK
 from systems.math.task_priority_qp import (
     EPS_MIN,
@@ -59,9 +58,13 @@ from systems.math.task_priority_qp import (
     QP_FRICTION_FAILED,
     QP_TORQUE_BOUND,
     cascade,
-    force_distribution,
+    contact_frames,
+    distribution_terms,
     joint_torque_within,
+    pair_matrix,
     qp_tick,
+    solve_qp,
+    squeeze_shift,
 )
 from systems.signals import ArmKinematicsData, GraspEstimate
 
@@ -139,6 +142,8 @@ class TaskPriorityQPController(LeafSystem):
         lim = control.limit if control.has_limit else np.full(nq, np.inf)
         self._tau_lo, self._tau_hi = -lim, lim.copy()
         self._fallback = dataclasses.replace(control, priority_limits=True)
+        self._cone_k = (0.0 if qp.friction_coefficient is None
+                        else qp.friction_coefficient / math.sqrt(2.0))
         self.solve_times_s: list[float] = []  # an instrument: each tick's wall time
         # DAQP's warm start: the last tick's active sets (a solver hint, not state: the QPs
         # are strictly convex, their optimum the same from any start, to the tolerance).
@@ -193,21 +198,22 @@ class TaskPriorityQPController(LeafSystem):
 
     # --- the computation ------------------------------------------------------------
     def planned_squeeze(self, f, est: GraspEstimate):
-        """(f_ij planned (pairs), ok): the force distribution's interaction forces, or the
-        targets f_ij* (no cones, or the QP failed: ok False)."""
+        """(f_ij planned (pairs), ok): the force distribution's interaction forces (never
+        below the targets), or the targets f_ij* (no cones, or the QP failed: ok False)."""
         target = self.qp.squeeze_target
         if self.qp.friction_coefficient is None or target.shape[0] == 0:
-            return target.copy(), True
-        p = np.asarray(est.p_NO) + np.asarray(est.r)
+            return target, True
         f = np.ascontiguousarray(f, float)
-        f_c, ok = force_distribution(np.asarray(est.G), f, p, target,
-                                     self.qp.friction_coefficient, solver=self.qp.solver)
-        if not ok:
-            return target.copy(), False
-        f_ij, _, status = interaction_forces(f_c, np.ascontiguousarray(p), self._hand)
-        if status != OK:
-            raise status_error(status, est.r, p)
-        return np.maximum(f_ij, target), True
+        H, g, A, lo, hi, f_c, solved, bad = distribution_terms(
+            est.buffer, est.layout.offsets, self._hand, f, target, self._cone_k, 0.1, 1e-6)
+        if bad >= 0:
+            contact_frames(np.asarray(est.p_NO) + np.asarray(est.r))  # raises, naming it
+        if not solved:
+            f_c, ok, _ = solve_qp(H, g, A, lo, hi, 0, 6, self.qp.solver)
+            if not ok:
+                return target, False
+        pts = np.ascontiguousarray(np.asarray(est.p_NO) + np.asarray(est.r))
+        return np.maximum(pair_matrix(pts) @ f_c, target), True
 
     def compute(self, kin: ArmKinematicsData, est: GraspEstimate, F, f, a_rel, pose_des,
                 q_des, alpha_rel=None):
@@ -225,12 +231,8 @@ class TaskPriorityQPController(LeafSystem):
         if qp.friction_coefficient is not None:
             extra = planned - qp.squeeze_target
             if np.any(extra != 0.0):
-                pts = np.ascontiguousarray(np.asarray(est.p_NO) + np.asarray(est.r))
-                _, u, status = interaction_forces(f, pts, self._hand)
-                if status != OK:
-                    raise status_error(status, est.r, pts)
-                a_rel = np.ascontiguousarray(
-                    a_rel + squeeze_accelerations(u, qp.squeeze_gain * extra, n))
+                a_rel = a_rel + squeeze_shift(est.buffer, est.layout.offsets, self._hand,
+                                              qp.squeeze_gain * extra)
         solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, lo, hi, status = qp_tick(
             kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, nv, F, f,
             a_rel, alpha_rel.reshape((n, 3)), pose_des, q_des, p.M_o_inv, p.F_star, p.B_o,

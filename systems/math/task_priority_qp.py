@@ -73,6 +73,7 @@ from systems.math.layout import (
     KIN_V, field,
 )
 from systems.math.small_linalg import cholesky, mtv, mv
+from systems.math.squeeze import squeeze_accelerations
 from systems.math.status import INERTIA_NOT_SPD, OK
 
 EPS_MIN = 1e-8  # QP1's smallest regulariser (rad^-2: the damped least squares' lambda^2)
@@ -468,6 +469,58 @@ def distribution_problem(G, f, P, targets, A_c, lo_c, weight):
     hi[:GT.shape[0]] = w
     lo[GT.shape[0]:] = lo_c
     return H, g, A, lo, hi
+
+
+@numba.njit(cache=True)
+def distribution_terms(est, est_offsets, hand, f, targets, k, f_n_min, weight):
+    """QPf of one tick from the grasp estimate in one call: (H, g, A, lo, hi, f_c, solved,
+    bad): f_c its closed form (the KKT system of the equalities alone) and solved True
+    when f_c is inside every pyramid (then it is QPf's optimum: zero multipliers on the
+    pyramid rows), else solve QPf; bad >= 0: that contact is at the centroid (no normal).
+    k = mu / sqrt(2)."""
+    n = hand.shape[0]
+    _, m = contact_rows(hand)
+    p = field(est, est_offsets, EST_r).reshape((n, 3)) + field(est, est_offsets, EST_P)
+    G = field(est, est_offsets, EST_G).reshape((m, 6))
+    frames = np.empty((n, 3, 3))
+    bad = _contact_frames(p, frames)
+    nx = f.shape[0]
+    if bad >= 0:
+        z = np.zeros((0, nx))
+        return (np.eye(nx), np.zeros(nx), z, np.zeros(0), np.zeros(0), f.copy(), False, bad)
+    A_c, lo_c = _pyramid_rows(frames, k, f_n_min)
+    H, g, A, lo, hi = distribution_problem(G, f, pair_matrix(p), targets, A_c, lo_c, weight)
+    K = np.zeros((nx + 6, nx + 6))
+    K[:nx, :nx] = H
+    K[:nx, nx:] = A[:6].T
+    K[nx:, :nx] = A[:6]
+    r = np.empty(nx + 6)
+    r[:nx] = -g
+    r[nx:] = lo[:6]
+    x = np.linalg.solve(K, r)[:nx]
+    ok = True
+    c = A_c @ x
+    for i in range(c.shape[0]):
+        if c[i] < lo_c[i]:
+            ok = False
+    return H, g, A, lo, hi, x, ok, -1
+
+
+@numba.njit(cache=True)
+def squeeze_shift(est, est_offsets, hand, gain):
+    """The change of a_rel (n, 3) of (15) for pair gains `gain`: each pair's gain pushes i
+    along u_ij and j against it (math.squeeze.squeeze_accelerations), u_ij from the
+    estimated contact points."""
+    n = hand.shape[0]
+    p = field(est, est_offsets, EST_r).reshape((n, 3)) + field(est, est_offsets, EST_P)
+    u = np.zeros((n * (n - 1) // 2, 3))
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = p[j] - p[i]
+            u[k] = d / np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+            k += 1
+    return squeeze_accelerations(u, gain, n)
 
 
 def force_distribution(G, f, p, targets, mu, weight=1e-6, f_n_min=0.1, solver="daqp"):
