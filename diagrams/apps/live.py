@@ -148,9 +148,10 @@ def commanded_joints(scenario: Scenario, joint_names) -> list:
 
 def live_scenario(scenario: Scenario, stack: str = FUSED) -> Scenario:
     """The scenario as the live view runs it: the given controller stack (fused by
-    default), loggers at 100 Hz at most (`output.log_period_s` >= 0.01 s)."""
+    default; `controller: qp | admittance` run on the modular stack only, so they keep it),
+    loggers at 100 Hz at most (`output.log_period_s` >= 0.01 s)."""
     sc = copy.deepcopy(scenario)
-    sc.controller_stack = stack
+    sc.controller_stack = stack if sc.controller == "paper" else "modular"
     sc.output.log_period_s = max(sc.output.log_period_s, LIVE_LOG_PERIOD_S)
     return sc
 
