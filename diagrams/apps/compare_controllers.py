@@ -50,12 +50,17 @@ ROWS = [
 ]
 
 
-def _fields(controller: str, overrides: dict) -> dict:
+def _fields(controller: str, overrides: dict, base=None) -> dict:
+    """The row's fields for one controller; the admittance cannot serve the internal-wrench
+    PI (validation refuses the pair), so on a scenario that enables it (the Panda pair) its
+    cell runs with it off (the cell's `fields` say so)."""
     fields = dict(overrides)
     if controller == PAPER_PRIORITY:
         fields.update(controller="paper", torque_limit_mode="priority")
     else:
         fields["controller"] = controller
+    if controller == "admittance" and base is not None and base.internal_wrench.enabled:
+        fields["internal_wrench"] = dataclasses.replace(base.internal_wrench, enabled=False)
     return fields
 
 
@@ -269,6 +274,12 @@ def markdown_table(cells: list) -> str:
     for c in cells:
         n = c["numbers"]
         notes = []
+        if c.get("refused"):
+            lines.append(f"| {c['row']} | {c['controller']} | refused by validation: "
+                         f"{c['refused']} |" + " |" * 9)
+            continue
+        if "internal_wrench" in c.get("fields", {}):
+            notes.append("internal-wrench PI off (the admittance cannot serve it)")
         if n.get("diverged"):
             notes.append(f"diverged: {n.get('diverged_reason', '')[:90]}")
         if n.get("push"):
@@ -344,11 +355,15 @@ def main(argv=None) -> int:
         for controller in controllers:
             if controller not in wanted:
                 continue
+            fields = _fields(controller, overrides, base)
             try:
-                sc = validate(dataclasses.replace(base, **_fields(controller, overrides)), name)
-            except ScenarioError as e:
-                print(f"error: {e}", file=sys.stderr)
-                return 2
+                sc = validate(dataclasses.replace(base, **fields), name)
+            except ScenarioError as e:  # recorded, the other cells still run
+                cells.append({"row": label, "scenario": name, "controller": controller,
+                              "fields": {k: str(v) for k, v in fields.items()},
+                              "refused": str(e), "numbers": {"diverged": None}})
+                print(f"{label:40s} {controller:17s} refused: {e}", flush=True)
+                continue
             duration = sc.duration_s if args.duration is None else min(sc.duration_s,
                                                                         args.duration)
             t0 = time.perf_counter()
@@ -359,8 +374,11 @@ def main(argv=None) -> int:
                 tick = time_ticks(exp, record_states(exp, 0.5, args.tick_samples))
             numbers = cell_numbers(result, tick)
             cells.append({"row": label, "scenario": name, "controller": controller,
-                          "fields": _fields(controller, overrides), "duration_s": duration,
-                          "numbers": numbers})
+                          "fields": {k: v if isinstance(v, (int, float, str, list)) else str(v)
+                                     for k, v in fields.items()},
+                          "duration_s": duration, "numbers": numbers})
+            (out / "controllers.partial.json").write_text(json.dumps(
+                {"cells": cells}, indent=1, default=float))
             series[controller] = _series(result)
             diverged[controller] = bool(numbers["diverged"])
             print(f"{label:40s} {controller:17s} {time.perf_counter() - t0:6.1f} s  "
