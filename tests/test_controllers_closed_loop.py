@@ -54,3 +54,29 @@ def test_admittance_push_is_the_second_order_response():
 def test_admittance_reaches_the_joint_targets_under_position_only():
     s = _run("paper_position_only", controller="admittance")
     _paper_targets_met(s)
+
+
+def test_qp_friction_cones_raise_the_squeeze_where_the_target_is_too_low():
+    """Three fingers, f* = 1 N: the sphere's weight needs more normal force than that
+    within mu = 0.5, so the QP's squeeze rises above f* and the measured forces stay in
+    their exact cones after the initial state's first 10 ms (the weight preloaded with no
+    squeeze); the paper's law holds 1 N, outside the cones."""
+    from diagrams.results.controller_metrics import CONE_TOLERANCE_N
+    from systems.closed_chain import split_contacts
+    from systems.math.task_priority_qp import cone_violation, contact_frames
+
+    out = {}
+    for controller in ("qp", "paper"):
+        (_, sc), = load_runs(names=["three_finger_position_only"])
+        sc = validate(dataclasses.replace(sc, controller=controller, friction_coefficient=0.5,
+                                          interaction_force_target_N=[1.0, 1.0, 1.0]), "t")
+        r = simulate(sc, name="t", duration_s=0.5, progress=False)
+        log, types = r.log, ("finger",) * 3
+        late = np.flatnonzero(log["t"] > 0.01)
+        excess = [cone_violation(split_contacts(log["hand_wrench_measured"][k], types)[0],
+                                 contact_frames(log["contact_positions"][k].reshape(3, 3)),
+                                 0.5) for k in late]
+        out[controller] = (max(excess), r.summary["interaction_force_final_N"])
+    assert out["qp"][0] <= CONE_TOLERANCE_N
+    assert min(out["qp"][1]) > 2.0  # above the 1 N target: the cones bound
+    assert out["paper"][0] > 0.5  # the law without cones: outside them
