@@ -81,6 +81,7 @@ nav:
   - Faults and robustness: faults.md
   - Estimators: estimators.md
   - Performance: performance.md
+  - Other controllers on J~: controllers.md
   - The controller on a robot's wire: wire.md
   - Reference:
       - Scenario fields: reference/scenario-fields.md

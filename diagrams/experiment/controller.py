@@ -91,6 +91,33 @@ def object_filter(scenario: Scenario, world: WorldHandles, types, period: float)
     return object_filter_params(types, scenario.object_filter, mass,
                                 world.object_body.default_com(),
                                 _believed_inertia(scenario, world, mass), GRAVITY, period)
+def qp_config(scenario: Scenario, controller_plant: MultibodyPlant, joint_names, types):
+    """The task-priority QP's parameters of `controller: qp` (None otherwise): the
+    controller plant's joint limits, the squeeze gain and targets, the friction
+    coefficient."""
+    if scenario.controller != "qp":
+        return None
+    from systems.closed_chain import contact_pairs
+    from systems.task_priority_qp_controller import qp_params
+
+    pairs = len(contact_pairs(len(types)))
+    return qp_params(types, len(joint_names), controller_plant.GetPositionLowerLimits(),
+                     controller_plant.GetPositionUpperLimits(), scenario.gains.k_P,
+                     np.broadcast_to(np.asarray(scenario.interaction_force_target_N, float),
+                                     (pairs,)), scenario.friction_coefficient)
+
+
+def admittance_config(scenario: Scenario, control, types):
+    """The admittance's parameters of `controller: admittance` (None otherwise)."""
+    if scenario.controller != "admittance":
+        return None
+    from systems.closed_chain import contact_pairs
+    from systems.object_admittance_controller import admittance_params
+
+    pairs = len(contact_pairs(len(types)))
+    return admittance_params(control, scenario.admittance, np.broadcast_to(
+        np.asarray(scenario.interaction_force_target_N, float), (pairs,)),
+        scenario.controller_period_s)
 
 
 def controller_config(scenario: Scenario, world: WorldHandles,
@@ -110,6 +137,10 @@ def controller_config(scenario: Scenario, world: WorldHandles,
         monitor = monitor_params(types, scenario.on_sensor_fault, period,
                                  scenario.sensor_fault_hold_max_s,
                                  scenario.sensor_fault_jump_limit_N)
+    control = control_params(types, task, impedance_gains(scenario, joint_names),
+                             len(joint_names), scenario.annihilator, scenario.projector,
+                             scenario.primary_damping, torque_limits(scenario, joint_names),
+                             scenario.torque_limit_mode)
     return ControllerConfig(
         controller_plant=controller_plant,
         contact_frame_names=tuple(grasp.robot_contact_frames), contact_types=types,
@@ -119,13 +150,12 @@ def controller_config(scenario: Scenario, world: WorldHandles,
         gravity=np.ascontiguousarray(GRAVITY, float), task=task,
         squeeze=squeeze_params(types, scenario.interaction_force_target_N, g.k_P, g.k_I,
                                g.integral_limit_N_s, period, scenario.internal_wrench),
-        control=control_params(types, task, impedance_gains(scenario, joint_names),
-                               len(joint_names), scenario.annihilator, scenario.projector,
-                               scenario.primary_damping, torque_limits(scenario, joint_names),
-                               scenario.torque_limit_mode),
+        control=control,
         period_s=period, kinematics=scenario.kinematics, monitor=monitor,
         stack=scenario.controller_stack,
-        object_filter=object_filter(scenario, world, types, period))
+        object_filter=object_filter(scenario, world, types, period), law=scenario.controller,
+        qp=qp_config(scenario, controller_plant, joint_names, types),
+        admittance=admittance_config(scenario, control, types))
 
 
 def add_controller(builder, config: ControllerConfig,

@@ -25,6 +25,7 @@ from diagrams.scenario.options import (
     BUSHING_MODELS,
     CONTROLLER_STACKS,
     ESTIMATORS,
+    CONTROLLERS,
     KINEMATICS_BACKENDS,
     PROJECTORS,
     SENSOR_FAULT_ACTIONS,
@@ -64,6 +65,7 @@ from systems.hand_wrench_sensor import SensorNoise
 from systems.object_state_filter import ObjectFilterNoise
 from systems.sensor_faults import SensorFault
 from systems.interaction_force_pi import InternalWrenchGains
+from systems.object_admittance_controller import AdmittanceGains
 from systems.closed_chain import TASK_TYPES
 from systems.external_wrench_source import FRAMES
 
@@ -333,6 +335,21 @@ class Scenario:
         doc="'modular': one system per equation (the reference); 'fused': the same "
             "functions in one compiled tick (FusedControllerTick, systems/control_stack.py; "
             "faster); every feature runs on both")
+    controller: str = spec(
+        default="paper", unit="-", bound=Choices(CONTROLLERS),
+        doc="the control law: 'paper' (eqs. (20)-(22)), 'qp' (a task-priority QP on the "
+            "same closed-chain J~: torque limits, joint limits and friction cones as "
+            "constraints) or 'admittance' (motion-based: the object admittance integrated "
+            "to joint velocities through J~, followed by a joint servo); docs/controllers.md")
+    admittance: AdmittanceGains = spec(
+        default_factory=AdmittanceGains, unit="-", bound=Nested(),
+        doc="controller 'admittance': its tracking and squeeze gains and the world side's "
+            "joint servo (the object admittance itself is gains.M_o, B_o, K_o)")
+    friction_coefficient: Optional[float] = spec(
+        default=None, unit="1", bound=OrNull(_positive()),
+        doc="the Coulomb friction coefficient of the point (finger) contacts, which "
+            "controller 'qp' keeps the planned contact forces within (linearised pyramid); "
+            "null: none (refused for 'qp' with point contacts)")
     kinematics: str = spec(
         default="compiled", unit="-", bound=Choices(KINEMATICS_BACKENDS),
         doc="the arm kinematics (J, Jdot qdot, M, c, contact poses) ArmKinematics uses: "

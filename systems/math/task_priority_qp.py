@@ -1,0 +1,536 @@
+"""The task-priority QP: the paper's two impedance tasks as a strict hierarchy of two QPs over
+the joint accelerations, with the torque limits, joint-limit avoidance and (for point
+contacts) friction cones as hard constraints. Plain functions; the solver is called through
+`solve_qp` (DAQP, chosen by measurement: docs/controllers.md).
+
+The tasks are the paper's, built by the same compiled functions the law (20)-(22) uses
+(`task_terms`: eqs. (18)/(19) estimates in, (22a), (22b), h of (3)-(4) with the squeeze's
+a_rel of (15), the closed-chain J~, (E Jdot) qdot and G~ of (10) from
+math.annihilator.closed_chain_terms):
+
+    primary     J~ qdd = rhs,   rhs = G~ ydd* + h~ - (E Jdot) qdot             (11), (21)
+    secondary   qdd = qdd_ns*                                                   (22b)
+    dynamics    tau = M qdd + c - tau_f,   tau_f = -J^T f                       (16), (20)
+
+The torque is affine in qdd (the equality (20) with the measured f substituted), so the QPs
+are over qdd alone and every torque bound is a row of M qdd: this is the QP over (qdd, tau)
+with its equality eliminated, the same problem with half the variables.
+
+    QP1:  min_qdd  1/2 |J~ qdd - rhs|^2 + 1/2 eps qdd^T W qdd
+          s.t.     tau_lo - b <= M qdd <= tau_hi - b,   b = c - tau_f           (torque)
+                   qdd_lo <= qdd <= qdd_hi                                      (joint limits)
+    QP2:  min_qdd  1/2 (qdd - qdd_ns*)^T W (qdd - qdd_ns*)
+          s.t.     J~ qdd = J~ qdd_1                                            (keeps QP1's
+                   the same torque and joint-limit rows                          optimal task)
+
+QP1's optimal set is {qdd feasible : J~ qdd = J~ qdd_1} (its objective is strictly convex in
+J~ qdd), so QP2's equality keeps the primary task's optimal residual exactly: the secondary
+task never changes J~ qdd (the strict hierarchy of TSID / mc_rtc's cascade). W = I for the
+paper's plain projector, W = M for the inertia-weighted one; eps = max(primary_damping^2,
+EPS_MIN). With no constraint active the cascade is eq. (21) exactly: QP1 gives the damped
+least-squares J^# rhs ((J^T J + eps W)^-1 J^T rhs = W^-1 J^T (J W^-1 J^T + eps I)^-1 rhs),
+QP2 adds the W-orthogonal projection N_j qdd_ns* (tests/test_task_priority_qp.py checks both
+against math.impedance.impedance_control).
+
+Joint-limit avoidance (TSID's position bounds as acceleration bounds): over a horizon T the
+position q + v T + qdd T^2 / 2 stays within [lower + margin, upper - margin] on the joints
+that have limits.
+
+Friction cones (point contacts): the planned contact forces f_c (3 per finger, ON the object)
+solve the force-distribution QP
+
+    QPf:  min_fc  1/2 |P f_c - f*|^2 + 1/2 w |f_c - f|^2
+          s.t.     G^T f_c = G^T f                    (the measured net wrench on the object)
+                   |t_k . f_ci| <= mu / sqrt(2) (n_i . f_ci)   k = 1, 2 (linearised pyramid,
+                   n_i . f_ci >= f_n,min                        inscribed in the cone)
+
+with P f_c the pair interaction forces (15) and f* their targets. It is independent of qdd
+(the torque (20) uses the measured f), so it is solved before QP1 in the same tick; its
+interaction forces P f_c are the squeeze targets the squeeze servo (15) tracks (they rise
+above f* where the cones bind). n_i: the inward unit vector from contact i to the contacts'
+centroid (the fingertip normal of a sphere grasp); t_1, t_2 complete the frame.
+
+Fallbacks (counted per tick, QP_* codes below): QP1 infeasible with the joint-limit bounds:
+solved again without them (QP_RELAXED); QP2 failed: qdd_1 (QP_SECONDARY_FAILED); QP1 failed
+even so: the paper's law with its torque priority scaling (QP_FALLBACK, the caller's);
+QPf failed: the targets f* unchanged (QP_FRICTION_FAILED).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from systems.math.annihilator import closed_chain_terms
+from systems.math.grasp import contact_rows, velocity_product
+from systems.math.impedance import (
+    null_space_acceleration, object_acceleration, pose_error, task_priority_acceleration,
+)
+from systems.math.layout import (
+    EST_G, EST_P, EST_R, EST_VREL, EST_YDOT, EST_r, KIN_C, KIN_J, KIN_JDV, KIN_M, KIN_Q,
+    KIN_V, field,
+)
+from systems.math.small_linalg import cholesky, mtv, mv
+from systems.math.squeeze import squeeze_accelerations
+from systems.math.status import INERTIA_NOT_SPD, OK
+
+EPS_MIN = 1e-8  # QP1's smallest regulariser (rad^-2: the damped least squares' lambda^2)
+INF = 1e30  # DAQP's "no bound"
+# The torque_saturated codes of the QP (beside math.impedance's SAT_* 0-4): a torque bound
+# active at the solution, then the fallbacks, the most severe of a tick reported.
+QP_TORQUE_BOUND, QP_RELAXED, QP_SECONDARY_FAILED, QP_FALLBACK, QP_FRICTION_FAILED = (
+    5, 6, 7, 8, 9)
+QP_CODE_NAMES = {QP_TORQUE_BOUND: "torque_bound_active", QP_RELAXED: "joint_limits_relaxed",
+                 QP_SECONDARY_FAILED: "secondary_failed", QP_FALLBACK: "fallback_to_paper",
+                 QP_FRICTION_FAILED: "friction_qp_failed"}
+
+
+@numba.njit(cache=True)
+def task_terms(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel,
+               pose_des, q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv,
+               has_M_j, mode):
+    """The paper's tasks at one sample, by the law's own functions: (J~, rhs, qdd_ns*, M,
+    b = c - tau_f, ydd*, dy, status) with rhs = G~ ydd* + h~ - (E Jdot) qdot of (21) and
+    qdd_ns* of (22b)."""
+    n = hand.shape[0]
+    _, m = contact_rows(hand)
+    J = field(kin, kin_offsets, KIN_J).reshape((m, nv))
+    M = field(kin, kin_offsets, KIN_M).reshape((nv, nv)).copy()
+    R_NO = field(est, est_offsets, EST_R).reshape((3, 3))
+    r = field(est, est_offsets, EST_r).reshape((n, 3))
+    G = field(est, est_offsets, EST_G).reshape((m, 6))
+    ydot = field(est, est_offsets, EST_YDOT)
+    dy = pose_error(field(est, est_offsets, EST_P), R_NO, pose_des)
+    ydd = object_acceleration(M_o_inv, F, F_star, B_o, K_o, ydot, dy)
+    h = velocity_product(ydot[3:6], r, field(est, est_offsets, EST_VREL).reshape((n, 3)),
+                         a_rel, alpha_rel, hand)
+    Jh, rhs0, G_hat, status = closed_chain_terms(
+        mode, J, field(kin, kin_offsets, KIN_JDV), G, SpS, h, r, S_perp)
+    b = np.zeros(nv)
+    qdd_ns = np.zeros(nv)
+    rhs = np.zeros(Jh.shape[0])
+    if status != OK:
+        return Jh, rhs, qdd_ns, M, b, ydd, dy, status
+    L_M, ok = cholesky(M)
+    if not ok:
+        return Jh, rhs, qdd_ns, M, b, ydd, dy, INERTIA_NOT_SPD
+    tau_f = -mtv(J, f)
+    qdd_ns = null_space_acceleration(L_M, M_j_inv, has_M_j, tau_f, B_j, K_j,
+                                     field(kin, kin_offsets, KIN_Q),
+                                     field(kin, kin_offsets, KIN_V), q_des)
+    rhs = mv(G_hat, ydd) + rhs0
+    b = field(kin, kin_offsets, KIN_C) - tau_f
+    return Jh, rhs, qdd_ns, M, b, ydd, dy, OK
+
+
+@numba.njit(cache=True)
+def joint_limit_bounds(q, v, lower, upper, horizon_s, margin):
+    """(qdd_lo, qdd_hi): the accelerations that keep q + v T + qdd T^2 / 2 within
+    [lower + margin, upper - margin] over the horizon T (-+INF where a joint has no limit;
+    lo <= hi always: beyond a limit both push back)."""
+    nv = q.shape[0]
+    T2 = 0.5 * horizon_s * horizon_s
+    lo = np.full(nv, -INF)
+    hi = np.full(nv, INF)
+    for i in range(nv):
+        pred = q[i] + v[i] * horizon_s
+        if np.isfinite(lower[i]):
+            lo[i] = (lower[i] + margin - pred) / T2
+        if np.isfinite(upper[i]):
+            hi[i] = (upper[i] - margin - pred) / T2
+        if lo[i] > hi[i]:
+            lo[i], hi[i] = hi[i], lo[i]
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def primary_problem(Jh, rhs, M, b, W, eps, tau_lo, tau_hi, has_limit, qdd_lo, qdd_hi):
+    """QP1 in solve_qp's form: (H, g, A, lo, hi) with H = J~^T J~ + eps W, g = -J~^T rhs,
+    the simple bounds qdd_lo <= qdd <= qdd_hi first, then (with limits) the torque rows
+    tau_lo - b <= M qdd <= tau_hi - b of every joint (+-INF where a joint has none)."""
+    nv = M.shape[0]
+    H = Jh.T @ Jh + eps * W
+    g = -(Jh.T @ rhs)
+    rows = nv if has_limit else 0
+    A = np.zeros((rows, nv))
+    lo = np.empty(nv + rows)
+    hi = np.empty(nv + rows)
+    lo[:nv] = qdd_lo
+    hi[:nv] = qdd_hi
+    for i in range(rows):
+        A[i] = M[i]
+        lo[nv + i] = tau_lo[i] - b[i] if np.isfinite(tau_lo[i]) else -INF
+        hi[nv + i] = tau_hi[i] - b[i] if np.isfinite(tau_hi[i]) else INF
+    return H, g, A, lo, hi
+
+
+@numba.njit(cache=True)
+def secondary_problem(Jh, qdd1, W, qdd_ns, A, lo, hi):
+    """QP2 in solve_qp's form: (H, g, A2, lo2, hi2) with H = W, g = -W qdd_ns*, QP1's
+    simple bounds, then the equalities J~ qdd = J~ qdd_1, then QP1's rows."""
+    nv = W.shape[0]
+    p = Jh.shape[0]
+    t1 = Jh @ qdd1
+    A2 = np.empty((p + A.shape[0], nv))
+    A2[:p] = Jh
+    A2[p:] = A
+    lo2 = np.empty(lo.shape[0] + p)
+    hi2 = np.empty(lo.shape[0] + p)
+    lo2[:nv] = lo[:nv]
+    hi2[:nv] = hi[:nv]
+    lo2[nv:nv + p] = t1
+    hi2[nv:nv + p] = t1
+    lo2[nv + p:] = lo[nv:]
+    hi2[nv + p:] = hi[nv:]
+    return W.copy(), -(W @ qdd_ns), A2, lo2, hi2
+
+
+@numba.njit(cache=True)
+def _feasible(qdd, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi):
+    tau = M @ qdd + b
+    for i in range(qdd.shape[0]):
+        if qdd[i] < qdd_lo[i] or qdd[i] > qdd_hi[i] or tau[i] < tau_lo[i] or tau[i] > tau_hi[i]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def unconstrained_cascade(Jh, rhs, qdd_ns, M, b, weighted, eps, tau_lo, tau_hi, qdd_lo,
+                          qdd_hi):
+    """(qdd, solved): the cascade in closed form when no constraint binds. QP1's
+    unconstrained optimum is the damped least squares J^#_eps rhs and QP2's is
+    J^#_eps rhs + N qdd_ns*, eq. (21) (math.impedance.task_priority_acceleration, W = M
+    for `weighted`); when both satisfy every bound they are the QPs' optima (the KKT
+    conditions hold with zero multipliers), so no solver is called. solved False: a bound
+    would bind, solve the QPs."""
+    L_M, ok = cholesky(M)
+    if not ok:
+        return np.zeros(M.shape[0]), False
+    qdd1 = task_priority_acceleration(Jh, L_M, weighted, rhs, np.zeros(M.shape[0]), eps)
+    if not _feasible(qdd1, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi):
+        return qdd1, False
+    qdd = task_priority_acceleration(Jh, L_M, weighted, rhs, qdd_ns, eps)
+    return qdd, _feasible(qdd, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi)
+
+
+@numba.njit(cache=True)
+def qp_tick(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel, pose_des,
+            q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode,
+            weighted, eps, tau_lo, tau_hi, joint_lower, joint_upper, horizon_s, margin):
+    """One tick's compiled part in one call: task_terms, the joint-limit bounds and the
+    closed-form cascade (unconstrained_cascade) with its torque (joint_torque_within).
+    Returns (solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, status):
+    solved False when a bound binds (then solve the QPs from Jh ... qdd_hi)."""
+    Jh, rhs, qdd_ns, M, b, _, _, status = task_terms(
+        kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel, pose_des,
+        q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode)
+    qdd_lo, qdd_hi = joint_limit_bounds(field(kin, kin_offsets, KIN_Q),
+                                        field(kin, kin_offsets, KIN_V), joint_lower,
+                                        joint_upper, horizon_s, margin)
+    tau = np.zeros(nv)
+    if status != OK:
+        return False, np.zeros(nv), tau, False, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, status
+    qdd, solved = unconstrained_cascade(Jh, rhs, qdd_ns, M, b, weighted, eps, tau_lo, tau_hi,
+                                        qdd_lo, qdd_hi)
+    active = False
+    if solved:
+        tau, active = joint_torque_within(M, qdd, b, tau_lo, tau_hi)
+    return solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, OK
+
+
+_SENSE_CACHE: dict = {}
+
+
+def _sense(n_rows, n_bounds, n_eq):
+    key = (n_rows, n_bounds, n_eq)
+    sense = _SENSE_CACHE.get(key)
+    if sense is None:
+        sense = np.zeros(n_rows, dtype=np.int32)
+        sense[n_bounds:n_bounds + n_eq] = 5
+        _SENSE_CACHE[key] = sense
+    return sense.copy()  # DAQP writes the active set into it
+
+
+def solve_qp(H, g, A, lo, hi, n_bounds, n_eq=0, solver="daqp", warm=None):
+    """min 1/2 x^T H x + g^T x  s.t. lo[:n_bounds] <= x[:n_bounds] <= hi[:n_bounds] (simple
+    bounds on the first variables) and lo[n_bounds:] <= A x <= hi[n_bounds:], the first n_eq
+    rows of A equalities (lo = hi); +-INF: no bound. Returns (x, ok, active): active the
+    rows (bounds, then A's) with a nonzero multiplier at the solution. `warm`: such a
+    boolean array of a previous solve (DAQP's warm start: its active set the initial guess;
+    the solution is the same, unique optimum, only found in fewer iterations). `solver`:
+    "daqp" (the controller's), "quadprog" (a second, independent solver for the tests and
+    the benchmark; no warm start)."""
+    if solver == "daqp":
+        import daqp
+
+        sense = _sense(lo.shape[0], n_bounds, n_eq)
+        if warm is not None and warm.shape[0] == sense.shape[0]:
+            sense[warm & (sense == 0)] = 1
+        x, _, flag, info = daqp.solve(H, g, A, hi, lo, sense)
+        return np.asarray(x), flag == 1, info["lam"] != 0.0
+    if solver == "quadprog":
+        import quadprog
+
+        # Equalities eliminated first (x = x0 + Z z, Z a basis of their null space, from
+        # the SVD): quadprog (Goldfarb-Idnani) needs linearly independent active rows,
+        # which equalities beside active bounds at a vertex are not.
+        nx = H.shape[0]
+        Aall = np.vstack([np.eye(nx)[:n_bounds], A])
+        x0, Z = np.zeros(nx), np.eye(nx)
+        if n_eq:
+            Aeq = Aall[n_bounds:n_bounds + n_eq]
+            x0 = np.linalg.lstsq(Aeq, lo[n_bounds:n_bounds + n_eq], rcond=None)[0]
+            _, sv, Vt = np.linalg.svd(Aeq)
+            rank = int(np.sum(sv > 1e-10 * sv[0]))
+            Z = Vt[rank:].T
+        ineq = [k for k in range(lo.shape[0]) if not n_bounds <= k < n_bounds + n_eq]
+        rows, rhs = [], []
+        for k in ineq:
+            a, off = Aall[k] @ Z, Aall[k] @ x0
+            if hi[k] < INF:
+                rows.append(-a)
+                rhs.append(off - hi[k])
+            if lo[k] > -INF:
+                rows.append(a)
+                rhs.append(lo[k] - off)
+        Hz = Z.T @ H @ Z
+        gz = Z.T @ (g + H @ x0)
+        C = np.array(rows).reshape(-1, Z.shape[1])
+        try:
+            z = quadprog.solve_qp(np.ascontiguousarray(Hz), -gz, np.ascontiguousarray(C.T),
+                                  np.array(rhs, float), 0)[0]
+        except ValueError:  # quadprog: "constraints are inconsistent, no solution"
+            return np.zeros(nx), False, np.zeros(lo.shape[0], bool)
+        return x0 + Z @ z, True, None
+    raise ValueError(f"solve_qp: unknown solver {solver!r}; expected 'daqp' or 'quadprog'")
+
+
+def cascade(Jh, rhs, qdd_ns, M, b, W, eps, tau_lo, tau_hi, qdd_lo, qdd_hi, solver="daqp",
+            warm=None, fast=False, W_is_M=False):
+    """The two QPs of the module docstring. Returns (qdd, qdd_1, code, active): code 0
+    (solved), or QP_RELAXED, QP_SECONDARY_FAILED, QP_FALLBACK (QP1 failed: qdd None);
+    active: both QPs' active sets (solve_qp), which `warm` takes back the next tick.
+    tau_lo, tau_hi: +-inf where a joint has no limit. `fast`: first the closed form
+    (unconstrained_cascade; W must then be M if W_is_M, else I), the solver only where a
+    bound binds (qdd_1 is then not formed: None)."""
+    w1, w2 = (None, None) if warm is None else warm
+    nv = M.shape[0]
+    if fast:
+        qdd, solved = unconstrained_cascade(Jh, rhs, qdd_ns, M, b, W_is_M, float(eps),
+                                            tau_lo, tau_hi, qdd_lo, qdd_hi)
+        if solved:
+            return qdd, None, 0, warm
+    has_limit = bool(np.any(np.isfinite(tau_lo)) or np.any(np.isfinite(tau_hi)))
+    H1, g1, A, lo, hi = primary_problem(Jh, rhs, M, b, W, float(eps), tau_lo, tau_hi,
+                                        has_limit, qdd_lo, qdd_hi)
+    code = 0
+    qdd1, ok, act1 = solve_qp(H1, g1, A, lo, hi, nv, 0, solver, w1)
+    if not ok:
+        code = QP_RELAXED
+        lo[:nv] = -INF
+        hi[:nv] = INF
+        qdd1, ok, act1 = solve_qp(H1, g1, A, lo, hi, nv, 0, solver)
+        if not ok:
+            return None, None, QP_FALLBACK, None
+    H2, g2, A2, lo2, hi2 = secondary_problem(Jh, qdd1, W, qdd_ns, A, lo, hi)
+    qdd2, ok, act2 = solve_qp(H2, g2, A2, lo2, hi2, nv, Jh.shape[0], solver, w2)
+    if not ok:
+        return qdd1, qdd1, QP_SECONDARY_FAILED, (act1, None)
+    return qdd2, qdd1, code, (act1, act2)
+
+
+@numba.njit(cache=True)
+def joint_torque_within(M, qdd, b, tau_lo, tau_hi):
+    """tau = M qdd + b (eq. 20), within its bounds (the QP keeps them to its tolerance,
+    1e-6 relative; this removes the rounding so the limits hold exactly). Returns (tau, any
+    bound active)."""
+    tau = M @ qdd + b
+    active = False
+    for i in range(tau.shape[0]):
+        tau[i] = min(max(tau[i], tau_lo[i]), tau_hi[i])
+        tol = 1e-6 * max(1.0, abs(tau[i]))
+        if tau[i] >= tau_hi[i] - tol or tau[i] <= tau_lo[i] + tol:
+            active = True
+    return tau, active
+
+
+# --- friction cones (point contacts) -------------------------------------------------
+
+@numba.njit(cache=True)
+def _contact_frames(p, out):
+    """Fills out (n, 3, 3) with rows [n; t1; t2]; returns the index of a contact at the
+    centroid (no inward normal), or -1."""
+    n = p.shape[0]
+    c = np.zeros(3)
+    for i in range(n):
+        c += p[i]
+    c /= n
+    for i in range(n):
+        nrm = c - p[i]
+        length = np.sqrt(nrm[0] ** 2 + nrm[1] ** 2 + nrm[2] ** 2)
+        if not length > 1e-9:
+            return i
+        nrm = nrm / length
+        a = np.array([1.0, 0.0, 0.0]) if abs(nrm[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        t1 = np.cross(nrm, a)
+        t1 /= np.sqrt(t1[0] ** 2 + t1[1] ** 2 + t1[2] ** 2)
+        out[i, 0] = nrm
+        out[i, 1] = t1
+        out[i, 2] = np.cross(nrm, t1)
+    return -1
+
+
+def contact_frames(p):
+    """Per contact (n x 3 points p) the inward unit normal n_i (toward the centroid) and two
+    tangents t_1, t_2: an (n, 3, 3) array of rows [n; t1; t2]."""
+    p = np.ascontiguousarray(p, float)
+    out = np.empty((p.shape[0], 3, 3))
+    bad = _contact_frames(p, out)
+    if bad >= 0:
+        raise ValueError(f"contact_frames: contact {bad + 1} at {p[bad].tolist()} is at the "
+                         "contacts' centroid; no inward normal")
+    return out
+
+
+@numba.njit(cache=True)
+def _pyramid_rows(frames, k, f_n_min):
+    n = frames.shape[0]
+    A = np.zeros((5 * n, 3 * n))
+    lo = np.zeros(5 * n)
+    for i in range(n):
+        nrm = frames[i, 0]
+        for c in range(3):
+            A[5 * i, 3 * i + c] = nrm[c]
+        lo[5 * i] = f_n_min
+        for j in range(4):
+            t = frames[i, 1 + j // 2]
+            sign = 1.0 if j % 2 == 0 else -1.0
+            for c in range(3):
+                A[5 * i + 1 + j, 3 * i + c] = k * nrm[c] - sign * t[c]
+    return A, lo
+
+
+def pyramid_rows(frames, mu, f_n_min=0.0):
+    """(A, lo) of the linearised friction pyramids A f_c >= lo, 5 rows per contact:
+    n.f >= f_n_min and +-t_k.f <= mu/sqrt(2) n.f (the pyramid inscribed in the cone
+    |f_t| <= mu n.f, so every force it allows is inside the cone)."""
+    if not (np.isfinite(mu) and mu > 0):
+        raise ValueError(f"pyramid_rows: friction coefficient mu = {mu!r}; expected a "
+                         "finite number > 0")
+    return _pyramid_rows(np.ascontiguousarray(frames, float), mu / math.sqrt(2.0),
+                         float(f_n_min))
+
+
+def cone_violation(f_lin, frames, mu):
+    """The largest amount by which the forces f_lin (n x 3, ON the object) leave their
+    friction cones |f_t| <= mu f_n (N; <= 0 inside), the exact cone, not the pyramid."""
+    worst = -np.inf
+    for i in range(frames.shape[0]):
+        fn = frames[i, 0] @ f_lin[i]
+        ft = math.hypot(frames[i, 1] @ f_lin[i], frames[i, 2] @ f_lin[i])
+        worst = max(worst, ft - mu * fn)
+    return float(worst)
+
+
+@numba.njit(cache=True)
+def pair_matrix(p):
+    """P (pairs x 3n): P f = the interaction forces (15) f_ij = (f_i - f_j) . u_ij of the
+    contacts' linear forces stacked, u_ij from contact i to j (closed_chain.contact_pairs
+    order)."""
+    n = p.shape[0]
+    P = np.zeros((n * (n - 1) // 2, 3 * n))
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            u = p[j] - p[i]
+            u = u / np.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)
+            P[k, 3 * i:3 * i + 3] = u
+            P[k, 3 * j:3 * j + 3] = -u
+            k += 1
+    return P
+
+
+@numba.njit(cache=True)
+def distribution_problem(G, f, P, targets, A_c, lo_c, weight):
+    """QPf in solve_qp's form: (H, g, A, lo, hi), the equalities G^T f_c = G^T f first."""
+    nx = f.shape[0]
+    H = P.T @ P + weight * np.eye(nx)
+    g = -(P.T @ targets) - weight * f
+    GT = G.T.copy()
+    w = GT @ f
+    A = np.empty((GT.shape[0] + A_c.shape[0], nx))
+    A[:GT.shape[0]] = GT
+    A[GT.shape[0]:] = A_c
+    lo = np.empty(A.shape[0])
+    hi = np.full(A.shape[0], INF)
+    lo[:GT.shape[0]] = w
+    hi[:GT.shape[0]] = w
+    lo[GT.shape[0]:] = lo_c
+    return H, g, A, lo, hi
+
+
+@numba.njit(cache=True)
+def distribution_terms(est, est_offsets, hand, f, targets, k, f_n_min, weight):
+    """QPf of one tick from the grasp estimate in one call: (H, g, A, lo, hi, f_c, solved,
+    bad): f_c its closed form (the KKT system of the equalities alone) and solved True
+    when f_c is inside every pyramid (then it is QPf's optimum: zero multipliers on the
+    pyramid rows), else solve QPf; bad >= 0: that contact is at the centroid (no normal).
+    k = mu / sqrt(2)."""
+    n = hand.shape[0]
+    _, m = contact_rows(hand)
+    p = field(est, est_offsets, EST_r).reshape((n, 3)) + field(est, est_offsets, EST_P)
+    G = field(est, est_offsets, EST_G).reshape((m, 6))
+    frames = np.empty((n, 3, 3))
+    bad = _contact_frames(p, frames)
+    nx = f.shape[0]
+    if bad >= 0:
+        z = np.zeros((0, nx))
+        return (np.eye(nx), np.zeros(nx), z, np.zeros(0), np.zeros(0), f.copy(), False, bad)
+    A_c, lo_c = _pyramid_rows(frames, k, f_n_min)
+    H, g, A, lo, hi = distribution_problem(G, f, pair_matrix(p), targets, A_c, lo_c, weight)
+    K = np.zeros((nx + 6, nx + 6))
+    K[:nx, :nx] = H
+    K[:nx, nx:] = A[:6].T
+    K[nx:, :nx] = A[:6]
+    r = np.empty(nx + 6)
+    r[:nx] = -g
+    r[nx:] = lo[:6]
+    x = np.linalg.solve(K, r)[:nx]
+    ok = True
+    c = A_c @ x
+    for i in range(c.shape[0]):
+        if c[i] < lo_c[i]:
+            ok = False
+    return H, g, A, lo, hi, x, ok, -1
+
+
+@numba.njit(cache=True)
+def squeeze_shift(est, est_offsets, hand, gain):
+    """The change of a_rel (n, 3) of (15) for pair gains `gain`: each pair's gain pushes i
+    along u_ij and j against it (math.squeeze.squeeze_accelerations), u_ij from the
+    estimated contact points."""
+    n = hand.shape[0]
+    p = field(est, est_offsets, EST_r).reshape((n, 3)) + field(est, est_offsets, EST_P)
+    u = np.zeros((n * (n - 1) // 2, 3))
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = p[j] - p[i]
+            u[k] = d / np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+            k += 1
+    return squeeze_accelerations(u, gain, n)
+
+
+def force_distribution(G, f, p, targets, mu, weight=1e-6, f_n_min=0.1, solver="daqp"):
+    """QPf of the module docstring for point contacts: (f_c, ok), the planned forces ON the
+    object (3n), within the friction pyramids, with the measured net wrench G^T f and
+    their interaction forces as near the targets as the cones allow."""
+    p = np.ascontiguousarray(p, float)
+    A_c, lo_c = pyramid_rows(contact_frames(p), mu, f_n_min)
+    H, g, A, lo, hi = distribution_problem(np.ascontiguousarray(G, float),
+                                           np.ascontiguousarray(f, float), pair_matrix(p),
+                                           np.ascontiguousarray(targets, float), A_c, lo_c,
+                                           weight)
+    return solve_qp(H, g, A, lo, hi, 0, G.shape[1], solver)[:2]
