@@ -107,6 +107,8 @@ class Experiment:
     reference_inputs: dict = field(default_factory=dict)
     robot: SimulatedRobot | None = None  # the world side's ports (add_simulated_robot)
     _warmed_up: bool = field(default=False, init=False, repr=False)
+    # perf_counter() when add_experiment announced a first compilation (None: cached)
+    _compile_started: float | None = field(default=None, init=False, repr=False)
 
     def initialize(self, root_context):
         """Sets the experiment's initial state in `root_context`, the context of the ROOT
@@ -133,26 +135,37 @@ class Experiment:
             self._warm_up(root_context)
 
     def _warm_up(self, root_context):
-        """One tick of the torque at the initial state, on a copy of `root_context`; says so
-        on stderr when numba has no cache of the kernels yet (the first run on a machine)."""
-        cold = kernel_cache_is_cold(self.scenario.controller_stack)
-        if cold:
-            print(f"compiling the controller's numba kernels: a one-time step on this machine "
-                  f"(about {FIRST_COMPILE_S} s here; cached for later runs) ...",
-                  file=sys.stderr, flush=True)
-        start = time.perf_counter()
+        """One tick of the torque at the initial state, on a copy of `root_context`; when
+        numba has no cache of the kernels yet (the first run on a machine), says so on
+        stderr and, at the end, how long the compilation took since it was announced
+        (add_experiment announces it: building compiles the kernels of the initial
+        object pose estimate)."""
+        start = self._compile_started
+        if start is None and kernel_cache_is_cold(self.scenario.controller_stack):
+            start = announce_compile()
         context = root_context.Clone()
         torque = self.ports["joint_torque_commanded"]
         torque.Eval(torque.get_system().GetMyContextFromRoot(context))
-        if cold:
+        if start is not None:
             print(f"compiled in {time.perf_counter() - start:.0f} s", file=sys.stderr,
                   flush=True)
+        self._compile_started = None
         self._warmed_up = True
 
 
-# The warm-up compilation of the modular stack's kernels on a fresh clone, measured on
-# the 2-core reference machine (docs/performance.md "Performance").
-FIRST_COMPILE_S = 30
+def announce_compile() -> float:
+    """Says on stderr that the kernels are being compiled (once a machine); returns the
+    time it started (perf_counter)."""
+    print(f"compiling the controller's numba kernels: a one-time step on this machine "
+          f"(about {FIRST_COMPILE_S} s here; cached for later runs) ...",
+          file=sys.stderr, flush=True)
+    return time.perf_counter()
+
+
+# The first run's compilation of the modular stack's kernels (building and the warm-up
+# tick), measured on the 2-core reference machine, quiet (docs/performance.md
+# "Performance": 55 s on 2026-12-18).
+FIRST_COMPILE_S = 60
 
 
 # The top-level compiled function of each controller stack: its cache index tells whether
@@ -417,6 +430,10 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
     references of the caller's own; connect them with `connect_references`, which also
     logs them (diagrams/apps/live.py does this with Meshcat sliders).
     """
+    # Building compiles the kernels of the initial object pose estimate: a first run says
+    # so before, not after.
+    compile_started = (announce_compile() if kernel_cache_is_cold(scenario.controller_stack)
+                       else None)
     robot = add_simulated_robot(builder, scenario)
     world, controller_plant, joint_names, systems = (robot.world, robot.robot_plant,
                                                      robot.joint_names, robot.systems)
@@ -437,11 +454,13 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
     reference_inputs = {} if reference_sources else {
         "joint_position_desired": controller.joint_position_desired_input,
         "object_pose_desired": controller.object_pose_desired_input}
-    return Experiment(world=world, controller_plant=controller_plant, controller=controller,
-                      controller_config=config, systems=systems, ports=ports,
-                      loggers=loggers, scenario=scenario, q0=q0, q_target=q_target,
-                      joint_names=joint_names, object_pose0=pose0,
-                      reference_inputs=reference_inputs, robot=robot)
+    exp = Experiment(world=world, controller_plant=controller_plant, controller=controller,
+                     controller_config=config, systems=systems, ports=ports,
+                     loggers=loggers, scenario=scenario, q0=q0, q_target=q_target,
+                     joint_names=joint_names, object_pose0=pose0,
+                     reference_inputs=reference_inputs, robot=robot)
+    exp._compile_started = compile_started
+    return exp
 
 
 def connect_references(builder: DiagramBuilder, exp: Experiment, joint_position_desired,

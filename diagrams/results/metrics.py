@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import numpy as np
 from pydrake.math import RotationMatrix
@@ -30,6 +31,7 @@ from systems.closed_chain import (
     num_constraints,
     split_contacts,
 )
+from systems import kernel_cache
 from systems.closed_chain import internal_other_coordinates as closed_chain_internal_other_coordinates
 from systems.math.impedance import SAT_BIAS_CLIPPED, SAT_CLIPPED, SAT_PRIMARY, SAT_SECONDARY
 from systems.math.so3 import quaternion_to_matrix
@@ -101,6 +103,9 @@ def internal_other_coordinates(exp: Experiment, log: dict):
     k = max(num_constraints(types) - 6 - len(pairs), 0)
     if k == 0:
         return None
+    if not kernel_cache.kernel_is_cached("squeeze.internal_other_coordinates"):
+        print("compiling the summary's internal-wrench kernel (once on this machine) ...",
+              file=sys.stderr, flush=True)
     out = np.zeros((len(log["t"]), k))
     for i in range(len(log["t"])):
         out[i] = _per_sample(lambda G, f, u: closed_chain_internal_other_coordinates(
