@@ -219,27 +219,10 @@ class ClosedChainImpedanceController(LeafSystem):
         if self.params.nv != int(num_joints):
             raise ValueError(f"ControlParams for {self.params.nv} joints given to a "
                              f"controller of {num_joints}")
-        nq, n, m = int(num_joints), len(self._types), num_constraints(self._types)
+        nq = int(num_joints)
         self._nq = nq
-        self.arm_kinematics_input = self.DeclareAbstractInputPort(
-            "arm_kinematics", AbstractValue.Make(ArmKinematicsData.empty(self._types, nq)))
-        self.grasp_estimate_input = self.DeclareAbstractInputPort(
-            "grasp_estimate", AbstractValue.Make(GraspEstimate.empty(self._types)))
-        self.external_wrench_input = self.DeclareVectorInputPort(
-            "object_external_wrench_estimated", 6)
-        self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured", m)
-        self.relative_acceleration_input = self.DeclareVectorInputPort(
-            "contact_relative_acceleration_commanded", 3 * n)
-        self.relative_angular_acceleration_input = self.DeclareVectorInputPort(
-            "contact_relative_angular_acceleration_commanded", 3 * n)
-        self.object_pose_desired_input = self.DeclareVectorInputPort("object_pose_desired", 7)
-        self.joint_position_desired_input = self.DeclareVectorInputPort(
-            "joint_position_desired", nq)
         # In the order of compute()'s arguments after kin and est.
-        self._vector_inputs = [
-            self.external_wrench_input, self.hand_wrench_input,
-            self.relative_acceleration_input, self.relative_angular_acceleration_input,
-            self.object_pose_desired_input, self.joint_position_desired_input]
+        self._vector_inputs = declare_law_inputs(self, self._types, nq)
         inputs = [self.arm_kinematics_input, self.grasp_estimate_input] + self._vector_inputs
         self._control = self.DeclareCacheEntry(
             "control law (20)-(22)",
@@ -300,3 +283,32 @@ class ClosedChainImpedanceController(LeafSystem):
                 check_finite(port.get_name(), context, v)
             check_finite("joint_torque_commanded", context, tau)
         value.set_value(out)
+
+
+def declare_law_inputs(system: LeafSystem, contact_types, nq: int) -> list:
+    """Declares on `system` the input ports of a control law in this controller's place
+    (the paper's law, the task-priority QP, the object admittance: the same names, sizes
+    and attributes): ``arm_kinematics_input``, ``grasp_estimate_input`` (abstract) and the
+    vector inputs it returns in this order, ``external_wrench_input``,
+    ``hand_wrench_input``, ``relative_acceleration_input``,
+    ``relative_angular_acceleration_input``, ``object_pose_desired_input``,
+    ``joint_position_desired_input``."""
+    types = tuple(contact_types)
+    n, m = len(types), num_constraints(types)
+    system.arm_kinematics_input = system.DeclareAbstractInputPort(
+        "arm_kinematics", AbstractValue.Make(ArmKinematicsData.empty(types, nq)))
+    system.grasp_estimate_input = system.DeclareAbstractInputPort(
+        "grasp_estimate", AbstractValue.Make(GraspEstimate.empty(types)))
+    system.external_wrench_input = system.DeclareVectorInputPort(
+        "object_external_wrench_estimated", 6)
+    system.hand_wrench_input = system.DeclareVectorInputPort("hand_wrench_measured", m)
+    system.relative_acceleration_input = system.DeclareVectorInputPort(
+        "contact_relative_acceleration_commanded", 3 * n)
+    system.relative_angular_acceleration_input = system.DeclareVectorInputPort(
+        "contact_relative_angular_acceleration_commanded", 3 * n)
+    system.object_pose_desired_input = system.DeclareVectorInputPort("object_pose_desired", 7)
+    system.joint_position_desired_input = system.DeclareVectorInputPort(
+        "joint_position_desired", nq)
+    return [system.external_wrench_input, system.hand_wrench_input,
+            system.relative_acceleration_input, system.relative_angular_acceleration_input,
+            system.object_pose_desired_input, system.joint_position_desired_input]

@@ -281,7 +281,7 @@ class FusedControllerTick(LeafSystem):
         return self._z0 if self._z is None else context.get_discrete_state(self._z).value()
 
     def _calc_tick(self, context, output):
-        # Runs every plant step: plain indexing, no helper calls (see docs/performance.md).
+        # Runs every plant step: plain indexing (see docs/performance.md).
         mdl = self._model
         out = output.get_mutable_value()
         u = self.tick_inputs_input.Eval(context)
@@ -293,7 +293,7 @@ class FusedControllerTick(LeafSystem):
         if self._xm is not None:
             fresh = u[s[4]]
             xm = context.get_discrete_state(self._xm).value()
-        z = self._z0 if self._z is None else context.get_discrete_state(self._z).value()
+        z = self._integral(context)
         xf = self._none if self._xf is None else context.get_discrete_state(self._xf).value()
         status = T.controller_tick(u[s[0]], fresh, u[s[2]], u[s[3]], z, xm, xf, mdl.P_f,
                                    mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)

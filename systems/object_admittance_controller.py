@@ -31,11 +31,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.closed_chain import contact_types_of, num_constraints, status_error
-from systems.closed_chain_impedance_controller import ControlParams
+from systems.closed_chain import contact_types_of, status_error
+from systems.closed_chain_impedance_controller import ControlParams, declare_law_inputs
 from systems.declared import Range, spec
 from systems.math.admittance import ADM_INIT, ADM_Q, admittance_step, state_size
 from systems.math.status import OK
@@ -101,22 +100,9 @@ class ObjectAdmittanceController(LeafSystem):
         self._types = contact_types_of(grasp)
         self.params = control
         self.admittance = params
-        nq, n, m = control.nv, len(self._types), num_constraints(self._types)
+        nq = control.nv
         self._nq = nq
-        self.arm_kinematics_input = self.DeclareAbstractInputPort(
-            "arm_kinematics", AbstractValue.Make(ArmKinematicsData.empty(self._types, nq)))
-        self.grasp_estimate_input = self.DeclareAbstractInputPort(
-            "grasp_estimate", AbstractValue.Make(GraspEstimate.empty(self._types)))
-        self.external_wrench_input = self.DeclareVectorInputPort(
-            "object_external_wrench_estimated", 6)
-        self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured", m)
-        self.relative_acceleration_input = self.DeclareVectorInputPort(
-            "contact_relative_acceleration_commanded", 3 * n)
-        self.relative_angular_acceleration_input = self.DeclareVectorInputPort(
-            "contact_relative_angular_acceleration_commanded", 3 * n)
-        self.object_pose_desired_input = self.DeclareVectorInputPort("object_pose_desired", 7)
-        self.joint_position_desired_input = self.DeclareVectorInputPort(
-            "joint_position_desired", nq)
+        declare_law_inputs(self, self._types, nq)  # the law's ports, the same names
         self._state = self.DeclareDiscreteState(state_size(nq))
         self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
         self.joint_state_commanded_output = self.DeclareVectorOutputPort(

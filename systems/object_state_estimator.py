@@ -44,19 +44,25 @@ def estimate_object_pose(p, R, p_OC, R_OC, contact_types):
                                      hand_flags(contact_types))
 
 
+def checked_grasp_model(p_OC, R_OC, contact_types) -> tuple[np.ndarray, np.ndarray]:
+    """(p_OC (n, 3), R_OC (n, 3, 3)) as contiguous float arrays: each contact frame's pose
+    in the object frame O; ValueError naming the shapes unless they fit the n contacts."""
+    p_OC, R_OC = np.ascontiguousarray(p_OC, float), np.ascontiguousarray(R_OC, float)
+    n = len(tuple(contact_types))
+    if p_OC.shape != (n, 3) or R_OC.shape != (n, 3, 3):
+        raise ValueError(f"grasp model shapes p_OC {p_OC.shape}, R_OC {R_OC.shape}; "
+                         f"expected ({n}, 3) and ({n}, 3, 3) for {n} contacts")
+    return p_OC, R_OC
+
+
 class ObjectStateEstimator(LeafSystem):
     """Estimates the object's pose and twist (19) from the arm kinematics (module doc)."""
 
     def __init__(self, p_OC, R_OC, contact_types):
         super().__init__()
-        self._p_OC = np.ascontiguousarray(p_OC, float)
-        self._R_OC = np.ascontiguousarray(R_OC, float)
+        self._p_OC, self._R_OC = checked_grasp_model(p_OC, R_OC, contact_types)
         self._types = tuple(contact_types)
         n = len(self._types)
-        if self._p_OC.shape != (n, 3) or self._R_OC.shape != (n, 3, 3):
-            raise ValueError(
-                f"grasp model shapes p_OC {self._p_OC.shape}, R_OC {self._R_OC.shape}; "
-                f"expected ({n}, 3) and ({n}, 3, 3) for {n} contacts")
         self._hand = hand_flags(self._types)
         self._layout = GRASP_ESTIMATE.bind(n=n, m=num_constraints(self._types))
         self._pose = slice(self._layout.slice("p_NO").start, self._layout.slice("quaternion").stop)

@@ -54,6 +54,7 @@ from systems.math.object_filter import (
     DIVERGED_COVARIANCE, FILTER_PARAMS, FILTER_STATE, object_filter_step,
 )
 from systems.math.status import FILTER_DIVERGED, OK
+from systems.object_state_estimator import checked_grasp_model
 from systems.sensor_faults import FAULT_FILTER_DIVERGED, SensorFaultStop
 from systems.signals import ArmKinematicsData, GraspEstimate
 
@@ -241,14 +242,9 @@ class ObjectStateFilter(LeafSystem):
 
     def __init__(self, p_OC, R_OC, contact_types, params: ObjectFilterParams):
         super().__init__()
-        self._p_OC = np.ascontiguousarray(p_OC, float)
-        self._R_OC = np.ascontiguousarray(R_OC, float)
+        self._p_OC, self._R_OC = checked_grasp_model(p_OC, R_OC, contact_types)
         self._types = tuple(contact_types)
         n = len(self._types)
-        if self._p_OC.shape != (n, 3) or self._R_OC.shape != (n, 3, 3):
-            raise ValueError(
-                f"grasp model shapes p_OC {self._p_OC.shape}, R_OC {self._R_OC.shape}; "
-                f"expected ({n}, 3) and ({n}, 3, 3) for {n} contacts")
         m = num_constraints(self._types)
         if params.packed.size != FILTER_PARAMS.bind(m=m).size:
             raise ValueError(f"ObjectFilterParams for {params.packed.size} parameters; "

@@ -48,8 +48,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from systems.closed_chain import contact_types_of, num_constraints, status_error
-from systems.closed_chain_impedance_controller import ControlParams, control_law
+from systems.closed_chain import contact_types_of, status_error
+from systems.closed_chain_impedance_controller import (
+    ControlParams,
+    control_law,
+    declare_law_inputs,
+)
 from systems.faults import check_finite
 from systems.math.status import OK
 from systems.math.task_priority_qp import (
@@ -134,7 +138,7 @@ class TaskPriorityQPController(LeafSystem):
         self._types = contact_types_of(grasp)
         self.params = control
         self.qp = qp
-        nq, n, m = control.nv, len(self._types), num_constraints(self._types)
+        nq, n = control.nv, len(self._types)
         self._nq, self._n = nq, n
         self._hand = control.hand
         self._W_is_M = bool(control.weighted)
@@ -148,24 +152,7 @@ class TaskPriorityQPController(LeafSystem):
         # DAQP's warm start: the last tick's active sets (a solver hint, not state: the QPs
         # are strictly convex, their optimum the same from any start, to the tolerance).
         self._warm = None
-        self.arm_kinematics_input = self.DeclareAbstractInputPort(
-            "arm_kinematics", AbstractValue.Make(ArmKinematicsData.empty(self._types, nq)))
-        self.grasp_estimate_input = self.DeclareAbstractInputPort(
-            "grasp_estimate", AbstractValue.Make(GraspEstimate.empty(self._types)))
-        self.external_wrench_input = self.DeclareVectorInputPort(
-            "object_external_wrench_estimated", 6)
-        self.hand_wrench_input = self.DeclareVectorInputPort("hand_wrench_measured", m)
-        self.relative_acceleration_input = self.DeclareVectorInputPort(
-            "contact_relative_acceleration_commanded", 3 * n)
-        self.relative_angular_acceleration_input = self.DeclareVectorInputPort(
-            "contact_relative_angular_acceleration_commanded", 3 * n)
-        self.object_pose_desired_input = self.DeclareVectorInputPort("object_pose_desired", 7)
-        self.joint_position_desired_input = self.DeclareVectorInputPort(
-            "joint_position_desired", nq)
-        self._vector_inputs = [
-            self.external_wrench_input, self.hand_wrench_input,
-            self.relative_acceleration_input, self.relative_angular_acceleration_input,
-            self.object_pose_desired_input, self.joint_position_desired_input]
+        self._vector_inputs = declare_law_inputs(self, self._types, nq)
         inputs = [self.arm_kinematics_input, self.grasp_estimate_input] + self._vector_inputs
         npairs = n * (n - 1) // 2
         self._planned = self.DeclareCacheEntry(
