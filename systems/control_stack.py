@@ -280,10 +280,12 @@ class FusedControllerTick(LeafSystem):
     def _integral(self, context):
         return self._z0 if self._z is None else context.get_discrete_state(self._z).value()
 
-    def _calc_tick(self, context, output):
+    def tick_arguments(self, context, out) -> tuple:
+        """The arguments of systems.tick.controller_tick at `context`, with `out` (a
+        TICK_OUTPUT buffer) as its output: the received wrenches (and kinematics) put in
+        place. What this system's own tick passes; a benchmark can repeat the call."""
         # Runs every plant step: plain indexing (see docs/performance.md).
         mdl = self._model
-        out = output.get_mutable_value()
         u = self.tick_inputs_input.Eval(context)
         s = self._in
         out[self._f_in] = u[s[1]]
@@ -293,10 +295,14 @@ class FusedControllerTick(LeafSystem):
         if self._xm is not None:
             fresh = u[s[4]]
             xm = context.get_discrete_state(self._xm).value()
-        z = self._integral(context)
         xf = self._none if self._xf is None else context.get_discrete_state(self._xf).value()
-        status = T.controller_tick(u[s[0]], fresh, u[s[2]], u[s[3]], z, xm, xf, mdl.P_f,
-                                   mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
+        return (u[s[0]], fresh, u[s[2]], u[s[3]], self._integral(context), xm, xf, mdl.P_f,
+                mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
+
+    def _calc_tick(self, context, output):
+        mdl = self._model
+        out = output.get_mutable_value()
+        status = T.controller_tick(*self.tick_arguments(context, out))
         if status == FILTER_DIVERGED:
             self._cfg.object_filter.raise_if_diverged(status, out[self._filter_next],
                                                       context.get_time())
@@ -309,6 +315,7 @@ class FusedControllerTick(LeafSystem):
             raise status_error(status, est.r, est.p_NO + est.r)
         if not math.isfinite(np.add.reduce(out[self._tau])):
             # NaN propagates to tau: name the input that carried it.
+            u = self.tick_inputs_input.Eval(context)
             for name, k in zip(self.input_names, self._in):
                 check_finite(name, context, u[k])
             check_finite("joint_torque_commanded", context, out[self._tau])

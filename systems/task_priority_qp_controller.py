@@ -142,7 +142,8 @@ class TaskPriorityQPController(LeafSystem):
         self._nq, self._n = nq, n
         self._hand = control.hand
         self._W_is_M = bool(control.weighted)
-        self._eps = max(control.lambda2, EPS_MIN)
+        # the primary's regularisation weight eps (module docstring)
+        self.eps = max(control.lambda2, EPS_MIN)
         lim = control.limit if control.has_limit else np.full(nq, np.inf)
         self._tau_lo, self._tau_hi = -lim, lim.copy()
         self._fallback = dataclasses.replace(control, priority_limits=True)
@@ -224,14 +225,14 @@ class TaskPriorityQPController(LeafSystem):
             kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, nv, F, f,
             a_rel, alpha_rel.reshape((n, 3)), pose_des, q_des, p.M_o_inv, p.F_star, p.B_o,
             p.K_o, p.SpS, p.S_perp, p.B_j, p.K_j, p.M_j_inv, p.has_M_j, p.mode,
-            self._W_is_M, self._eps, self._tau_lo, self._tau_hi, qp.joint_lower,
+            self._W_is_M, self.eps, self._tau_lo, self._tau_hi, qp.joint_lower,
             qp.joint_upper, qp.horizon_s, qp.margin_rad)
         if status != OK:
             raise status_error(status, est.r, est.p_NO + est.r)
         code = 0
         if not solved:  # a bound binds: the two QPs
             W = M if self._W_is_M else np.eye(nv)
-            qdd, _, code, active_sets = cascade(Jh, rhs, qdd_ns, M, b, W, self._eps,
+            qdd, _, code, active_sets = cascade(Jh, rhs, qdd_ns, M, b, W, self.eps,
                                                 self._tau_lo, self._tau_hi, lo, hi, qp.solver,
                                                 self._warm if qp.warm_start else None)
             if qp.warm_start and qp.solver == "daqp":

@@ -131,7 +131,7 @@ def test_unconstrained_qp_is_the_law(kinematics, estimator, rng, task, projector
     Jh, rhs, qdd_ns, M, b, *_ = _terms(qp, s)
     W = M if projector == "inertia_weighted" else np.eye(NV)
     free = np.full(NV, T.INF)
-    qdd_daqp, _, code, _ = T.cascade(Jh, rhs, qdd_ns, M, b, W, qp._eps, -FREE, FREE,
+    qdd_daqp, _, code, _ = T.cascade(Jh, rhs, qdd_ns, M, b, W, qp.eps, -FREE, FREE,
                                      -free, free)
     assert code == 0
     np.testing.assert_allclose(qdd_daqp, qdd_law, atol=1e-5 * max(1.0, np.abs(qdd_law).max()))
@@ -143,7 +143,7 @@ def _limited_problem(kinematics, estimator, rng, limit=20.0, gains=None):
     Jh, rhs, qdd_ns, M, b, _, _, status = _terms(qp, s)
     assert status == 0
     lim = np.full(NV, limit)
-    return qp, s, (Jh, rhs, qdd_ns, M, b, M, qp._eps, -lim, lim, np.full(NV, -T.INF),
+    return qp, s, (Jh, rhs, qdd_ns, M, b, M, qp.eps, -lim, lim, np.full(NV, -T.INF),
                    np.full(NV, T.INF))
 
 

@@ -212,8 +212,8 @@ def solver_benchmark(repeats: int = 2000) -> dict:
     lim = np.full(p.nv, 80.0)
     qlo, qhi = T.joint_limit_bounds(kin.q, kin.v, law.qp.joint_lower, law.qp.joint_upper,
                                     law.qp.horizon_s, law.qp.margin_rad)
-    args = (Jh, rhs, qdd_ns, M, b, W, law._eps, -lim, lim, qlo, qhi)
-    H1, g1, A, lo, hi = T.primary_problem(Jh, rhs, M, b, W, law._eps, -lim, lim, True,
+    args = (Jh, rhs, qdd_ns, M, b, W, law.eps, -lim, lim, qlo, qhi)
+    H1, g1, A, lo, hi = T.primary_problem(Jh, rhs, M, b, W, law.eps, -lim, lim, True,
                                           qlo, qhi)
     nv = p.nv
 

@@ -187,20 +187,10 @@ def tick_cost(samples=2000) -> dict:
         tick = exp.diagram.GetSubsystemByName("object_impedance_controller") \
             .GetSubsystemByName("fused_controller_tick")
         c = tick.GetMyContextFromRoot(ctx)
-        mdl = tick.model
-        x_arm = np.array(tick.arm_state_input.Eval(c))
-        pose_des = np.array(tick.object_pose_desired_input.Eval(c))
-        q_des = np.array(tick.joint_position_desired_input.Eval(c))
-        xf = (np.zeros(0) if tick._xf is None
-              else np.array(c.get_discrete_state(tick._xf).value()))
-        z = np.array(tick._integral(c))
-        buf = np.empty(mdl.out.size)
-        buf[tick._f_in] = tick.hand_wrench_input.Eval(c)
-        none = np.zeros(0)
+        args = tick.tick_arguments(c, np.empty(tick.model.out.size))
 
         def call():
-            T.controller_tick(x_arm, none, pose_des, q_des, z, none, xf, mdl.P_f, mdl.fo,
-                              mdl.P_i, mdl.io, buf, mdl.out.offsets)
+            T.controller_tick(*args)
         call()
         times = []
         for _ in range(samples):
