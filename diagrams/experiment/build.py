@@ -49,7 +49,7 @@ from diagrams.world.plant import (
     set_initial_state,
 )
 from diagrams.scenario.fields import Scenario
-from systems import kernel_cache
+from systems import kernel_cache, kernel_precompile
 from systems.controller_config import ControllerConfig
 from systems.object_impedance_controller import ObjectImpedanceController, estimated_object_pose
 
@@ -142,7 +142,8 @@ class Experiment:
         object pose estimate)."""
         start = self._compile_started
         if start is None and kernel_cache_is_cold(self.scenario.controller_stack):
-            start = announce_compile()
+            start = announce_compile(self.scenario.controller_stack)
+        kernel_precompile.wait_for(kernel_precompile.FIRST_TICK[self.scenario.controller_stack])
         context = root_context.Clone()
         torque = self.ports["joint_torque_commanded"]
         torque.Eval(torque.get_system().GetMyContextFromRoot(context))
@@ -153,9 +154,11 @@ class Experiment:
         self._warmed_up = True
 
 
-def announce_compile() -> float:
-    """Says on stderr that the kernels are being compiled (once a machine); returns the
-    time it started (perf_counter)."""
+def announce_compile(controller_stack: str) -> float:
+    """Says on stderr that the kernels are being compiled (once a machine), starts the
+    second process that compiles the first tick's kernels of `controller_stack` meanwhile
+    (systems/kernel_precompile.py); returns the time it started (perf_counter)."""
+    kernel_precompile.start(controller_stack)
     print(f"compiling the controller's numba kernels: a one-time step on this machine "
           f"(about {FIRST_COMPILE_S} s here; cached for later runs) ...",
           file=sys.stderr, flush=True)
@@ -432,8 +435,8 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
     """
     # Building compiles the kernels of the initial object pose estimate: a first run says
     # so before, not after.
-    compile_started = (announce_compile() if kernel_cache_is_cold(scenario.controller_stack)
-                       else None)
+    stack = scenario.controller_stack
+    compile_started = announce_compile(stack) if kernel_cache_is_cold(stack) else None
     robot = add_simulated_robot(builder, scenario)
     world, controller_plant, joint_names, systems = (robot.world, robot.robot_plant,
                                                      robot.joint_names, robot.systems)
