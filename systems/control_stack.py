@@ -30,7 +30,6 @@ Ports (names, units and frames as the modular systems'):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +42,7 @@ from systems.controller_config import ControllerConfig
 from systems.faults import check_finite
 from systems.math import layout as L
 from systems.math.sensor_monitor import monitor_latches, monitor_update
-from systems.math.status import FILTER_DIVERGED, OK, SENSOR_FAULT_STOP
+from systems.math.status import FILTER_DIVERGED, NOT_FINITE, OK, SENSOR_FAULT_STOP
 from systems.multibody.tree_kinematics import CompiledTreeKinematics
 from systems import tick as T
 from systems.signals import ArmKinematicsData, GraspEstimate
@@ -310,15 +309,15 @@ class FusedControllerTick(LeafSystem):
             self._cfg.monitor.raise_if_stopped(
                 out[mdl.out.slice("stop")].astype(np.int64),
                 out[mdl.out.slice("status")].astype(np.int64), context.get_time())
-        if status != OK:
-            est = GraspEstimate.wrap(out[mdl.out.slice("est")], mdl.est)
-            raise status_error(status, est.r, est.p_NO + est.r)
-        if not math.isfinite(np.add.reduce(out[self._tau])):
+        if status == NOT_FINITE:
             # NaN propagates to tau: name the input that carried it.
             u = self.tick_inputs_input.Eval(context)
             for name, k in zip(self.input_names, self._in):
                 check_finite(name, context, u[k])
             check_finite("joint_torque_commanded", context, out[self._tau])
+        if status != OK:
+            est = GraspEstimate.wrap(out[mdl.out.slice("est")], mdl.est)
+            raise status_error(status, est.r, est.p_NO + est.r)
 
     def _update(self, context, discrete_state):
         out = self.tick_output.Eval(context)

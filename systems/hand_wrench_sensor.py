@@ -38,7 +38,6 @@ Ports:
 """
 
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -208,16 +207,16 @@ class HandWrenchSensor(LeafSystem):
     def _calc_wrench(self, context, output):
         if self._plain:
             # The compiled law with no noise and no filter, straight into the output (it
-            # runs every plant step): the checks run only when the sum is not finite (a
-            # NaN anywhere makes it NaN), which names the input.
+            # runs every plant step): the checks run only when the kernel found the
+            # wrench not finite, and name the input.
             x = self.plant_state_input.Eval(context)
             f = output.get_mutable_value()
             try:
-                self.bushing_law.wrenches_into(x, f, self._kin_scratch)
+                finite = self.bushing_law.wrenches_into(x, f, self._kin_scratch)
             except BushingOutOfRange as e:
                 check_finite("plant_state", context, x)  # a NaN state is named as such
                 raise BushingOutOfRange(e.bushing, e.code, context.get_time()) from None
-            if not math.isfinite(np.add.reduce(f)):
+            if not finite:
                 check_finite("plant_state", context, x)
                 check_finite("hand_wrench_measured", context, f)
             return

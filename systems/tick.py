@@ -43,7 +43,7 @@ from systems.math.sensor_monitor import (
     monitor_commands,
 )
 from systems.math.squeeze import internal_wrench_command, squeeze_command
-from systems.math.status import OK, SENSOR_FAULT_STOP
+from systems.math.status import NOT_FINITE, OK, SENSOR_FAULT_STOP
 from systems.multibody.tree_kinematics import tree_kinematics_packed
 
 TICK_FLOATS = L.Layout("tick parameters (float)", [
@@ -131,8 +131,8 @@ def controller_tick(x_arm, fresh, pose_des, q_des, z, xm, xf, P_f, fo, P_i, io, 
     (the caller puts them there), and so are the kinematics when flags.kin_given; fresh and
     xm (the monitor's state, MONITOR_STATE) are read only with a monitor, xf (the object
     filter's state, FILTER_STATE) only with the filter. Returns a status (OK,
-    SENSOR_FAULT_STOP, FILTER_DIVERGED, or the first function's refusal, which the caller
-    turns into its error)."""
+    SENSOR_FAULT_STOP, FILTER_DIVERGED, NOT_FINITE for a torque that is not finite, or the
+    first function's refusal, which the caller turns into its error)."""
     fl = L.field(P_i, io, I_FLAGS)
     n = L.field(P_i, io, I_HAND).shape[0]
     hand = L.field(P_i, io, I_HAND) != 0
@@ -186,7 +186,7 @@ def controller_tick(x_arm, fresh, pose_des, q_des, z, xm, xf, P_f, fo, P_i, io, 
                          int(L.field(out, oo, O_ACTION)[0]), pose_des, q_des, a_rel,
                          alpha_rel, y_est, x_arm[:nv], y_cmd, q_cmd, a_cmd, alpha_cmd)
         pose_des, q_des, a_rel, alpha_rel = y_cmd, q_cmd, a_cmd, alpha_cmd
-    return impedance_control(
+    code = impedance_control(
         kin, ko, est, eo, hand, nv, F, f, a_rel.reshape((n, 3)),
         alpha_rel.reshape((n, 3)), pose_des, q_des,
         L.field(P_f, fo, F_MOINV).reshape((6, 6)), L.field(P_f, fo, F_FSTAR),
@@ -200,3 +200,17 @@ def controller_tick(x_arm, fresh, pose_des, q_des, z, xm, xf, P_f, fo, P_i, io, 
         L.field(P_f, fo, F_LIMIT), fl[FL_HAS_LIMIT] != 0,
         L.field(P_f, fo, F_LAMBDA2)[0], fl[FL_MODE], fl[FL_WEIGHTED] != 0,
         L.field(out, oo, O_CTRL), L.field(P_i, io, I_CTRL), fl[FL_PRIORITY] != 0)
+    if code == OK and not all_finite(L.field(L.field(out, oo, O_CTRL), L.field(P_i, io, I_CTRL),
+                                             0)):
+        return NOT_FINITE  # the torque: the caller names the input that carried a NaN
+    return code
+
+
+@numba.njit(cache=True)
+def all_finite(a):
+    """Whether every entry of the 1-d array `a` is finite (checked here, in the compiled
+    step, rather than by a numpy call a tick in the caller)."""
+    for i in range(a.shape[0]):
+        if not np.isfinite(a[i]):
+            return False
+    return True

@@ -18,6 +18,8 @@ SENSOR_FAULT_STOP = 7         # the F/T fault monitor stops the run (math.sensor
                               # stop code says which sensor and why: SensorFaultStop)
 FILTER_DIVERGED = 8           # the object-state filter diverged (math.object_filter's
                               # reason in its state: ObjectFilterDiverged, a sensor fault)
+NOT_FINITE = 9                # a compiled step's output holds a NaN or an infinity (from
+                              # an input that does): the caller names that input
 
 MESSAGES = {
     COINCIDENT_CONTACTS: "two contact points coincide: no direction for the squeeze (15)",
@@ -29,6 +31,7 @@ MESSAGES = {
     SINGULAR_GRASP: "G^T G is singular: the grasp does not fix the object (internal wrench)",
     BUSHING_OUT_OF_RANGE: "a bushing's relative rotation is near pi or its pitch near "
                           "+-90 deg, outside the compiled bushing law's range",
+    NOT_FINITE: "a compiled step's output is not finite (a NaN or an infinity came in)",
     FILTER_DIVERGED: "the object-state filter diverged (its covariance not finite or not "
                      "positive definite, or its innovation beyond the gate too long)",
 }

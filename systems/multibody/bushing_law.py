@@ -139,7 +139,8 @@ def bushing_wrenches_kernel(x, robot_idx, mi, mf, obj_q, obj_v, p_OC, R_OC, cons
     where the object's [qw qx qy qz px py pz] and [w; v] start in x; constants (n, 12):
     CONSTANTS per bushing; mi, mf: the robot's tree (CompiledTreeKinematics, 6 rows per
     frame A); kin: a buffer of its kinematics_layout. Returns status.OK, or the first
-    bushing's refusal (BUSHING_OUT_OF_RANGE), with f NaN from that bushing's rows on."""
+    bushing's refusal (BUSHING_OUT_OF_RANGE), with f NaN from that bushing's rows on, or
+    NOT_FINITE when f holds a NaN or an infinity (from x)."""
     nr = robot_idx.shape[0]
     xr = np.empty(nr)
     for i in range(nr):
@@ -173,6 +174,9 @@ def bushing_wrenches_kernel(x, robot_idx, mi, mf, obj_q, obj_v, p_OC, R_OC, cons
         if hand[i]:
             f[row + 3], f[row + 4], f[row + 5] = scale3(-1.0, mv3(RA, torque))
         row += 6 if hand[i] else 3
+    for i in range(f.shape[0]):
+        if not np.isfinite(f[i]):
+            return status.NOT_FINITE
     return status.OK
 
 
@@ -220,11 +224,14 @@ class CompiledBushingLaw:
         self.wrenches_into(x, f, self.tree.new_buffer())
         return f
 
-    def wrenches_into(self, x, f, kin) -> None:
+    def wrenches_into(self, x, f, kin) -> bool:
         """wrenches(x) written into f (m,), with `kin` (kin_size) as scratch: a caller's
-        preallocated buffers, for a sensor that runs every step."""
+        preallocated buffers, for a sensor that runs every step. Whether f is finite (the
+        kernel checks it, so that the caller need not, every step)."""
         code = bushing_wrenches_kernel(np.ascontiguousarray(x, dtype=float), *self.packed,
                                        kin, f)
+        if code == status.NOT_FINITE:
+            return False
         if code != status.OK:
             raise BushingOutOfRange(self.bushing_names[self.failed_bushing(f)], code)
 
