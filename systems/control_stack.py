@@ -8,8 +8,11 @@ systems/multibody, in the same order, as the modular systems do. With `kinematic
 an ArmKinematics system (Drake's own calls) feeds it the kinematics buffer instead of the
 compiled tree kinematics (systems/object_impedance_controller.py wires it).
 
-State: the squeeze PI's integral z (when it has integral gains), updated once per period
-with SqueezeParams.integral_next exactly as InteractionForcePI does; with a fault monitor
+State: the squeeze PI's integral z (when it has integral gains) is computed for the next
+period inside the compiled call (math.squeeze.integral_next, as InteractionForcePI's update
+calls it) and held between ticks by a C++ ZeroOrderHold, from the Selector's
+``squeeze_integral_next`` back to the tick's ``squeeze_integral`` input (wired by
+object_impedance_controller): no Python update for it. With a fault monitor the tick holds
 its MONITOR_STATE; with the object-state filter (estimator: ekf) its FILTER_STATE, the
 next tick's prior that the tick computes (as ObjectStateFilter keeps it).
 
@@ -18,14 +21,15 @@ Ports (names, units and frames as the modular systems'):
   `tick_inputs_multiplexer` in front) ``arm_state_measured`` [q; v] (rad, rad/s),
   ``hand_wrench_measured`` (m: the F/T readings, frame N, about each contact point),
   ``object_pose_desired`` [p; quat wxyz], ``joint_position_desired`` (rad), and with a
-  monitor ``hand_wrench_fresh``; with `kinematics: drake` also ``arm_kinematics``
-  (abstract ArmKinematicsData);
+  monitor ``hand_wrench_fresh``, and with an integrating PI ``squeeze_integral`` (the
+  ZeroOrderHold's z); with `kinematics: drake` also ``arm_kinematics`` (abstract
+  ArmKinematicsData);
 - output ``tick_buffer``: the whole tick (TICK_OUTPUT of systems/tick.py), written in place
   by the compiled call. `tick_selector` builds the C++ Selector that cuts from it
   ``joint_torque_commanded`` and the other telemetry signals (layout.TELEMETRY,
   `telemetry_slices`) and ``telemetry``, all of them in one vector: the torque and the
   loggers then cost no Python callback (one a tick in all, and the discrete update when
-  the PI integrates or a monitor runs).
+  a monitor or the filter runs).
 """
 
 from __future__ import annotations
@@ -64,6 +68,12 @@ def pack(layout: L.Layout, values: dict, dims: dict, dtype=float):
     return buf, bound
 
 
+# The tick's own feedback: the PI integral (15) of the next tick, cut from the tick buffer
+# by the Selector, held by a ZeroOrderHold and fed back on this input of the Multiplexer.
+INTEGRAL_INPUT = "squeeze_integral"
+INTEGRAL_NEXT_OUTPUT = "squeeze_integral_next"
+
+
 def tick_selector(tick: "FusedControllerTick") -> Selector:
     """A Selector (C++) from the tick's ``tick_buffer`` to one output per non-empty
     telemetry signal (named as layout.TELEMETRY) and ``telemetry``, all of them."""
@@ -76,6 +86,10 @@ def tick_selector(tick: "FusedControllerTick") -> Selector:
     outputs = [SelectorParams.OutputPortParams(name=name, selections=picks(index[a:b]))
                for name, (a, b) in zip(tel.names, tel.slices) if b > a]
     outputs.append(SelectorParams.OutputPortParams(name="telemetry", selections=picks(index)))
+    if tick.has_integral:
+        outputs.append(SelectorParams.OutputPortParams(
+            name=INTEGRAL_NEXT_OUTPUT, selections=picks(range(*tick.z_next_slice.indices(
+                tick.model.out.size)))))
     return Selector(SelectorParams(inputs=[SelectorParams.InputPortParams(
         name="tick_buffer", size=tick.model.out.size)], outputs=outputs))
 
@@ -135,7 +149,8 @@ class TickModel:
             M_o_inv=c.M_o_inv, F_star=c.F_star, B_o=c.B_o, K_o=c.K_o, SpS=c.SpS,
             S_perp=c.S_perp, B_j=c.B_j, K_j=c.K_j, M_j_inv=c.M_j_inv, limit=c.limit,
             lambda2=c.lambda2, jump_limit=np.zeros(0) if mon is None else mon.jump_limit,
-            filter=np.zeros(0) if filt is None else filt.packed)
+            filter=np.zeros(0) if filt is None else filt.packed,
+            integral_period=s.period_s, integral_limit=s.integral_limit)
         P_f, fb = pack(T.TICK_FLOATS, floats, dict(
             tree_mf=tree_mf.size, n=n, pairs=pairs, m=m, other=s.other_target.size,
             k=c.S_perp.shape[1], nv=nv, monitored=monitored,
@@ -159,7 +174,8 @@ class TickModel:
             filter_offsets=0 if filt is None else filt.offsets.size), dtype=np.int64)
         out = T.TICK_OUTPUT.bind(kin=kin_layout.size, est=est.size, squeeze=squeeze.size,
                                  ctrl=ctrl.size, m=m, n=n, nv=nv, monitored=monitored,
-                                 filter_state=0 if filt is None else filt.state_layout.size)
+                                 filter_state=0 if filt is None else filt.state_layout.size,
+                                 z=s.num_integral_states)
         telemetry = telemetry_layout(cfg)
         return TickModel(P_f, fb.offsets, P_i, ib.offsets, out, kin_layout, est, ctrl,
                          squeeze, telemetry,
@@ -229,6 +245,13 @@ class FusedControllerTick(LeafSystem):
                  ("object_pose_desired", 7), ("joint_position_desired", nq)]
         if model.monitor is not None:
             sizes.append(("hand_wrench_fresh", cfg.num_contacts))
+        s = cfg.squeeze
+        self._z0 = np.zeros(s.num_integral_states)
+        if s.integrates:
+            # The PI integral (15) is held between ticks by a C++ ZeroOrderHold of the
+            # tick's z_next (object_impedance_controller._add_fused): no Python update
+            # callback a tick for it.
+            sizes.append((INTEGRAL_INPUT, s.num_integral_states))
         self.input_names = tuple(name for name, _ in sizes)
         self.input_sizes = tuple(size for _, size in sizes)
         starts = np.cumsum((0,) + self.input_sizes)
@@ -242,14 +265,10 @@ class FusedControllerTick(LeafSystem):
                     ArmKinematicsData.empty(cfg.contact_types, nq)))
             inputs.append(self.arm_kinematics_input)
         reads = {p.ticket() for p in inputs}
-        s = cfg.squeeze
-        self._z0 = np.zeros(s.num_integral_states)
-        self._z = None
+        self._z = self.input_names.index(INTEGRAL_INPUT) if s.integrates else None
+        self.z_next_slice = model.out.slice("z_next")
         self._xm = None
         self._none = np.zeros(0)
-        if s.integrates:
-            self._z = self.DeclareDiscreteState(self._z0.size)
-            reads.add(self.discrete_state_ticket(self._z))
         self._xf = None
         if model.filter_state is not None:
             self._filter_next = model.out.slice("filter_next")
@@ -262,7 +281,7 @@ class FusedControllerTick(LeafSystem):
             self._xm = self.DeclareDiscreteState(model.monitor.size)
             reads.add(self.discrete_state_ticket(self._xm))
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        if self._z is not None or self._xm is not None or self._xf is not None:
+        if self._xm is not None or self._xf is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(cfg.period_s, 0.0, self._update)
         # One Python callback a tick: the whole tick buffer is this one output, written in
         # place by the compiled call; the telemetry ports are C++ selections of it
@@ -273,11 +292,15 @@ class FusedControllerTick(LeafSystem):
                                  for k, name in enumerate(model.telemetry.names)}
 
     @property
+    def has_integral(self) -> bool:
+        """Whether the tick reads the PI integral (15) on its INTEGRAL_INPUT (the squeeze
+        integrates), which its stack holds in a ZeroOrderHold of INTEGRAL_NEXT_OUTPUT."""
+        return self._z is not None
+
+    @property
     def model(self) -> TickModel:
         return self._model
 
-    def _integral(self, context):
-        return self._z0 if self._z is None else context.get_discrete_state(self._z).value()
 
     def tick_arguments(self, context, out) -> tuple:
         """The arguments of systems.tick.controller_tick at `context`, with `out` (a
@@ -295,8 +318,9 @@ class FusedControllerTick(LeafSystem):
             fresh = u[s[4]]
             xm = context.get_discrete_state(self._xm).value()
         xf = self._none if self._xf is None else context.get_discrete_state(self._xf).value()
-        return (u[s[0]], fresh, u[s[2]], u[s[3]], self._integral(context), xm, xf, mdl.P_f,
-                mdl.fo, mdl.P_i, mdl.io, out, mdl.out.offsets)
+        z = self._z0 if self._z is None else u[s[self._z]]
+        return (u[s[0]], fresh, u[s[2]], u[s[3]], z, xm, xf, mdl.P_f, mdl.fo, mdl.P_i, mdl.io,
+                out, mdl.out.offsets)
 
     def _calc_tick(self, context, output):
         mdl = self._model
@@ -321,10 +345,6 @@ class FusedControllerTick(LeafSystem):
 
     def _update(self, context, discrete_state):
         out = self.tick_output.Eval(context)
-        if self._z is not None:
-            sq = self._model.squeeze.views(out[self._model.out.slice("squeeze")])
-            discrete_state.get_mutable_vector(self._z).SetFromVector(
-                self._cfg.squeeze.integral_next(self._integral(context), sq["f_ij"], sq["c"]))
         if self._xm is not None:
             self._update_monitor(context, out, context.get_discrete_state(self._xm).value(),
                                  discrete_state)

@@ -58,7 +58,7 @@ from systems.closed_chain import (
     status_error,
 )
 from systems.math.squeeze import (
-    integral_step,
+    integral_next,
     interaction_forces,
     internal_other_coordinates,
     internal_wrench_command,
@@ -151,12 +151,10 @@ class SqueezeParams:
     def integral_next(self, z, f_ij, c):
         """z after one period (forward Euler, clipped): the squeeze errors, then (basis
         path only) the other components' errors."""
-        e = self.target - f_ij
-        n_other = z.shape[0] - e.shape[0]
-        if n_other:
-            e = np.concatenate([e, np.zeros(n_other) if self.projector_only
-                                else self.other_target - c])
-        return integral_step(z, e, self.period_s, self.integral_limit)
+        out = np.empty(z.shape[0])
+        integral_next(z, f_ij, c, self.target, self.other_target, self.projector_only,
+                      self.period_s, self.integral_limit, out)
+        return out
 
 
 def squeeze_params(contact_types, target_N, k_P, k_I=0.0, integral_limit_N_s=np.inf,

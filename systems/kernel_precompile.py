@@ -8,9 +8,9 @@ grasp estimate's kernels (the initial object pose), and the warm-up tick then co
 control law's; serially that is about 60 s. `BackgroundCompile` starts
 `python -m systems.kernel_precompile NAME...` which compiles the named kernels of `KERNELS`
 from their declared argument types into the same on-disk cache (the child inherits
-NUMBA_CACHE_DIR), printing each name when it is saved; the warm-up waits for the names it
-needs (`wait_for`) and then loads them instead of compiling. Numbers in docs/performance.md
-"First run".
+NUMBA_CACHE_DIR), printing each name when it is saved; the warm-up compiles the summary's
+kernel meanwhile, waits for the names it needs (`wait_for_first_tick`) and then loads them
+instead of compiling. Numbers in docs/performance.md "First run".
 
 The argument types are declared here, once per kernel: numba needs a signature to compile
 without a call, and the child builds no diagram to call from (that is the work it runs
@@ -66,9 +66,10 @@ KERNELS = {
     "systems.math.squeeze:internal_other_coordinates": (F2, F2, B1, F1),
 }
 
-# What each controller stack's warm-up tick needs, in the order the child compiles them
-# (it waits for these); then the summary's, which the child compiles while the
-# simulation runs.
+# What each controller stack's warm-up tick needs, in the order the child compiles them;
+# the summary's kernel this process compiles itself while it waits for them (about the
+# same time on each side: building 28 s + the summary's 8, the child's 31, measured on the
+# reference machine).
 FIRST_TICK = {
     "modular": ("systems.multibody.bushing_law:bushing_wrenches_kernel",
                 "systems.math.estimation:estimate_external_wrench",
@@ -173,9 +174,9 @@ _RUNNING: BackgroundCompile | None = None
 
 def start(controller_stack: str) -> BackgroundCompile | None:
     """Starts the child compiling the first tick's kernels of `controller_stack`
-    (FIRST_TICK) and the summary's. None when compiling in one process is asked for
-    (PROCESSES_ENV=1) or this process may run on one core only, or when a child of this
-    process is still running (the caller then compiles what that one does not)."""
+    (FIRST_TICK). None when compiling in one process is asked for (PROCESSES_ENV=1) or this
+    process may run on one core only, or when a child of this process is still running
+    (the caller then compiles what that one does not)."""
     global _RUNNING
     if controller_stack not in FIRST_TICK:
         raise KeyError(f"unknown controller_stack {controller_stack!r}: expected one of "
@@ -184,8 +185,19 @@ def start(controller_stack: str) -> BackgroundCompile | None:
         return None
     if _RUNNING is None:
         atexit.register(_stop)
-    _RUNNING = BackgroundCompile(FIRST_TICK[controller_stack] + SUMMARY)
+    _RUNNING = BackgroundCompile(FIRST_TICK[controller_stack])
     return _RUNNING
+
+
+def wait_for_first_tick(controller_stack: str) -> bool:
+    """If a child of `start` is compiling, compiles the summary's kernels here meanwhile
+    (SUMMARY: the other core's share), then waits for the child's kernels of
+    `controller_stack`'s first tick. True at once if no child was started."""
+    if _RUNNING is None or not _RUNNING.running():
+        return wait_for(FIRST_TICK[controller_stack])
+    for name in SUMMARY:
+        compile_kernel(name)
+    return wait_for(FIRST_TICK[controller_stack])
 
 
 def _two_processes() -> bool:

@@ -44,11 +44,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Multiplexer, PassThrough
+from pydrake.systems.primitives import Multiplexer, PassThrough, ZeroOrderHold
 
 from systems.arm_kinematics import ArmKinematics
 from systems.closed_chain_impedance_controller import ClosedChainImpedanceController
 from systems.control_stack import (
+    INTEGRAL_INPUT,
+    INTEGRAL_NEXT_OUTPUT,
     FusedControllerTick,
     telemetry_layout,
     tick_inputs_multiplexer,
@@ -178,7 +180,8 @@ def _add_fused(builder: DiagramBuilder, cfg: ControllerConfig) -> tuple[dict, di
     parts = {"fused_controller_tick": tick, "tick_inputs": mux}
     inputs = {name: [] for name in INPUTS}
     for k, name in enumerate(tick.input_names):
-        inputs[name].append(mux.get_input_port(k))
+        if name != INTEGRAL_INPUT:
+            inputs[name].append(mux.get_input_port(k))
     if tick.arm_kinematics_input is not None:  # kinematics: drake
         kin = builder.AddNamedSystem("arm_kinematics", ArmKinematics(
             cfg.controller_plant, cfg.contact_frame_names, cfg.contact_types,
@@ -191,6 +194,16 @@ def _add_fused(builder: DiagramBuilder, cfg: ControllerConfig) -> tuple[dict, di
     builder.Connect(tick.tick_output, selector.get_input_port(0))
     telemetry = {selector.get_output_port(k).get_name(): selector.get_output_port(k)
                  for k in range(selector.num_output_ports())}
+    if tick.has_integral:
+        # The PI integral (15): z_next of this tick, held until the next (the same periodic
+        # update as InteractionForcePI's, in C++); zero at the start, as there.
+        z_next = telemetry.pop(INTEGRAL_NEXT_OUTPUT)
+        hold = builder.AddNamedSystem("squeeze_integral", ZeroOrderHold(
+            cfg.period_s, z_next.size()))
+        parts["squeeze_integral"] = hold
+        builder.Connect(z_next, hold.get_input_port())
+        builder.Connect(hold.get_output_port(),
+                        mux.get_input_port(tick.input_names.index(INTEGRAL_INPUT)))
     return parts, inputs, telemetry
 
 

@@ -42,7 +42,8 @@ from systems.math.sensor_monitor import (
     monitor_classify,
     monitor_commands,
 )
-from systems.math.squeeze import internal_wrench_command, squeeze_command
+from systems.math.squeeze import (integral_next, internal_wrench_command,
+                                  squeeze_command)
 from systems.math.status import NOT_FINITE, OK, SENSOR_FAULT_STOP
 from systems.multibody.tree_kinematics import tree_kinematics_packed
 
@@ -53,13 +54,15 @@ TICK_FLOATS = L.Layout("tick parameters (float)", [
     ("M_o_inv", (6, 6)), ("F_star", (6,)), ("B_o", (6, 6)), ("K_o", (6, 6)), ("SpS", (6, 6)),
     ("S_perp", (6, "k")), ("B_j", ("nv", "nv")), ("K_j", ("nv", "nv")),
     ("M_j_inv", ("nv", "nv")), ("limit", ("nv",)), ("lambda2", (1,)),
-    ("jump_limit", ("monitored",)), ("filter", ("filter",))])
+    ("jump_limit", ("monitored",)), ("filter", ("filter",)), ("integral_period", (1,)),
+    ("integral_limit", (1,))])
 (F_TREE_MF, F_P_OC, F_R_OC, F_MASS, F_P_OG, F_GRAVITY, F_KP, F_KI, F_TARGET, F_ROW_P,
  F_ROW_I, F_OTHER, F_MOINV, F_FSTAR, F_BO, F_KO, F_SPS, F_SPERP, F_BJ, F_KJ, F_MJINV,
- F_LIMIT, F_LAMBDA2, F_JUMP, F_FILTER) = TICK_FLOATS.indices(
+ F_LIMIT, F_LAMBDA2, F_JUMP, F_FILTER, F_IPERIOD, F_ILIMIT) = TICK_FLOATS.indices(
     "tree_mf", "p_OC", "R_OC", "mass", "p_OG", "gravity", "k_P", "k_I", "target", "row_P",
     "row_I", "other_target", "M_o_inv", "F_star", "B_o", "K_o", "SpS", "S_perp", "B_j", "K_j",
-    "M_j_inv", "limit", "lambda2", "jump_limit", "filter")
+    "M_j_inv", "limit", "lambda2", "jump_limit", "filter", "integral_period",
+    "integral_limit")
 
 # The integer switches of one stack, one entry each (kin_given: the kinematics come in;
 # monitor: an F/T fault monitor, with its policy and hold_ticks; ekf: the object-state
@@ -91,17 +94,19 @@ I_TREE_MI, I_HAND, I_FLAGS, I_KIN, I_EST, I_CTRL, I_SQ, I_MON_ROWS, I_MON, I_FIL
 # f_in: the wrenches received (the caller puts them there); f: those the estimators, the
 # PI and the law use (checked by the monitor, else f_in). With a monitor (monitored = 1):
 # its FAULT_* per sensor, ACTION_*, stop code, and the commands the law used. With the
-# object-state filter (filtered = 1): its state for the next tick (FILTER_STATE).
+# object-state filter (filtered = 1): its state for the next tick (FILTER_STATE). z_next:
+# the PI integral (15) for the next tick (a C++ ZeroOrderHold holds it between ticks).
 TICK_OUTPUT = L.Layout("tick output", [
     ("kin", ("kin",)), ("est", ("est",)), ("F", (6,)), ("squeeze", ("squeeze",)),
     ("ctrl", ("ctrl",)), ("f_in", ("m",)), ("f", ("m",)), ("status", ("monitored", "n")),
     ("action", ("monitored",)), ("stop", ("monitored", 2)), ("y_cmd", ("monitored", 7)),
     ("q_cmd", ("monitored", "nv")), ("a_cmd", ("monitored", "n", 3)),
-    ("alpha_cmd", ("monitored", "n", 3)), ("filter_next", ("filter_state",))])
+    ("alpha_cmd", ("monitored", "n", 3)), ("filter_next", ("filter_state",)),
+    ("z_next", ("z",))])
 (O_KIN, O_EST, O_F, O_SQ, O_CTRL, O_WRENCH_IN, O_WRENCH, O_STATUS, O_ACTION, O_STOP, O_Y_CMD,
- O_Q_CMD, O_A_CMD, O_ALPHA_CMD, O_FILTER_NEXT) = TICK_OUTPUT.indices(
+ O_Q_CMD, O_A_CMD, O_ALPHA_CMD, O_FILTER_NEXT, O_Z_NEXT) = TICK_OUTPUT.indices(
     "kin", "est", "F", "squeeze", "ctrl", "f_in", "f", "status", "action", "stop", "y_cmd",
-    "q_cmd", "a_cmd", "alpha_cmd", "filter_next")
+    "q_cmd", "a_cmd", "alpha_cmd", "filter_next", "z_next")
 
 
 @numba.njit(cache=True)
@@ -175,6 +180,10 @@ def controller_tick(x_arm, fresh, pose_des, q_des, z, xm, xf, P_f, fo, P_i, io, 
             L.field(P_f, fo, F_OTHER), z, fl[FL_PROJ] != 0, sq, so)
     if code != OK:
         return code
+    integral_next(z, L.field(sq, so, L.SQ_F), L.field(sq, so, L.SQ_C),
+                  L.field(P_f, fo, F_TARGET), L.field(P_f, fo, F_OTHER), fl[FL_PROJ] != 0,
+                  L.field(P_f, fo, F_IPERIOD)[0], L.field(P_f, fo, F_ILIMIT)[0],
+                  L.field(out, oo, O_Z_NEXT))
     a_rel, alpha_rel = L.field(sq, so, L.SQ_A), L.field(sq, so, L.SQ_ALPHA)
     if monitor:
         # safe hold: the references and the squeeze command the monitor holds

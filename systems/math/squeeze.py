@@ -162,12 +162,21 @@ def internal_other_command(G, u, hand, f, row_P, row_I, target, z_other, project
 
 
 @numba.njit(cache=True)
-def integral_step(z, error, period, limit):
-    """Forward Euler of the PI integral, clipped to +-limit."""
-    out = np.empty(z.shape[0])
+def integral_next(z, f_ij, c, target, other_target, projector_only, period, limit, out):
+    """The PI integral (15) after one period, into out: forward Euler of the errors, the
+    squeeze pairs' (target - f_ij) first, then the other internal components'
+    (other_target - c; none on the projector-only path, whose c is empty), clipped to
+    +-limit. One implementation for both stacks (InteractionForcePI's update, the fused
+    tick)."""
+    n = target.shape[0]
     for i in range(z.shape[0]):
-        out[i] = min(max(z[i] + period * error[i], -limit), limit)
-    return out
+        if i < n:
+            e = target[i] - f_ij[i]
+        elif projector_only:
+            e = 0.0
+        else:
+            e = other_target[i - n] - c[i - n]
+        out[i] = min(max(z[i] + period * e, -limit), limit)
 
 
 @numba.njit(cache=True)
