@@ -13,7 +13,7 @@ from diagrams.results.metrics import summarize
 from diagrams.apps.run import simulate
 from diagrams.world.validation import load_runs
 from diagrams.wire.channels import WireLayout, check_command, command_message, frozen
-from diagrams.wire.controller_node import CommandEncoder
+from diagrams.wire.controller_node import add_gravity_split
 from diagrams.wire.lockstep import run_lockstep
 from diagrams.wire.panda_driver import MODE_IDLE, SimulatedPandaDriver
 from diagrams.world.simulated_robot import add_simulated_robot
@@ -76,23 +76,29 @@ def test_driver_holds_the_arms_against_gravity_at_rest(panda_world):
 
 
 def test_controller_sends_tau_without_gravity_and_the_sum_is_tau(panda_world):
-    """The node's command is tau - g_ctrl(q) (g_ctrl = -tau_g of the controller plant); the
-    driver adds its own g(q): the applied torque is the controller's tau."""
+    """The node's command is tau - g_ctrl(q) (g_ctrl = -tau_g of the controller plant, by
+    Drake's InverseDynamics in gravity-compensation mode); the driver adds its own g(q):
+    the applied torque is the controller's tau."""
     _, robot = panda_world
-    L = WireLayout.of(robot.joint_names, robot.world.grasp.contact_types)
     rng = np.random.default_rng(3)
     q, v = rng.uniform(-1, 1, 14), rng.uniform(-0.5, 0.5, 14)
     tau = rng.uniform(-20, 20, 14)
-    enc = CommandEncoder(L, robot.robot_plant)  # the controller plant is built the same way
-    ec = enc.CreateDefaultContext()
-    enc.torque_input.FixValue(ec, tau)
-    enc.arm_state_input.FixValue(ec, np.concatenate([q, v]))
-    ec.SetTime(0.002)
+    builder = DiagramBuilder()
+    # the controller plant is built the same way as the driver's robot plant
+    adder, gravity = add_gravity_split(builder, robot.robot_plant)
+    builder.ExportInput(adder.get_input_port(0), "tau")
+    builder.ExportInput(gravity.get_input_port_estimated_state(), "state")
+    builder.ExportOutput(adder.get_output_port(), "without_gravity")
+    split = builder.Build()
+    sc = split.CreateDefaultContext()
+    split.GetInputPort("tau").FixValue(sc, tau)
+    split.GetInputPort("state").FixValue(sc, np.concatenate([q, v]))
+    without = split.GetOutputPort("without_gravity").Eval(sc)
     pc = robot.robot_plant.CreateDefaultContext()
     robot.robot_plant.SetPositions(pc, q)
     tau_g = robot.robot_plant.CalcGravityGeneralizedForces(pc)
-    np.testing.assert_allclose(enc.without_gravity_output.Eval(ec), tau + tau_g, atol=1e-12)
-    msgs = [enc.command_outputs[a].Eval(ec) for a in range(2)]
+    np.testing.assert_allclose(without, tau + tau_g, atol=1e-11)
+    msgs = [command_message(2000, without[7 * a: 7 * a + 7]) for a in range(2)]
     assert all(m.utime == 2000 and not check_command(m) for m in msgs)
     driver, dc = _driver_context(robot, np.concatenate([q, v]), msgs)
     np.testing.assert_allclose(driver.torque_output.Eval(dc), tau, atol=1e-11)

@@ -7,7 +7,7 @@ lcmt_panda_command in torque mode) and lcmt_force_torque at 1 kHz.
 - `panda_driver`: SimulatedPandaDriver (torque mode, gravity added, the safe state) and
   StationPublisher (the station's messages, the wire's injected faults);
 - `station`: add_station / build_station, the station's logs and run folder;
-- `controller_node`: add_controller_node / build_controller_node and ControllerLoop (the
+- `controller_node`: build_controller_node and ControllerLoop (the
   controller driven by the status messages);
 - `lockstep`: both in one process over memq://, tick by tick;
 - `programs`: the two programs' command lines (scripts/run_station.py,

@@ -41,6 +41,7 @@ REFUSED_SIZE = "wrong size"
 REFUSED_NONFINITE = "non-finite"
 REFUSED_MODE = "not torque mode"
 REFUSED_QUATERNION = "not a unit quaternion"
+REFUSED_UNDECODABLE = "not decodable"  # bytes that are not the channel's message type
 
 
 def us(t: float) -> int:

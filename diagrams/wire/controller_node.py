@@ -1,40 +1,53 @@
-"""The controller on the robot's wire: ObjectImpedanceController fed by LCM subscribers, its
-torques published, driven by the status messages (docs/wire.md).
+"""The controller on the robot's wire: ObjectImpedanceController driven by the Panda's status
+messages, its torques published (docs/wire.md).
 
-    LcmInterfaceSystem --PANDA_STATUS_<ARM>, FT_<ARM>--> LcmSubscriberSystem per channel
-        --> WireDecoder --arm_state_measured, hand_wrench_measured, hand_wrench_fresh-->
-    WireReferences (the scenario's q*, y*; OBJECT_IMPEDANCE_REFERENCE overrides) -->
-        ObjectImpedanceController (fault monitor always on) --tau-->
-    CommandEncoder (tau minus the controller model's gravity compensation)
-        --> LcmPublisherSystem per arm (forced: one command per status tick)
+    DrakeLcm --PANDA_STATUS_<ARM>, FT_<ARM>, OBJECT_IMPEDANCE_REFERENCE--> ControllerLoop's
+        handlers (decoded with pydrake's message types, checked, refused or held)
+    --> the node's diagram, its input ports fixed every tick:
+        arm_state_measured, hand_wrench_measured, hand_wrench_fresh --> ObjectImpedance-
+        joint_position_desired, object_pose_desired --------------->  Controller (fault
+            monitor always on) --tau--> + --joint_torque_without_gravity--> the handler
+        arm_state_measured --> InverseDynamics (gravity compensation, C++) --(-1)--^
+    --> lcmt_panda_command per arm, published on the DrakeLcm
 
-**Driven by the status, as Drake's LcmDrivenLoop**: `ControllerLoop` waits for the status
-of every arm with a new utime, advances the controller's Simulator to that time (the
-station's simulated time: the controller ticks exactly when the robot's state was
-sampled) and publishes the commands at once (ForcedPublish of the command publishers), the
-command carrying the status' utime. The controller's period is the wire's (1 kHz).
+**Driven by the status, as Drake's LcmDrivenLoop** (but without a Simulator: the node's
+diagram has no continuous state and one periodic discrete update, so a tick is its
+output evaluated at fixed inputs, then that update, and nothing else would run between
+them). `ControllerLoop` waits for the status of every arm with a new utime, sets the
+context's time to that tick (the station's simulated time: the controller ticks exactly
+when the robot's state was sampled), fixes the inputs, evaluates the command and
+publishes it at once, the command carrying the status' utime. Only then, off the latency
+path, it logs the tick (one VectorLogSink, forced publish) and applies the discrete update
+(`EvalUniquePeriodicDiscreteUpdate`), in the Simulator's order: the output at t_k from
+(x_k, u_k), then x_{k+1} from (x_k, u_k). The first tick runs the initialization events
+first, as Simulator.Initialize does. The controller's period is the wire's (1 kHz); a
+tick the loop skipped (it ran late and went on at the newest status) is not run: the
+controller's state advances one period per tick it runs.
 
 **Gravity.** The controller's joint_torque_commanded contains gravity compensation (c of
 eq. 16 holds -tau_g of the controller's own plant). The Panda's firmware adds its own, so
-the command is ``tau - g_ctrl(q)``, ``g_ctrl(q) = -tau_g(q)``
-(`CalcGravityGeneralizedForces` of the controller plant at the measured q), and the
-station's driver adds g(q) of its model: the sum is tau.
+the command is ``tau - g_ctrl(q)``, ``g_ctrl(q) = -tau_g(q)`` (Drake's InverseDynamics in
+gravity-compensation mode on the controller plant at the measured q, negated and added:
+`add_gravity_split`), and the station's driver adds g(q) of its model: the sum is tau.
 
-**Staleness and refusals** (WireDecoder; counted in summary.json). At a tick at time t a
-channel's message is *fresh* when it is good and its utime (F/T: timestamp) is t or later. A
-message is *refused* (never used) when it is malformed: a status without 7 joints or with
-a non-finite q, v or tau, an F/T message with a non-finite value. A stale or refused
-channel's last good values stand in. What the controller does about it is the scenario's
-`on_sensor_fault` (the fault monitor is always on here, built with the scenario's
-on_sensor_fault, sensor_fault_hold_max_s, sensor_fault_jump_limit_N): an F/T channel stale
-or refused makes that hand's ``hand_wrench_fresh`` 0; **a stale or refused status of any
-arm makes every hand's hand_wrench_fresh 0** (the held joint state makes every contact's
-kinematics stale): stop ends the run, hold_last holds for at most
-sensor_fault_hold_max_s, safe_hold freezes the references. A status tick that has not
-arrived one tick after it was due (two wire periods after the previous one) is run
-without it (a stale tick at the next period); no status at all for `lost_after_s` (5 ms)
-ends the run: the controller stops publishing and exits 1 with one line naming what it
-lost and when.
+**Staleness and refusals** (ControllerLoop; counted in summary.json). Each message is
+decoded and checked in its handler, when it arrives: a malformed one (a status without 7
+joints or with a non-finite q, v or tau, an F/T message with a non-finite value, bytes
+that do not decode as the channel's type) is refused: counted per channel and reason,
+never used (the last good values stand in). At a tick at time t a channel is *fresh* when
+its newest message is good and its utime (F/T: timestamp) is t or later (within half a
+period), *refused* when its newest message was refused, else *stale*. What the controller
+does about it is the scenario's `on_sensor_fault` (the fault monitor is always on here,
+built with the scenario's on_sensor_fault, sensor_fault_hold_max_s,
+sensor_fault_jump_limit_N): an F/T channel stale or refused makes that hand's
+``hand_wrench_fresh`` 0; **a stale or refused status of any arm makes every hand's
+hand_wrench_fresh 0** (the held joint state makes every contact's kinematics stale): stop
+ends the run, hold_last holds for at most sensor_fault_hold_max_s, safe_hold freezes the
+references. A status tick that has not arrived one tick after it was due (two wire periods
+after the previous one) is run without it (a stale tick at the next period); no status at
+all for `lost_after_s` ends the run: the controller stops publishing and exits 1 with one
+line naming what it lost and when. A refused reference message is counted and ignored (the
+last good reference, or the scenario's, stands).
 """
 
 from __future__ import annotations
@@ -45,52 +58,61 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from drake import lcmt_force_torque, lcmt_panda_command, lcmt_panda_status, lcmt_scope
-from pydrake.systems.analysis import Simulator
+from drake import lcmt_force_torque, lcmt_panda_status, lcmt_scope
+from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder, TriggerType
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, Multiplexer
 
+from diagrams.experiment.build import Experiment, SlicedLogger, add_experiment
 from diagrams.experiment.controller import add_controller
-from diagrams.experiment.build import Experiment, add_experiment
 from diagrams.scenario.fields import Scenario
 from diagrams.wire.channels import (
     REFERENCE_CHANNEL,
+    REFUSED_UNDECODABLE,
     WireLayout,
     check_ft,
+    check_reference,
     check_status,
-    frozen,
-    status_times,
+    command_message,
+    ft_values,
     percentile_us,
+    status_times,
     us,
 )
-from diagrams.wire.node_systems import (  # noqa: F401 (re-exported)
-    WIRE_FRESH,
-    WIRE_REFUSED,
-    WIRE_STALE,
-    WireDecoder,
-    WireReferences,
-    CommandEncoder,
-)
 from systems.sensor_faults import monitor_params
+
+WIRE_FRESH, WIRE_STALE, WIRE_REFUSED = 0, 1, 2
+
+# The node diagram's input ports (fixed by ControllerLoop every tick), and its logged
+# signals in the order of its one logger's Multiplexer (then the controller's telemetry).
+ROBOT_INPUTS = ("arm_state_measured", "hand_wrench_measured", "hand_wrench_fresh")
+REFERENCE_INPUTS = ("joint_position_desired", "object_pose_desired")
+LOGGED_INPUTS = (("arm_state", "arm_state_measured"),
+                 ("joint_position_desired", "joint_position_desired"),
+                 ("object_pose_desired", "object_pose_desired"),
+                 ("wire_status", "wire_status"))
+COMMAND_OUTPUT = "joint_torque_without_gravity"
 
 
 @dataclass
 class ControllerNode:
-    """Handles to the controller node in a diagram (module docstring)."""
+    """Handles to the controller node's diagram (module docstring): ``inputs`` (name ->
+    the root diagram's InputPort), ``command_output`` (the torque without gravity),
+    ``logger`` (the one VectorLogSink) and ``loggers`` (log key -> its slice),
+    ``reference_table`` (q*, y* of the scenario at every wire tick)."""
 
     scenario: Scenario
     layout: WireLayout
     controller: object
     config: object
-    decoder: WireDecoder
-    references: WireReferences
-    encoder: CommandEncoder
-    publishers: list
+    diagram: object
+    inputs: dict
+    command_output: object
+    logger: object
     loggers: dict
+    reference_table: np.ndarray
     experiment: Experiment  # for summarize / write_results (world: the model files only)
     period_s: float
-    diagram: object = None
     scratch: tuple = ()  # keeps the scratch builder alive
 
 
@@ -112,10 +134,25 @@ def _reference_table(exp: Experiment, period: float, duration: float) -> np.ndar
     return np.array(rows)
 
 
-def add_controller_node(builder: DiagramBuilder, scenario: Scenario, lcm,
-                        wire_rate_hz: float = 1000.0, stack: str = "fused",
-                        duration_s: float | None = None) -> ControllerNode:
-    """The controller node in `builder`, with its own LcmInterfaceSystem on `lcm`."""
+def add_gravity_split(builder: DiagramBuilder, plant):
+    """tau - g(q), g = -tau_g(q) of `plant` (Drake's InverseDynamics in gravity-compensation
+    mode, in C++): returns (adder, gravity); connect tau to adder input 0 and [q; v] to
+    gravity.get_input_port_estimated_state(); adder's output is the torque without
+    gravity. `plant` holds the robot only (its state is [q; v] of the driven joints)."""
+    nv = plant.num_velocities()
+    gravity = builder.AddNamedSystem("gravity_compensation", InverseDynamics(
+        plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    negate = builder.AddNamedSystem("minus_gravity_compensation", Gain(-1.0, nv))
+    adder = builder.AddNamedSystem("torque_without_gravity", Adder(2, nv))
+    builder.Connect(gravity.get_output_port_generalized_force(), negate.get_input_port())
+    builder.Connect(negate.get_output_port(), adder.get_input_port(1))
+    return adder, gravity
+
+
+def build_controller_node(scenario: Scenario, wire_rate_hz: float = 1000.0,
+                          stack: str = "fused", duration_s: float | None = None
+                          ) -> ControllerNode:
+    """The controller node's diagram (module docstring), warmed up."""
     sc = node_scenario(scenario, wire_rate_hz, stack)
     period = sc.controller_period_s
     duration = sc.duration_s if duration_s is None else float(duration_s)
@@ -130,61 +167,58 @@ def add_controller_node(builder: DiagramBuilder, scenario: Scenario, lcm,
             config.contact_types, sc.on_sensor_fault, period, sc.sensor_fault_hold_max_s,
             sc.sensor_fault_jump_limit_N))
     layout = WireLayout.of(scratch.joint_names, config.contact_types)
-    iface = builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
-    decoder = builder.AddNamedSystem("wire_decoder", WireDecoder(layout, period))
-    for a in range(layout.num_arms):
-        for channel, mtype, port in ((layout.status_channel(a), lcmt_panda_status,
-                                      decoder.status_inputs[a]),
-                                     (layout.ft_channel(a), lcmt_force_torque,
-                                      decoder.ft_inputs[a])):
-            sub = builder.AddNamedSystem(f"subscribe_{channel}", LcmSubscriberSystem.Make(
-                channel, frozen(mtype), iface))
-            builder.Connect(sub.get_output_port(), port)
-    nv = layout.num_joints
-    refs = builder.AddNamedSystem("wire_references", WireReferences(
-        nv, _reference_table(scratch, period, duration), period))
-    ref_sub = builder.AddNamedSystem(f"subscribe_{REFERENCE_CHANNEL}",
-                                     LcmSubscriberSystem.Make(REFERENCE_CHANNEL, frozen(lcmt_scope),
-                                                              iface))
-    builder.Connect(ref_sub.get_output_port(), refs.reference_input)
+    builder = DiagramBuilder()
     controller = add_controller(builder, config)
-    builder.Connect(decoder.arm_state_output, controller.arm_state_input)
-    builder.Connect(decoder.hand_wrench_output, controller.hand_wrench_input)
-    builder.Connect(decoder.fresh_output, controller.hand_wrench_fresh_input)
-    builder.Connect(refs.joint_position_desired_output, controller.joint_position_desired_input)
-    builder.Connect(refs.object_pose_desired_output, controller.object_pose_desired_input)
-    encoder = builder.AddNamedSystem("command_encoder", CommandEncoder(
-        layout, config.controller_plant))
-    builder.Connect(controller.joint_torque_output, encoder.torque_input)
-    builder.Connect(decoder.arm_state_output, encoder.arm_state_input)
-    publishers = []
-    for a in range(layout.num_arms):
-        pub = builder.AddNamedSystem(f"publish_{layout.command_channel(a)}",
-                                     LcmPublisherSystem.Make(
-                                         layout.command_channel(a), frozen(lcmt_panda_command), iface,
-                                         publish_triggers={TriggerType.kForced}))
-        builder.Connect(encoder.command_outputs[a], pub.get_input_port())
-        publishers.append(pub)
-    ports = {"arm_state": decoder.arm_state_output,
-             "joint_position_desired": refs.joint_position_desired_output,
-             "object_pose_desired": refs.object_pose_desired_output,
-             "telemetry": controller.telemetry_output,
-             "wire_status": decoder.wire_status_output}
-    loggers = {}
-    for name, port in ports.items():
-        loggers[name] = LogVectorOutput(port, builder, period)
-        loggers[name].set_name(f"log_{name}")
-    systems = {"object_impedance_controller": controller, "wire_decoder": decoder,
-               "wire_references": refs, "command_encoder": encoder}
+    adder, gravity = add_gravity_split(builder, config.controller_plant)
+    builder.Connect(controller.joint_torque_output, adder.get_input_port(0))
+    nv, n = layout.num_joints, layout.num_arms
+    sinks = {"arm_state_measured": [controller.arm_state_input,
+                                    gravity.get_input_port_estimated_state()],
+             "hand_wrench_measured": [controller.hand_wrench_input],
+             "hand_wrench_fresh": [controller.hand_wrench_fresh_input],
+             "joint_position_desired": [controller.joint_position_desired_input],
+             "object_pose_desired": [controller.object_pose_desired_input]}
+    sizes = {"arm_state_measured": 2 * nv, "joint_position_desired": nv,
+             "object_pose_desired": 7, "wire_status": 2 * n}
+    # One logger (as the in-process experiment's): the logged inputs and the telemetry
+    # side by side, published when the loop forces it (after each tick's command).
+    mux = builder.AddNamedSystem("logged_signals", Multiplexer(
+        [sizes[port] for _, port in LOGGED_INPUTS] + [controller.telemetry_output.size()]))
+    for k, (_, port) in enumerate(LOGGED_INPUTS):
+        sinks.setdefault(port, []).append(mux.get_input_port(k))
+    builder.Connect(controller.telemetry_output, mux.get_input_port(len(LOGGED_INPUTS)))
+    logger = LogVectorOutput(mux.get_output_port(), builder,
+                             publish_triggers={TriggerType.kForced})
+    logger.set_name("log")
+    for name, ports in sinks.items():
+        builder.ExportInput(ports[0], name)
+        for port in ports[1:]:
+            builder.ConnectInput(name, port)
+    builder.ExportOutput(adder.get_output_port(), COMMAND_OUTPUT)
+    diagram = builder.Build()
+    diagram.set_name("controller_node")
+    loggers, a = {}, 0
+    for key, port in LOGGED_INPUTS:
+        loggers[key] = SlicedLogger(logger, a, a + sizes[port])
+        a += sizes[port]
+    for name, (start, stop) in controller.telemetry_slices.items():
+        loggers[name] = SlicedLogger(logger, a + start, a + stop)
+    systems = {"object_impedance_controller": controller, "gravity_compensation": gravity,
+               "torque_without_gravity": adder}
     exp = Experiment(world=scratch.world, controller_plant=config.controller_plant,
                      controller=controller, controller_config=config, systems=systems,
-                     ports=ports, loggers=loggers, scenario=sc, q0=scratch.q0,
-                     q_target=scratch.q_target, joint_names=scratch.joint_names,
-                     object_pose0=scratch.object_pose0)
-    return ControllerNode(scenario=sc, layout=layout, controller=controller, config=config,
-                          decoder=decoder, references=refs, encoder=encoder,
-                          publishers=publishers, loggers=loggers, experiment=exp,
-                          period_s=period, scratch=(scratch_builder, scratch))
+                     ports={"telemetry": controller.telemetry_output}, loggers=loggers,
+                     scenario=sc, q0=scratch.q0, q_target=scratch.q_target,
+                     joint_names=scratch.joint_names, object_pose0=scratch.object_pose0)
+    exp.diagram = diagram
+    node = ControllerNode(
+        scenario=sc, layout=layout, controller=controller, config=config, diagram=diagram,
+        inputs={name: diagram.GetInputPort(name) for name in sinks},
+        command_output=diagram.GetOutputPort(COMMAND_OUTPUT), logger=logger,
+        loggers=loggers, reference_table=_reference_table(scratch, period, duration),
+        experiment=exp, period_s=period, scratch=(scratch_builder, scratch))
+    warm_up(node)
+    return node
 
 
 def warm_up(node: ControllerNode):
@@ -201,30 +235,12 @@ def warm_up(node: ControllerNode):
     c.joint_torque_output.Eval(ctx)
 
 
-def build_controller_node(scenario: Scenario, lcm, **kwargs) -> ControllerNode:
-    builder = DiagramBuilder()
-    node = add_controller_node(builder, scenario, lcm, **kwargs)
-    node.diagram = builder.Build()
-    node.diagram.set_name("controller_node")
-    node.experiment.diagram = node.diagram
-    warm_up(node)
-    return node
-
-
 def node_log(node: ControllerNode, context) -> dict:
-    """The node's logs as log.npz holds an in-process run's (the controller's telemetry
+    """The node's log as log.npz holds an in-process run's (the controller's telemetry
     sliced by name), plus its wire signals; "t"."""
-    raw, t = {}, None
-    for name, logger in node.loggers.items():
-        log = logger.FindLog(context)
-        ts = log.sample_times().copy()
-        t = ts if t is None or len(ts) < len(t) else t
-        raw[name] = log.data().T.copy()
-    n = len(t)
-    out = {name: v[:n] for name, v in raw.items() if name != "telemetry"}
-    for name, (a, b) in node.controller.telemetry_slices.items():
-        out[name] = raw["telemetry"][:n, a:b]
-    out["t"] = t[:n]
+    log = node.logger.FindLog(context)
+    out = {name: lg.FindLog(context).data().T.copy() for name, lg in node.loggers.items()}
+    out["t"] = log.sample_times().copy()
     return out
 
 
@@ -245,25 +261,35 @@ def _now() -> float:
     return time.clock_gettime(time.CLOCK_MONOTONIC)
 
 
+class _Channel:
+    """The newest message of one channel as the handler left it: ``stamp`` (its utime or
+    timestamp, us; None before any), ``refused`` (the newest was refused), ``values``
+    (the last good one's numbers)."""
+
+    __slots__ = ("stamp", "refused", "values")
+
+    def __init__(self, values):
+        self.stamp, self.refused, self.values = None, False, values
+
+
 class ControllerLoop:
-    """Runs a ControllerNode from the status messages (module docstring). Use
-    `start()` then `step()` / `run_realtime()`; `records` and `refused` hold the wire's
+    """Runs a ControllerNode from the status messages on `lcm` (module docstring). Use
+    `step()` (lockstep) or `run_realtime()`; `records` and `refused` hold the wire's
     numbers (`wire_summary`)."""
 
     def __init__(self, node: ControllerNode, lcm, lost_after_s: float = 5e-3,
                  warmup_ticks: int = 0):
         self.node, self.lcm = node, lcm
-        # The first ticks of a new context allocate its caches (13 and 9 ms here): in real
-        # time the loop runs `warmup_ticks` ticks without publishing (the driver holds the
-        # arms meanwhile), and their numbers are not counted.
+        # The first ticks of a new context allocate its caches: in real time the loop runs
+        # `warmup_ticks` ticks without publishing (the driver holds the arms meanwhile),
+        # and their numbers are not counted.
         self.warmup_ticks = int(warmup_ticks)
         self._ticks = 0
-        self.simulator = Simulator(node.diagram)
-        self.context = self.simulator.get_mutable_context()
+        self.context = node.diagram.CreateDefaultContext()
         self.lost_after_s = float(lost_after_s)
-        L = node.layout
+        L = self.layout = node.layout
         self._period_us = us(node.period_s)
-        self._latest = {}  # arm -> (utime, arrival, robot_utime)
+        self._half = 0.5 * node.period_s
         self._pending = {}  # utime -> {arm: (arrival, send)}
         self.refused = {}  # channel -> {reason: count}
         self.records: list[TickRecord] = []
@@ -273,15 +299,22 @@ class ControllerLoop:
         self.stop_wall = None
         self._tick_end = -math.inf
         self.join_retries = 0
-        for a in range(L.num_arms):
+        n, nv = L.num_arms, L.num_joints
+        self._status = [_Channel(None) for _ in range(n)]
+        self._ft = [_Channel(np.zeros(6)) for _ in range(n)]
+        self._ft_stamp = [-1] * n  # the newest F/T message's timestamp, good or not
+        self._state = np.zeros(2 * nv)  # [q; v] held from the last good statuses
+        self._reference = None  # the newest good reference message's [q*; y*]
+        self._channels = ([L.status_channel(a) for a in range(n)]
+                          + [L.ft_channel(a) for a in range(n)])
+        self._commands = [L.command_channel(a) for a in range(n)]
+        self._joints = [L.joints(a) for a in range(n)]
+        self._velocities = [slice(nv + j.start, nv + j.stop) for j in self._joints]
+        for a in range(n):
             lcm.Subscribe(L.status_channel(a), lambda data, a=a: self._on_status(a, data))
             lcm.Subscribe(L.ft_channel(a), lambda data, a=a: self._on_ft(a, data))
-        self._ft_stamp = [-1] * L.num_arms
-        self._pub_contexts = [p.GetMyContextFromRoot(self.context) for p in node.publishers]
-        self._decoder_context = node.decoder.GetMyContextFromRoot(self.context)
-        self._channels = ([L.status_channel(a) for a in range(L.num_arms)]
-                          + [L.ft_channel(a) for a in range(L.num_arms)])
-        self._refused_seen = {}
+        lcm.Subscribe(REFERENCE_CHANNEL, self._on_reference)
+        self._logger_context = node.logger.GetMyContextFromRoot(self.context)
 
     def _refuse(self, channel, why):
         self.refused.setdefault(channel, {}).setdefault(why, 0)
@@ -289,30 +322,56 @@ class ControllerLoop:
 
     def _on_status(self, a, data):
         arrival = _now()
-        utime, robot_utime = status_times(data)  # no decoding on the latency path
         self.last_arrival = arrival
-        self._pending.setdefault(utime, {})[a] = (arrival, robot_utime * 1e-6)
+        try:
+            msg = lcmt_panda_status.decode(data)
+        except (ValueError, IndexError, OSError):  # not an lcmt_panda_status
+            self._refuse(self._channels[a], REFUSED_UNDECODABLE)
+            self._status[a].refused = True
+            if len(data) >= 17:  # its utime still names the tick it was meant for
+                utime, robot_utime = status_times(data)
+                self._pending.setdefault(utime, {})[a] = (arrival, robot_utime * 1e-6)
+            return
+        ch = self._status[a]
+        ch.stamp = msg.utime
+        why = check_status(msg)
+        ch.refused = bool(why)
+        if why:
+            self._refuse(self._channels[a], why)
+        else:
+            j, jv = self._joints[a], self._velocities[a]
+            self._state[j] = msg.joint_position
+            self._state[jv] = msg.joint_velocity
+            ch.values = True
+        self._pending.setdefault(msg.utime, {})[a] = (arrival, msg.robot_utime * 1e-6)
 
     def _on_ft(self, a, data):
-        # lcmt_force_torque: the int64 timestamp after the 8-byte fingerprint.
-        self._ft_stamp[a] = int.from_bytes(data[8:16], "big", signed=True)
+        ch = self._ft[a]
+        try:
+            msg = lcmt_force_torque.decode(data)
+        except (ValueError, IndexError, OSError):
+            self._refuse(self._channels[len(self._ft) + a], REFUSED_UNDECODABLE)
+            ch.refused = True
+            return
+        self._ft_stamp[a] = ch.stamp = msg.timestamp
+        why = check_ft(msg)
+        ch.refused = bool(why)
+        if why:
+            self._refuse(self._channels[len(self._ft) + a], why)
+        else:
+            ch.values = np.array(ft_values(msg), float)
 
-    def _count_refused(self):
-        """Counts each refused message once (the decoder's wire_status of this tick and
-        the message's own check for the reason)."""
-        dec, c = self.node.decoder, self._decoder_context
-        wire = dec.wire_status_output.Eval(c)
-        L = self.node.layout
-        for k in np.nonzero(wire == WIRE_REFUSED)[0]:
-            a = int(k) % L.num_arms
-            port = (dec.status_inputs if k < L.num_arms else dec.ft_inputs)[a]
-            msg = port.Eval(c)
-            stamp = msg.utime if k < L.num_arms else msg.timestamp
-            if self._refused_seen.get(k) == stamp:
-                continue
-            self._refused_seen[k] = stamp
-            why = check_status(msg) if k < L.num_arms else check_ft(msg)
-            self._refuse(self._channels[k], why)
+    def _on_reference(self, data):
+        try:
+            msg = lcmt_scope.decode(data)
+        except (ValueError, IndexError, OSError):
+            self._refuse(REFERENCE_CHANNEL, REFUSED_UNDECODABLE)
+            return
+        why = check_reference(msg, self.layout.num_joints)
+        if why:
+            self._refuse(REFERENCE_CHANNEL, why)
+        else:
+            self._reference = np.asarray(msg.value, float)
 
     def poll(self, timeout_ms: int = 0) -> int:
         return self.lcm.HandleSubscriptions(int(timeout_ms))
@@ -324,50 +383,78 @@ class ControllerLoop:
         if not newer:
             return None
         u = max(newer)
-        return u, (len(self._pending[u]) == self.node.layout.num_arms
+        return u, (len(self._pending[u]) == self.layout.num_arms
                    and min(self._ft_stamp) >= u)
 
     def _tick_time(self, utime: int) -> float:
         k = int(round(utime / self._period_us))
         return k * self.node.period_s
 
+    def _wire_status(self, t: float) -> np.ndarray:
+        """Per status channel, then per F/T channel: fresh, stale or refused at t."""
+        oldest = (t - self._half) * 1e6
+        return np.array([WIRE_REFUSED if ch.refused else
+                         WIRE_FRESH if ch.stamp is not None and ch.stamp > oldest else
+                         WIRE_STALE for ch in self._status + self._ft], float)
+
+    def _references(self, t: float) -> np.ndarray:
+        if self._reference is not None:
+            return self._reference
+        table = self.node.reference_table
+        return table[max(min(int(round(t / self.node.period_s)), len(table) - 1), 0)]
+
     def tick(self, utime: int, stale: bool = False):
-        """One controller tick at the status time utime: advance, publish, record."""
+        """One controller tick at the status time utime: inputs, command, publish, then
+        log and update (module docstring); records it."""
         t = self._tick_time(utime)
         info = self._pending.pop(utime, {})
         for u in [u for u in self._pending if u <= utime]:
             del self._pending[u]
-        if not self.started:
-            self.context.SetTime(t)  # the first status heard: the clock starts there
-            try:
-                self.simulator.Initialize()  # latches the first messages
-            except RuntimeError:
-                # Joining mid-burst (a sample of this tick not latched yet): while warming
-                # up, the next tick starts the clock instead.
-                if self.warmup_ticks == 0:
-                    raise
-                self.join_retries += 1
-                self.t_last_us = utime
-                self._tick_end = _now()
-                return
-            self.started = True
-        else:
-            self.simulator.AdvanceTo(t)
-        self._ticks += 1
-        if self._ticks <= self.warmup_ticks:
+        if not self.started and any(ch.values is None for ch in self._status):
+            # Joining mid-burst (an arm never heard yet): the next tick starts the clock.
+            self.join_retries += 1
             self.t_last_us = utime
             self._tick_end = _now()
             return
-        for pub, pc in zip(self.node.publishers, self._pub_contexts):
-            pub.ForcedPublish(pc)
-        published = _now()
-        self._count_refused()
-        n = self.node.layout.num_arms
+        ctx, inputs, L = self.context, self.node.inputs, self.layout
+        n, nv = L.num_arms, L.num_joints
+        wire = self._wire_status(t)
+        fresh = (wire[n:] == WIRE_FRESH).astype(float)
+        if np.any(wire[:n] != WIRE_FRESH):
+            fresh[:] = 0.0
+        ref = self._references(t)
+        ctx.SetTime(t)
+        inputs["arm_state_measured"].FixValue(ctx, self._state)
+        inputs["hand_wrench_measured"].FixValue(ctx, np.concatenate(
+            [ch.values for ch in self._ft]))
+        inputs["hand_wrench_fresh"].FixValue(ctx, fresh)
+        inputs["joint_position_desired"].FixValue(ctx, ref[:nv])
+        inputs["object_pose_desired"].FixValue(ctx, ref[nv:])
+        inputs["wire_status"].FixValue(ctx, wire)
+        diagram = self.node.diagram
+        if not self.started:
+            diagram.ExecuteInitializationEvents(ctx)  # as Simulator.Initialize
+            self.started = True
+        tau = self.node.command_output.Eval(ctx)  # raises on a sensor fault stop
+        self._ticks += 1
+        publishing = self._ticks > self.warmup_ticks
+        if publishing:
+            t_us = us(t)
+            for a in range(n):
+                self.lcm.Publish(self._commands[a],
+                                 command_message(t_us, tau[self._joints[a]]).encode())
+            published = _now()
+        # Off the latency path: the log of this tick, then the update to the next.
+        self.node.logger.ForcedPublish(self._logger_context)
+        ctx.SetDiscreteState(diagram.EvalUniquePeriodicDiscreteUpdate(ctx))
+        self.t_last_us = utime
+        if not publishing:
+            self._tick_end = _now()
+            return
         self.records.append(TickRecord(
             t, [info[a][0] if a in info else math.nan for a in range(n)],
             [info[a][1] if a in info else math.nan for a in range(n)], published,
             stale or len(info) < n))
-        self.t_last_us = utime
         if info:  # a tick run without any status is not the loop being busy
             self._tick_end = _now()
 

@@ -34,7 +34,7 @@ def run_lockstep(scenario: Scenario, duration_s: float, wire_rate_hz: float = 10
     lcm = DrakeLcm("memq://")
     station = build_station(scenario, lcm, wire_rate_hz=wire_rate_hz, faults=faults,
                             idle_torque=idle_torque, sample=sample)
-    node = build_controller_node(scenario, lcm, wire_rate_hz=wire_rate_hz, stack=stack,
+    node = build_controller_node(scenario, wire_rate_hz=wire_rate_hz, stack=stack,
                                  duration_s=duration_s)
     loop = ControllerLoop(node, lcm)
     st = StationLoop(station)

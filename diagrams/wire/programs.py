@@ -282,7 +282,7 @@ def controller_main(argv=None, default_out="results") -> int:
     from diagrams.wire.controller_node import (ControllerLoop, WireLost,
                                                build_controller_node, node_log)
     lcm = DrakeLcm(args.lcm_url)
-    node = build_controller_node(scenario, lcm, wire_rate_hz=args.wire_rate_hz,
+    node = build_controller_node(scenario, wire_rate_hz=args.wire_rate_hz,
                                  stack=args.stack)
     loop = ControllerLoop(node, lcm, lost_after_s=args.lost_after_ms * 1e-3,
                           warmup_ticks=args.warmup_ticks)
@@ -302,13 +302,6 @@ def controller_main(argv=None, default_out="results") -> int:
         stopped, code = str(e), 1
     except RuntimeError as e:  # SensorFaultStop, a diverged controller
         stopped, code = f"stopped at t = {loop.context.get_time():.4f} s: {e}", 1
-        if os.environ.get("WIRE_DEBUG"):
-            import traceback
-            traceback.print_exc()
-            dc = node.decoder.GetMyContextFromRoot(loop.context)
-            print("debug", node.decoder.wire_status_output.Eval(dc), [
-                (p.Eval(dc).utime, p.Eval(dc).num_joints) for p in node.decoder.status_inputs],
-                [p.Eval(dc).timestamp for p in node.decoder.ft_inputs], file=sys.stderr)
     gc.enable()
     if stopped:
         print(f"controller: {stopped}", file=sys.stderr, flush=True)
