@@ -232,7 +232,9 @@ def warm_up(node: ControllerNode):
     c.hand_wrench_fresh_input.FixValue(ctx, np.ones(node.config.num_contacts))
     c.joint_position_desired_input.FixValue(ctx, exp.q0)
     c.object_pose_desired_input.FixValue(ctx, exp.object_pose0)
+    c.ExecuteInitializationEvents(ctx)
     c.joint_torque_output.Eval(ctx)
+    c.EvalUniquePeriodicDiscreteUpdate(ctx)  # the update's kernels too
 
 
 def node_log(node: ControllerNode, context) -> dict:
@@ -374,7 +376,16 @@ class ControllerLoop:
             self._reference = np.asarray(msg.value, float)
 
     def poll(self, timeout_ms: int = 0) -> int:
-        return self.lcm.HandleSubscriptions(int(timeout_ms))
+        """Handles every message that has arrived (waiting up to timeout_ms for the first):
+        one HandleSubscriptions call may handle only some of what is queued, and a loop
+        that took one tick's messages at a time would never catch up after a slow tick
+        (`ready` then skips to the newest tick)."""
+        n = self.lcm.HandleSubscriptions(int(timeout_ms))
+        total = n
+        while n > 0:
+            n = self.lcm.HandleSubscriptions(0)
+            total += n
+        return total
 
     def ready(self):
         """(utime, complete) of the newest status tick newer than the last handled one, or
