@@ -26,9 +26,9 @@ import numpy as np
 from drake import lcmt_panda_command
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer
 
-from diagrams.experiment.build import Experiment
+from diagrams.experiment.build import Experiment, SlicedLogger
 from diagrams.files import atomic_folder
 from diagrams.scenario.fields import Scenario
 from diagrams.world.simulated_robot import SimulatedRobot, add_simulated_robot
@@ -47,7 +47,8 @@ def world_scenario(scenario: Scenario) -> Scenario:
 @dataclass
 class Station:
     """Handles to the station in a diagram: the world (``robot``), the ``driver``, the
-    ``publisher``, the command ``subscribers``, ``loggers`` (log key -> VectorLogSink),
+    ``publisher``, the command ``subscribers``, ``loggers`` (log key -> its slice of the one
+    VectorLogSink),
     ``layout``, ``wire_period_s``, and ``experiment`` (an Experiment of the world side
     only, whose `initialize` sets the initial state)."""
 
@@ -117,10 +118,18 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: 
     if monitor is not None:
         ports["object_contact_wrench_true"] = monitor.object_wrench_output
         ports["robot_contact_force_true"] = monitor.robot_force_output
-    loggers = {}
-    for name, port in ports.items():
-        loggers[name] = LogVectorOutput(port, builder, period)
-        loggers[name].set_name(f"log_{name}")
+    # One logger (as the in-process experiment's): a publish event a tick, not one per
+    # signal.
+    mux = builder.AddNamedSystem("logged_signals", Multiplexer(
+        [port.size() for port in ports.values()]))
+    loggers, a = {}, 0
+    for k, (name, port) in enumerate(ports.items()):
+        builder.Connect(port, mux.get_input_port(k))
+        loggers[name] = (a, a + port.size())
+        a += port.size()
+    sink = LogVectorOutput(mux.get_output_port(), builder, period)
+    sink.set_name("log")
+    loggers = {name: SlicedLogger(sink, a, b) for name, (a, b) in loggers.items()}
     systems = dict(robot.systems, panda_driver=driver, station_publisher=publisher,
                    lcm_interface=iface)
     # The world side as an Experiment, for its initial state (Experiment.initialize); its
