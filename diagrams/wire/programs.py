@@ -60,12 +60,31 @@ def _load(args):
     return runs[0]
 
 
-def _priority(p: int) -> str:
+def _tasks() -> set:
+    return set(os.listdir("/proc/self/task"))
+
+
+def _lcm(url: str):
+    """(DrakeLcm on url, the threads its construction started): LCM receives on a thread of
+    its own, which a SCHED_FIFO process must raise too (`_priority`)."""
+    from pydrake.lcm import DrakeLcm
+
+    before = _tasks()
+    lcm = DrakeLcm(url)
+    return lcm, sorted(int(t) for t in _tasks() - before)
+
+
+def _priority(p: int, lcm_threads=()) -> str:
+    """SCHED_FIFO priority p for the main thread and LCM's receive threads. The receive
+    thread matters as much: at the normal priority, on a loaded machine, it waited for the
+    CPU behind other processes, so a message sent on time reached the loop milliseconds
+    late (sched_setscheduler(0) sets the calling thread only)."""
     if p <= 0:
         return "normal"
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(p))
-        return f"SCHED_FIFO {p}"
+        for tid in (0, *lcm_threads):
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(p))
+        return f"SCHED_FIFO {p}" + (" (and LCM's receive thread)" if lcm_threads else "")
     except (PermissionError, OSError) as e:
         return f"normal (SCHED_FIFO refused: {e})"
 
@@ -168,7 +187,6 @@ def station_main(argv=None, default_out="results") -> int:
         return 2
     name, scenario = run
     scenario = _with_plant_step(scenario, args.plant_time_step)
-    from pydrake.lcm import DrakeLcm
 
     from diagrams.wire.panda_driver import WireFault
     from diagrams.wire.station import (StationLoop, build_station, station_summary,
@@ -178,14 +196,14 @@ def station_main(argv=None, default_out="results") -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    lcm = DrakeLcm(args.lcm_url)
+    lcm, lcm_threads = _lcm(args.lcm_url)
     station = build_station(scenario, lcm, wire_rate_hz=args.wire_rate_hz, faults=faults,
                             missed_limit=args.missed_commands, idle_torque=args.idle_torque,
                             sample=args.sample)
     loop = StationLoop(station)
     duration = scenario.duration_s
     period = station.wire_period_s
-    priority = _priority(args.realtime_priority)
+    priority = _priority(args.realtime_priority, lcm_threads)
     progress = _Progress(duration, not args.no_progress, "station")
     print(f"station: {name} on {args.lcm_url}, {len(station.layout.arms)} arms "
           f"({', '.join(station.layout.arms)}), {1 / period:g} Hz, {priority}",
@@ -275,13 +293,12 @@ def controller_main(argv=None, default_out="results") -> int:
         return 2
     name, scenario = run
     import numpy as np
-    from pydrake.lcm import DrakeLcm
 
     from diagrams.results.metrics import summarize
     from diagrams.apps.run import RunResult, write_results
     from diagrams.wire.controller_node import (ControllerLoop, WireLost,
                                                build_controller_node, node_log)
-    lcm = DrakeLcm(args.lcm_url)
+    lcm, lcm_threads = _lcm(args.lcm_url)
     node = build_controller_node(scenario, wire_rate_hz=args.wire_rate_hz,
                                  stack=args.stack)
     loop = ControllerLoop(node, lcm, lost_after_s=args.lost_after_ms * 1e-3,
@@ -289,7 +306,7 @@ def controller_main(argv=None, default_out="results") -> int:
     duration = scenario.duration_s
     # Compile / load the kernels now, not in the first tick.
     node.experiment.systems["object_impedance_controller"]  # noqa: B018
-    priority = _priority(args.realtime_priority)
+    priority = _priority(args.realtime_priority, lcm_threads)
     print(f"controller: {name} on {args.lcm_url}, {node.config.stack} stack, "
           f"{1 / node.period_s:g} Hz, {priority}; ready", file=sys.stderr, flush=True)
     gc.collect()
