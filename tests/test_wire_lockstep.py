@@ -146,3 +146,78 @@ def test_lockstep_reproduces_the_in_process_run(name):
     w = run.loop.wire_summary()
     assert w["wire_ticks"] == int(round(DURATION * 1000)) + 1
     assert w["wire_stale_ticks"] == 0 and w["wire_refused"] == {}
+
+
+def test_malformed_messages_are_refused_counted_and_handled_as_sensor_faults():
+    """The station's injected wrong-size status and NaN F/T message, in lockstep: each is
+    refused (never used: the held joint state stays finite), counted once per message, and
+    its tick is a sensor fault (a refused status: every hand stale; a refused F/T: that
+    hand), which hold_last holds; bytes that are no message are refused too, no crash."""
+    from pydrake.lcm import DrakeLcm
+
+    from diagrams.wire.controller_node import (WIRE_REFUSED, ControllerLoop,
+                                               build_controller_node)
+    from diagrams.wire.panda_driver import WireFault
+
+    sc = dataclasses.replace(_scenario("panda_position_only"), on_sensor_fault="hold_last")
+    faults = [WireFault("wrong_size", "PANDA_STATUS_LEFT", 0.100, 0.002),
+              WireFault("nan", "FT_RIGHT", 0.150, 0.001)]
+    run = run_lockstep(sc, 0.2, faults=faults)
+    assert run.error == ""
+    assert run.loop.wire_summary()["wire_refused"] == {
+        "PANDA_STATUS_LEFT": {"wrong size": 2}, "FT_RIGHT": {"non-finite": 1}}
+    log = run.node_log
+    t, wire, status = log["t"], log["wire_status"], log["sensor_fault_status"]
+    refused = np.nonzero(wire == WIRE_REFUSED)
+    assert sorted(zip(np.round(t[refused[0]], 4), refused[1])) == [
+        (0.1, 1), (0.101, 1), (0.15, 2)]  # [status RIGHT, LEFT, F/T RIGHT, LEFT]
+    for tk, sensors in ((0.1, [0, 1]), (0.101, [0, 1]), (0.15, [0])):
+        k = int(np.argmin(np.abs(t - tk)))
+        assert np.all(status[k, sensors] == 1), (tk, status[k])
+        assert log["sensor_fault_action"][k, 0] == 1  # hold_last
+    assert np.all(np.isfinite(log["arm_state"]))
+    # Bytes that do not decode as the channel's message.
+    lcm = DrakeLcm("memq://")
+    node = build_controller_node(sc, duration_s=0.01)
+    loop = ControllerLoop(node, lcm)
+    L = node.layout
+    lcm.Publish(L.status_channel(0), b"not an lcm message at all")
+    lcm.Publish(L.ft_channel(1), b"\x00" * 3)
+    lcm.Publish("OBJECT_IMPEDANCE_REFERENCE", b"\x01")
+    loop.poll(0)
+    assert loop.refused == {L.status_channel(0): {"not decodable": 1},
+                            L.ft_channel(1): {"not decodable": 1},
+                            "OBJECT_IMPEDANCE_REFERENCE": {"not decodable": 1}}
+
+
+def test_realtime_priority_raises_the_lcm_receive_thread_too():
+    """`--realtime-priority` sets SCHED_FIFO on the given LCM threads as well as the main
+    thread (sched_setscheduler(0) alone leaves every other thread at the normal
+    priority). Restores the normal scheduler afterwards."""
+    import os
+    import threading
+
+    from diagrams.wire.programs import _priority
+
+    started, stop = threading.Event(), threading.Event()
+    tid = []
+
+    def body():
+        tid.append(threading.get_native_id())
+        started.set()
+        stop.wait(10)
+
+    thread = threading.Thread(target=body)
+    thread.start()
+    started.wait(10)
+    try:
+        text = _priority(1, tid)
+        if "refused" in text:
+            pytest.fail(f"SCHED_FIFO could not be set here: {text}")
+        assert os.sched_getscheduler(tid[0]) == os.SCHED_FIFO
+        assert os.sched_getscheduler(0) == os.SCHED_FIFO
+    finally:
+        for t in (0, *tid):
+            os.sched_setscheduler(t, os.SCHED_OTHER, os.sched_param(0))
+        stop.set()
+        thread.join()
