@@ -53,6 +53,7 @@ ROBOT_MODE = {MODE_IDLE: lcmt_panda_status.kIdle, MODE_TORQUE: lcmt_panda_status
               MODE_SAFE: lcmt_panda_status.kReflex}
 # driver_status per arm: [mode, missed (consecutive ticks), refused (total), success rate]
 STATUS_FIELDS = ("mode", "missed_ticks", "refused_commands", "command_success_rate")
+_STATUS_ROWS = [0, 2, 3, 4]  # the driver's state rows of STATUS_FIELDS
 
 
 class SimulatedPandaDriver(LeafSystem):
@@ -78,6 +79,7 @@ class SimulatedPandaDriver(LeafSystem):
             raise ValueError(f"the driver's plant has {plant.num_velocities()} velocities; "
                              f"the wire {nv} joints")
         self._plant, self._layout = plant, layout
+        self._joints = [layout.joints(a) for a in range(layout.num_arms)]
         self._missed_limit, self._damping_time = int(missed_limit), float(damping_time_s)
         self.wire_period_s = float(wire_period_s)
         self.command_inputs = [
@@ -170,37 +172,39 @@ class SimulatedPandaDriver(LeafSystem):
     def _commanded(self, context) -> tuple[np.ndarray, np.ndarray]:
         """(torque without gravity per joint, effective mode per arm) now: the newest good
         command (the subscriber's, if good, else the last good one)."""
-        s = self._views(context.get_discrete_state(self._x).value())
-        tau = s["tau"].copy()
-        modes = s["mode"].copy()
-        for a in range(self._n):
+        # Runs every plant step: the state read once, plain indexing (no views dict).
+        x = context.get_discrete_state(self._x).value()
+        n = self._n
+        tau = x[6 * n:].copy()
+        modes = x[:n].copy()
+        for a in range(n):
             if modes[a] == MODE_SAFE:
                 continue
-            cmd, _ = self._new_command(a, context, s["utime"][a])
+            cmd, _ = self._new_command(a, context, x[n + a])
             if cmd is not None:
-                tau[self._layout.joints(a)] = cmd
+                tau[self._joints[a]] = cmd
                 modes[a] = MODE_TORQUE
         return tau, modes
 
     def _calc_out(self, context, value):
         tau, modes = self._commanded(context)
         pc = self._scratch.Eval(context)
-        g = -self._plant.CalcGravityGeneralizedForces(pc)
-        applied = tau + g
-        if np.any(modes != MODE_TORQUE):
+        applied = tau - self._plant.CalcGravityGeneralizedForces(pc)  # + g(q)
+        if (modes != MODE_TORQUE).any():
             safe = self.safe_torque(context)
             for a in range(self._n):
                 if modes[a] != MODE_TORQUE:
-                    j = self._layout.joints(a)
+                    j = self._joints[a]
                     idle_zero = self._idle_zero and modes[a] == MODE_IDLE
                     applied[j] = 0.0 if idle_zero else safe[j]
                     tau[j] = 0.0
         value.set_value((applied, tau, modes))
 
     def _calc_status(self, context, output):
-        s = self._views(context.get_discrete_state(self._x).value())
-        output.SetFromVector(np.column_stack([s["mode"], s["missed"], s["refused"],
-                                              s["rate"]]).ravel())
+        # [mode, missed, refused, rate] per arm: rows 0, 2, 3, 4 of the state's first 5 n.
+        n = self._n
+        x = context.get_discrete_state(self._x).value()[:5 * n].reshape(5, n)
+        output.SetFromVector(x[_STATUS_ROWS].T.ravel())
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._x).value().copy()
