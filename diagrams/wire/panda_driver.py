@@ -80,6 +80,7 @@ class SimulatedPandaDriver(LeafSystem):
                              f"the wire {nv} joints")
         self._plant, self._layout = plant, layout
         self._joints = [layout.joints(a) for a in range(layout.num_arms)]
+        self._checked = [(None, "")] * layout.num_arms  # (message, check_command of it)
         self._missed_limit, self._damping_time = int(missed_limit), float(damping_time_s)
         self.wire_period_s = float(wire_period_s)
         self.command_inputs = [
@@ -165,7 +166,13 @@ class SimulatedPandaDriver(LeafSystem):
         if msg.utime <= last_utime or (msg.utime == 0 and msg.num_joint_torque == 0
                                         and msg.control_mode_expected == 0):
             return None, False  # nothing new (or the subscriber's empty default)
-        if check_command(msg):
+        # The subscriber hands out the same (frozen, never changed) message object until
+        # the next one arrives: its check is kept with it rather than redone at every
+        # plant step (a cache of a pure function of the message, not state).
+        checked = self._checked[a]
+        if checked[0] is not msg:
+            checked = self._checked[a] = (msg, check_command(msg))
+        if checked[1]:
             return None, True
         return msg.joint_torque, False
 
@@ -208,26 +215,29 @@ class SimulatedPandaDriver(LeafSystem):
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._x).value().copy()
-        s = self._views(x)
-        for a in range(self._n):
-            cmd, refused = self._new_command(a, context, s["utime"][a])
+        n = self._n
+        # x: mode, utime, missed, refused, rate, taken (n each), then tau (plain indexing:
+        # this runs every wire tick).
+        for a in range(n):
+            cmd, refused = self._new_command(a, context, x[n + a])
             new = cmd is not None
             if refused:
-                s["refused"][a] += 1
-                s["utime"][a] = self.command_inputs[a].Eval(context).utime  # counted once
-            s["rate"][a] += ((1.0 if new else 0.0) - s["rate"][a]) / 100.0
-            if s["mode"][a] == MODE_SAFE:
+                x[3 * n + a] += 1
+                x[n + a] = self.command_inputs[a].Eval(context).utime  # counted once
+            x[4 * n + a] += ((1.0 if new else 0.0) - x[4 * n + a]) / 100.0
+            if x[a] == MODE_SAFE:
                 continue
             if new:
-                s["utime"][a] = self.command_inputs[a].Eval(context).utime
-                s["taken"][a] = context.get_time()
-                s["tau"][self._layout.joints(a)] = cmd
-                s["missed"][a] = 0
-                s["mode"][a] = MODE_TORQUE
-            elif s["mode"][a] == MODE_TORQUE:
-                s["missed"][a] += 1
-                if s["missed"][a] >= self._missed_limit:
-                    s["mode"][a] = MODE_SAFE
+                x[n + a] = self.command_inputs[a].Eval(context).utime
+                x[5 * n + a] = context.get_time()
+                j = self._joints[a]
+                x[6 * n + j.start: 6 * n + j.stop] = cmd
+                x[2 * n + a] = 0
+                x[a] = MODE_TORQUE
+            elif x[a] == MODE_TORQUE:
+                x[2 * n + a] += 1
+                if x[2 * n + a] >= self._missed_limit:
+                    x[a] = MODE_SAFE
         discrete_state.get_mutable_vector(self._x).SetFromVector(x)
 
 
