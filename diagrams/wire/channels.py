@@ -210,14 +210,6 @@ def ft_message(timestamp: int, wrench) -> lcmt_force_torque:
     return msg
 
 
-def status_times(data: bytes) -> tuple[int, int]:
-    """(utime, robot_utime) of an encoded lcmt_panda_status without decoding it: utime is
-    the int64 after the 8-byte fingerprint, robot_utime the int64 before the last field
-    (control_mode, int8); both big-endian (LCM)."""
-    return (int.from_bytes(data[8:16], "big", signed=True),
-            int.from_bytes(data[-9:-1], "big", signed=True))
-
-
 def reference_message(utime: int, q_desired, pose_desired) -> lcmt_scope:
     """The reference channel's message: q* (rad) then y* [p (m); quat wxyz]."""
     v = [float(x) for x in np.concatenate([np.asarray(q_desired, float),

@@ -76,7 +76,6 @@ from diagrams.wire.channels import (
     command_message,
     ft_values,
     percentile_us,
-    status_times,
     us,
 )
 from systems.sensor_faults import monitor_params
@@ -328,11 +327,11 @@ class ControllerLoop:
         try:
             msg = lcmt_panda_status.decode(data)
         except (ValueError, IndexError, OSError):  # not an lcmt_panda_status
+            # Its bytes name no tick one could trust (a garbage utime would become the
+            # newest tick): the arm's status is missing from its tick, which then runs
+            # with this channel refused.
             self._refuse(self._channels[a], REFUSED_UNDECODABLE)
             self._status[a].refused = True
-            if len(data) >= 17:  # its utime still names the tick it was meant for
-                utime, robot_utime = status_times(data)
-                self._pending.setdefault(utime, {})[a] = (arrival, robot_utime * 1e-6)
             return
         ch = self._status[a]
         ch.stamp = msg.utime
