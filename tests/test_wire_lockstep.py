@@ -12,7 +12,8 @@ from pydrake.systems.framework import DiagramBuilder
 from diagrams.results.metrics import summarize
 from diagrams.apps.run import simulate
 from diagrams.world.validation import load_runs
-from diagrams.wire.channels import WireLayout, check_command, command_message, frozen
+from diagrams.wire.channels import (WireLayout, check_command, command_message, frozen,
+                                    ft_message)
 from diagrams.wire.controller_node import add_gravity_split
 from diagrams.wire.lockstep import run_lockstep
 from diagrams.wire.panda_driver import MODE_IDLE, SimulatedPandaDriver
@@ -181,8 +182,9 @@ def test_malformed_messages_are_refused_counted_and_handled_as_sensor_faults():
     node = build_controller_node(sc, duration_s=0.01)
     loop = ControllerLoop(node, lcm)
     L = node.layout
-    lcm.Publish(L.status_channel(0), b"not an lcm message at all")
-    lcm.Publish(L.ft_channel(1), b"\x00" * 3)
+    lcm.Publish(L.status_channel(0), b"not an lcm message at all")  # wrong fingerprint
+    good = ft_message(1000, np.zeros(6)).encode()
+    lcm.Publish(L.ft_channel(1), good[:-5])  # the right type, truncated
     lcm.Publish("OBJECT_IMPEDANCE_REFERENCE", b"\x01")
     loop.poll(0)
     assert loop.refused == {L.status_channel(0): {"not decodable": 1},

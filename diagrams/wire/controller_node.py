@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 import time
 from dataclasses import dataclass
 
@@ -262,10 +263,16 @@ def _now() -> float:
     return time.clock_gettime(time.CLOCK_MONOTONIC)
 
 
+# What pydrake's (lcm-gen) decode raises on bytes that are not the type: a wrong
+# fingerprint (ValueError), a truncated body (struct.error).
+_UNDECODABLE = (ValueError, IndexError, struct.error)
+
+
 class _Channel:
     """The newest message of one channel as the handler left it: ``stamp`` (its utime or
     timestamp, us; None before any), ``refused`` (the newest was refused), ``values``
-    (the last good one's numbers)."""
+    (the last good one's numbers; for a status True once one was good: its q and v go
+    straight into the loop's held arm state)."""
 
     __slots__ = ("stamp", "refused", "values")
 
@@ -326,7 +333,7 @@ class ControllerLoop:
         self.last_arrival = arrival
         try:
             msg = lcmt_panda_status.decode(data)
-        except (ValueError, IndexError, OSError):  # not an lcmt_panda_status
+        except _UNDECODABLE:  # not an lcmt_panda_status
             # Its bytes name no tick one could trust (a garbage utime would become the
             # newest tick): the arm's status is missing from its tick, which then runs
             # with this channel refused.
@@ -350,7 +357,7 @@ class ControllerLoop:
         ch = self._ft[a]
         try:
             msg = lcmt_force_torque.decode(data)
-        except (ValueError, IndexError, OSError):
+        except _UNDECODABLE:
             self._refuse(self._channels[len(self._ft) + a], REFUSED_UNDECODABLE)
             ch.refused = True
             return
@@ -365,7 +372,7 @@ class ControllerLoop:
     def _on_reference(self, data):
         try:
             msg = lcmt_scope.decode(data)
-        except (ValueError, IndexError, OSError):
+        except _UNDECODABLE:
             self._refuse(REFERENCE_CHANNEL, REFUSED_UNDECODABLE)
             return
         why = check_reference(msg, self.layout.num_joints)
