@@ -323,6 +323,7 @@ class ControllerLoop:
             lcm.Subscribe(L.ft_channel(a), lambda data, a=a: self._on_ft(a, data))
         lcm.Subscribe(REFERENCE_CHANNEL, self._on_reference)
         self._logger_context = node.logger.GetMyContextFromRoot(self.context)
+        self._fixed = {}  # input name -> its FixedInputPortValue in self.context
 
     def _refuse(self, channel, why):
         self.refused.setdefault(channel, {}).setdefault(why, 0)
@@ -420,6 +421,16 @@ class ControllerLoop:
         table = self.node.reference_table
         return table[max(min(int(round(t / self.node.period_s)), len(table) - 1), 0)]
 
+    def _fix(self, name: str, value):
+        """The node's input `name` fixed to `value`: FixValue the first time, then the
+        fixed value's data set in place (GetMutableData notifies what depends on it; a
+        third of FixValue's 15 us, which allocates a new value every time)."""
+        fixed = self._fixed.get(name)
+        if fixed is None:
+            self._fixed[name] = self.node.inputs[name].FixValue(self.context, value)
+        else:
+            fixed.GetMutableData().get_mutable_value().SetFromVector(value)
+
     def tick(self, utime: int, stale: bool = False):
         """One controller tick at the status time utime: inputs, command, publish, then
         log and update (module docstring); records it."""
@@ -433,7 +444,7 @@ class ControllerLoop:
             self.t_last_us = utime
             self._tick_end = _now()
             return
-        ctx, inputs, L = self.context, self.node.inputs, self.layout
+        ctx, L = self.context, self.layout
         n, nv = L.num_arms, L.num_joints
         wire = self._wire_status(t)
         fresh = (wire[n:] == WIRE_FRESH).astype(float)
@@ -441,13 +452,12 @@ class ControllerLoop:
             fresh[:] = 0.0
         ref = self._references(t)
         ctx.SetTime(t)
-        inputs["arm_state_measured"].FixValue(ctx, self._state)
-        inputs["hand_wrench_measured"].FixValue(ctx, np.concatenate(
-            [ch.values for ch in self._ft]))
-        inputs["hand_wrench_fresh"].FixValue(ctx, fresh)
-        inputs["joint_position_desired"].FixValue(ctx, ref[:nv])
-        inputs["object_pose_desired"].FixValue(ctx, ref[nv:])
-        inputs["wire_status"].FixValue(ctx, wire)
+        self._fix("arm_state_measured", self._state)
+        self._fix("hand_wrench_measured", np.concatenate([ch.values for ch in self._ft]))
+        self._fix("hand_wrench_fresh", fresh)
+        self._fix("joint_position_desired", ref[:nv])
+        self._fix("object_pose_desired", ref[nv:])
+        self._fix("wire_status", wire)
         diagram = self.node.diagram
         if not self.started:
             diagram.ExecuteInitializationEvents(ctx)  # as Simulator.Initialize
