@@ -11,9 +11,11 @@ import pytest
 
 from diagrams.wire.netns import run_pair
 
-# Real processes on a shared 2-core machine: their timing decides some assertions (about
-# one run in four failed here with other work on the machine), so they run on request,
-# `pytest -m wire_processes` (docs/wire.md "Faults"), until they hold in the default run.
+# Real processes on a shared 2-core machine: their timing decides some assertions. Once
+# about one run in four failed here; after the controller node's rework and the LCM
+# thread's SCHED_FIFO, 5 of 5 runs on this code passed under a load of about 8 (10 of 11
+# over the work, docs/wire.md "Faults"), so they are in the default run again; the marker
+# still selects (or leaves out) the ~75 s they take.
 pytestmark = pytest.mark.wire_processes
 
 # The Panda pair's experiment with on_sensor_fault: hold_last (50 ms), written as a
