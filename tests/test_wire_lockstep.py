@@ -12,8 +12,9 @@ from pydrake.systems.framework import DiagramBuilder
 from diagrams.results.metrics import summarize
 from diagrams.apps.run import simulate
 from diagrams.world.validation import load_runs
-from diagrams.wire.channels import WireLayout, check_command, command_message, frozen
-from diagrams.wire.controller_node import CommandEncoder
+from diagrams.wire.channels import (WireLayout, check_command, command_message, frozen,
+                                    ft_message)
+from diagrams.wire.controller_node import add_gravity_split
 from diagrams.wire.lockstep import run_lockstep
 from diagrams.wire.panda_driver import MODE_IDLE, SimulatedPandaDriver
 from diagrams.world.simulated_robot import add_simulated_robot
@@ -76,23 +77,29 @@ def test_driver_holds_the_arms_against_gravity_at_rest(panda_world):
 
 
 def test_controller_sends_tau_without_gravity_and_the_sum_is_tau(panda_world):
-    """The node's command is tau - g_ctrl(q) (g_ctrl = -tau_g of the controller plant); the
-    driver adds its own g(q): the applied torque is the controller's tau."""
+    """The node's command is tau - g_ctrl(q) (g_ctrl = -tau_g of the controller plant, by
+    Drake's InverseDynamics in gravity-compensation mode); the driver adds its own g(q):
+    the applied torque is the controller's tau."""
     _, robot = panda_world
-    L = WireLayout.of(robot.joint_names, robot.world.grasp.contact_types)
     rng = np.random.default_rng(3)
     q, v = rng.uniform(-1, 1, 14), rng.uniform(-0.5, 0.5, 14)
     tau = rng.uniform(-20, 20, 14)
-    enc = CommandEncoder(L, robot.robot_plant)  # the controller plant is built the same way
-    ec = enc.CreateDefaultContext()
-    enc.torque_input.FixValue(ec, tau)
-    enc.arm_state_input.FixValue(ec, np.concatenate([q, v]))
-    ec.SetTime(0.002)
+    builder = DiagramBuilder()
+    # the controller plant is built the same way as the driver's robot plant
+    adder, gravity = add_gravity_split(builder, robot.robot_plant)
+    builder.ExportInput(adder.get_input_port(0), "tau")
+    builder.ExportInput(gravity.get_input_port_estimated_state(), "state")
+    builder.ExportOutput(adder.get_output_port(), "without_gravity")
+    split = builder.Build()
+    sc = split.CreateDefaultContext()
+    split.GetInputPort("tau").FixValue(sc, tau)
+    split.GetInputPort("state").FixValue(sc, np.concatenate([q, v]))
+    without = split.GetOutputPort("without_gravity").Eval(sc)
     pc = robot.robot_plant.CreateDefaultContext()
     robot.robot_plant.SetPositions(pc, q)
     tau_g = robot.robot_plant.CalcGravityGeneralizedForces(pc)
-    np.testing.assert_allclose(enc.without_gravity_output.Eval(ec), tau + tau_g, atol=1e-12)
-    msgs = [enc.command_outputs[a].Eval(ec) for a in range(2)]
+    np.testing.assert_allclose(without, tau + tau_g, atol=1e-11)
+    msgs = [command_message(2000, without[7 * a: 7 * a + 7]) for a in range(2)]
     assert all(m.utime == 2000 and not check_command(m) for m in msgs)
     driver, dc = _driver_context(robot, np.concatenate([q, v]), msgs)
     np.testing.assert_allclose(driver.torque_output.Eval(dc), tau, atol=1e-11)
@@ -140,3 +147,79 @@ def test_lockstep_reproduces_the_in_process_run(name):
     w = run.loop.wire_summary()
     assert w["wire_ticks"] == int(round(DURATION * 1000)) + 1
     assert w["wire_stale_ticks"] == 0 and w["wire_refused"] == {}
+
+
+def test_malformed_messages_are_refused_counted_and_handled_as_sensor_faults():
+    """The station's injected wrong-size status and NaN F/T message, in lockstep: each is
+    refused (never used: the held joint state stays finite), counted once per message, and
+    its tick is a sensor fault (a refused status: every hand stale; a refused F/T: that
+    hand), which hold_last holds; bytes that are no message are refused too, no crash."""
+    from pydrake.lcm import DrakeLcm
+
+    from diagrams.wire.controller_node import (WIRE_REFUSED, ControllerLoop,
+                                               build_controller_node)
+    from diagrams.wire.panda_driver import WireFault
+
+    sc = dataclasses.replace(_scenario("panda_position_only"), on_sensor_fault="hold_last")
+    faults = [WireFault("wrong_size", "PANDA_STATUS_LEFT", 0.100, 0.002),
+              WireFault("nan", "FT_RIGHT", 0.150, 0.001)]
+    run = run_lockstep(sc, 0.2, faults=faults)
+    assert run.error == ""
+    assert run.loop.wire_summary()["wire_refused"] == {
+        "PANDA_STATUS_LEFT": {"wrong size": 2}, "FT_RIGHT": {"non-finite": 1}}
+    log = run.node_log
+    t, wire, status = log["t"], log["wire_status"], log["sensor_fault_status"]
+    refused = np.nonzero(wire == WIRE_REFUSED)
+    assert sorted(zip(np.round(t[refused[0]], 4), refused[1])) == [
+        (0.1, 1), (0.101, 1), (0.15, 2)]  # [status RIGHT, LEFT, F/T RIGHT, LEFT]
+    for tk, sensors in ((0.1, [0, 1]), (0.101, [0, 1]), (0.15, [0])):
+        k = int(np.argmin(np.abs(t - tk)))
+        assert np.all(status[k, sensors] == 1), (tk, status[k])
+        assert log["sensor_fault_action"][k, 0] == 1  # hold_last
+    assert np.all(np.isfinite(log["arm_state"]))
+    # Bytes that do not decode as the channel's message.
+    lcm = DrakeLcm("memq://")
+    node = build_controller_node(sc, duration_s=0.01)
+    loop = ControllerLoop(node, lcm)
+    L = node.layout
+    lcm.Publish(L.status_channel(0), b"not an lcm message at all")  # wrong fingerprint
+    good = ft_message(1000, np.zeros(6)).encode()
+    lcm.Publish(L.ft_channel(1), good[:-5])  # the right type, truncated
+    lcm.Publish("OBJECT_IMPEDANCE_REFERENCE", b"\x01")
+    loop.poll(0)
+    assert loop.refused == {L.status_channel(0): {"not decodable": 1},
+                            L.ft_channel(1): {"not decodable": 1},
+                            "OBJECT_IMPEDANCE_REFERENCE": {"not decodable": 1}}
+
+
+def test_realtime_priority_raises_the_lcm_receive_thread_too():
+    """`--realtime-priority` sets SCHED_FIFO on the given LCM threads as well as the main
+    thread (sched_setscheduler(0) alone leaves every other thread at the normal
+    priority). Restores the normal scheduler afterwards."""
+    import os
+    import threading
+
+    from diagrams.wire.programs import _priority
+
+    started, stop = threading.Event(), threading.Event()
+    tid = []
+
+    def body():
+        tid.append(threading.get_native_id())
+        started.set()
+        stop.wait(10)
+
+    thread = threading.Thread(target=body)
+    thread.start()
+    started.wait(10)
+    try:
+        text = _priority(1, tid)
+        if "refused" in text:
+            pytest.fail(f"SCHED_FIFO could not be set here: {text}")
+        assert os.sched_getscheduler(tid[0]) == os.SCHED_FIFO
+        assert os.sched_getscheduler(0) == os.SCHED_FIFO
+    finally:
+        for t in (0, *tid):
+            os.sched_setscheduler(t, os.SCHED_OTHER, os.sched_param(0))
+        stop.set()
+        thread.join()

@@ -41,6 +41,7 @@ REFUSED_SIZE = "wrong size"
 REFUSED_NONFINITE = "non-finite"
 REFUSED_MODE = "not torque mode"
 REFUSED_QUATERNION = "not a unit quaternion"
+REFUSED_UNDECODABLE = "not decodable"  # bytes that are not the channel's message type
 
 
 def us(t: float) -> int:
@@ -207,14 +208,6 @@ def ft_message(timestamp: int, wrench) -> lcmt_force_torque:
     msg.timestamp = int(timestamp)
     msg.fx, msg.fy, msg.fz, msg.tx, msg.ty, msg.tz = np.asarray(wrench, float).tolist()
     return msg
-
-
-def status_times(data: bytes) -> tuple[int, int]:
-    """(utime, robot_utime) of an encoded lcmt_panda_status without decoding it: utime is
-    the int64 after the 8-byte fingerprint, robot_utime the int64 before the last field
-    (control_mode, int8); both big-endian (LCM)."""
-    return (int.from_bytes(data[8:16], "big", signed=True),
-            int.from_bytes(data[-9:-1], "big", signed=True))
 
 
 def reference_message(utime: int, q_desired, pose_desired) -> lcmt_scope:
