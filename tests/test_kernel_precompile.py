@@ -89,6 +89,7 @@ def test_unknown_stack_and_bad_process_count_are_refused(monkeypatch):
 def test_one_process_asked_for_starts_no_child(monkeypatch):
     monkeypatch.setenv(kernel_precompile.PROCESSES_ENV, "1")
     assert kernel_precompile.start("modular") is None
+    assert kernel_precompile.wait_for_first_tick("modular")  # nothing to wait for
 
 
 def test_a_child_that_dies_is_reported_and_the_caller_goes_on(capsys):

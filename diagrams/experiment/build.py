@@ -143,7 +143,7 @@ class Experiment:
         start = self._compile_started
         if start is None and kernel_cache_is_cold(self.scenario.controller_stack):
             start = announce_compile(self.scenario.controller_stack)
-        kernel_precompile.wait_for(kernel_precompile.FIRST_TICK[self.scenario.controller_stack])
+        kernel_precompile.wait_for_first_tick(self.scenario.controller_stack)
         context = root_context.Clone()
         torque = self.ports["joint_torque_commanded"]
         torque.Eval(torque.get_system().GetMyContextFromRoot(context))
