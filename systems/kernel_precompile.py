@@ -80,8 +80,8 @@ FIRST_TICK = {
 }
 SUMMARY = ("systems.math.squeeze:internal_other_coordinates",)
 
-# Set to 1 to compile in the calling process only (also the choice on a one-core machine,
-# where a second process only competes for the core).
+# 1: compile in the calling process only; 2: in two processes; unset: two where a second
+# core is idle (`_two_processes`).
 PROCESSES_ENV = "OBJECT_IMPEDANCE_COMPILE_PROCESSES"
 
 
@@ -174,9 +174,10 @@ _RUNNING: BackgroundCompile | None = None
 
 def start(controller_stack: str) -> BackgroundCompile | None:
     """Starts the child compiling the first tick's kernels of `controller_stack`
-    (FIRST_TICK). None when compiling in one process is asked for (PROCESSES_ENV=1) or this
-    process may run on one core only, or when a child of this process is still running
-    (the caller then compiles what that one does not)."""
+    (FIRST_TICK). None when compiling in one process is asked for (PROCESSES_ENV=1), or,
+    unless PROCESSES_ENV=2 asks for two, when this process may run on one core only or no
+    core is idle (the 1-minute load average above the cores less one), or when a child of
+    this process is still running (the caller then compiles what that one does not)."""
     global _RUNNING
     if controller_stack not in FIRST_TICK:
         raise KeyError(f"unknown controller_stack {controller_stack!r}: expected one of "
@@ -208,7 +209,13 @@ def _two_processes() -> bool:
                              f"process only) or 2 (a second process compiles aside)")
         return value == "2"
     cores = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
-    return (len(cores) if cores is not None else (os.cpu_count() or 1)) >= 2
+    count = len(cores) if cores is not None else (os.cpu_count() or 1)
+    # Only where a core is idle: on a machine that other work keeps busy the second
+    # process competes for the same cores and repeats the kernels both sides call (the
+    # linear algebra, SO(3)), and the first run took longer (measured: docs/performance.md
+    # "First run").
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
+    return count >= 2 and load <= count - 1
 
 
 def wait_for(names) -> bool:
