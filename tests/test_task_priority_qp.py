@@ -140,7 +140,7 @@ def test_unconstrained_qp_is_the_law(kinematics, estimator, rng, task, projector
 def _limited_problem(kinematics, estimator, rng, limit=20.0, gains=None):
     qp, _ = _controllers("position_only", "inertia_weighted", limit=limit, gains=gains)
     s = Sample(kinematics, estimator, rng, scale=3.0)
-    Jh, rhs, qdd_ns, M, b, _, _, status = _terms(qp, s)
+    Jh, rhs, qdd_ns, M, b, _, _, _, status = _terms(qp, s)
     assert status == 0
     lim = np.full(NV, limit)
     return qp, s, (Jh, rhs, qdd_ns, M, b, M, qp.eps, -lim, lim, np.full(NV, -T.INF),

@@ -176,12 +176,16 @@ def prioritized_torque(M, qdd_primary, qdd, c, tau_f, limit):
 
 
 @numba.njit(cache=True)
-def impedance_control(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel,
+def object_task_terms(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel,
                       pose_des, q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j,
-                      M_j_inv, has_M_j, limit, has_limit, lambda2, mode, weighted, out,
-                      out_offsets, priority_limits=False):
-    """Eqs. (20)-(22) for one sample, from the kinematics and grasp estimate buffers, into
-    `out` (layout.CONTROL_OUTPUT: tau, qdd, ydd, dy, saturated). Returns a status."""
+                      M_j_inv, has_M_j, mode):
+    """The paper's two tasks at one sample, from the kinematics and grasp estimate buffers:
+    dy of (1), ydd* of (22a), h of (3)-(4) with the squeeze's a_rel (15), the closed-chain
+    J~, G~ and (E Jdot) qdot of (10), the Cholesky factor of M, tau_f = -J^T f, qdd_ns* of
+    (22b) and rhs = G~ ydd* + h~ - (E Jdot) qdot of (21). The law (impedance_control) and
+    the task-priority QP (math.task_priority_qp) both start from it, so the equations
+    exist once. Returns (Jh, rhs, qdd_ns, L_M, tau_f, ydd, dy, status); on a status other
+    than OK only Jh, ydd and dy are computed (the other arrays are zeros)."""
     n = hand.shape[0]
     _, m = contact_rows(hand)
     J = field(kin, kin_offsets, KIN_J).reshape((m, nv))
@@ -197,15 +201,33 @@ def impedance_control(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel,
     Jh, rhs0, G_hat, status = closed_chain_terms(
         mode, J, field(kin, kin_offsets, KIN_JDV), G, SpS, h, r, S_perp)
     if status != OK:
-        return status
+        return (Jh, np.zeros(Jh.shape[0]), np.zeros(nv), np.zeros((nv, nv)), np.zeros(nv),
+                ydd, dy, status)
     L_M, ok = cholesky(M)
     if not ok:
-        return INERTIA_NOT_SPD
+        return (Jh, np.zeros(Jh.shape[0]), np.zeros(nv), L_M, np.zeros(nv), ydd, dy,
+                INERTIA_NOT_SPD)
     tau_f = -mtv(J, f)
     qdd_ns = null_space_acceleration(L_M, M_j_inv, has_M_j, tau_f, B_j, K_j,
                                      field(kin, kin_offsets, KIN_Q),
                                      field(kin, kin_offsets, KIN_V), q_des)
     rhs = mv(G_hat, ydd) + rhs0
+    return Jh, rhs, qdd_ns, L_M, tau_f, ydd, dy, OK
+
+
+@numba.njit(cache=True)
+def impedance_control(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel,
+                      pose_des, q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j,
+                      M_j_inv, has_M_j, limit, has_limit, lambda2, mode, weighted, out,
+                      out_offsets, priority_limits=False):
+    """Eqs. (20)-(22) for one sample, from the kinematics and grasp estimate buffers, into
+    `out` (layout.CONTROL_OUTPUT: tau, qdd, ydd, dy, saturated). Returns a status."""
+    Jh, rhs, qdd_ns, L_M, tau_f, ydd, dy, status = object_task_terms(
+        kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel, pose_des,
+        q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode)
+    if status != OK:
+        return status
+    M = field(kin, kin_offsets, KIN_M).reshape((nv, nv))
     qdd = task_priority_acceleration(Jh, L_M, weighted, rhs, qdd_ns, lambda2)
     c = field(kin, kin_offsets, KIN_C)
     tau, saturated = joint_torque(M, qdd, c, tau_f, limit, has_limit and not priority_limits)

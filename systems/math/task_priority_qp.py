@@ -4,9 +4,9 @@ contacts) friction cones as hard constraints. Plain functions; the solver is cal
 `solve_qp` (DAQP, chosen by measurement: docs/controllers.md).
 
 The tasks are the paper's, built by the same compiled functions the law (20)-(22) uses
-(`task_terms`: eqs. (18)/(19) estimates in, (22a), (22b), h of (3)-(4) with the squeeze's
-a_rel of (15), the closed-chain J~, (E Jdot) qdot and G~ of (10) from
-math.annihilator.closed_chain_terms):
+(`task_terms`, i.e. math.impedance.object_task_terms, the law's own first half: eqs.
+(18)/(19) estimates in, (22a), (22b), h of (3)-(4) with the squeeze's a_rel of (15), the
+closed-chain J~, (E Jdot) qdot and G~ of (10) from math.annihilator.closed_chain_terms):
 
     primary     J~ qdd = rhs,   rhs = G~ ydd* + h~ - (E Jdot) qdot             (11), (21)
     secondary   qdd = qdd_ns*                                                   (22b)
@@ -63,18 +63,12 @@ import math
 import numba
 import numpy as np
 
-from systems.math.annihilator import closed_chain_terms
-from systems.math.grasp import contact_rows, velocity_product
-from systems.math.impedance import (
-    null_space_acceleration, object_acceleration, pose_error, task_priority_acceleration,
-)
-from systems.math.layout import (
-    EST_G, EST_P, EST_R, EST_VREL, EST_YDOT, EST_r, KIN_C, KIN_J, KIN_JDV, KIN_M, KIN_Q,
-    KIN_V, field,
-)
-from systems.math.small_linalg import cholesky, mtv, mv
+from systems.math.grasp import contact_rows
+from systems.math.impedance import object_task_terms, task_priority_acceleration
+from systems.math.layout import EST_G, EST_P, EST_r, KIN_C, KIN_M, KIN_Q, KIN_V, field
+from systems.math.small_linalg import cholesky
 from systems.math.squeeze import squeeze_accelerations
-from systems.math.status import INERTIA_NOT_SPD, OK
+from systems.math.status import OK
 
 EPS_MIN = 1e-8  # QP1's smallest regulariser (rad^-2: the damped least squares' lambda^2)
 INF = 1e30  # DAQP's "no bound"
@@ -91,38 +85,18 @@ QP_CODE_NAMES = {QP_TORQUE_BOUND: "torque_bound_active", QP_RELAXED: "joint_limi
 def task_terms(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel,
                pose_des, q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv,
                has_M_j, mode):
-    """The paper's tasks at one sample, by the law's own functions: (J~, rhs, qdd_ns*, M,
-    b = c - tau_f, ydd*, dy, status) with rhs = G~ ydd* + h~ - (E Jdot) qdot of (21) and
-    qdd_ns* of (22b)."""
-    n = hand.shape[0]
-    _, m = contact_rows(hand)
-    J = field(kin, kin_offsets, KIN_J).reshape((m, nv))
+    """The paper's tasks at one sample in the QP's terms: math.impedance.object_task_terms
+    (the law's own first half: (22a), (22b), h, J~, rhs of (21)) with M and the torque's
+    bias b = c - tau_f of (20). Returns (J~, rhs, qdd_ns*, M, b, L_M, ydd*, dy, status),
+    L_M the Cholesky factor of M."""
+    Jh, rhs, qdd_ns, L_M, tau_f, ydd, dy, status = object_task_terms(
+        kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel, pose_des,
+        q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode)
     M = field(kin, kin_offsets, KIN_M).reshape((nv, nv)).copy()
-    R_NO = field(est, est_offsets, EST_R).reshape((3, 3))
-    r = field(est, est_offsets, EST_r).reshape((n, 3))
-    G = field(est, est_offsets, EST_G).reshape((m, 6))
-    ydot = field(est, est_offsets, EST_YDOT)
-    dy = pose_error(field(est, est_offsets, EST_P), R_NO, pose_des)
-    ydd = object_acceleration(M_o_inv, F, F_star, B_o, K_o, ydot, dy)
-    h = velocity_product(ydot[3:6], r, field(est, est_offsets, EST_VREL).reshape((n, 3)),
-                         a_rel, alpha_rel, hand)
-    Jh, rhs0, G_hat, status = closed_chain_terms(
-        mode, J, field(kin, kin_offsets, KIN_JDV), G, SpS, h, r, S_perp)
     b = np.zeros(nv)
-    qdd_ns = np.zeros(nv)
-    rhs = np.zeros(Jh.shape[0])
-    if status != OK:
-        return Jh, rhs, qdd_ns, M, b, ydd, dy, status
-    L_M, ok = cholesky(M)
-    if not ok:
-        return Jh, rhs, qdd_ns, M, b, ydd, dy, INERTIA_NOT_SPD
-    tau_f = -mtv(J, f)
-    qdd_ns = null_space_acceleration(L_M, M_j_inv, has_M_j, tau_f, B_j, K_j,
-                                     field(kin, kin_offsets, KIN_Q),
-                                     field(kin, kin_offsets, KIN_V), q_des)
-    rhs = mv(G_hat, ydd) + rhs0
-    b = field(kin, kin_offsets, KIN_C) - tau_f
-    return Jh, rhs, qdd_ns, M, b, ydd, dy, OK
+    if status == OK:
+        b = field(kin, kin_offsets, KIN_C) - tau_f
+    return Jh, rhs, qdd_ns, M, b, L_M, ydd, dy, status
 
 
 @numba.njit(cache=True)
@@ -223,7 +197,7 @@ def qp_tick(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel
     closed-form cascade (unconstrained_cascade) with its torque (joint_torque_within).
     Returns (solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, status):
     solved False when a bound binds (then solve the QPs from Jh ... qdd_hi)."""
-    Jh, rhs, qdd_ns, M, b, _, _, status = task_terms(
+    Jh, rhs, qdd_ns, M, b, L_M, _, _, status = task_terms(
         kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel, pose_des,
         q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode)
     qdd_lo, qdd_hi = joint_limit_bounds(field(kin, kin_offsets, KIN_Q),
