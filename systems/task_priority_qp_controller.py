@@ -57,7 +57,9 @@ from systems.closed_chain_impedance_controller import (
 from systems.faults import check_finite
 from systems.math.status import OK
 from systems.math.task_priority_qp import (
+    DISTRIBUTION_WEIGHT,
     EPS_MIN,
+    F_N_MIN,
     QP_FALLBACK,
     QP_FRICTION_FAILED,
     QP_TORQUE_BOUND,
@@ -65,11 +67,13 @@ from systems.math.task_priority_qp import (
     contact_frames,
     distribution_terms,
     joint_torque_within,
-    pair_matrix,
+    PLANNED_OK,
+    planned_interaction,
+    qp_problem_terms,
     qp_tick,
     solve_qp,
-    squeeze_shift,
 )
+
 from systems.signals import ArmKinematicsData, GraspEstimate
 
 
@@ -153,6 +157,10 @@ class TaskPriorityQPController(LeafSystem):
         # DAQP's warm start: the last tick's active sets (a solver hint, not state: the QPs
         # are strictly convex, their optimum the same from any start, to the tolerance).
         self._warm = None
+        # the force distribution's active pyramid rows at the last tick (the same kind of
+        # hint: planned_interaction tries it first)
+        self._friction_active = np.zeros(0, bool)
+        self._no_extra = np.zeros(n * (n - 1) // 2)
         self._vector_inputs = declare_law_inputs(self, self._types, nq)
         inputs = [self.arm_kinematics_input, self.grasp_estimate_input] + self._vector_inputs
         npairs = n * (n - 1) // 2
@@ -187,21 +195,31 @@ class TaskPriorityQPController(LeafSystem):
     # --- the computation ------------------------------------------------------------
     def planned_squeeze(self, f, est: GraspEstimate):
         """(f_ij planned (pairs), ok): the force distribution's interaction forces (never
-        below the targets), or the targets f_ij* (no cones, or the QP failed: ok False)."""
+        below the targets), or the targets f_ij* (no cones, or the QP failed: ok False).
+        The closed form for the last tick's active set first (planned_interaction), DAQP
+        only where the active set changed."""
         target = self.qp.squeeze_target
         if self.qp.friction_coefficient is None or target.shape[0] == 0:
             return target, True
         f = np.ascontiguousarray(f, float)
-        H, g, A, lo, hi, f_c, solved, bad = distribution_terms(
-            est.buffer, est.layout.offsets, self._hand, f, target, self._cone_k, 0.1, 1e-6)
+        planned, solved, active, bad = planned_interaction(
+            est.buffer, est.layout.offsets, self._hand, f, target, self._cone_k, F_N_MIN,
+            DISTRIBUTION_WEIGHT, self._friction_active)
         if bad >= 0:
             contact_frames(np.asarray(est.p_NO) + np.asarray(est.r))  # raises, naming it
         if not solved:
-            f_c, ok, _ = solve_qp(H, g, A, lo, hi, 0, 6, self.qp.solver)
+            H, g, A, lo, hi, P, _ = distribution_terms(
+                est.buffer, est.layout.offsets, self._hand, f, target, self._cone_k,
+                F_N_MIN, DISTRIBUTION_WEIGHT)
+            f_c, ok, active = solve_qp(H, g, A, lo, hi, 0, 6, self.qp.solver)
             if not ok:
                 return target, False
-        pts = np.ascontiguousarray(np.asarray(est.p_NO) + np.asarray(est.r))
-        return np.maximum(pair_matrix(pts) @ f_c, target), True
+            planned = np.maximum(P @ f_c, target)
+        if self.qp.solver == "daqp" and active is not None:
+            # a solver hint, not state (QPf is strictly convex: its optimum is the same
+            # whichever active set is tried first, to rounding)
+            self._friction_active = active
+        return planned, True
 
     def compute(self, kin: ArmKinematicsData, est: GraspEstimate, F, f, a_rel, pose_des,
                 q_des, alpha_rel=None):
@@ -210,27 +228,47 @@ class TaskPriorityQPController(LeafSystem):
             alpha_rel = np.zeros(3 * self._n)
         vectors = [np.ascontiguousarray(v, float) for v in (F, f, a_rel, alpha_rel,
                                                             pose_des, q_des)]
-        planned, ok = self.planned_squeeze(vectors[1], est)
-        return self._solve(kin, est, *vectors, planned=planned, planned_ok=ok)
+        return self._solve(kin, est, *vectors)
 
-    def _solve(self, kin, est, F, f, a_rel, alpha_rel, pose_des, q_des, planned, planned_ok):
+    def _solve(self, kin, est, F, f, a_rel, alpha_rel, pose_des, q_des, planned=None,
+               planned_ok=True):
+        """(tau, qdd, code); planned: the squeeze targets after the cones if known (else
+        the tick plans them: qp_tick, DAQP where its closed form does not serve)."""
         p, n, nv, qp = self.params, self._n, self._nq, self.qp
+        target = qp.squeeze_target
+        cones = qp.friction_coefficient is not None and target.shape[0] > 0
+        alpha_rel = alpha_rel.reshape((n, 3))
         a_rel = a_rel.reshape((n, 3))
-        if qp.friction_coefficient is not None:
-            extra = planned - qp.squeeze_target
-            if np.any(extra != 0.0):
-                a_rel = a_rel + squeeze_shift(est.buffer, est.layout.offsets, self._hand,
-                                              qp.squeeze_gain * extra)
-        solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, lo, hi, status = qp_tick(
-            kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, nv, F, f,
-            a_rel, alpha_rel.reshape((n, 3)), pose_des, q_des, p.M_o_inv, p.F_star, p.B_o,
-            p.K_o, p.SpS, p.S_perp, p.B_j, p.K_j, p.M_j_inv, p.has_M_j, p.mode,
-            self._W_is_M, self.eps, self._tau_lo, self._tau_hi, qp.joint_lower,
-            qp.joint_upper, qp.horizon_s, qp.margin_rad)
+        out = np.empty(2 * nv + 3 * n + target.shape[0])
+        p0 = 2 * nv + 3 * n
+        given = planned is not None or not cones
+        if given:
+            out[p0:] = target if planned is None else planned
+        active_f = np.zeros(6 + 5 * n, bool)
+        args = (kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, nv,
+                F, f, a_rel, alpha_rel, pose_des, q_des, p.M_o_inv, p.F_star, p.B_o, p.K_o,
+                p.SpS, p.S_perp, p.B_j, p.K_j, p.M_j_inv, p.has_M_j, p.mode, self._W_is_M,
+                self.eps, self._tau_lo, self._tau_hi, qp.joint_lower, qp.joint_upper,
+                qp.horizon_s, qp.margin_rad, target)
+        tail = (self._cone_k, self._friction_active, qp.squeeze_gain, out, active_f)
+        solved, active, status, planned_code = qp_tick(*args, given, *tail)
+        if planned_code != PLANNED_OK:  # the closed form did not serve QPf: the solver
+            planned, planned_ok = self.planned_squeeze(f, est)
+            out[p0:] = planned
+            solved, active, status, _ = qp_tick(*args, True, *tail)
+        elif not given and qp.solver == "daqp":
+            self._friction_active = active_f  # the hint (planned_squeeze)
         if status != OK:
             raise status_error(status, est.r, est.p_NO + est.r)
         code = 0
+        tau, qdd = out[:nv], out[nv:2 * nv]
         if not solved:  # a bound binds: the two QPs
+            a_c = out[2 * nv:p0].reshape((n, 3))
+            Jh, rhs, qdd_ns, M, b, lo, hi, status = qp_problem_terms(
+                kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, nv,
+                F, f, a_c, alpha_rel, pose_des, q_des, p.M_o_inv, p.F_star, p.B_o, p.K_o,
+                p.SpS, p.S_perp, p.B_j, p.K_j, p.M_j_inv, p.has_M_j, p.mode, qp.joint_lower,
+                qp.joint_upper, qp.horizon_s, qp.margin_rad)
             W = M if self._W_is_M else np.eye(nv)
             qdd, _, code, active_sets = cascade(Jh, rhs, qdd_ns, M, b, W, self.eps,
                                                 self._tau_lo, self._tau_hi, lo, hi, qp.solver,
@@ -238,11 +276,11 @@ class TaskPriorityQPController(LeafSystem):
             if qp.warm_start and qp.solver == "daqp":
                 self._warm = active_sets
             if qdd is None:  # QP1 failed: the paper's law with priority torque limits
-                status, out = control_law(self._fallback, kin, est, F, f, a_rel.ravel(),
-                                          alpha_rel, pose_des, q_des)
+                status, law_out = control_law(self._fallback, kin, est, F, f, a_c.ravel(),
+                                              alpha_rel.ravel(), pose_des, q_des)
                 if status != OK:
                     raise status_error(status, est.r, est.p_NO + est.r)
-                view = p.output_layout.views(out)
+                view = p.output_layout.views(law_out)
                 return view["tau"].copy(), view["qdd"].copy(), QP_FALLBACK
             tau, active = joint_torque_within(M, qdd, b, self._tau_lo, self._tau_hi)
         if code == 0 and not planned_ok:
@@ -258,10 +296,10 @@ class TaskPriorityQPController(LeafSystem):
     def _calc_solution(self, context, value):
         start = time.perf_counter()
         vectors = [port.Eval(context) for port in self._vector_inputs]
-        planned, ok = self._planned.Eval(context)
+        # the force distribution inside the tick's one compiled call (the same function as
+        # the interaction_force_planned port's, which this does not evaluate)
         tau, qdd, code = self._solve(self.arm_kinematics_input.Eval(context),
-                                     self.grasp_estimate_input.Eval(context), *vectors,
-                                     planned=planned, planned_ok=ok)
+                                     self.grasp_estimate_input.Eval(context), *vectors)
         if not math.isfinite(float(np.sum(tau))):
             for port, v in zip(self._vector_inputs, vectors):
                 check_finite(port.get_name(), context, v)

@@ -10,7 +10,9 @@ from pydrake.math import RotationMatrix
 from systems.closed_chain import annihilator, closed_chain, task_selection
 from systems.math import annihilator as ann
 from systems.math.grasp import grasp_matrix, rigid_body_fit
-from systems.math.impedance import _priority_svd, pose_error, task_priority_acceleration
+from systems.math.impedance import (
+    _priority_svd, pose_error, task_priority_acceleration, task_priority_accelerations,
+)
 from systems.math.small_linalg import cholesky
 from systems.math.squeeze import internal_other_basis, interaction_forces, \
     squeeze_directions
@@ -62,14 +64,20 @@ def test_collinear_fingers_are_refused_with_a_status():
 @pytest.mark.parametrize("lambda2", [0.0, 1e-4])
 def test_priority_svd_branch_equals_the_cholesky_branch_when_well_conditioned(
         rng, weighted, lambda2):
-    """Both branches of (21) on one well-conditioned J^: the same qdd*."""
+    """Both branches of (21) on one well-conditioned J^: the same qdd* and the same
+    primary term J^# rhs (which must equal (21) with qdd_ns = 0)."""
     Jh, M = rng.normal(size=(6, 14)), _spd(rng, 14)
     L, ok = cholesky(M)
     assert ok
     rhs, qdd_ns = rng.normal(size=6), rng.normal(size=14)
-    a = task_priority_acceleration(Jh, L, weighted, rhs, qdd_ns, lambda2)
-    b = _priority_svd(Jh, L, weighted, rhs, qdd_ns, lambda2)
+    primary, a = task_priority_accelerations(Jh, L, weighted, rhs, qdd_ns, lambda2)
+    np.testing.assert_array_equal(a, task_priority_acceleration(Jh, L, weighted, rhs,
+                                                                qdd_ns, lambda2))
+    np.testing.assert_allclose(primary, task_priority_acceleration(
+        Jh, L, weighted, rhs, np.zeros(14), lambda2), atol=1e-12)
+    b_primary, b = _priority_svd(Jh, L, weighted, rhs, qdd_ns, lambda2)
     np.testing.assert_allclose(a, b, atol=1e-10)
+    np.testing.assert_allclose(primary, b_primary, atol=1e-10)
 
 
 @pytest.mark.parametrize("weighted", [False, True])

@@ -57,7 +57,8 @@ def null_space_acceleration(L_M, M_j_inv, has_M_j, tau_f, B_j, K_j, q, v, q_des)
 def _priority_svd(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
     """(21) near singular J^: the SVD of J^ (weighted: of J^ L^-T, M = L L^T); the primary
     term with the damped pseudo-inverse s / (s^2 + lambda^2), N from the orthonormal right
-    singular vectors, so J^ N = 0 to rounding however ill-conditioned J^ is."""
+    singular vectors, so J^ N = 0 to rounding however ill-conditioned J^ is. Returns
+    (the primary term alone, qdd*)."""
     if weighted:
         Jt = np.empty_like(Jh)  # J^ L^-T: row i solves L x = J^_i
         for i in range(Jh.shape[0]):
@@ -76,15 +77,18 @@ def _priority_svd(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
             null -= dot(Vt[i], y) * Vt[i]
     out = primary + null
     if weighted:
-        return back_substitution_transposed(L_M, out)
-    return out
+        return (back_substitution_transposed(L_M, primary),
+                back_substitution_transposed(L_M, out))
+    return primary, out
 
 
 @numba.njit(cache=True)
-def task_priority_acceleration(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
-    """Eq. (21): qdd* = J^# rhs + (I - J^# J^) qdd_ns, rhs = G^ ydd* + h^ - (E Jdot) qdot;
-    with primary damping lambda the primary term uses (J W J^T + lambda^2 I)^-1 and N_j
-    stays exact (the undamped J^#), so the secondary task never disturbs the primary."""
+def task_priority_accelerations(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
+    """Eq. (21) and its primary term from one factorisation: (J^# rhs, qdd*) with
+    qdd* = J^# rhs + (I - J^# J^) qdd_ns, rhs = G^ ydd* + h^ - (E Jdot) qdot; with primary
+    damping lambda the primary term uses (J W J^T + lambda^2 I)^-1 and N_j stays exact (the
+    undamped J^#), so the secondary task never disturbs the primary. (The task-priority QP
+    needs both: its first QP's unconstrained optimum is the primary term.)"""
     W_JT = chol_solve_rows(L_M, Jh) if weighted else Jh.T.copy()
     A = mm(Jh, W_JT)
     L_A, ok = cholesky(A)
@@ -101,7 +105,13 @@ def task_priority_acceleration(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
             Ad[i, i] += lambda2
         L_d, _ = cholesky(Ad)  # A + lambda^2 I is positive definite
         primary = mv(W_JT, chol_solve(L_d, rhs))
-    return primary + qdd_ns - mv(W_JT, mv(A_inv, mv(Jh, qdd_ns)))
+    return primary, primary + qdd_ns - mv(W_JT, mv(A_inv, mv(Jh, qdd_ns)))
+
+
+@numba.njit(cache=True)
+def task_priority_acceleration(Jh, L_M, weighted, rhs, qdd_ns, lambda2):
+    """Eq. (21): qdd* = J^# rhs + (I - J^# J^) qdd_ns (task_priority_accelerations)."""
+    return task_priority_accelerations(Jh, L_M, weighted, rhs, qdd_ns, lambda2)[1]
 
 
 @numba.njit(cache=True)

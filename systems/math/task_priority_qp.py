@@ -64,13 +64,17 @@ import numba
 import numpy as np
 
 from systems.math.grasp import contact_rows
-from systems.math.impedance import object_task_terms, task_priority_acceleration
+from systems.math.impedance import object_task_terms, task_priority_accelerations
 from systems.math.layout import EST_G, EST_P, EST_r, KIN_C, KIN_M, KIN_Q, KIN_V, field
-from systems.math.small_linalg import cholesky
+from systems.math.small_linalg import chol_solve, chol_solve_rows, cholesky
 from systems.math.squeeze import squeeze_accelerations
 from systems.math.status import OK
 
 EPS_MIN = 1e-8  # QP1's smallest regulariser (rad^-2: the damped least squares' lambda^2)
+# QPf's smallest normal force f_n,min (N) and its weight w on |f_c - f|^2 (w keeps QPf
+# strictly convex where P leaves directions free; small, so the interaction forces rule).
+F_N_MIN = 0.1
+DISTRIBUTION_WEIGHT = 1e-6
 INF = 1e30  # DAQP's "no bound"
 # The torque_saturated codes of the QP (beside math.impedance's SAT_* 0-4): a torque bound
 # active at the solution, then the fallbacks, the most severe of a tick reported.
@@ -171,47 +175,105 @@ def _feasible(qdd, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi):
 
 
 @numba.njit(cache=True)
-def unconstrained_cascade(Jh, rhs, qdd_ns, M, b, weighted, eps, tau_lo, tau_hi, qdd_lo,
+def unconstrained_cascade(Jh, rhs, qdd_ns, L_M, M, b, weighted, eps, tau_lo, tau_hi, qdd_lo,
                           qdd_hi):
     """(qdd, solved): the cascade in closed form when no constraint binds. QP1's
     unconstrained optimum is the damped least squares J^#_eps rhs and QP2's is
-    J^#_eps rhs + N qdd_ns*, eq. (21) (math.impedance.task_priority_acceleration, W = M
-    for `weighted`); when both satisfy every bound they are the QPs' optima (the KKT
+    J^#_eps rhs + N qdd_ns*, eq. (21) (both from one factorisation:
+    math.impedance.task_priority_accelerations, W = M for `weighted`, L_M the Cholesky
+    factor of M); when both satisfy every bound they are the QPs' optima (the KKT
     conditions hold with zero multipliers), so no solver is called. solved False: a bound
     would bind, solve the QPs."""
-    L_M, ok = cholesky(M)
-    if not ok:
-        return np.zeros(M.shape[0]), False
-    qdd1 = task_priority_acceleration(Jh, L_M, weighted, rhs, np.zeros(M.shape[0]), eps)
+    qdd1, qdd = task_priority_accelerations(Jh, L_M, weighted, rhs, qdd_ns, eps)
     if not _feasible(qdd1, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi):
         return qdd1, False
-    qdd = task_priority_acceleration(Jh, L_M, weighted, rhs, qdd_ns, eps)
     return qdd, _feasible(qdd, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi)
+
+
+@numba.njit(cache=True)
+def cone_shifted_squeeze(est, est_offsets, hand, a_rel, extra, gain):
+    """a_rel (n, 3) of (15) with the friction cones' extra squeeze: each pair's planned
+    interaction force above its target (extra, pairs) adds gain * extra along u_ij
+    (squeeze_shift); a_rel itself where nothing is extra."""
+    for k in range(extra.shape[0]):
+        if extra[k] != 0.0:
+            return a_rel + squeeze_shift(est, est_offsets, hand, gain * extra)
+    return a_rel.copy()
+
+
+# qp_tick's force-distribution outcome (its 4th result): planned by the closed form
+# (planned_interaction), or given by the caller; the caller must solve QPf (neither active
+# set guess was its optimum); >= 0: that contact has no inward normal.
+PLANNED_OK, PLANNED_NEEDS_SOLVER = -2, -1
 
 
 @numba.njit(cache=True)
 def qp_tick(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel, pose_des,
             q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode,
-            weighted, eps, tau_lo, tau_hi, joint_lower, joint_upper, horizon_s, margin):
-    """One tick's compiled part in one call: task_terms, the joint-limit bounds and the
-    closed-form cascade (unconstrained_cascade) with its torque (joint_torque_within).
-    Returns (solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, status):
-    solved False when a bound binds (then solve the QPs from Jh ... qdd_hi)."""
+            weighted, eps, tau_lo, tau_hi, joint_lower, joint_upper, horizon_s, margin,
+            target, planned_given, cone_k, guess, squeeze_gain, out, active_out):
+    """One tick's compiled part in one call (numba's call overhead grows with every
+    argument and every returned array, about 1 us each, so the tick makes one call with
+    few results):
+
+    1. the squeeze targets after the friction cones: `planned_given` (then out's planned
+       slice holds them), else planned_interaction (cone_k = mu / sqrt(2), `guess` the
+       last tick's active rows of QPf; active_out gets this tick's);
+    2. a_rel (n, 3) of (15) shifted by the cones' extra squeeze (cone_shifted_squeeze);
+    3. task_terms, the joint-limit bounds and the closed-form cascade
+       (unconstrained_cascade) with its torque (joint_torque_within).
+
+    out = [tau (nv); qdd (nv); the shifted a_rel (3n); the planned f_ij (pairs)]. Returns
+    (solved, active, status, planned): solved False when a bound binds (then solve the
+    QPs: qp_problem_terms with the shifted a_rel gives their data); planned PLANNED_OK,
+    or PLANNED_NEEDS_SOLVER / a contact index (then nothing else was computed: solve QPf,
+    write its f_ij into out and call again with planned_given)."""
+    npairs = target.shape[0]
+    p0 = 2 * nv + a_rel.size
+    if not planned_given:
+        planned, solved_f, active_f, bad = planned_interaction(
+            est, est_offsets, hand, f, target, cone_k, F_N_MIN, DISTRIBUTION_WEIGHT, guess)
+        if bad >= 0:
+            return False, False, OK, bad
+        if not solved_f:
+            return False, False, OK, PLANNED_NEEDS_SOLVER
+        out[p0:p0 + npairs] = planned
+        active_out[:] = active_f
+    a_c = cone_shifted_squeeze(est, est_offsets, hand, a_rel,
+                               out[p0:p0 + npairs] - target, squeeze_gain)
+    out[2 * nv:p0] = a_c.ravel()
     Jh, rhs, qdd_ns, M, b, L_M, _, _, status = task_terms(
+        kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_c, alpha_rel, pose_des,
+        q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode)
+    if status != OK:
+        return False, False, status, PLANNED_OK
+    qdd_lo, qdd_hi = joint_limit_bounds(field(kin, kin_offsets, KIN_Q),
+                                        field(kin, kin_offsets, KIN_V), joint_lower,
+                                        joint_upper, horizon_s, margin)
+    qdd, solved = unconstrained_cascade(Jh, rhs, qdd_ns, L_M, M, b, weighted, eps, tau_lo,
+                                        tau_hi, qdd_lo, qdd_hi)
+    active = False
+    if solved:
+        tau, active = joint_torque_within(M, qdd, b, tau_lo, tau_hi)
+        out[:nv] = tau
+        out[nv:2 * nv] = qdd
+    return solved, active, OK, PLANNED_OK
+
+
+@numba.njit(cache=True)
+def qp_problem_terms(kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel,
+                     pose_des, q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j,
+                     M_j_inv, has_M_j, mode, joint_lower, joint_upper, horizon_s, margin):
+    """The cascade's data where a bound binds (qp_tick's solved False): (J~, rhs, qdd_ns*,
+    M, b, qdd_lo, qdd_hi, status), from task_terms and joint_limit_bounds (a_rel: the
+    shifted one qp_tick wrote)."""
+    Jh, rhs, qdd_ns, M, b, _, _, _, status = task_terms(
         kin, kin_offsets, est, est_offsets, hand, nv, F, f, a_rel, alpha_rel, pose_des,
         q_des, M_o_inv, F_star, B_o, K_o, SpS, S_perp, B_j, K_j, M_j_inv, has_M_j, mode)
     qdd_lo, qdd_hi = joint_limit_bounds(field(kin, kin_offsets, KIN_Q),
                                         field(kin, kin_offsets, KIN_V), joint_lower,
                                         joint_upper, horizon_s, margin)
-    tau = np.zeros(nv)
-    if status != OK:
-        return False, np.zeros(nv), tau, False, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, status
-    qdd, solved = unconstrained_cascade(Jh, rhs, qdd_ns, M, b, weighted, eps, tau_lo, tau_hi,
-                                        qdd_lo, qdd_hi)
-    active = False
-    if solved:
-        tau, active = joint_torque_within(M, qdd, b, tau_lo, tau_hi)
-    return solved, qdd, tau, active, Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, OK
+    return Jh, rhs, qdd_ns, M, b, qdd_lo, qdd_hi, status
 
 
 _SENSE_CACHE: dict = {}
@@ -292,8 +354,10 @@ def cascade(Jh, rhs, qdd_ns, M, b, W, eps, tau_lo, tau_hi, qdd_lo, qdd_hi, solve
     w1, w2 = (None, None) if warm is None else warm
     nv = M.shape[0]
     if fast:
-        qdd, solved = unconstrained_cascade(Jh, rhs, qdd_ns, M, b, W_is_M, float(eps),
-                                            tau_lo, tau_hi, qdd_lo, qdd_hi)
+        L_M, ok = cholesky(M)
+        qdd, solved = (unconstrained_cascade(Jh, rhs, qdd_ns, L_M, M, b, W_is_M, float(eps),
+                                             tau_lo, tau_hi, qdd_lo, qdd_hi)
+                       if ok else (None, False))
         if solved:
             return qdd, None, 0, warm
     has_limit = bool(np.any(np.isfinite(tau_lo)) or np.any(np.isfinite(tau_hi)))
@@ -447,10 +511,10 @@ def distribution_problem(G, f, P, targets, A_c, lo_c, weight):
 
 @numba.njit(cache=True)
 def distribution_terms(est, est_offsets, hand, f, targets, k, f_n_min, weight):
-    """QPf of one tick from the grasp estimate in one call: (H, g, A, lo, hi, f_c, solved,
-    bad): f_c its closed form (the KKT system of the equalities alone) and solved True
-    when f_c is inside every pyramid (then it is QPf's optimum: zero multipliers on the
-    pyramid rows), else solve QPf; bad >= 0: that contact is at the centroid (no normal).
+    """QPf of one tick from the grasp estimate: (H, g, A, lo, hi, P, bad), A's first 6
+    rows the equalities G^T f_c = G^T f, then 5 pyramid rows per contact (>= lo); P the
+    pair matrix (pair_matrix) of the estimated contact points; bad >= 0: that contact is at
+    the centroid (no inward normal; the other results are then placeholders).
     k = mu / sqrt(2)."""
     n = hand.shape[0]
     _, m = contact_rows(hand)
@@ -461,23 +525,84 @@ def distribution_terms(est, est_offsets, hand, f, targets, k, f_n_min, weight):
     nx = f.shape[0]
     if bad >= 0:
         z = np.zeros((0, nx))
-        return (np.eye(nx), np.zeros(nx), z, np.zeros(0), np.zeros(0), f.copy(), False, bad)
+        return (np.eye(nx), np.zeros(nx), z, np.zeros(0), np.zeros(0),
+                np.zeros((n * (n - 1) // 2, nx)), bad)
     A_c, lo_c = _pyramid_rows(frames, k, f_n_min)
-    H, g, A, lo, hi = distribution_problem(G, f, pair_matrix(p), targets, A_c, lo_c, weight)
-    K = np.zeros((nx + 6, nx + 6))
-    K[:nx, :nx] = H
-    K[:nx, nx:] = A[:6].T
-    K[nx:, :nx] = A[:6]
-    r = np.empty(nx + 6)
-    r[:nx] = -g
-    r[nx:] = lo[:6]
-    x = np.linalg.solve(K, r)[:nx]
-    ok = True
-    c = A_c @ x
-    for i in range(c.shape[0]):
-        if c[i] < lo_c[i]:
-            ok = False
-    return H, g, A, lo, hi, x, ok, -1
+    P = pair_matrix(p)
+    H, g, A, lo, hi = distribution_problem(G, f, P, targets, A_c, lo_c, weight)
+    return H, g, A, lo, hi, P, -1
+
+
+@numba.njit(cache=True)
+def active_set_solution(H, g, A, lo, n_eq, active):
+    """(x, ok): the optimum of min 1/2 x^T H x + g^T x s.t. A[:n_eq] x = lo[:n_eq] and
+    A[k] x >= lo[k] (k >= n_eq) if the inequality rows `active` (bool, one per row of A)
+    are the ones that bind there: x solves the KKT system with those rows held as
+    equalities (H positive definite: x = H^-1 (C^T mu - g), C H^-1 C^T mu = lo_C + C H^-1
+    g), and ok says the KKT conditions hold, i.e. every other row is satisfied and the
+    active rows' multipliers are >= 0; then x is the QP's unique optimum and no solver is
+    needed. ok False (a wrong guess, or dependent active rows): call the solver."""
+    nx = H.shape[0]
+    L_H, ok = cholesky(H)
+    if not ok:
+        return np.zeros(nx), False
+    rows = np.empty(A.shape[0], np.int64)
+    nr = 0
+    for i in range(A.shape[0]):
+        if i < n_eq or active[i]:
+            rows[nr] = i
+            nr += 1
+    C = np.empty((nr, nx))
+    d = np.empty(nr)
+    for r in range(nr):
+        C[r] = A[rows[r]]
+        d[r] = lo[rows[r]]
+    Hig = chol_solve(L_H, g)
+    HiCt = chol_solve_rows(L_H, C)
+    L_S, ok = cholesky(C @ HiCt)
+    if not ok:
+        return np.zeros(nx), False
+    mu = chol_solve(L_S, d + C @ Hig)
+    x = HiCt @ mu - Hig
+    for r in range(nr):
+        if rows[r] >= n_eq and mu[r] < 0.0:
+            return x, False
+    c = A @ x
+    for i in range(n_eq, A.shape[0]):
+        if not active[i] and c[i] < lo[i]:
+            return x, False
+    return x, True
+
+
+@numba.njit(cache=True)
+def planned_interaction(est, est_offsets, hand, f, targets, k, f_n_min, weight, guess):
+    """The squeeze targets after the friction cones, without a solver where possible:
+    QPf (distribution_terms) solved by active_set_solution for the active set `guess`
+    (bool over QPf's rows: the last tick's, a hint), then for no active row; (planned,
+    solved, active, bad) with planned = max(P f_c, f*) per pair (never below the
+    targets), active the rows that bound, solved False: neither guess was the optimum
+    (call the solver on distribution_terms' QP), bad >= 0: that contact has no normal."""
+    H, g, A, lo, hi, P, bad = distribution_terms(est, est_offsets, hand, f, targets, k,
+                                                 f_n_min, weight)
+    active = np.zeros(A.shape[0], np.bool_)
+    if bad >= 0:
+        return targets.copy(), False, active, bad
+    n_eq = 6
+    x, ok = np.zeros(0), False
+    if guess.shape[0] == A.shape[0]:
+        any_active = False
+        for i in range(n_eq, A.shape[0]):
+            any_active = any_active or guess[i]
+        if any_active:
+            x, ok = active_set_solution(H, g, A, lo, n_eq, guess)
+            if ok:
+                active[:] = guess
+                active[:n_eq] = False
+    if not ok:
+        x, ok = active_set_solution(H, g, A, lo, n_eq, active)
+    if not ok:
+        return targets.copy(), False, active, -1
+    return np.maximum(P @ x, targets), True, active, -1
 
 
 @numba.njit(cache=True)
@@ -497,7 +622,8 @@ def squeeze_shift(est, est_offsets, hand, gain):
     return squeeze_accelerations(u, gain, n)
 
 
-def force_distribution(G, f, p, targets, mu, weight=1e-6, f_n_min=0.1, solver="daqp"):
+def force_distribution(G, f, p, targets, mu, weight=DISTRIBUTION_WEIGHT, f_n_min=F_N_MIN,
+                       solver="daqp"):
     """QPf of the module docstring for point contacts: (f_c, ok), the planned forces ON the
     object (3n), within the friction pyramids, with the measured net wrench G^T f and
     their interaction forces as near the targets as the cones allow."""
