@@ -160,7 +160,13 @@ class TaskPriorityQPController(LeafSystem):
         # the force distribution's active pyramid rows at the last tick (the same kind of
         # hint: planned_interaction tries it first)
         self._friction_active = np.zeros(0, bool)
-        self._no_extra = np.zeros(n * (n - 1) // 2)
+        # qp_tick's arguments that do not change between ticks, in its order (built once:
+        # the tick's Python overhead is part of its time)
+        p, qp_ = control, qp
+        self._tick_params = (p.M_o_inv, p.F_star, p.B_o, p.K_o, p.SpS, p.S_perp, p.B_j, p.K_j,
+                             p.M_j_inv, p.has_M_j, p.mode, self._W_is_M, self.eps,
+                             self._tau_lo, self._tau_hi, qp_.joint_lower, qp_.joint_upper,
+                             qp_.horizon_s, qp_.margin_rad, qp_.squeeze_target)
         self._vector_inputs = declare_law_inputs(self, self._types, nq)
         inputs = [self.arm_kinematics_input, self.grasp_estimate_input] + self._vector_inputs
         npairs = n * (n - 1) // 2
@@ -246,10 +252,7 @@ class TaskPriorityQPController(LeafSystem):
             out[p0:] = target if planned is None else planned
         active_f = np.zeros(6 + 5 * n, bool)
         args = (kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, nv,
-                F, f, a_rel, alpha_rel, pose_des, q_des, p.M_o_inv, p.F_star, p.B_o, p.K_o,
-                p.SpS, p.S_perp, p.B_j, p.K_j, p.M_j_inv, p.has_M_j, p.mode, self._W_is_M,
-                self.eps, self._tau_lo, self._tau_hi, qp.joint_lower, qp.joint_upper,
-                qp.horizon_s, qp.margin_rad, target)
+                F, f, a_rel, alpha_rel, pose_des, q_des, *self._tick_params)
         tail = (self._cone_k, self._friction_active, qp.squeeze_gain, out, active_f)
         solved, active, status, planned_code = qp_tick(*args, given, *tail)
         if planned_code != PLANNED_OK:  # the closed form did not serve QPf: the solver
@@ -300,7 +303,7 @@ class TaskPriorityQPController(LeafSystem):
         # the interaction_force_planned port's, which this does not evaluate)
         tau, qdd, code = self._solve(self.arm_kinematics_input.Eval(context),
                                      self.grasp_estimate_input.Eval(context), *vectors)
-        if not math.isfinite(float(np.sum(tau))):
+        if not math.isfinite(np.add.reduce(tau)):  # NaN propagates to tau
             for port, v in zip(self._vector_inputs, vectors):
                 check_finite(port.get_name(), context, v)
             check_finite("joint_torque_commanded", context, tau)

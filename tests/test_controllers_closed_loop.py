@@ -80,3 +80,22 @@ def test_qp_friction_cones_raise_the_squeeze_where_the_target_is_too_low():
     assert out["qp"][0] <= CONE_TOLERANCE_N
     assert min(out["qp"][1]) > 2.0  # above the 1 N target: the cones bound
     assert out["paper"][0] > 0.5  # the law without cones: outside them
+
+
+def test_admittance_logs_the_servo_torque_and_counts_its_limits():
+    """With the admittance the plant is driven by the joint servo: its torque is logged
+    (joint_torque_applied) and the torque-limit counts read it, not the controller's zero
+    feedforward; the counts are recomputed here from the log."""
+    limit = 50.0
+    (_, sc), = load_runs(names=["paper_position_only"])
+    sc = validate(dataclasses.replace(sc, controller="admittance", torque_limit_N_m=limit),
+                  "paper_position_only")
+    r = simulate(sc, name="paper_position_only", duration_s=1.0, progress=False)
+    tau, s = r.log["joint_torque_applied"], r.summary
+    assert tau.shape == r.log["joint_torque_commanded"].shape
+    assert np.all(r.log["joint_torque_commanded"] == 0.0)  # the feedforward
+    assert np.max(np.abs(tau)) > 1.0  # the servo holds the arms against gravity
+    assert s["torque_limit_violation_ticks"] == int(np.sum(np.any(
+        np.abs(tau) > limit + 1e-9, axis=1)))
+    assert s["torque_limit_active_ticks"] == int(np.sum(np.any(
+        np.abs(tau) >= limit - 1e-9, axis=1)))

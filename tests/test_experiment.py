@@ -45,7 +45,10 @@ def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
     log = np.load(folder / "log.npz")
     contact = {"object_contact_wrench_true", "robot_contact_force_true"}
     faults = {"sensor_fault_status", "sensor_fault_action"}
-    assert set(LOG_KEYS_DOC) - {"internal_wrench_other"} - contact - faults <= set(log.files)
+    servo = {"joint_torque_applied"}  # the joint servo's torque, with controller admittance
+    assert (set(LOG_KEYS_DOC) - {"internal_wrench_other"} - contact - faults - servo
+            <= set(log.files))
+    assert ("joint_torque_applied" in log.files) == (summary.get("controller") == "admittance")
     assert (faults <= set(log.files)) == ("sensor_fault_ticks" in summary)
     # The true contact wrench is logged exactly when the scenario has an environment.
     assert (contact <= set(log.files)) == ("contact_force_final_N" in summary)

@@ -42,7 +42,10 @@ LOG_KEYS_DOC = {
     "hand_wrench_measured": "f: [f_i (N); t_i (N m)] per hand, [f_i] per finger, frame N",
     "interaction_force_measured": "f_ij per contact pair (N), eq. (15)",
     "object_external_wrench_estimated": "F of eq. (18) [force (N); moment (N m)]",
-    "joint_torque_commanded": "tau (N m), one per joint",
+    "joint_torque_commanded": "tau (N m), one per joint (with controller admittance the "
+                              "servo's feedforward, zero)",
+    "joint_torque_applied": "with controller admittance: the joint servo's torque (N m), "
+                            "the torque that drives the plant (systems/joint_servo.py)",
     "torque_saturated": "what the torque limits did this tick (math.impedance SAT_*): 0 none, "
                         "1 clipped, 2 the secondary task scaled, 3 the primary scaled, 4 the "
                         "bias clipped; with controller qp the QP's outcome "

@@ -282,8 +282,12 @@ def _add_object_reference(builder, scenario: Scenario, pose0, pose1, pose_input)
 
 
 def _logged_ports(world: WorldHandles, joint_ref, object_ref,
-                  controller: ObjectImpedanceController, contact_monitor=None) -> dict:
-    """log.npz key -> the OutputPort whose value is logged under it."""
+                  controller: ObjectImpedanceController, contact_monitor=None,
+                  joint_servo=None) -> dict:
+    """log.npz key -> the OutputPort whose value is logged under it. With a joint servo
+    (`controller: admittance`) also its torque, ``joint_torque_applied``: what drives the
+    plant there (the controller's ``joint_torque_commanded`` is only the servo's
+    feedforward), which the torque-limit count reads."""
     plant = world.plant
     ports = {"arm_state": world.robot_state_output,
              "joint_position_desired": joint_ref.get_output_port() if joint_ref else None,
@@ -291,6 +295,8 @@ def _logged_ports(world: WorldHandles, joint_ref, object_ref,
              "object_pose_desired": object_ref.get_output_port() if object_ref else None}
     ports = {name: port for name, port in ports.items() if port is not None}
     ports.update({name: controller.GetOutputPort(name) for name in controller.telemetry_slices})
+    if joint_servo is not None:
+        ports["joint_torque_applied"] = joint_servo.torque_output
     if contact_monitor is not None:
         ports["object_contact_wrench_true"] = contact_monitor.object_wrench_output
         ports["robot_contact_force_true"] = contact_monitor.robot_force_output
@@ -448,7 +454,7 @@ def add_experiment(builder: DiagramBuilder, scenario: Scenario, meshcat=None,
                                            controller.object_pose_desired_input)
         systems.update(joint_position_desired=joint_ref, object_pose_desired=object_ref)
     ports = _logged_ports(world, joint_ref, object_ref, controller,
-                          systems.get("contact_monitor"))
+                          systems.get("contact_monitor"), systems.get("joint_servo"))
     loggers = _add_loggers(builder, scenario, ports, controller)
     _add_visualizer(builder, world, meshcat)
     reference_inputs = {} if reference_sources else {

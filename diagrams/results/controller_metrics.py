@@ -14,13 +14,32 @@ from systems.math.task_priority_qp import QP_CODE_NAMES, cone_violation, contact
 CONE_TOLERANCE_N = 1e-6
 
 
+def joint_torque_driving(log):
+    """The joint torque that drives the plant: the servo's (``joint_torque_applied``, with
+    `controller: admittance`) where the run has one, else the controller's command."""
+    return log["joint_torque_applied"] if "joint_torque_applied" in log else \
+        log["joint_torque_commanded"]
+
+
 def torque_limit_violations(exp, log) -> int:
-    """Ticks on which a commanded torque exceeded its limit by more than 1e-9 N m."""
+    """Ticks on which the joint torque that drives the plant (joint_torque_driving)
+    exceeded its limit by more than 1e-9 N m."""
     limit = exp.controller_config.control.limit
     if not exp.controller_config.control.has_limit:
         return 0
-    tau = log["joint_torque_commanded"]
+    tau = joint_torque_driving(log)
     return int(np.sum(np.any(np.abs(tau) > limit + 1e-9, axis=1)))
+
+
+def torque_limit_active_ticks(exp, log) -> int:
+    """Ticks on which a joint torque that drives the plant was at its limit (within
+    1e-9 N m): where the admittance's servo clipped its torque (its clip keeps every
+    torque within the limits, so violations stay 0 there; this counts what it cost)."""
+    limit = exp.controller_config.control.limit
+    if not exp.controller_config.control.has_limit:
+        return 0
+    tau = joint_torque_driving(log)
+    return int(np.sum(np.any(np.abs(tau) >= limit - 1e-9, axis=1)))
 
 
 def friction_cone_violations(contact_types, mu, log):
@@ -42,6 +61,8 @@ def controller_metrics(exp, log) -> dict:
     if sc.controller != "paper":
         out["controller"] = sc.controller
         out["torque_limit_violation_ticks"] = torque_limit_violations(exp, log)
+    if sc.controller == "admittance":
+        out["torque_limit_active_ticks"] = torque_limit_active_ticks(exp, log)
     if sc.controller == "qp":
         codes = np.rint(log["torque_saturated"][:, 0]).astype(int)
         out["qp_ticks"] = {name: int(np.sum(codes == code))

@@ -80,7 +80,12 @@ SUMMARY_KEYS = {
              "normal_force_N, friction_coefficient, the window, K, B and the speed v",
     "controller": "with controller qp or admittance: which (absent for the paper's law)",
     "torque_limit_violation_ticks": "with controller qp or admittance: ticks on which a "
-                                    "commanded torque exceeded its limit by more than 1e-9",
+                                    "joint torque exceeded its limit by more than 1e-9 "
+                                    "(the commanded torque; with admittance the servo's, "
+                                    "joint_torque_applied)",
+    "torque_limit_active_ticks": "with controller admittance: ticks on which the servo's "
+                                 "torque (joint_torque_applied) was at a limit (its clip "
+                                 "acted)",
     "qp_ticks": "with controller qp: ticks per QP outcome (a torque bound active, joint-limit "
                 "bounds relaxed, the secondary QP failed, the fallback to the paper's law, "
                 "the force distribution failed; math.task_priority_qp QP_*)",

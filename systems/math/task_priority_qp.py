@@ -66,7 +66,7 @@ import numpy as np
 from systems.math.grasp import contact_rows
 from systems.math.impedance import object_task_terms, task_priority_accelerations
 from systems.math.layout import EST_G, EST_P, EST_r, KIN_C, KIN_M, KIN_Q, KIN_V, field
-from systems.math.small_linalg import chol_solve, chol_solve_rows, cholesky
+from systems.math.small_linalg import chol_solve, chol_solve_rows, cholesky, mm, mtv, mv
 from systems.math.squeeze import squeeze_accelerations
 from systems.math.status import OK
 
@@ -494,10 +494,12 @@ def pair_matrix(p):
 def distribution_problem(G, f, P, targets, A_c, lo_c, weight):
     """QPf in solve_qp's form: (H, g, A, lo, hi), the equalities G^T f_c = G^T f first."""
     nx = f.shape[0]
-    H = P.T @ P + weight * np.eye(nx)
-    g = -(P.T @ targets) - weight * f
+    # small_linalg's loops, not BLAS: at these sizes (9 forces) a BLAS call's overhead is
+    # more than its arithmetic, and this runs every tick
+    H = mm(P.T.copy(), P) + weight * np.eye(nx)
+    g = -mtv(P, targets) - weight * f
     GT = G.T.copy()
-    w = GT @ f
+    w = mv(GT, f)
     A = np.empty((GT.shape[0] + A_c.shape[0], nx))
     A[:GT.shape[0]] = GT
     A[GT.shape[0]:] = A_c
@@ -559,15 +561,15 @@ def active_set_solution(H, g, A, lo, n_eq, active):
         d[r] = lo[rows[r]]
     Hig = chol_solve(L_H, g)
     HiCt = chol_solve_rows(L_H, C)
-    L_S, ok = cholesky(C @ HiCt)
+    L_S, ok = cholesky(mm(C, HiCt))
     if not ok:
         return np.zeros(nx), False
-    mu = chol_solve(L_S, d + C @ Hig)
-    x = HiCt @ mu - Hig
+    mu = chol_solve(L_S, d + mv(C, Hig))
+    x = mv(HiCt, mu) - Hig
     for r in range(nr):
         if rows[r] >= n_eq and mu[r] < 0.0:
             return x, False
-    c = A @ x
+    c = mv(A, x)
     for i in range(n_eq, A.shape[0]):
         if not active[i] and c[i] < lo[i]:
             return x, False
@@ -602,7 +604,7 @@ def planned_interaction(est, est_offsets, hand, f, targets, k, f_n_min, weight, 
         x, ok = active_set_solution(H, g, A, lo, n_eq, active)
     if not ok:
         return targets.copy(), False, active, -1
-    return np.maximum(P @ x, targets), True, active, -1
+    return np.maximum(mv(P, x), targets), True, active, -1
 
 
 @numba.njit(cache=True)
