@@ -300,6 +300,42 @@ def test_force_distribution_stays_in_the_pyramids_and_keeps_the_net_wrench(rng):
     np.testing.assert_allclose(interaction_forces(f_c2.reshape(3, 3), p)[0], 5.0, atol=1e-4)
 
 
+def test_active_set_solution_is_the_optimum_for_the_true_active_set_only(rng):
+    """The force distribution's closed form for a guessed active set (the tick's way
+    around the solver): with the active set quadprog's optimum binds, it returns that
+    optimum (a second, independent solver); a guess that is not the optimal active set is
+    refused (ok False) rather than returned as the answer."""
+    p, G = _fingers(rng)
+    mu = 0.5
+    frames = T.contact_frames(p)
+    A_c, lo_c = T.pyramid_rows(frames, mu, T.F_N_MIN)
+    checked = refused = 0
+    for trial in range(30):
+        f = np.concatenate([frames[i, 0] * rng.uniform(0.2, 3.0)
+                            + np.array([0, 0, 0.98]) + 0.3 * rng.normal(size=3)
+                            for i in range(3)])
+        target = rng.uniform(0.3, 6.0, size=3)
+        H, g, A, lo, hi = T.distribution_problem(G, f, T.pair_matrix(p), target, A_c, lo_c,
+                                                 T.DISTRIBUTION_WEIGHT)
+        x_ref, ok, _ = T.solve_qp(H, g, A, lo, hi, 0, 6, "quadprog")
+        assert ok
+        act = np.zeros(A.shape[0], bool)
+        act[6:] = A[6:] @ x_ref - lo[6:] < 1e-7  # the rows quadprog's optimum binds
+        x, ok = T.active_set_solution(H, g, A, lo, 6, act)
+        assert ok, trial
+        np.testing.assert_allclose(x, x_ref, atol=1e-6)
+        checked += 1
+        wrong = act.copy()
+        wrong[6:] = ~act[6:] & (rng.uniform(size=A.shape[0] - 6) < 0.3) | act[6:]
+        wrong[6 + int(np.flatnonzero(~act[6:])[0])] = True  # one more row held: not optimal
+        x_w, ok_w = T.active_set_solution(H, g, A, lo, 6, wrong)
+        if ok_w:  # only acceptable if it is the optimum all the same (degenerate rows)
+            np.testing.assert_allclose(x_w, x_ref, atol=1e-6)
+        else:
+            refused += 1
+    assert checked == 30 and refused > 0
+
+
 def test_pyramid_is_inside_the_cone(rng):
     """Every force the linearised pyramid admits is inside the exact cone (inscribed)."""
     p, _ = _fingers(rng)
