@@ -60,6 +60,7 @@ from systems.math.task_priority_qp import (
     DISTRIBUTION_WEIGHT,
     EPS_MIN,
     F_N_MIN,
+    PLANNED_OK,
     QP_FALLBACK,
     QP_FRICTION_FAILED,
     QP_TORQUE_BOUND,
@@ -67,13 +68,11 @@ from systems.math.task_priority_qp import (
     contact_frames,
     distribution_terms,
     joint_torque_within,
-    PLANNED_OK,
     planned_interaction,
     qp_problem_terms,
     qp_tick,
     solve_qp,
 )
-
 from systems.signals import ArmKinematicsData, GraspEstimate
 
 
@@ -221,7 +220,7 @@ class TaskPriorityQPController(LeafSystem):
             if not ok:
                 return target, False
             planned = np.maximum(P @ f_c, target)
-        if self.qp.solver == "daqp" and active is not None:
+        if active is not None:  # (quadprog reports no active set)
             # a solver hint, not state (QPf is strictly convex: its optimum is the same
             # whichever active set is tried first, to rounding)
             self._friction_active = active
@@ -236,10 +235,9 @@ class TaskPriorityQPController(LeafSystem):
                                                             pose_des, q_des)]
         return self._solve(kin, est, *vectors)
 
-    def _solve(self, kin, est, F, f, a_rel, alpha_rel, pose_des, q_des, planned=None,
-               planned_ok=True):
-        """(tau, qdd, code); planned: the squeeze targets after the cones if known (else
-        the tick plans them: qp_tick, DAQP where its closed form does not serve)."""
+    def _solve(self, kin, est, F, f, a_rel, alpha_rel, pose_des, q_des):
+        """(tau, qdd, code) of one tick: qp_tick (the force distribution's closed form
+        inside), then DAQP where a closed form does not serve (planned_squeeze, cascade)."""
         p, n, nv, qp = self.params, self._n, self._nq, self.qp
         target = qp.squeeze_target
         cones = qp.friction_coefficient is not None and target.shape[0] > 0
@@ -247,9 +245,10 @@ class TaskPriorityQPController(LeafSystem):
         a_rel = a_rel.reshape((n, 3))
         out = np.empty(2 * nv + 3 * n + target.shape[0])
         p0 = 2 * nv + 3 * n
-        given = planned is not None or not cones
+        planned_ok = True
+        given = not cones  # without cones the targets are the plan
         if given:
-            out[p0:] = target if planned is None else planned
+            out[p0:] = target
         active_f = np.zeros(6 + 5 * n, bool)
         args = (kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, nv,
                 F, f, a_rel, alpha_rel, pose_des, q_des, *self._tick_params)
@@ -259,7 +258,7 @@ class TaskPriorityQPController(LeafSystem):
             planned, planned_ok = self.planned_squeeze(f, est)
             out[p0:] = planned
             solved, active, status, _ = qp_tick(*args, True, *tail)
-        elif not given and qp.solver == "daqp":
+        elif not given:
             self._friction_active = active_f  # the hint (planned_squeeze)
         if status != OK:
             raise status_error(status, est.r, est.p_NO + est.r)
