@@ -48,7 +48,9 @@ with P f_c the pair interaction forces (15) and f* their targets. It is independ
 (the torque (20) uses the measured f), so it is solved before QP1 in the same tick; its
 interaction forces P f_c are the squeeze targets the squeeze servo (15) tracks (they rise
 above f* where the cones bind). n_i: the inward unit vector from contact i to the contacts'
-centroid (the fingertip normal of a sphere grasp); t_1, t_2 complete the frame.
+centroid (the fingertip normal of a sphere grasp); t_1, t_2 complete the frame. QPf is
+solved in closed form where that is its optimum (active_set_solution: the KKT system for a
+guessed active set, accepted only when the KKT conditions hold), the solver otherwise.
 
 Fallbacks (counted per tick, QP_* codes below): QP1 infeasible with the joint-limit bounds:
 solved again without them (QP_RELAXED); QP2 failed: qdd_1 (QP_SECONDARY_FAILED); QP1 failed
