@@ -159,6 +159,7 @@ class TaskPriorityQPController(LeafSystem):
         # the force distribution's active pyramid rows at the last tick (the same kind of
         # hint: planned_interaction tries it first)
         self._friction_active = np.zeros(0, bool)
+        self._no_rows = np.zeros(0, bool)
         # qp_tick's arguments that do not change between ticks, in its order (built once:
         # the tick's Python overhead is part of its time)
         p, qp_ = control, qp
@@ -249,7 +250,8 @@ class TaskPriorityQPController(LeafSystem):
         given = not cones  # without cones the targets are the plan
         if given:
             out[p0:] = target
-        active_f = np.zeros(6 + 5 * n, bool)
+        # QPf's active rows, which qp_tick writes when it plans (never without cones)
+        active_f = np.zeros(6 + 5 * n, bool) if cones else self._no_rows
         args = (kin.buffer, kin.layout.offsets, est.buffer, est.layout.offsets, p.hand, nv,
                 F, f, a_rel, alpha_rel, pose_des, q_des, *self._tick_params)
         tail = (self._cone_k, self._friction_active, qp.squeeze_gain, out, active_f)

@@ -169,7 +169,7 @@ def secondary_problem(Jh, qdd1, W, qdd_ns, A, lo, hi):
 
 @numba.njit(cache=True)
 def _feasible(qdd, M, b, tau_lo, tau_hi, qdd_lo, qdd_hi):
-    tau = M @ qdd + b
+    tau = mv(M, qdd) + b  # small_linalg's loop: BLAS's call costs more at nv = 14
     for i in range(qdd.shape[0]):
         if qdd[i] < qdd_lo[i] or qdd[i] > qdd_hi[i] or tau[i] < tau_lo[i] or tau[i] > tau_hi[i]:
             return False
@@ -386,7 +386,7 @@ def joint_torque_within(M, qdd, b, tau_lo, tau_hi):
     """tau = M qdd + b (eq. 20), within its bounds (the QP keeps them to its tolerance,
     1e-6 relative; this removes the rounding so the limits hold exactly). Returns (tau, any
     bound active)."""
-    tau = M @ qdd + b
+    tau = mv(M, qdd) + b
     active = False
     for i in range(tau.shape[0]):
         tau[i] = min(max(tau[i], tau_lo[i]), tau_hi[i])
