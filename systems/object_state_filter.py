@@ -47,7 +47,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.closed_chain import hand_flags, num_constraints
-from systems.declared import Range, spec
+from systems.declared import Choices, Range, spec
 from systems.math.estimation import estimate_grasp
 from systems.math.layout import GRASP_ESTIMATE, BoundLayout
 from systems.math.object_filter import (
@@ -59,6 +59,11 @@ from systems.sensor_faults import FAULT_FILTER_DIVERGED, SensorFaultStop
 from systems.signals import ArmKinematicsData, GraspEstimate
 
 ESTIMATORS = ("fit", "ekf")
+# How the filter sees the object through the contacts (object_filter.grasp_model):
+# 'rigid', each contact frame on its nominal place on the object (the pose and velocity
+# measurements, within s_p, s_R, s_vc, s_wc); 'compliant', each contact a spring-damper
+# (the grasp_* stiffness and damping) whose measured wrench is the measurement.
+GRASP_MODELS = ("rigid", "compliant")
 
 # The initial standard deviations of the error state [dp; dth; dv; dw; dF] (the first
 # tick starts from the fit, which is this good at rest): a few mm and degrees, a few cm/s,
@@ -115,6 +120,25 @@ class ObjectFilterNoise:
         default=0.35, unit="N m/sqrt(s)", bound=Range(0.0, lo_open=True),
         doc="the same for the external moment (s_W = 0.16 N m: the torque noise and the "
             "force noise at 0.2 m)")
+    grasp_model: str = spec(
+        default="compliant", unit="-", bound=Choices(GRASP_MODELS),
+        doc="'compliant': each contact joins the object through a spring-damper (the "
+            "grasp_* fields) and its measured wrench, with the hand's measured pose and "
+            "velocity, is the measurement; 'rigid': the contact frames' poses and "
+            "velocities as measurements of the object's, within contact_*_std")
+    grasp_stiffness_N_per_m: float = spec(
+        default=1.0e4, unit="N/m", bound=Range(0.0, lo_open=True),
+        doc="the grasp's translational stiffness per axis the compliant model believes "
+            "(the shipped bushing's)")
+    grasp_damping_N_s_per_m: float = spec(
+        default=150.0, unit="N s/m", bound=Range(0.0, lo_open=True),
+        doc="its translational damping per axis (the shipped bushing's)")
+    grasp_torque_stiffness_N_m_per_rad: float = spec(
+        default=100.0, unit="N m/rad", bound=Range(0.0, lo_open=True),
+        doc="a hand's rotational stiffness per axis (the shipped bushing's)")
+    grasp_torque_damping_N_m_s_per_rad: float = spec(
+        default=1.0, unit="N m s/rad", bound=Range(0.0, lo_open=True),
+        doc="a hand's rotational damping per axis (the shipped bushing's)")
     gate_probability: float = spec(
         default=0.999999, unit="1", bound=Range(0.5, 1.0, hi_open=True),
         doc="the chi-square gate on the innovation's normalised squared (NIS, 12 degrees "
@@ -191,7 +215,12 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
                          f"divide by it), got {mass_kg!r}")
     if not (math.isfinite(period_s) and period_s > 0):
         raise ValueError(f"period_s = {period_s!r}: expected > 0")
+    if noise.grasp_model not in GRASP_MODELS:
+        raise ValueError(f"object_filter.grasp_model = {noise.grasp_model!r}: expected one "
+                         f"of {list(GRASP_MODELS)}")
     for name in ObjectFilterNoise.__dataclass_fields__:
+        if name == "grasp_model":
+            continue
         value = getattr(noise, name)
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             if name == "gate_probability" and 0.5 <= value < 1:
@@ -212,8 +241,10 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
     std = []
     for is_hand in hand:
         std += [noise.force_std_N] * 3 + ([noise.torque_std_N_m] * 3 if is_hand else [])
-    # the innovation's NIS: 12 degrees of freedom (math.object_filter's docstring)
-    gate = float(chi2.ppf(noise.gate_probability, 12))
+    # the gated NIS: the rigid model's innovation, 12 degrees of freedom (the pose and
+    # twist); the compliant model's stacked one, m (math.object_filter's docstrings)
+    compliant = noise.grasp_model == "compliant"
+    gate = float(chi2.ppf(noise.gate_probability, m if compliant else 12))
     gate_ticks = max(1, int(math.ceil(noise.gate_time_s / period_s - 1e-9)))
     values = dict(
         mass=mass_kg, p_OG=p_OG, I_G=I_G, gravity=g, h=period_s,
@@ -225,7 +256,10 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
         joint_velocity_std=noise.joint_velocity_std_rad_per_s,
         contact_velocity_std=[noise.contact_velocity_std_m_per_s,
                               noise.contact_angular_velocity_std_rad_per_s],
-        initial_std=INITIAL_STD, gate=gate, gate_ticks=gate_ticks)
+        initial_std=INITIAL_STD, gate=gate, gate_ticks=gate_ticks,
+        compliance=[1.0 if compliant else 0.0, noise.grasp_stiffness_N_per_m,
+                    noise.grasp_damping_N_s_per_m, noise.grasp_torque_stiffness_N_m_per_rad,
+                    noise.grasp_torque_damping_N_m_s_per_rad])
     bound = FILTER_PARAMS.bind(m=m)
     packed = bound.new()
     for name in FILTER_PARAMS.names:

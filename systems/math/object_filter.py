@@ -102,12 +102,16 @@ FILTER_PARAMS = Layout("object filter parameters", [
     ("mass", (1,)), ("p_OG", (3,)), ("I_G", (3, 3)), ("gravity", (3,)), ("h", (1,)),
     ("wrench_std", ("m",)), ("accel_density", (2,)), ("wrench_rate", (6,)),
     ("pose_std", (2,)), ("joint_velocity_std", (1,)), ("contact_velocity_std", (2,)),
-    ("initial_std", (ERROR_SIZE,)), ("gate", (1,)), ("gate_ticks", (1,))])
+    ("initial_std", (ERROR_SIZE,)), ("gate", (1,)), ("gate_ticks", (1,)),
+    ("compliance", (5,))])
 (FP_MASS, FP_P_OG, FP_I_G, FP_GRAVITY, FP_H, FP_WSTD, FP_ACC, FP_WRATE, FP_POSE,
- FP_QD, FP_VC, FP_INIT, FP_GATE, FP_GATE_TICKS) = FILTER_PARAMS.indices(
+ FP_QD, FP_VC, FP_INIT, FP_GATE, FP_GATE_TICKS, FP_COMPLIANCE) = FILTER_PARAMS.indices(
     "mass", "p_OG", "I_G", "gravity", "h", "wrench_std", "accel_density", "wrench_rate",
     "pose_std", "joint_velocity_std", "contact_velocity_std", "initial_std", "gate",
-    "gate_ticks")
+    "gate_ticks", "compliance")
+# compliance: [grasp model (0 rigid, 1 compliant), k (N/m), d (N s/m), k_t (N m/rad),
+# d_t (N m s/rad)]: the grasp's spring-damper per contact (the compliant measurement below).
+GRASP_RIGID, GRASP_COMPLIANT = 0, 1
 
 
 # --- the error-state algebra ----------------------------------------------------------------
@@ -611,6 +615,146 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
 
 
 @numba.njit(cache=True)
+def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f, prm, po,
+                     x_out, P_out):
+    """The posterior (x_out, P_out) with the compliant grasp model: each contact joins the
+    object through a spring-damper (the grasp's, k, d per axis; a hand's k_t, d_t too), so
+    its measured wrench f_i is a measurement of the object's state given the hand's
+    measured pose and velocity,
+
+        f_i = k (p_i - p - R p_OCi) + d (pdot_i - v - w x R p_OCi)
+        t_i = k_t log(R_i R_OCi^T R^T) + d_t (w_i - w)                  (a hand's moment)
+
+    (p_i, R_i, pdot_i = J_i qdot, w_i from the arm kinematics). The contact frames are no
+    longer assumed on their nominal places (the rigid model's s_p, s_R, s_vc, s_wc): where
+    the hand presses the object against the environment, the hand moves on while the
+    object stops, and the bushing's force, not the hand's motion, says so. Noise: the F/T
+    noise s_f and the hand velocity's, d^2 s_qd^2 J_i J_i^T (d_t on a hand's angular
+    rows). The m rows together do not determine the 12 pose and twist states at one tick
+    (k dp and d dv enter as one sum), the dynamics separate them over ticks: so the
+    stacked Kalman update, not the information form. Returns (NIS, NIS, ok): the stacked
+    NIS, m degrees of freedom."""
+    n = hand.shape[0]
+    start, m = contact_rows(hand)
+    cp = field(prm, po, FP_COMPLIANCE)
+    k, d, kt, dt = cp[1], cp[2], cp[3], cp[4]
+    s = field(prm, po, FP_WSTD)
+    s_qd = field(prm, po, FP_QD)[0]
+    Rh = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
+    p = (x[9], x[10], x[11])
+    v = (x[12], x[13], x[14])
+    w = (x[15], x[16], x[17])
+    H = np.zeros((m, ACTIVE))
+    nu = np.empty(m)
+    Rm = np.zeros((m, m))
+    nv = J.shape[1]
+    for i in range(n):
+        row = start[i]
+        dd = 6 if hand[i] else 3
+        rO = mv3(Rh, (p_OC[i, 0], p_OC[i, 1], p_OC[i, 2]))
+        wr = cross3(w, rO)
+        for q in range(3):
+            delta = p_contacts[i, q] - p[q] - rO[q]
+            ddot = xdot[row + q] - v[q] - wr[q]
+            nu[row + q] = f[row + q] - (k * delta + d * ddot)
+        # dh/d[dp; dth; dv; dw] = [-k I, k rO^x + d w^x rO^x, -d I, d rO^x]
+        rx = (0.0, -rO[2], rO[1], rO[2], 0.0, -rO[0], -rO[1], rO[0], 0.0)
+        wx = (0.0, -w[2], w[1], w[2], 0.0, -w[0], -w[1], w[0], 0.0)
+        for a in range(3):
+            H[row + a, a] = -k
+            H[row + a, 6 + a] = -d
+            for c in range(3):
+                wxrx = wx[3 * a] * rx[c] + wx[3 * a + 1] * rx[3 + c] + wx[3 * a + 2] * rx[6 + c]
+                H[row + a, 3 + c] = k * rx[3 * a + c] + d * wxrx
+                H[row + a, 9 + c] = d * rx[3 * a + c]
+        if hand[i]:
+            D = np.empty(9)
+            for a in range(3):
+                for c in range(3):
+                    D[3 * a + c] = R_contacts[i, a, 0] * R_OC[i, c, 0] \
+                        + R_contacts[i, a, 1] * R_OC[i, c, 1] + R_contacts[i, a, 2] * R_OC[i, c, 2]
+            E = np.empty(9)
+            for a in range(3):
+                for c in range(3):
+                    E[3 * a + c] = D[3 * a] * Rh[3 * c] + D[3 * a + 1] * Rh[3 * c + 1] \
+                        + D[3 * a + 2] * Rh[3 * c + 2]
+            t = log3((E[0], E[1], E[2], E[3], E[4], E[5], E[6], E[7], E[8]))
+            # log(exp(t^) exp(-dth^)) = t - Jr^-1(t) dth (Jr^-1: I + t^/2 + c t^ t^)
+            th2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2]
+            if th2 < 1e-8:
+                cj = 1.0 / 12.0
+            else:
+                th = np.sqrt(th2)
+                cj = 1.0 / th2 - (1.0 + np.cos(th)) / (2.0 * th * np.sin(th))
+            tx = (0.0, -t[2], t[1], t[2], 0.0, -t[0], -t[1], t[0], 0.0)
+            for a in range(3):
+                nu[row + 3 + a] = f[row + 3 + a] - (kt * t[a] + dt * (xdot[row + 3 + a] - w[a]))
+                H[row + 3 + a, 9 + a] = -dt
+                for c in range(3):
+                    txx = tx[3 * a] * tx[c] + tx[3 * a + 1] * tx[3 + c] + tx[3 * a + 2] * tx[6 + c]
+                    H[row + 3 + a, 3 + c] = -kt * ((1.0 if a == c else 0.0)
+                                                   + 0.5 * tx[3 * a + c] + cj * txx)
+        # the noise: F/T, and the hand velocity's through the damping
+        for a in range(dd):
+            ga = d if a < 3 else dt
+            for c in range(a, dd):
+                gc = d if c < 3 else dt
+                t2 = 0.0
+                for q in range(nv):
+                    t2 += J[row + a, q] * J[row + c, q]
+                t2 *= ga * gc * s_qd * s_qd
+                Rm[row + a, row + c] = t2
+                Rm[row + c, row + a] = t2
+            Rm[row + a, row + a] += s[row + a] * s[row + a]
+    # PHt = P[:, a] H^T (ERROR_SIZE x m), S = H P_aa H^T + R
+    PHt = np.zeros((ERROR_SIZE, m))
+    for r in range(ERROR_SIZE):
+        for c in range(m):
+            t2 = 0.0
+            for q in range(ACTIVE):
+                t2 += P[r, q] * H[c, q]
+            PHt[r, c] = t2
+    S = np.empty((m, m))
+    for a in range(m):
+        for c in range(a, m):
+            t2 = Rm[a, c]
+            for q in range(ACTIVE):
+                t2 += H[a, q] * PHt[q, c]
+            S[a, c] = t2
+            S[c, a] = t2
+    LS, ok = cholesky(S)
+    if not ok:
+        return np.nan, np.nan, False
+    # S^-1 [PHt^T, nu]
+    B = np.empty((m, ERROR_SIZE + 1))
+    for a in range(m):
+        for r in range(ERROR_SIZE):
+            B[a, r] = PHt[r, a]
+        B[a, ERROR_SIZE] = nu[a]
+    _lower_solve_inplace(LS, B)
+    _upper_solve_inplace(LS, B)
+    dx = np.zeros(ERROR_SIZE)
+    nis = 0.0
+    for a in range(m):
+        nis += nu[a] * B[a, ERROR_SIZE]
+    for r in range(ERROR_SIZE):
+        t2 = 0.0
+        for a in range(m):
+            t2 += PHt[r, a] * B[a, ERROR_SIZE]
+        dx[r] = t2
+    boxplus(x, dx, x_out)
+    for i in range(ERROR_SIZE):
+        for j in range(i, ERROR_SIZE):
+            t2 = 0.0
+            for a in range(m):
+                t2 += PHt[i, a] * B[a, j]
+            v2 = P[i, j] - t2
+            P_out[i, j] = v2
+            P_out[j, i] = v2
+    return nis, nis, True
+
+
+@numba.njit(cache=True)
 def _finite_spd_diagonal(P, x):
     """P finite with a positive diagonal, and the state x finite."""
     for v in x:
@@ -664,8 +808,12 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
             P_post[k, k] = s0[k] * s0[k]
     else:
         x[:] = xf[xo[2 * FS_R]:xo[2 * FS_F + 1]]
-        _, nis, ok = update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po, x_post,
-                            P_post)
+        if field(prm, po, FP_COMPLIANCE)[0] == GRASP_COMPLIANT:
+            _, nis, ok = compliant_update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, f, prm,
+                                          po, x_post, P_post)
+        else:
+            _, nis, ok = update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po, x_post,
+                                P_post)
         if not ok:
             x_post[:] = x
             P_post[:, :] = P
