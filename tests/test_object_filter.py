@@ -52,8 +52,13 @@ def _rot(v):
 R_OC = np.stack([_rot([0.1, -0.2, 0.3]), _rot([-0.3, 0.1, 0.2])])
 
 
+# The rigid grasp model (the contact frames' poses and velocities as the measurements),
+# which most tests below check; the compliant one (the default) has its own tests.
+RIGID = ObjectFilterNoise(grasp_model="rigid")
+
+
 def _params(noise=None, period=H, p_OG=P_OG, inertia=I_G):
-    return object_filter_params(TYPES, noise or ObjectFilterNoise(), MASS, p_OG, inertia,
+    return object_filter_params(TYPES, noise or RIGID, MASS, p_OG, inertia,
                                 GRAVITY, period)
 
 
@@ -256,7 +261,7 @@ def test_update_equals_the_stacked_kalman_update():
     d0 = rng.multivariate_normal(np.zeros(18), P)
     x = np.empty(24)
     OF.boxplus(x_true, d0, x)  # a prior off the truth by a sample of P
-    noise = ObjectFilterNoise()
+    noise = RIGID
     prm = _params(noise)
     x_post, P_post = np.empty(24), np.empty((18, 18))
     nis, nis_innovation, ok = OF.update(x, P, p_c, R_c, xdot, J, HAND, P_OC, R_OC,
@@ -290,13 +295,165 @@ def test_update_equals_the_stacked_kalman_update():
     assert nis_innovation == pytest.approx(z @ np.linalg.solve(S_a, z), rel=1e-6)
 
 
+# --- the compliant grasp model ------------------------------------------------------------
+K_GRASP = ObjectFilterNoise()  # the compliant model, the default
+
+
+def _log(E):
+    ang = np.arccos(np.clip((np.trace(E) - 1) / 2, -1, 1))
+    axis = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    return axis * (0.5 if ang < 1e-12 else ang / (2 * np.sin(ang)))
+
+
+def _bushing_residual(x, p_c, R_c, xdot, f, noise):
+    """f - the spring-damper law written here, contact by contact: [f_i - k (p_i - p -
+    R p_OCi) - d (pdot_i - v - w x R p_OCi); t_i - k_t log(R_i R_OCi^T R^T) - d_t (w_i - w)]."""
+    R, p, v, w = x[0:9].reshape(3, 3), x[9:12], x[12:15], x[15:18]
+    k, d = noise.grasp_stiffness_N_per_m, noise.grasp_damping_N_s_per_m
+    kt, dt = noise.grasp_torque_stiffness_N_m_per_rad, noise.grasp_torque_damping_N_m_s_per_rad
+    out = []
+    for i in range(2):
+        rO = R @ P_OC[i]
+        lin = k * (p_c[i] - p - rO) + d * (xdot[6 * i:6 * i + 3] - v - np.cross(w, rO))
+        ang = kt * _log(R_c[i] @ R_OC[i].T @ R.T) + dt * (xdot[6 * i + 3:6 * i + 6] - w)
+        out.append(f[6 * i:6 * i + 6] - np.concatenate([lin, ang]))
+    return np.concatenate(out)
+
+
+def _bushing_covariance(J, noise):
+    C = np.diag([noise.grasp_damping_N_s_per_m] * 3
+                + [noise.grasp_torque_damping_N_m_s_per_rad] * 3)
+    s_f = np.diag([noise.force_std_N ** 2] * 3 + [noise.torque_std_N_m ** 2] * 3)
+    Rm = np.zeros((12, 12))
+    for i in range(2):
+        Ji = J[6 * i:6 * i + 6]
+        Rm[6 * i:6 * i + 6, 6 * i:6 * i + 6] = (
+            s_f + noise.joint_velocity_std_rad_per_s ** 2 * C @ Ji @ Ji.T @ C)
+    return Rm
+
+
+def _deflected(x, rng, scale=1.0):
+    """Contacts off their nominal places by about a millimetre and a degree (a loaded
+    compliant grasp)."""
+    R, p = x[0:9].reshape(3, 3), x[9:12]
+    p_c = p + (R @ P_OC.T).T + 1e-3 * scale * rng.normal(size=(2, 3))
+    R_c = np.stack([_rot(0.02 * scale * rng.normal(size=3)) @ R @ R_OC[i] for i in range(2)])
+    return p_c, R_c
+
+
+def _sensor_law(x, p_c, R_c, noise):
+    """The wrenches the simulated sensor reads at rest (bushing_force_on_A, isotropic)."""
+    from systems.multibody.bushing_law import bushing_force_on_A
+
+    R, p = x[0:9].reshape(3, 3), x[9:12]
+    k3 = (noise.grasp_stiffness_N_per_m,) * 3
+    d3 = (noise.grasp_damping_N_s_per_m,) * 3
+    kt3 = (noise.grasp_torque_stiffness_N_m_per_rad,) * 3
+    dt3 = (noise.grasp_torque_damping_N_m_s_per_rad,) * 3
+    f = np.empty(12)
+    for i in range(2):
+        RA = R_c[i]
+        R_AC = RA.T @ R @ R_OC[i]
+        d = p + R @ P_OC[i] - p_c[i]
+        torque, force, code = bushing_force_on_A(
+            tuple(R_AC.ravel()), tuple(RA.T @ d), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+            kt3, dt3, k3, d3)
+        assert code == 0
+        f[6 * i:6 * i + 3] = -RA @ np.array(force)
+        f[6 * i + 3:6 * i + 6] = -RA @ np.array(torque)
+    return f
+
+
+def test_compliant_update_equals_the_stacked_kalman_update():
+    rng = np.random.default_rng(11)
+    x_true, _, _ = _scene(5)
+    J = rng.normal(size=(12, 14)) * 0.3
+    J[0:6, 7:] = 0
+    J[6:12, :7] = 0
+    # contacts on their places to 1e-7 and moving with the object to 1e-6 (the law is its
+    # small-deflection limit there, the one written above, to 1e-9 N), readings off the
+    # law by a few newtons
+    R, v, w = x_true[0:9].reshape(3, 3), x_true[12:15], x_true[15:18]
+    xdot = np.concatenate([np.concatenate([v + np.cross(w, R @ P_OC[i]), w])
+                           for i in range(2)]) + 1e-6 * rng.normal(size=12)
+    p_c, R_c = _deflected(x_true, rng, scale=1e-4)
+    f = rng.normal(size=12) * 5.0
+    A = rng.normal(size=(18, 18))
+    P = 1e-4 * (A @ A.T + 18 * np.eye(18))
+    x = np.empty(24)
+    # the prior near the contacts too (1e-4 of a sample of P), so that the law's Jacobian
+    # there is the small-deflection one the filter uses
+    OF.boxplus(x_true, 1e-4 * rng.multivariate_normal(np.zeros(18), P), x)
+    prm = object_filter_params(TYPES, K_GRASP, MASS, P_OG, I_G, GRAVITY, H)
+    x_post, P_post = np.empty(24), np.empty((18, 18))
+    nis, _, ok = OF.compliant_update(x, P, p_c, R_c, xdot, J, HAND, P_OC, R_OC, f,
+                                     prm.packed, prm.offsets, x_post, P_post)
+    assert ok
+    nu = _bushing_residual(x, p_c, R_c, xdot, f, K_GRASP)
+    Hm = np.empty((12, 18))
+    for j in range(18):
+        cols = []
+        for eps in (1e-6, -1e-6):
+            dx = np.zeros(18)
+            dx[j] = eps
+            xp = np.empty(24)
+            OF.boxplus(x, dx, xp)
+            cols.append(_bushing_residual(xp, p_c, R_c, xdot, f, K_GRASP))
+        Hm[:, j] = -(cols[0] - cols[1]) / 2e-6
+    assert np.all(Hm[:, 12:] == 0)  # the wrench state is not measured directly
+    S = Hm @ P @ Hm.T + _bushing_covariance(J, K_GRASP)
+    K = P @ Hm.T @ np.linalg.inv(S)
+    # (the posterior is 1e4 times tighter than the prior: P - K S K^T cancels 4 digits)
+    np.testing.assert_allclose(P_post, P - K @ S @ K.T, atol=1e-5 * np.abs(P).max())
+    dx = np.empty(18)
+    OF.boxminus(x_post, x, dx)
+    np.testing.assert_allclose(dx, K @ nu, atol=1e-5 * np.abs(K @ nu).max())
+    assert nis == pytest.approx(nu @ np.linalg.solve(S, nu), rel=1e-6)
+
+
+def test_compliant_at_rest_it_finds_the_object_behind_deflected_contacts():
+    """The object at rest, its contacts deflected (hands a millimetre and a degree off
+    their nominal places) and the hand wrenches the spring law gives for it: the
+    compliant filter converges to the true object, where the rigid fit (19) and the rigid
+    filter see the contacts' average; its F to the balance (18) of those wrenches."""
+    rng = np.random.default_rng(8)
+    sys_ = ObjectStateFilter(P_OC, R_OC, TYPES, object_filter_params(
+        TYPES, K_GRASP, MASS, P_OG, I_G, GRAVITY, H))
+    context = sys_.CreateDefaultContext()
+    x_rest = _nominal(_rot([1.2, 0.1, -0.3]), [0.0, 0.5, -0.4], np.zeros(3), np.zeros(3),
+                      np.zeros(6))
+    R, p = x_rest[0:9].reshape(3, 3), x_rest[9:12]
+    p_c, R_c = _deflected(x_rest, rng, scale=2.0)
+    # the readings: the simulated sensor's law (multibody.bushing_law, checked against
+    # Drake's LinearBushingRollPitchYaw in tests/test_multibody.py) at the true object
+    f = _sensor_law(x_rest, p_c, R_c, K_GRASP)
+    # the small-deflection law is close to it but not it (second order)
+    f_lin = -_bushing_residual(x_rest, p_c, R_c, np.zeros(12), np.zeros(12), K_GRASP)
+    assert 0 < np.abs(f - f_lin).max() < 0.05 * np.abs(f).max()
+    kin = ArmKinematicsData(p_contacts=p_c, R_contacts=R_c, J=np.zeros((12, 14)),
+                            Jdot_v=np.zeros(12), M=np.eye(14), c=np.zeros(14),
+                            q=np.zeros(14), v=np.zeros(14))
+    sys_.arm_kinematics_input.FixValue(context, kin)
+    sys_.hand_wrench_input.FixValue(context, f)
+    for _ in range(4000):  # 2 s
+        _step(sys_, context)
+    est = sys_.grasp_estimate_output.Eval(context)
+    np.testing.assert_allclose(est.p_NO, p, atol=1e-8)
+    np.testing.assert_allclose(est.R_NO, R, atol=1e-8)
+    np.testing.assert_allclose(sys_.object_velocity_output.Eval(context), 0, atol=1e-8)
+    # the fit sits off by the deflection (what the compliant model removes)
+    assert np.linalg.norm(est.p_NO - (p_c - (R @ P_OC.T).T).mean(axis=0)) > 5e-4
+    F18 = external_wrench(grasp_matrix(p_c - p, HAND), f, MASS, R @ P_OG, GRAVITY)
+    np.testing.assert_allclose(sys_.external_wrench_output.Eval(context), F18, atol=1e-6)
+
+
 # --- consistency --------------------------------------------------------------------------
 def test_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds():
     """A simulated object (the RK4 reference, truth with the model's process noise: F a
     random walk, white accelerations), noisy contact poses, velocities and F/T readings as
     the noise model says; the filter's NEES averaged over the runs, at every tick of the
     second half, against the 95% two-sided chi-square interval of the average."""
-    noise = ObjectFilterNoise()
+    noise = RIGID
     prm = _params(noise)
     runs, ticks = 24, 240
     nees = np.zeros((runs, ticks))
@@ -412,7 +569,7 @@ def test_at_rest_it_converges_to_the_fit_19_and_the_wrench_18(filter_system):
 def test_with_vanishing_measurement_noise_the_twist_is_the_fit_19():
     """A body moving at constant velocity (the hands carry its weight), measured with
     noise levels going to zero: the filter's twist tends to (19)'s G^+ J qdot."""
-    tiny = ObjectFilterNoise(contact_position_std_m=1e-7, contact_rotation_std_rad=1e-7,
+    tiny = ObjectFilterNoise(grasp_model="rigid", contact_position_std_m=1e-7, contact_rotation_std_rad=1e-7,
                              joint_velocity_std_rad_per_s=1e-7,
                              contact_velocity_std_m_per_s=1e-7,
                              contact_angular_velocity_std_rad_per_s=1e-7)
@@ -522,6 +679,7 @@ def test_a_run_whose_filter_diverges_stops_and_reports_a_sensor_fault(stack):
     sc = load_scenario("paper_position_only_ekf")
     sc.controller_stack = stack
     f = sc.object_filter
+    f.grasp_model = "rigid"
     f.contact_position_std_m = f.contact_velocity_std_m_per_s = 1e-7
     f.joint_velocity_std_rad_per_s = 1e-7
     f.gate_time_s = 0.005

@@ -71,9 +71,15 @@ from systems.math.grasp import contact_rows, grasp_matrix_into
 from systems.math.layout import (
     EST_G, EST_P, EST_QUAT, EST_R, EST_YDOT, KIN_J, KIN_P, KIN_R, KIN_V, Layout, field,
 )
-from systems.math.small_linalg import chol_inverse, chol_solve, cholesky, cross3, mv, mv3
+from systems.math.small_linalg import (
+    chol_inverse, chol_solve, cholesky, cross3, mtv3, mv, mv3,
+)
 from systems.math.so3 import exp3, log3, rotation_to_quaternion_into
 from systems.math.status import FILTER_DIVERGED, OK
+# The grasp's spring-damper law (Drake's LinearBushingRollPitchYaw, compiled): the compliant
+# model's measurement function, with the constants the controller believes. Pure math (no
+# Drake types); it lives beside the compiled HandWrenchSensor that uses it too.
+from systems.multibody.bushing_law import bushing_force_on_A
 
 ERROR_SIZE = 18  # [dp; dth; dv; dw; dF]
 NOMINAL_SIZE = 24  # R (9), p, v, w, F (6)
@@ -618,22 +624,27 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
 def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f, prm, po,
                      x_out, P_out):
     """The posterior (x_out, P_out) with the compliant grasp model: each contact joins the
-    object through a spring-damper (the grasp's, k, d per axis; a hand's k_t, d_t too), so
-    its measured wrench f_i is a measurement of the object's state given the hand's
-    measured pose and velocity,
+    object through a spring-damper (the grasp's, believed constants k, d per axis; a
+    hand's k_t, d_t too), so its measured wrench f_i is a measurement of the object's state
+    given the hand's measured pose and velocity: f_i = h_i(x) + noise, h_i the law of
+    Drake's LinearBushingRollPitchYaw (multibody.bushing_law.bushing_force_on_A, the one
+    the simulated sensor uses) between the hand's frame A (p_i, R_i, pdot_i = J_i qdot,
+    w_i) and the object's contact frame C (p + R p_OCi, R R_OCi, its velocity from v, w);
+    in the small-deflection limit
 
         f_i = k (p_i - p - R p_OCi) + d (pdot_i - v - w x R p_OCi)
         t_i = k_t log(R_i R_OCi^T R^T) + d_t (w_i - w)                  (a hand's moment)
 
-    (p_i, R_i, pdot_i = J_i qdot, w_i from the arm kinematics). The contact frames are no
-    longer assumed on their nominal places (the rigid model's s_p, s_R, s_vc, s_wc): where
-    the hand presses the object against the environment, the hand moves on while the
-    object stops, and the bushing's force, not the hand's motion, says so. Noise: the F/T
-    noise s_f and the hand velocity's, d^2 s_qd^2 J_i J_i^T (d_t on a hand's angular
-    rows). The m rows together do not determine the 12 pose and twist states at one tick
-    (k dp and d dv enter as one sum), the dynamics separate them over ticks: so the
-    stacked Kalman update, not the information form. Returns (NIS, NIS, ok): the stacked
-    NIS, m degrees of freedom."""
+    which gives H. The contact frames are no longer assumed on their nominal places (the
+    rigid model's s_p, s_R, s_vc, s_wc): where the hand presses the object against the
+    environment, the hand moves on while the object stops, and the bushing's force, not
+    the hand's motion, says so. Noise: the F/T noise s_f and the hand velocity's,
+    d^2 s_qd^2 J_i J_i^T (d_t on a hand's angular rows). The m rows together do not
+    determine the 12 pose and twist states at one tick (k dp and d dv enter as one sum),
+    the dynamics separate them over ticks: so the stacked Kalman update, not the
+    information form. Returns (NIS, NIS, ok): the stacked NIS, m degrees of freedom; not
+    ok where S is not positive definite or the law is out of its range (a relative
+    rotation near pi or pitch near 90 deg)."""
     n = hand.shape[0]
     start, m = contact_rows(hand)
     cp = field(prm, po, FP_COMPLIANCE)
@@ -648,16 +659,54 @@ def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f,
     nu = np.empty(m)
     Rm = np.zeros((m, m))
     nv = J.shape[1]
+    k3, d3 = (k, k, k), (d, d, d)
     for i in range(n):
         row = start[i]
         dd = 6 if hand[i] else 3
         rO = mv3(Rh, (p_OC[i, 0], p_OC[i, 1], p_OC[i, 2]))
         wr = cross3(w, rO)
+        # the predicted reading: the bushing law between the hand's measured frame A and
+        # the object's contact frame C of the state (its twist from v, w); a finger's
+        # angular velocity is not measured (3 rows): taken as the object's, and its
+        # rotational terms are zero
+        RA = (R_contacts[i, 0, 0], R_contacts[i, 0, 1], R_contacts[i, 0, 2],
+              R_contacts[i, 1, 0], R_contacts[i, 1, 1], R_contacts[i, 1, 2],
+              R_contacts[i, 2, 0], R_contacts[i, 2, 1], R_contacts[i, 2, 2])
+        RC = np.empty(9)  # R R_OC
+        for a in range(3):
+            for c in range(3):
+                RC[3 * a + c] = Rh[3 * a] * R_OC[i, 0, c] + Rh[3 * a + 1] * R_OC[i, 1, c] \
+                    + Rh[3 * a + 2] * R_OC[i, 2, c]
+        R_AC = np.empty(9)  # RA^T RC
+        for a in range(3):
+            for c in range(3):
+                R_AC[3 * a + c] = RA[a] * RC[c] + RA[3 + a] * RC[3 + c] + RA[6 + a] * RC[6 + c]
+        dW = (p[0] + rO[0] - p_contacts[i, 0], p[1] + rO[1] - p_contacts[i, 1],
+              p[2] + rO[2] - p_contacts[i, 2])
+        vA = (xdot[row], xdot[row + 1], xdot[row + 2])
+        wA = (xdot[row + 3], xdot[row + 4], xdot[row + 5]) if hand[i] else w
+        wAd = cross3(wA, dW)
+        vrel = (v[0] + wr[0] - vA[0] - wAd[0], v[1] + wr[1] - vA[1] - wAd[1],
+                v[2] + wr[2] - vA[2] - wAd[2])
+        wrel = (w[0] - wA[0], w[1] - wA[1], w[2] - wA[2])
+        kt3, dt3 = (kt, kt, kt) if hand[i] else (0.0, 0.0, 0.0), \
+            (dt, dt, dt) if hand[i] else (0.0, 0.0, 0.0)
+        torque, force, code = bushing_force_on_A(
+            (R_AC[0], R_AC[1], R_AC[2], R_AC[3], R_AC[4], R_AC[5], R_AC[6], R_AC[7], R_AC[8]),
+            mtv3(RA, dW), mtv3(RA, wrel), mtv3(RA, vrel), kt3, dt3, k3, d3)
+        if code != OK:
+            return np.nan, np.nan, False
+        fW = mv3(RA, force)
+        tW = mv3(RA, torque)
         for q in range(3):
-            delta = p_contacts[i, q] - p[q] - rO[q]
-            ddot = xdot[row + q] - v[q] - wr[q]
-            nu[row + q] = f[row + q] - (k * delta + d * ddot)
-        # dh/d[dp; dth; dv; dw] = [-k I, k rO^x + d w^x rO^x, -d I, d rO^x]
+            nu[row + q] = f[row + q] + fW[q]  # the object feels minus the force on A
+        if hand[i]:
+            for q in range(3):
+                nu[row + 3 + q] = f[row + 3 + q] + tW[q]
+        # H: the law's small-deflection limit (isotropic constants), f_i = k (p_i - p -
+        # R p_OCi) + d (pdot_i - v - w x R p_OCi), t_i = k_t log(R_i R_OCi^T R^T) +
+        # d_t (w_i - w): dh/d[dp; dth; dv; dw] = [-k I, k rO^x + d w^x rO^x, -d I, d rO^x]
+        # and [0, -k_t I, 0, -d_t I] (its error: second order in the deflection)
         rx = (0.0, -rO[2], rO[1], rO[2], 0.0, -rO[0], -rO[1], rO[0], 0.0)
         wx = (0.0, -w[2], w[1], w[2], 0.0, -w[0], -w[1], w[0], 0.0)
         for a in range(3):
@@ -668,32 +717,9 @@ def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f,
                 H[row + a, 3 + c] = k * rx[3 * a + c] + d * wxrx
                 H[row + a, 9 + c] = d * rx[3 * a + c]
         if hand[i]:
-            D = np.empty(9)
             for a in range(3):
-                for c in range(3):
-                    D[3 * a + c] = R_contacts[i, a, 0] * R_OC[i, c, 0] \
-                        + R_contacts[i, a, 1] * R_OC[i, c, 1] + R_contacts[i, a, 2] * R_OC[i, c, 2]
-            E = np.empty(9)
-            for a in range(3):
-                for c in range(3):
-                    E[3 * a + c] = D[3 * a] * Rh[3 * c] + D[3 * a + 1] * Rh[3 * c + 1] \
-                        + D[3 * a + 2] * Rh[3 * c + 2]
-            t = log3((E[0], E[1], E[2], E[3], E[4], E[5], E[6], E[7], E[8]))
-            # log(exp(t^) exp(-dth^)) = t - Jr^-1(t) dth (Jr^-1: I + t^/2 + c t^ t^)
-            th2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2]
-            if th2 < 1e-8:
-                cj = 1.0 / 12.0
-            else:
-                th = np.sqrt(th2)
-                cj = 1.0 / th2 - (1.0 + np.cos(th)) / (2.0 * th * np.sin(th))
-            tx = (0.0, -t[2], t[1], t[2], 0.0, -t[0], -t[1], t[0], 0.0)
-            for a in range(3):
-                nu[row + 3 + a] = f[row + 3 + a] - (kt * t[a] + dt * (xdot[row + 3 + a] - w[a]))
+                H[row + 3 + a, 3 + a] = -kt
                 H[row + 3 + a, 9 + a] = -dt
-                for c in range(3):
-                    txx = tx[3 * a] * tx[c] + tx[3 * a + 1] * tx[3 + c] + tx[3 * a + 2] * tx[6 + c]
-                    H[row + 3 + a, 3 + c] = -kt * ((1.0 if a == c else 0.0)
-                                                   + 0.5 * tx[3 * a + c] + cj * txx)
         # the noise: F/T, and the hand velocity's through the damping
         for a in range(dd):
             ga = d if a < 3 else dt
