@@ -141,8 +141,9 @@ class ObjectFilterNoise:
         doc="a hand's rotational damping per axis (the shipped bushing's)")
     gate_probability: float = spec(
         default=0.999999, unit="1", bound=Range(0.5, 1.0, hi_open=True),
-        doc="the chi-square gate on the innovation's normalised squared (NIS, 12 degrees "
-            "of freedom: the pose and twist): its quantile")
+        doc="the chi-square gate on the normalised innovation squared (NIS; rigid model: "
+            "the innovation's, 12 degrees of freedom, the pose and twist; compliant: the "
+            "stacked one, a degree of freedom per row of the hand wrenches): its quantile")
     gate_time_s: float = spec(
         default=0.1, unit="s", bound=Range(0.0, lo_open=True),
         doc="how long the NIS may stay above the gate before the filter counts as "

@@ -52,6 +52,17 @@ how far the grasp is from rigid, its bushings deforming under the internal wrenc
 error of the filter) plus the innovation's NIS z^T S^-1 z (12 degrees of freedom: the
 prediction against what the contacts say together), which the gate tests.
 
+That is the rigid grasp model (object_filter.grasp_model: rigid). The compliant one (the
+default, `compliant_update`) measures the object through the grasp's spring-dampers
+instead: each contact's wrench f_i is the bushing law between the hand's measured frame and
+the object's contact frame of the state (p_i, R_i, J_i qdot from the arm kinematics; the
+law's constants those the controller believes), noise the F/T noise and the hand
+velocity's through the damping. The rigid model takes the contact frames on their nominal
+places within s_p (1 mm) and their velocities within s_vc (5 mm/s); the compliant one
+reads where the object is behind the deflected contacts from the forces (0.5 N / 1e4 N/m:
+0.05 mm), and where a hand moves on while the object stops (pressed on a table), it sees
+the object stop, which the rigid one attributes to F.
+
 Divergence: a state or covariance (or Lam, or S) that is not finite or not positive
 definite, or an innovation NIS (below) above `gate` for `gate_ticks` consecutive ticks,
 returns FILTER_DIVERGED with the reason in the state (DIVERGED_*); the Python caller
