@@ -52,6 +52,17 @@ how far the grasp is from rigid, its bushings deforming under the internal wrenc
 error of the filter) plus the innovation's NIS z^T S^-1 z (12 degrees of freedom: the
 prediction against what the contacts say together), which the gate tests.
 
+That is the rigid grasp model (object_filter.grasp_model: rigid). The compliant one (the
+default, `compliant_update`) measures the object through the grasp's spring-dampers
+instead: each contact's wrench f_i is the bushing law between the hand's measured frame and
+the object's contact frame of the state (p_i, R_i, J_i qdot from the arm kinematics; the
+law's constants those the controller believes), noise the F/T noise and the hand
+velocity's through the damping. The rigid model takes the contact frames on their nominal
+places within s_p (1 mm) and their velocities within s_vc (5 mm/s); the compliant one
+reads where the object is behind the deflected contacts from the forces (0.5 N / 1e4 N/m:
+0.05 mm), and where a hand moves on while the object stops (pressed on a table), it sees
+the object stop, which the rigid one attributes to F.
+
 Divergence: a state or covariance (or Lam, or S) that is not finite or not positive
 definite, or an innovation NIS (below) above `gate` for `gate_ticks` consecutive ticks,
 returns FILTER_DIVERGED with the reason in the state (DIVERGED_*); the Python caller
@@ -71,9 +82,15 @@ from systems.math.grasp import contact_rows, grasp_matrix_into
 from systems.math.layout import (
     EST_G, EST_P, EST_QUAT, EST_R, EST_YDOT, KIN_J, KIN_P, KIN_R, KIN_V, Layout, field,
 )
-from systems.math.small_linalg import chol_inverse, chol_solve, cholesky, cross3, mv, mv3
+from systems.math.small_linalg import (
+    chol_inverse, chol_solve, cholesky, cross3, mtv3, mv, mv3,
+)
 from systems.math.so3 import exp3, log3, rotation_to_quaternion_into
 from systems.math.status import FILTER_DIVERGED, OK
+# The grasp's spring-damper law (Drake's LinearBushingRollPitchYaw, compiled): the compliant
+# model's measurement function, with the constants the controller believes. Pure math (no
+# Drake types); it lives beside the compiled HandWrenchSensor that uses it too.
+from systems.multibody.bushing_law import bushing_force_on_A
 
 ERROR_SIZE = 18  # [dp; dth; dv; dw; dF]
 NOMINAL_SIZE = 24  # R (9), p, v, w, F (6)
@@ -102,12 +119,16 @@ FILTER_PARAMS = Layout("object filter parameters", [
     ("mass", (1,)), ("p_OG", (3,)), ("I_G", (3, 3)), ("gravity", (3,)), ("h", (1,)),
     ("wrench_std", ("m",)), ("accel_density", (2,)), ("wrench_rate", (6,)),
     ("pose_std", (2,)), ("joint_velocity_std", (1,)), ("contact_velocity_std", (2,)),
-    ("initial_std", (ERROR_SIZE,)), ("gate", (1,)), ("gate_ticks", (1,))])
+    ("initial_std", (ERROR_SIZE,)), ("gate", (1,)), ("gate_ticks", (1,)),
+    ("compliance", (5,))])
 (FP_MASS, FP_P_OG, FP_I_G, FP_GRAVITY, FP_H, FP_WSTD, FP_ACC, FP_WRATE, FP_POSE,
- FP_QD, FP_VC, FP_INIT, FP_GATE, FP_GATE_TICKS) = FILTER_PARAMS.indices(
+ FP_QD, FP_VC, FP_INIT, FP_GATE, FP_GATE_TICKS, FP_COMPLIANCE) = FILTER_PARAMS.indices(
     "mass", "p_OG", "I_G", "gravity", "h", "wrench_std", "accel_density", "wrench_rate",
     "pose_std", "joint_velocity_std", "contact_velocity_std", "initial_std", "gate",
-    "gate_ticks")
+    "gate_ticks", "compliance")
+# compliance: [grasp model (0 rigid, 1 compliant), k (N/m), d (N s/m), k_t (N m/rad),
+# d_t (N m s/rad)]: the grasp's spring-damper per contact (the compliant measurement below).
+GRASP_RIGID, GRASP_COMPLIANT = 0, 1
 
 
 # --- the error-state algebra ----------------------------------------------------------------
@@ -611,6 +632,166 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
 
 
 @numba.njit(cache=True)
+def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f, prm, po,
+                     x_out, P_out):
+    """The posterior (x_out, P_out) with the compliant grasp model: each contact joins the
+    object through a spring-damper (the grasp's, believed constants k, d per axis; a
+    hand's k_t, d_t too), so its measured wrench f_i is a measurement of the object's state
+    given the hand's measured pose and velocity: f_i = h_i(x) + noise, h_i the law of
+    Drake's LinearBushingRollPitchYaw (multibody.bushing_law.bushing_force_on_A, the one
+    the simulated sensor uses) between the hand's frame A (p_i, R_i, pdot_i = J_i qdot,
+    w_i) and the object's contact frame C (p + R p_OCi, R R_OCi, its velocity from v, w);
+    in the small-deflection limit
+
+        f_i = k (p_i - p - R p_OCi) + d (pdot_i - v - w x R p_OCi)
+        t_i = k_t log(R_i R_OCi^T R^T) + d_t (w_i - w)                  (a hand's moment)
+
+    which gives H. The contact frames are no longer assumed on their nominal places (the
+    rigid model's s_p, s_R, s_vc, s_wc): where the hand presses the object against the
+    environment, the hand moves on while the object stops, and the bushing's force, not
+    the hand's motion, says so. Noise: the F/T noise s_f and the hand velocity's,
+    d^2 s_qd^2 J_i J_i^T (d_t on a hand's angular rows). The m rows together do not
+    determine the 12 pose and twist states at one tick (k dp and d dv enter as one sum),
+    the dynamics separate them over ticks: so the stacked Kalman update, not the
+    information form. Returns (NIS, NIS, ok): the stacked NIS, m degrees of freedom; not
+    ok where S is not positive definite or the law is out of its range (a relative
+    rotation near pi or pitch near 90 deg)."""
+    n = hand.shape[0]
+    start, m = contact_rows(hand)
+    cp = field(prm, po, FP_COMPLIANCE)
+    k, d, kt, dt = cp[1], cp[2], cp[3], cp[4]
+    s = field(prm, po, FP_WSTD)
+    s_qd = field(prm, po, FP_QD)[0]
+    Rh = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
+    p = (x[9], x[10], x[11])
+    v = (x[12], x[13], x[14])
+    w = (x[15], x[16], x[17])
+    H = np.zeros((m, ACTIVE))
+    nu = np.empty(m)
+    Rm = np.zeros((m, m))
+    nv = J.shape[1]
+    k3, d3 = (k, k, k), (d, d, d)
+    for i in range(n):
+        row = start[i]
+        dd = 6 if hand[i] else 3
+        rO = mv3(Rh, (p_OC[i, 0], p_OC[i, 1], p_OC[i, 2]))
+        wr = cross3(w, rO)
+        # the predicted reading: the bushing law between the hand's measured frame A and
+        # the object's contact frame C of the state (its twist from v, w); a finger's
+        # angular velocity is not measured (3 rows): taken as the object's, and its
+        # rotational terms are zero
+        RA = (R_contacts[i, 0, 0], R_contacts[i, 0, 1], R_contacts[i, 0, 2],
+              R_contacts[i, 1, 0], R_contacts[i, 1, 1], R_contacts[i, 1, 2],
+              R_contacts[i, 2, 0], R_contacts[i, 2, 1], R_contacts[i, 2, 2])
+        RC = np.empty(9)  # R R_OC
+        for a in range(3):
+            for c in range(3):
+                RC[3 * a + c] = Rh[3 * a] * R_OC[i, 0, c] + Rh[3 * a + 1] * R_OC[i, 1, c] \
+                    + Rh[3 * a + 2] * R_OC[i, 2, c]
+        R_AC = np.empty(9)  # RA^T RC
+        for a in range(3):
+            for c in range(3):
+                R_AC[3 * a + c] = RA[a] * RC[c] + RA[3 + a] * RC[3 + c] + RA[6 + a] * RC[6 + c]
+        dW = (p[0] + rO[0] - p_contacts[i, 0], p[1] + rO[1] - p_contacts[i, 1],
+              p[2] + rO[2] - p_contacts[i, 2])
+        vA = (xdot[row], xdot[row + 1], xdot[row + 2])
+        wA = (xdot[row + 3], xdot[row + 4], xdot[row + 5]) if hand[i] else w
+        wAd = cross3(wA, dW)
+        vrel = (v[0] + wr[0] - vA[0] - wAd[0], v[1] + wr[1] - vA[1] - wAd[1],
+                v[2] + wr[2] - vA[2] - wAd[2])
+        wrel = (w[0] - wA[0], w[1] - wA[1], w[2] - wA[2])
+        kt3, dt3 = (kt, kt, kt) if hand[i] else (0.0, 0.0, 0.0), \
+            (dt, dt, dt) if hand[i] else (0.0, 0.0, 0.0)
+        torque, force, code = bushing_force_on_A(
+            (R_AC[0], R_AC[1], R_AC[2], R_AC[3], R_AC[4], R_AC[5], R_AC[6], R_AC[7], R_AC[8]),
+            mtv3(RA, dW), mtv3(RA, wrel), mtv3(RA, vrel), kt3, dt3, k3, d3)
+        if code != OK:
+            return np.nan, np.nan, False
+        fW = mv3(RA, force)
+        tW = mv3(RA, torque)
+        for q in range(3):
+            nu[row + q] = f[row + q] + fW[q]  # the object feels minus the force on A
+        if hand[i]:
+            for q in range(3):
+                nu[row + 3 + q] = f[row + 3 + q] + tW[q]
+        # H: the law's small-deflection limit (isotropic constants), f_i = k (p_i - p -
+        # R p_OCi) + d (pdot_i - v - w x R p_OCi), t_i = k_t log(R_i R_OCi^T R^T) +
+        # d_t (w_i - w): dh/d[dp; dth; dv; dw] = [-k I, k rO^x + d w^x rO^x, -d I, d rO^x]
+        # and [0, -k_t I, 0, -d_t I] (its error: second order in the deflection)
+        rx = (0.0, -rO[2], rO[1], rO[2], 0.0, -rO[0], -rO[1], rO[0], 0.0)
+        wx = (0.0, -w[2], w[1], w[2], 0.0, -w[0], -w[1], w[0], 0.0)
+        for a in range(3):
+            H[row + a, a] = -k
+            H[row + a, 6 + a] = -d
+            for c in range(3):
+                wxrx = wx[3 * a] * rx[c] + wx[3 * a + 1] * rx[3 + c] + wx[3 * a + 2] * rx[6 + c]
+                H[row + a, 3 + c] = k * rx[3 * a + c] + d * wxrx
+                H[row + a, 9 + c] = d * rx[3 * a + c]
+        if hand[i]:
+            for a in range(3):
+                H[row + 3 + a, 3 + a] = -kt
+                H[row + 3 + a, 9 + a] = -dt
+        # the noise: F/T, and the hand velocity's through the damping
+        for a in range(dd):
+            ga = d if a < 3 else dt
+            for c in range(a, dd):
+                gc = d if c < 3 else dt
+                t2 = 0.0
+                for q in range(nv):
+                    t2 += J[row + a, q] * J[row + c, q]
+                t2 *= ga * gc * s_qd * s_qd
+                Rm[row + a, row + c] = t2
+                Rm[row + c, row + a] = t2
+            Rm[row + a, row + a] += s[row + a] * s[row + a]
+    # PHt = P[:, a] H^T (ERROR_SIZE x m), S = H P_aa H^T + R
+    PHt = np.zeros((ERROR_SIZE, m))
+    for r in range(ERROR_SIZE):
+        for c in range(m):
+            t2 = 0.0
+            for q in range(ACTIVE):
+                t2 += P[r, q] * H[c, q]
+            PHt[r, c] = t2
+    S = np.empty((m, m))
+    for a in range(m):
+        for c in range(a, m):
+            t2 = Rm[a, c]
+            for q in range(ACTIVE):
+                t2 += H[a, q] * PHt[q, c]
+            S[a, c] = t2
+            S[c, a] = t2
+    LS, ok = cholesky(S)
+    if not ok:
+        return np.nan, np.nan, False
+    # S^-1 [PHt^T, nu]
+    B = np.empty((m, ERROR_SIZE + 1))
+    for a in range(m):
+        for r in range(ERROR_SIZE):
+            B[a, r] = PHt[r, a]
+        B[a, ERROR_SIZE] = nu[a]
+    _lower_solve_inplace(LS, B)
+    _upper_solve_inplace(LS, B)
+    dx = np.zeros(ERROR_SIZE)
+    nis = 0.0
+    for a in range(m):
+        nis += nu[a] * B[a, ERROR_SIZE]
+    for r in range(ERROR_SIZE):
+        t2 = 0.0
+        for a in range(m):
+            t2 += PHt[r, a] * B[a, ERROR_SIZE]
+        dx[r] = t2
+    boxplus(x, dx, x_out)
+    for i in range(ERROR_SIZE):
+        for j in range(i, ERROR_SIZE):
+            t2 = 0.0
+            for a in range(m):
+                t2 += PHt[i, a] * B[a, j]
+            v2 = P[i, j] - t2
+            P_out[i, j] = v2
+            P_out[j, i] = v2
+    return nis, nis, True
+
+
+@numba.njit(cache=True)
 def _finite_spd_diagonal(P, x):
     """P finite with a positive diagonal, and the state x finite."""
     for v in x:
@@ -664,8 +845,12 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
             P_post[k, k] = s0[k] * s0[k]
     else:
         x[:] = xf[xo[2 * FS_R]:xo[2 * FS_F + 1]]
-        _, nis, ok = update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po, x_post,
-                            P_post)
+        if field(prm, po, FP_COMPLIANCE)[0] == GRASP_COMPLIANT:
+            _, nis, ok = compliant_update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, f, prm,
+                                          po, x_post, P_post)
+        else:
+            _, nis, ok = update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po, x_post,
+                                P_post)
         if not ok:
             x_post[:] = x
             P_post[:, :] = P
