@@ -166,8 +166,8 @@ def announce_compile(controller_stack: str) -> float:
 
 
 # The first run's compilation of the modular stack's kernels (building and the warm-up
-# tick), measured on the 2-core reference machine, quiet (docs/performance.md
-# "Performance": 55 s on 2026-12-18).
+# tick, two processes), measured on the 2-core reference machine, quiet (docs/performance.md
+# "First run": 46 and 53 s on 2026-12-23; 63 and 71 s in one process).
 FIRST_COMPILE_S = 60
 
 
