@@ -8,9 +8,9 @@ grasp estimate's kernels (the initial object pose), and the warm-up tick then co
 control law's; serially that is about 60 s. `BackgroundCompile` starts
 `python -m systems.kernel_precompile NAME...` which compiles the named kernels of `KERNELS`
 from their declared argument types into the same on-disk cache (the child inherits
-NUMBA_CACHE_DIR), printing each name when it is saved; the warm-up compiles the summary's
-kernel meanwhile, waits for the names it needs (`wait_for_first_tick`) and then loads them
-instead of compiling. Numbers in docs/performance.md "First run".
+NUMBA_CACHE_DIR), printing each name when it is saved; the warm-up waits for the names it
+needs (`wait_for_first_tick`) and then loads them instead of compiling, and the summary
+waits for its kernel the same way (`wait_for`), which the child compiles last. Numbers in docs/performance.md "First run".
 
 The argument types are declared here, once per kernel: numba needs a signature to compile
 without a call, and the child builds no diagram to call from (that is the work it runs
@@ -40,7 +40,7 @@ def _array(dtype, ndim, readonly=False):
 
 # Argument type shorthands: F float64, I int64, B bool; the digit is the array's
 # dimension; R a read-only array (pydrake hands out some inputs and parameters read-only).
-F1, F2, F3 = (_array(nt.float64, n) for n in (1, 2, 3))
+F1, F2 = _array(nt.float64, 1), _array(nt.float64, 2)
 F1R = _array(nt.float64, 1, readonly=True)
 I1, I1R = _array(nt.int64, 1), _array(nt.int64, 1, readonly=True)
 B1 = _array(nt.boolean, 1)
@@ -48,10 +48,9 @@ f8, i8, b1 = nt.float64, nt.int64, nt.boolean
 
 # "module:function" -> the argument types the controller calls it with.
 KERNELS = {
-    # The F/T sensor's bushing law (both stacks) and the modular stack's first tick: the
-    # external wrench (18), the PI (15), the law (20)-(22).
-    "systems.multibody.bushing_law:bushing_wrenches_kernel":
-        (F1, I1, I1, F1, i8, i8, F2, F3, F2, B1, F1, F1),
+    # The modular stack's first tick: the external wrench (18), the PI (15), the law
+    # (20)-(22). (Not the F/T sensor's bushing law: it calls the tree kinematics, which
+    # this process compiles while building; the child would compile them a second time.)
     "systems.math.estimation:estimate_external_wrench":
         (F1, I1R, F1, f8, F1R, F1, F1),
     "systems.math.squeeze:squeeze_command":
@@ -66,17 +65,15 @@ KERNELS = {
     "systems.math.squeeze:internal_other_coordinates": (F2, F2, B1, F1),
 }
 
-# What each controller stack's warm-up tick needs, in the order the child compiles them;
-# the summary's kernel this process compiles itself while it waits for them (about the
-# same time on each side: building 28 s + the summary's 8, the child's 31, measured on the
-# reference machine).
+# What each controller stack's warm-up tick needs, in the order the child compiles them,
+# then the summary's kernel (which this process needs only after the simulation). Each
+# side about 40 s on the reference machine: here building (36 s) and the bushing law (5 s),
+# there the law's kernels (34 s) and the summary's (8 s).
 FIRST_TICK = {
-    "modular": ("systems.multibody.bushing_law:bushing_wrenches_kernel",
-                "systems.math.estimation:estimate_external_wrench",
+    "modular": ("systems.math.estimation:estimate_external_wrench",
                 "systems.math.squeeze:squeeze_command",
                 "systems.math.impedance:impedance_control"),
-    "fused": ("systems.multibody.bushing_law:bushing_wrenches_kernel",
-              "systems.tick:controller_tick"),
+    "fused": ("systems.tick:controller_tick",),
 }
 SUMMARY = ("systems.math.squeeze:internal_other_coordinates",)
 
@@ -174,9 +171,10 @@ _RUNNING: BackgroundCompile | None = None
 
 def start(controller_stack: str) -> BackgroundCompile | None:
     """Starts the child compiling the first tick's kernels of `controller_stack`
-    (FIRST_TICK). None when compiling in one process is asked for (PROCESSES_ENV=1), or,
+    (FIRST_TICK), then the summary's (SUMMARY). None when compiling in one process is asked for (PROCESSES_ENV=1), or,
     unless PROCESSES_ENV=2 asks for two, when this process may run on one core only or no
-    core is idle (the 1-minute load average above the cores less one), or when a child of
+    core is idle (the 1-minute load average, this process's included, at least the cores
+    less a half), or when a child of
     this process is still running (the caller then compiles what that one does not)."""
     global _RUNNING
     if controller_stack not in FIRST_TICK:
@@ -186,18 +184,13 @@ def start(controller_stack: str) -> BackgroundCompile | None:
         return None
     if _RUNNING is None:
         atexit.register(_stop)
-    _RUNNING = BackgroundCompile(FIRST_TICK[controller_stack])
+    _RUNNING = BackgroundCompile(FIRST_TICK[controller_stack] + SUMMARY)
     return _RUNNING
 
 
 def wait_for_first_tick(controller_stack: str) -> bool:
-    """If a child of `start` is compiling, compiles the summary's kernels here meanwhile
-    (SUMMARY: the other core's share), then waits for the child's kernels of
-    `controller_stack`'s first tick. True at once if no child was started."""
-    if _RUNNING is None or not _RUNNING.running():
-        return wait_for(FIRST_TICK[controller_stack])
-    for name in SUMMARY:
-        compile_kernel(name)
+    """Waits for the child's kernels of `controller_stack`'s first tick (True at once if no
+    child was started)."""
     return wait_for(FIRST_TICK[controller_stack])
 
 
@@ -213,9 +206,9 @@ def _two_processes() -> bool:
     # Only where a core is idle: on a machine that other work keeps busy the second
     # process competes for the same cores and repeats the kernels both sides call (the
     # linear algebra, SO(3)), and the first run took longer (measured: docs/performance.md
-    # "First run").
+    # "First run"). This process's own work counts about 1 in the load average already.
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
-    return count >= 2 and load <= count - 1
+    return count >= 2 and load < count - 0.5
 
 
 def wait_for(names) -> bool:

@@ -167,7 +167,7 @@ def announce_compile(controller_stack: str) -> float:
 
 # The first run's compilation of the modular stack's kernels (building and the warm-up
 # tick, two processes), measured on the 2-core reference machine, quiet (docs/performance.md
-# "First run": 46 and 53 s on 2026-12-23; 63 and 71 s in one process).
+# "First run": 48 and 51 s on 2026-12-23; 75 s in one process).
 FIRST_COMPILE_S = 60
 
 

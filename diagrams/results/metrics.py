@@ -31,7 +31,7 @@ from systems.closed_chain import (
     num_constraints,
     split_contacts,
 )
-from systems import kernel_cache
+from systems import kernel_cache, kernel_precompile
 from systems.closed_chain import internal_other_coordinates as closed_chain_internal_other_coordinates
 from systems.math.impedance import SAT_BIAS_CLIPPED, SAT_CLIPPED, SAT_PRIMARY, SAT_SECONDARY
 from systems.math.so3 import quaternion_to_matrix
@@ -103,6 +103,7 @@ def internal_other_coordinates(exp: Experiment, log: dict):
     k = max(num_constraints(types) - 6 - len(pairs), 0)
     if k == 0:
         return None
+    kernel_precompile.wait_for(kernel_precompile.SUMMARY)  # a first run compiles it aside
     if not kernel_cache.kernel_is_cached("squeeze.internal_other_coordinates"):
         print("compiling the summary's internal-wrench kernel (once on this machine) ...",
               file=sys.stderr, flush=True)
