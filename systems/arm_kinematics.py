@@ -32,8 +32,8 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.closed_chain import hand_flags, num_constraints
 from systems.faults import check_finite
 from systems.math.layout import ARM_KINEMATICS
@@ -44,7 +44,7 @@ from systems.multibody.tree_kinematics import CompiledTreeKinematics
 from systems.signals import ArmKinematicsData
 
 
-class ArmKinematics(LeafSystem):
+class ArmKinematics(WitnessFreeLeafSystem):
     """Contact poses, J, Jdot qdot, M and c of the controller plant (module docstring).
 
     controller_plant: the controller's arm-only MultibodyPlant (nq == nv); its default

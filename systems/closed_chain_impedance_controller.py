@@ -66,6 +66,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.closed_chain import (
     TaskSelection,
     contact_types_of,
@@ -203,7 +204,7 @@ def as_control_output(out, nv) -> ControlOutput:
     return ControlOutput(v["tau"], v["qdd"], v["ydd"], v["dy"], bool(v["saturated"][0]))
 
 
-class ClosedChainImpedanceController(LeafSystem):
+class ClosedChainImpedanceController(WitnessFreeLeafSystem):
     """Eqs. (20)-(22), the multi-priority object impedance law (module docstring)."""
 
     def __init__(self, grasp, task: TaskSelection, gains: ImpedanceGains, num_joints: int,

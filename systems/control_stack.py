@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import Multiplexer, Selector, SelectorParams
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.closed_chain import status_error
 from systems.controller_config import ControllerConfig
 from systems.faults import check_finite
@@ -218,7 +218,7 @@ def _telemetry_index(telemetry, out, kin, est, ctrl, squeeze):
     return index
 
 
-class FusedControllerTick(LeafSystem):
+class FusedControllerTick(WitnessFreeLeafSystem):
     """systems.tick.controller_tick as a LeafSystem: its one output ``tick_buffer``
     (TICK_OUTPUT) is the whole tick; `tick_selector` cuts the telemetry ports from it."""
 

@@ -17,14 +17,14 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.systems.framework import LeafSystem
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.multibody.plant_scratch import declare_plant_scratch
 
 FRAMES = ("world", "object")
 
 
-class ExternalWrenchSource(LeafSystem):
+class ExternalWrenchSource(WitnessFreeLeafSystem):
     """A scripted external wrench on a body over a time window (module docstring)."""
 
     def __init__(self, plant, body, wrench, start_time_s, duration_s=np.inf, frame="world"):

@@ -41,8 +41,8 @@ Ports:
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.declared import Range, Shape, spec
 from systems.closed_chain import hand_flags, num_constraints, stack_contacts
 from systems.faults import check_finite
@@ -86,7 +86,7 @@ class SensorNoise:
                     or np.any(self.torque_bias_N_m))
 
 
-class HandWrenchSensor(LeafSystem):
+class HandWrenchSensor(WitnessFreeLeafSystem):
     """The wrench each bushing applies on the object, with optional sensor errors (module
     docstring).
 

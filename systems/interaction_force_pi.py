@@ -47,8 +47,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.declared import FORCE_GAIN_MAX, TORQUE_GAIN_MAX, Flag, Range, Shape, spec
 from systems.closed_chain import (
     contact_pairs,
@@ -198,7 +199,7 @@ def squeeze_params(contact_types, target_N, k_P, k_I=0.0, integral_limit_N_s=np.
         period_s=float(period_s), integral_limit=float(integral_limit_N_s))
 
 
-class InteractionForcePI(LeafSystem):
+class InteractionForcePI(WitnessFreeLeafSystem):
     """Eq. (15) per contact pair, plus the optional internal-wrench PI (module docstring)."""
 
     def __init__(self, contact_types, target_N, k_P, k_I=0.0, integral_limit_N_s=np.inf,

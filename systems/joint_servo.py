@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.multibody.plant_scratch import declare_plant_scratch
 
 
@@ -37,7 +37,7 @@ def servo_gains(robot_plant, q0, frequency_hz: float, damping_ratio: float):
     return w * w * m, 2.0 * damping_ratio * w * m
 
 
-class JointServo(LeafSystem):
+class JointServo(WitnessFreeLeafSystem):
     """The joint PD with gravity compensation (module docstring)."""
 
     def __init__(self, robot_plant, K_p, K_d, torque_limit=None):

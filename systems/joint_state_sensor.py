@@ -11,12 +11,12 @@ Ports:
 """
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.faults import check_finite
 
 
-class JointStateSensor(LeafSystem):
+class JointStateSensor(WitnessFreeLeafSystem):
     """Joint encoders with optional velocity noise (module docstring)."""
 
     def __init__(self, num_joints, velocity_std_rad_per_s, seed=0, period_s=5e-4):

@@ -31,8 +31,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.closed_chain import contact_types_of, status_error
 from systems.closed_chain_impedance_controller import ControlParams, declare_law_inputs
 from systems.declared import Range, spec
@@ -92,7 +93,7 @@ def admittance_params(control: ControlParams, gains: AdmittanceGains, squeeze_ta
                             np.asarray(squeeze_target, float).copy(), float(period_s), gains)
 
 
-class ObjectAdmittanceController(LeafSystem):
+class ObjectAdmittanceController(WitnessFreeLeafSystem):
     """The object admittance (module docstring)."""
 
     def __init__(self, grasp, control: ControlParams, params: AdmittanceParams):

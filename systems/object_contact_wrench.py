@@ -62,8 +62,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import BodyIndex
-from pydrake.systems.framework import LeafSystem
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.multibody.plant_scratch import declare_plant_scratch
 
 
@@ -129,7 +129,7 @@ def _hydroelastics(results: ContactResults):
             for i in range(results.num_hydroelastic_contacts()))
 
 
-class ObjectContactWrench(LeafSystem):
+class ObjectContactWrench(WitnessFreeLeafSystem):
     """The true contact wrench on the object, for checking eq. (18) (module docstring)."""
 
     def __init__(self, plant, object_body, object_geometry_ids, robot_body_indices=()):

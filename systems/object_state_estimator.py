@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.closed_chain import hand_flags, num_constraints
 from systems.math.estimation import estimate_grasp, object_pose_from_contacts
 from systems.math.layout import GRASP_ESTIMATE
@@ -55,7 +55,7 @@ def checked_grasp_model(p_OC, R_OC, contact_types) -> tuple[np.ndarray, np.ndarr
     return p_OC, R_OC
 
 
-class ObjectStateEstimator(LeafSystem):
+class ObjectStateEstimator(WitnessFreeLeafSystem):
     """Estimates the object's pose and twist (19) from the arm kinematics (module doc)."""
 
     def __init__(self, p_OC, R_OC, contact_types):

@@ -44,8 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.closed_chain import hand_flags, num_constraints
 from systems.declared import Choices, Range, spec
 from systems.math.estimation import estimate_grasp
@@ -271,7 +272,7 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
                               gate_ticks=gate_ticks, period_s=float(period_s))
 
 
-class ObjectStateFilter(LeafSystem):
+class ObjectStateFilter(WitnessFreeLeafSystem):
     """The object-state filter (module docstring) with ObjectStateEstimator's and
     WrenchEstimator's output ports."""
 

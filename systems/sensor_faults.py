@@ -47,6 +47,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.declared import Choices, Range, ScenarioError, Shape, check_fields, spec
 from systems.closed_chain import CONTACT_SIZE
 from systems.math.layout import BoundLayout
@@ -143,7 +144,7 @@ def check_faults(faults, contact_types):
             raise ScenarioError.of_field(f"{where}.value", f.value, f"[] for a {f.kind}")
 
 
-class SensorFaultInjector(LeafSystem):
+class SensorFaultInjector(WitnessFreeLeafSystem):
     """The F/T driver's faults on the measured hand wrenches (module docstring).
 
     Ports: input ``hand_wrench_sensed`` (HandWrenchSensor's output); outputs
@@ -258,7 +259,7 @@ class MonitorCheck(NamedTuple):
     stop: np.ndarray
 
 
-class SensorFaultMonitor(LeafSystem):
+class SensorFaultMonitor(WitnessFreeLeafSystem):
     """The controller's check of every F/T sample and its action on a fault (module
     docstring; the rules: systems/math/sensor_monitor.py).
 

@@ -46,8 +46,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.closed_chain import contact_types_of, status_error
 from systems.closed_chain_impedance_controller import (
     ControlParams,
@@ -133,7 +134,7 @@ def qp_params(contact_types, num_joints, joint_lower, joint_upper, squeeze_gain,
                     float(squeeze_gain), np.asarray(squeeze_target, float).copy(), solver)
 
 
-class TaskPriorityQPController(LeafSystem):
+class TaskPriorityQPController(WitnessFreeLeafSystem):
     """The task-priority QP in place of the law (20)-(22) (module docstring)."""
 
     def __init__(self, grasp, control: ControlParams, qp: QPParams):

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from systems.math.estimation import estimate_external_wrench
 from systems.signals import GraspEstimate
 
 
-class WrenchEstimator(LeafSystem):
+class WrenchEstimator(WitnessFreeLeafSystem):
     """Eq. (18), the quasi-static external wrench on the object (module docstring)."""
 
     def __init__(self, num_constraints, object_mass_kg, com_in_object_m=(0.0, 0.0, 0.0),

@@ -12,7 +12,7 @@ All cases run in one process on the paper's scenario (paper_position_only), each
              holding the initial posture)
 3. floor     the same plant with constant actuation and no controller; and "python floor":
              the same constant torque from a do-nothing Python LeafSystem that reads the arm
-             state (one port callback per tick: the least any Python controller costs)
+             state (one port callback per tick: the least any Python controller costs; built, as the project's systems are, on systems.leaf_system.WitnessFreeLeafSystem)
 4. tick      one tick of everything custom (sensing, estimators, PI, controller), timed over
              plant states recorded from the run: median and 99th percentile (us)
 5. math      the closed-chain transformation (G, h, E and eq. 10) with the explicit E, the
@@ -42,9 +42,10 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from diagrams.experiment.build import build_diagram
 from diagrams.files import write_text_atomic
 from diagrams.world.plant import (
@@ -95,7 +96,7 @@ def run_ours(scenario, duration):
 
 
 def _ConstantTorqueInPython(n_state, tau):
-    class ConstantTorqueInPython(LeafSystem):
+    class ConstantTorqueInPython(WitnessFreeLeafSystem):
         def __init__(self):
             super().__init__()
             state = self.DeclareVectorInputPort("arm_state", n_state)

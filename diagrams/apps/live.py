@@ -36,8 +36,9 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, DiagramBuilder
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from diagrams.experiment.build import Experiment, add_experiment, connect_references
 from diagrams.scenario.options import FUSED
 from diagrams.apps.run import RunResult, finish_run, write_results
@@ -59,7 +60,7 @@ def make_meshcat(host: str = "localhost", port: int | None = None) -> Meshcat:
     return Meshcat(MeshcatParams(host=host, port=port))
 
 
-class _SliderReference(LeafSystem):
+class _SliderReference(WitnessFreeLeafSystem):
     """A vector source whose value is a function of some Meshcat sliders, sampled every
     SLIDER_PERIOD_S (and at initialization) into its discrete state."""
 

@@ -43,8 +43,9 @@ import numpy as np
 from drake import lcmt_panda_command, lcmt_panda_status
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
+from systems.leaf_system import WitnessFreeLeafSystem
 from diagrams.wire.channels import (ARM_JOINTS, WireLayout, check_command, frozen, ft_message, us)
 from systems.multibody.plant_scratch import declare_plant_scratch
 
@@ -56,7 +57,7 @@ STATUS_FIELDS = ("mode", "missed_ticks", "refused_commands", "command_success_ra
 _STATUS_ROWS = [0, 2, 3, 4]  # the driver's state rows of STATUS_FIELDS
 
 
-class SimulatedPandaDriver(LeafSystem):
+class SimulatedPandaDriver(WitnessFreeLeafSystem):
     """The Panda's firmware for every arm of `layout` (module docstring). `plant`: the
     driver's model of the robot (robot only, finalized, nv = the layout's joints)."""
 
@@ -284,7 +285,7 @@ PUBLISH_OFFSET_S = 1e-6
 SAMPLES = {"before_step": 0.0, "after_step": PUBLISH_OFFSET_S}
 
 
-class StationPublisher(LeafSystem):
+class StationPublisher(WitnessFreeLeafSystem):
     """Publishes the robot's messages every wire tick, in a fixed order (per arm the F/T
     message, then per arm the status), at t_k + PUBLISH_OFFSET_S with utime t_k, applying
     the wire faults (WireFault).
