@@ -217,6 +217,22 @@ def test_bushing_law_equals_drakes_bushing_force(world):
                                bushing_wrenches_on_object(w.bushings, hands, context), atol=1e-9)
 
 
+def test_bushing_law_into_buffers_reports_finiteness(world):
+    """wrenches_into: the same wrenches as wrenches(), True for a finite sample, False (not a
+    raise) for a NaN velocity, which the sensor then names."""
+    name, w, robot = world
+    hands = [t == HAND for t in GRASP_MODELS[name].contact_types]
+    law = CompiledBushingLaw.from_world(w.plant, w.bushings, robot, hands)
+    context = w.plant.CreateDefaultContext()
+    set_initial_state(w, context, NOMINAL_OBJECT[name])
+    x = w.plant.GetPositionsAndVelocities(context)
+    f = np.full(law.wrenches(x).size, np.nan)
+    assert law.wrenches_into(x, f, law.tree.new_buffer()) is True
+    np.testing.assert_array_equal(f, law.wrenches(x))
+    x[-1] = np.nan
+    assert law.wrenches_into(x, f, law.tree.new_buffer()) is False
+
+
 @pytest.mark.parametrize("R_AC", [RollPitchYaw(0.1, np.pi / 2, 0.2).ToRotationMatrix(),
                                   RotationMatrix.MakeZRotation(np.pi)],
                          ids=["pitch_90_deg", "rotation_pi"])

@@ -234,6 +234,7 @@ class CompiledBushingLaw:
             return False
         if code != status.OK:
             raise BushingOutOfRange(self.bushing_names[self.failed_bushing(f)], code)
+        return True
 
     def failed_bushing(self, f) -> int:
         """The bushing a refused kernel call stopped at (its rows of f are NaN)."""
