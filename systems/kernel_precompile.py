@@ -184,6 +184,8 @@ def start(controller_stack: str) -> BackgroundCompile | None:
         return None
     if _RUNNING is None:
         atexit.register(_stop)
+    else:
+        _RUNNING.close()  # ended: its pipe and error file are closed now, not at collection
     _RUNNING = BackgroundCompile(FIRST_TICK[controller_stack] + SUMMARY)
     return _RUNNING
 
