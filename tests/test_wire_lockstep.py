@@ -17,6 +17,7 @@ from diagrams.wire.channels import (WireLayout, check_command, command_message, 
 from diagrams.wire.controller_node import add_gravity_split
 from diagrams.wire.lockstep import run_lockstep
 from diagrams.wire.panda_driver import MODE_IDLE, SimulatedPandaDriver
+from diagrams.wire.programs import _with_plant_step
 from diagrams.world.simulated_robot import add_simulated_robot
 from drake import lcmt_panda_command
 
@@ -106,17 +107,22 @@ def test_controller_sends_tau_without_gravity_and_the_sum_is_tau(panda_world):
 
 
 # Tolerances of the lockstep closed loop against the in-process run (2 s, 1 kHz, fused),
-# about twice what was measured (docs/wire.md "Lockstep"): the wire's status is sampled
-# before the station's plant step (the command acts from the next plant step, h = 0.5 ms
-# later than in the in-process run's zero-order hold). The Panda pair at 1 kHz saturates
-# its torque limits in an oscillation of the left arm from about 0.22 s on, in both runs
-# (the in-process run's squeeze is 22.5 N at 2 s), which the half-step delay shifts.
+# about two to three times what was measured (docs/wire.md "Lockstep"), with the station's
+# timing model (`sample: after_step`, the Panda's cycle: the command answering the messages
+# of t_k drives the plant's step from t_k, as the in-process run's zero-order hold does).
+# What is left is the station's sensors at the plant's rate (0.5 ms) where the in-process
+# run's sample at the controller's. The Panda pair at 1 kHz oscillates in both runs (its
+# left arm's joints 1 and 3 saturate; the squeeze swings 16.5 to 25 N over the last 0.5 s
+# in both), so its final squeeze is a phase of that oscillation: the test compares the
+# squeeze's mean over the last 0.5 s there (measured 21.07 N on the wire, 21.05 N
+# in-process) instead of its final value.
 TOLERANCES = {
-    "paper_position_only": dict(stiff_deg=0.02, joints_deg=1.0, drift_m=5e-5, rot_deg=0.1,
-                                squeeze_N=0.01),
-    "panda_position_only": dict(stiff_deg=0.1, joints_deg=1.6, drift_m=2e-3, rot_deg=0.3,
-                                squeeze_N=0.5),
+    "paper_position_only": dict(stiff_deg=0.01, joints_deg=1.0, drift_m=2e-7, rot_deg=0.1,
+                                squeeze_final_N=0.001),
+    "panda_position_only": dict(stiff_deg=0.1, joints_deg=0.4, drift_m=2e-4, rot_deg=0.2,
+                                squeeze_mean_last_N=0.1),
 }
+SQUEEZE_WINDOW_S = 0.5
 
 
 @pytest.mark.parametrize("name", sorted(TOLERANCES))
@@ -129,8 +135,9 @@ def test_lockstep_reproduces_the_in_process_run(name):
     log = {k: v[:n] for k, v in log.items()}
     log["object_state_true"] = run.station_log["object_state_true"][:n]
     wire = summarize(run.node.experiment, log, run.wall_s, False, "")
-    ref = simulate(dataclasses.replace(sc, controller_rate_hz=1000.0,
-                                       controller_stack="fused"), name, progress=False).summary
+    ref_run = simulate(dataclasses.replace(sc, controller_rate_hz=1000.0,
+                                           controller_stack="fused"), name, progress=False)
+    ref = ref_run.summary
     tol = TOLERANCES[name]
     assert not wire["diverged"] and not ref["diverged"]
     assert wire["sim_time_s"] == pytest.approx(DURATION)
@@ -142,11 +149,63 @@ def test_lockstep_reproduces_the_in_process_run(name):
         <= tol["drift_m"]
     assert abs(wire["object_rotation_final_deg"] - ref["object_rotation_final_deg"]) \
         <= tol["rot_deg"]
-    assert np.max(np.abs(np.subtract(wire["interaction_force_final_N"],
-                                     ref["interaction_force_final_N"]))) <= tol["squeeze_N"]
+    if "squeeze_final_N" in tol:
+        assert np.max(np.abs(np.subtract(wire["interaction_force_final_N"],
+                                         ref["interaction_force_final_N"]))) \
+            <= tol["squeeze_final_N"]
+    else:
+        def mean_last(t, f):
+            return f[t >= t[-1] - SQUEEZE_WINDOW_S].mean(axis=0)
+
+        a = mean_last(log["t"], log["interaction_force_measured"])
+        b = mean_last(ref_run.log["t"], ref_run.log["interaction_force_measured"])
+        assert np.max(np.abs(a - b)) <= tol["squeeze_mean_last_N"], (a, b)
     w = run.loop.wire_summary()
     assert w["wire_ticks"] == int(round(DURATION * 1000)) + 1
     assert w["wire_stale_ticks"] == 0 and w["wire_refused"] == {}
+
+
+def test_the_command_answering_a_status_drives_the_steps_to_the_next_status():
+    """The station's timing model (after_step, the Panda's cycle; docs/wire.md "Timing"):
+    status(k) -> command(k) -> the plant's steps to t_{k+1} with command(k) -> status(k+1).
+    Checked on what went over the wire (a listener on the same memq) against the station's
+    log, which is taken at each t_k before the plant's step at t_k: the command answering
+    the status of t_{k-1} is the one in effect for the step at t_k, and the status of t_k
+    carries the state that step made (the log's at t_{k+1}). With before_step the status
+    of t_k carries the state before that step: the second check fails."""
+    from drake import lcmt_panda_command, lcmt_panda_status
+    from pydrake.lcm import DrakeLcm
+
+    lcm = DrakeLcm("memq://")
+    commands, statuses = {}, {}
+
+    def on_command(data):
+        m = lcmt_panda_command.decode(data)
+        commands[m.utime] = np.array(m.joint_torque)
+
+    def on_status(data):
+        m = lcmt_panda_status.decode(data)
+        statuses[m.utime] = np.array(m.joint_position)
+
+    lcm.Subscribe("PANDA_COMMAND_RIGHT", on_command)
+    lcm.Subscribe("PANDA_STATUS_RIGHT", on_status)
+    # The plant at one step per wire tick (the real-time configuration), so that the log's
+    # samples are the states between the steps.
+    sc = _with_plant_step(_scenario("panda_position_only"), 1e-3)
+    run = run_lockstep(sc, 0.03, lcm=lcm)
+    assert run.error == ""
+    t = run.station_log["t"]
+    in_effect = run.station_log["joint_torque_commanded_wire"][:, :7]
+    q_log = run.station_log["arm_state"][:, :7]
+    checked = 0
+    for k in range(1, len(t) - 1):
+        u_prev, u = int(round(t[k - 1] * 1e6)), int(round(t[k] * 1e6))
+        if u_prev in commands:
+            np.testing.assert_array_equal(in_effect[k], commands[u_prev])
+            np.testing.assert_array_equal(statuses[u], q_log[k + 1])
+            assert np.abs(q_log[k + 1] - q_log[k]).max() > 0  # the arms move: it tells
+            checked += 1
+    assert checked >= 20
 
 
 def test_malformed_messages_are_refused_counted_and_handled_as_sensor_faults():

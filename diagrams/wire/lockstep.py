@@ -1,7 +1,7 @@
 """Both programs' diagrams in one process over memq://, advanced tick by tick
 (deterministic): the station to t_k (it publishes the status and F/T of t_k), then the
 controller (it ticks at t_k and publishes its commands, which the station's driver applies
-from its next plant step on). One DrakeLcm("memq://") serves both LcmInterfaceSystems:
+in the plant's step from t_k to t_{k+1}: the Panda's cycle, docs/wire.md "Timing"). One DrakeLcm("memq://") serves both LcmInterfaceSystems:
 memq delivers only within one DrakeLcm instance."""
 
 from __future__ import annotations
@@ -30,8 +30,9 @@ class LockstepRun:
 
 def run_lockstep(scenario: Scenario, duration_s: float, wire_rate_hz: float = 1000.0,
                  stack: str = "fused", faults=(), idle_torque: str = "hold",
-                 sample: str = "before_step") -> LockstepRun:
-    lcm = DrakeLcm("memq://")
+                 sample: str = "after_step", lcm=None) -> LockstepRun:
+    """`lcm`: a DrakeLcm("memq://") of the caller's (to listen in), else a new one."""
+    lcm = lcm if lcm is not None else DrakeLcm("memq://")
     station = build_station(scenario, lcm, wire_rate_hz=wire_rate_hz, faults=faults,
                             idle_torque=idle_torque, sample=sample)
     node = build_controller_node(scenario, wire_rate_hz=wire_rate_hz, stack=stack,

@@ -43,7 +43,9 @@ import numpy as np
 from drake import lcmt_panda_command, lcmt_panda_status
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.primitives import Adder
 
 from diagrams.wire.channels import (ARM_JOINTS, WireLayout, check_command, frozen, ft_message, us)
 from systems.multibody.plant_scratch import declare_plant_scratch
@@ -56,9 +58,13 @@ STATUS_FIELDS = ("mode", "missed_ticks", "refused_commands", "command_success_ra
 _STATUS_ROWS = [0, 2, 3, 4]  # the driver's state rows of STATUS_FIELDS
 
 
-class SimulatedPandaDriver(LeafSystem):
-    """The Panda's firmware for every arm of `layout` (module docstring). `plant`: the
-    driver's model of the robot (robot only, finalized, nv = the layout's joints)."""
+class PandaFirmware(LeafSystem):
+    """The Panda's firmware for every arm of `layout` but its gravity compensation
+    (SimulatedPandaDriver adds g(q) in C++): outputs ``joint_torque_besides_gravity``
+    (torque mode: the command; the safe state: J^T w_load - M(q) v / T_d; idle with
+    idle_torque "zero": -g(q)), ``joint_torque_commanded`` and ``driver_status``.
+    `plant`: the driver's model of the robot (robot only, finalized, nv = the layout's
+    joints)."""
 
     def __init__(self, plant, layout: WireLayout, wire_period_s: float, missed_limit: int = 5,
                  damping_time_s: float = 1e-3, idle_torque: str = "hold",
@@ -104,8 +110,8 @@ class SimulatedPandaDriver(LeafSystem):
         self._out = self.DeclareCacheEntry("driver output", ValueProducer(
             allocate=lambda: AbstractValue.Make(None), calc=self._calc_out), reads)
         deps = {self._out.ticket()}
-        self.torque_output = self.DeclareVectorOutputPort(
-            "joint_torque_applied", nv, lambda c, o: o.SetFromVector(self._out.Eval(c)[0]),
+        self.besides_gravity_output = self.DeclareVectorOutputPort(
+            "joint_torque_besides_gravity", nv, lambda c, o: o.SetFromVector(self._out.Eval(c)[0]),
             prerequisites_of_calc=deps)
         self.commanded_output = self.DeclareVectorOutputPort(
             "joint_torque_commanded", nv, lambda c, o: o.SetFromVector(self._out.Eval(c)[1]),
@@ -194,18 +200,26 @@ class SimulatedPandaDriver(LeafSystem):
         return tau, modes
 
     def _calc_out(self, context, value):
+        # Runs every plant step. The common case (every arm in torque mode) does no plant
+        # math here: g(q) is added in C++ (SimulatedPandaDriver's InverseDynamics).
         tau, modes = self._commanded(context)
-        pc = self._scratch.Eval(context)
-        applied = tau - self._plant.CalcGravityGeneralizedForces(pc)  # + g(q)
-        if (modes != MODE_TORQUE).any():
-            safe = self.safe_torque(context)
+        besides = tau.copy()
+        if any(m != MODE_TORQUE for m in modes):
+            pc = self._scratch.Eval(context)
+            safe = self.load_compensation(pc) - self._plant.CalcMassMatrix(pc) @ \
+                self._plant.GetVelocities(pc) / self._damping_time
+            g = None
             for a in range(self._n):
                 if modes[a] != MODE_TORQUE:
                     j = self._joints[a]
-                    idle_zero = self._idle_zero and modes[a] == MODE_IDLE
-                    applied[j] = 0.0 if idle_zero else safe[j]
+                    if self._idle_zero and modes[a] == MODE_IDLE:
+                        if g is None:
+                            g = self.gravity_compensation(context)
+                        besides[j] = -g[j]  # the driver's + g(q) cancelled: no torque
+                    else:
+                        besides[j] = safe[j]
                     tau[j] = 0.0
-        value.set_value((applied, tau, modes))
+        value.set_value((besides, tau, modes))
 
     def _calc_status(self, context, output):
         # [mode, missed, refused, rate] per arm: rows 0, 2, 3, 4 of the state's first 5 n.
@@ -239,6 +253,59 @@ class SimulatedPandaDriver(LeafSystem):
                 if x[2 * n + a] >= self._missed_limit:
                     x[a] = MODE_SAFE
         discrete_state.get_mutable_vector(self._x).SetFromVector(x)
+
+
+class SimulatedPandaDriver(Diagram):
+    """The simulated Panda driver (module docstring): PandaFirmware (the commands, the
+    missed ticks, the safe state; Python) and the firmware's gravity compensation g(q) =
+    -tau_g(q) of `plant` at the measured q (Drake's InverseDynamics in
+    gravity-compensation mode, C++), added by an Adder: ``joint_torque_applied`` =
+    joint_torque_besides_gravity + g(q). The same ports as one system: inputs
+    ``lcmt_panda_command_<ARM>`` (``command_inputs``), ``arm_state_measured``; outputs
+    ``joint_torque_applied`` (``torque_output``), ``joint_torque_commanded``,
+    ``driver_status``."""
+
+    def __init__(self, plant, layout: WireLayout, wire_period_s: float, **kwargs):
+        super().__init__()
+        builder = DiagramBuilder()
+        fw = self.firmware = builder.AddNamedSystem("panda_firmware", PandaFirmware(
+            plant, layout, wire_period_s, **kwargs))
+        nv = layout.num_joints
+        gravity = builder.AddNamedSystem("gravity_compensation", InverseDynamics(
+            plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+        adder = builder.AddNamedSystem("joint_torque_applied", Adder(2, nv))
+        builder.Connect(fw.besides_gravity_output, adder.get_input_port(0))
+        builder.Connect(gravity.get_output_port_generalized_force(), adder.get_input_port(1))
+        for port in fw.command_inputs:
+            builder.ExportInput(port, port.get_name())
+        builder.ExportInput(fw.arm_state_input, "arm_state_measured")
+        builder.ConnectInput("arm_state_measured", gravity.get_input_port_estimated_state())
+        builder.ExportOutput(adder.get_output_port(), "joint_torque_applied")
+        builder.ExportOutput(fw.commanded_output, "joint_torque_commanded")
+        builder.ExportOutput(fw.status_output, "driver_status")
+        builder.BuildInto(self)
+        self.wire_period_s = fw.wire_period_s
+        self.command_inputs = [self.GetInputPort(p.get_name()) for p in fw.command_inputs]
+        self.arm_state_input = self.GetInputPort("arm_state_measured")
+        self.torque_output = self.GetOutputPort("joint_torque_applied")
+        self.commanded_output = self.GetOutputPort("joint_torque_commanded")
+        self.status_output = self.GetOutputPort("driver_status")
+
+    def _fw(self, context):
+        return self.GetSubsystemContext(self.firmware, context)
+
+    def modes(self, context) -> np.ndarray:
+        """Per arm the mode (MODE_IDLE, MODE_TORQUE, MODE_SAFE) in the driver's state."""
+        return self.firmware.modes(self._fw(context))
+
+    def last_command_utime(self, context) -> np.ndarray:
+        """Per arm the utime of the newest good command taken (-1: none)."""
+        return self.firmware.last_command_utime(self._fw(context))
+
+    def last_command_taken_s(self, context) -> np.ndarray:
+        """Per arm the wire tick (simulated s) at which the newest good command was taken
+        (-1: none)."""
+        return self.firmware.last_command_taken_s(self._fw(context))
 
 
 class WireFault:
@@ -296,11 +363,12 @@ class StationPublisher(LeafSystem):
     (``counts``)."""
 
     def __init__(self, lcm, layout: WireLayout, wire_period_s: float, faults=(),
-                 sample: str = "before_step"):
+                 sample: str = "after_step"):
         super().__init__()
         if sample not in SAMPLES:
             raise ValueError(f"sample = {sample!r}: expected one of {list(SAMPLES)}")
         self._offset = SAMPLES[sample]
+        self.sample = sample
         nv, n = layout.num_joints, layout.num_arms
         self._lcm, self._layout, self._faults = lcm, layout, list(faults)
         self.arm_state_input = self.DeclareVectorInputPort("arm_state_measured", 2 * nv)
@@ -317,6 +385,13 @@ class StationPublisher(LeafSystem):
         self._queue = []  # (due time, channel, bytes) of delayed messages
         self.counts = {"sent": 0, "dropped": 0, "delayed": 0, "corrupted": 0}
         self.send_wall_s = []  # CLOCK_MONOTONIC of each tick's sending
+        self._joints = [layout.joints(a) for a in range(n)]
+        self._status_msgs = [self._status_message(a) for a in range(n)]
+        self._ft_msgs = [ft_message(0, np.zeros(6)) for _ in range(n)]
+        self._outbox = []  # (channel, message or bytes) of the tick, until `send`
+        # False: send at the publish event (lockstep); True: the loop calls `send` when
+        # the tick is due (real time).
+        self.defer = False
 
     def tick_time(self, context) -> float:
         """t_k: the wire tick at or just before the context's time."""
@@ -333,29 +408,38 @@ class StationPublisher(LeafSystem):
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._ts).SetFromVector(self._timestamps(context))
 
-    def _status(self, a, t_us, wall_us, q, v, applied, commanded, st):
-        """Arm a's status from this tick's signals (lists: q, v, applied, commanded of the
-        whole robot; st: the driver's status row of the arm)."""
-        j = self._layout.joints(a)
+    def _status_message(self, a) -> lcmt_panda_status:
+        """Arm a's status message, made once: the fields that never change are set here,
+        the tick's in `_fill_status` (pre-allocated: a message is built once, not every
+        tick)."""
         msg = lcmt_panda_status()
-        msg.utime = t_us
         msg.num_joints = ARM_JOINTS
-        msg.joint_position = q[j]
-        msg.joint_position_desired = q[j]  # torque mode: no position command
-        msg.joint_velocity = v[j]
-        msg.joint_velocity_desired = v[j]
         msg.joint_acceleration_desired = [0.0] * ARM_JOINTS
-        msg.joint_torque = applied[j]  # link side, gravity included
-        msg.joint_torque_desired = commanded[j]  # the command: without gravity
         msg.joint_torque_external = [0.0] * ARM_JOINTS  # not estimated by the simulation
-        msg.control_command_success_rate = float(st[3])
-        msg.robot_mode = ROBOT_MODE[int(round(st[0]))]
-        msg.robot_utime = wall_us
         msg.control_mode = lcmt_panda_status.CONTROL_MODE_TORQUE
         return msg
 
-    def _send(self, channel, msg, t):
+    def _fill_status(self, msg, a, t_us, q, v, applied, commanded, st):
+        """Arm a's status from this tick's signals (lists: q, v, applied, commanded of the
+        whole robot; st: the driver's status row of the arm). robot_utime is set when it
+        is sent (`send`)."""
+        j = self._joints[a]
+        msg.utime = t_us
+        msg.joint_position = msg.joint_position_desired = q[j]  # torque mode: no q command
+        msg.joint_velocity = msg.joint_velocity_desired = v[j]
+        msg.joint_torque = applied[j]  # link side, gravity included
+        msg.joint_torque_desired = commanded[j]  # the command: without gravity
+        msg.control_command_success_rate = float(st[3])
+        msg.robot_mode = ROBOT_MODE[int(round(st[0]))]
+        return msg
+
+    def _corrupt(self, channel, msg, t):
+        """The faults active on `channel` at t applied to a copy of msg (wrong_size, nan);
+        returns (msg, the active faults)."""
         kinds = [f for f in self._faults if f.active(channel, t)]
+        if not kinds:
+            return msg, kinds
+        msg = type(msg).decode(msg.encode())  # a private copy (the original is reused)
         for f in kinds:
             if f.kind == "wrong_size" and hasattr(msg, "num_joints"):
                 msg.num_joints = ARM_JOINTS - 1
@@ -369,39 +453,66 @@ class StationPublisher(LeafSystem):
                 else:
                     msg.fx = float("nan")
                 self.counts["corrupted"] += 1
-        data = msg.encode()
+        return msg, kinds
+
+    def _queue_message(self, channel, msg, t):
+        """This tick's message on `channel`, with the wire's faults: dropped, delayed
+        (queued for its due tick, encoded now) or put in the tick's outbox."""
+        msg, kinds = self._corrupt(channel, msg, t)
         if any(f.kind == "drop" for f in kinds):
             self.counts["dropped"] += 1
             return
         delay = max([f.delay_s for f in kinds if f.kind == "delay"], default=0.0)
         if delay > 0:
-            self._queue.append((t + delay, channel, data))
+            if hasattr(msg, "robot_utime"):
+                msg.robot_utime = int(time.clock_gettime(time.CLOCK_MONOTONIC) * 1e6)
+            self._queue.append((t + delay, channel, msg.encode()))
             self.counts["delayed"] += 1
             return
-        self._lcm.Publish(channel, data)
-        self.counts["sent"] += 1
+        self._outbox.append((channel, msg))
 
     def _publish(self, context):
         t = self.tick_time(context)
         L = self._layout
-        due = [m for m in self._queue if m[0] <= t + 1e-9]
-        self._queue = [m for m in self._queue if m[0] > t + 1e-9]
-        for _, channel, data in due:
-            self._lcm.Publish(channel, data)
-            self.counts["sent"] += 1
+        if self._queue:
+            due = [m for m in self._queue if m[0] <= t + 1e-9]
+            self._queue = [m for m in self._queue if m[0] > t + 1e-9]
+            self._outbox.extend((channel, data) for _, channel, data in due)
         ts = self._timestamps(context)
-        f = self.hand_wrench_input.Eval(context)
+        f = self.hand_wrench_input.Eval(context).tolist()
         nv = L.num_joints
         x = self.arm_state_input.Eval(context).tolist()
         q, v = x[:nv], x[nv:]
         applied = self.applied_input.Eval(context).tolist()
         commanded = self.commanded_input.Eval(context).tolist()
         st = self.driver_status_input.Eval(context).reshape(L.num_arms, len(STATUS_FIELDS))
+        t_us = us(t)
+        for a in range(L.num_arms):
+            m = self._ft_msgs[a]
+            m.timestamp = us(ts[a])
+            m.fx, m.fy, m.fz, m.tx, m.ty, m.tz = f[6 * a:6 * a + 6]
+            self._queue_message(L.ft_channel(a), m, t)
+        for a in range(L.num_arms):
+            self._queue_message(L.status_channel(a), self._fill_status(
+                self._status_msgs[a], a, t_us, q, v, applied, commanded, st[a]), t)
+        if not self.defer:
+            self.send()
+
+    def send(self):
+        """Sends this tick's messages (in the order they were made: the F/T messages, then
+        the statuses), each status stamped with robot_utime = CLOCK_MONOTONIC now. With
+        `defer` the station's loop calls it when the tick is due (the messages are made
+        right after the plant's step, sent at the tick's wall time)."""
         wall = time.clock_gettime(time.CLOCK_MONOTONIC)
+        wall_us = int(wall * 1e6)
         self.send_wall_s.append(wall)
-        t_us, wall_us = us(t), int(wall * 1e6)
-        for a in range(L.num_arms):
-            self._send(L.ft_channel(a), ft_message(us(ts[a]), f[6 * a:6 * a + 6]), t)
-        for a in range(L.num_arms):
-            self._send(L.status_channel(a), self._status(a, t_us, wall_us, q, v, applied,
-                                                         commanded, st[a]), t)
+        for channel, msg in self._outbox:
+            if isinstance(msg, bytes):
+                data = msg  # a delayed message, encoded when it was made
+            else:
+                if hasattr(msg, "robot_utime"):
+                    msg.robot_utime = wall_us
+                data = msg.encode()
+            self._lcm.Publish(channel, data)
+            self.counts["sent"] += 1
+        self._outbox.clear()

@@ -116,6 +116,19 @@ def _send_intervals(sends) -> dict:
             "send_interval_max_ms": float(d.max())}
 
 
+def _round_trip(samples) -> dict:
+    """From each status' sending to its command's arrival at the station (us)."""
+    import numpy as np
+
+    a = np.asarray(samples, float)
+    a = a[np.isfinite(a)]
+    if a.size == 0:
+        return {}
+    return {"command_round_trip_p50_us": float(np.percentile(a, 50) * 1e6),
+            "command_round_trip_p99_us": float(np.percentile(a, 99) * 1e6),
+            "command_round_trip_max_us": float(a.max() * 1e6)}
+
+
 def _station_parser(default_out) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description="The station: the simulated world of a scenario "
                                 "and a simulated Panda driver per arm on the robot's wire.")
@@ -129,11 +142,17 @@ def _station_parser(default_out) -> argparse.ArgumentParser:
     p.add_argument("--idle-torque", choices=("hold", "zero"), default="hold",
                    help="before the first command: hold (gravity compensation and damping; "
                         "default) or zero")
-    p.add_argument("--sample", choices=("before_step", "after_step"), default="before_step",
-                   help="when a tick's messages are sampled: before the plant's step from it "
-                        "(default; the command acts from the next plant step, and the "
-                        "station's step runs while the controller computes) or after it (the "
-                        "in-process run's sampling; the two then run one after the other)")
+    p.add_argument("--sample", choices=("before_step", "after_step"), default="after_step",
+                   help="the station's timing: after_step (default; the Panda's cycle: the "
+                        "command answering the messages of t_k drives the plant's step from "
+                        "t_k to t_k+1, the in-process run's sampling) or before_step (the "
+                        "command acts from the plant step after the next; a tick's delay "
+                        "at 1 ms steps)")
+    p.add_argument("--command-deadline-ms", type=float, default=0.5, metavar="MS",
+                   help="after_step: how long after a status the station waits for its "
+                        "command (simulated ms; default 0.5: the rest of the 1 ms tick is the "
+                        "station's step); a later command misses its cycle, the last one is "
+                        "held and the tick counted in commands_late")
     p.add_argument("--plant-time-step", type=float, metavar="S",
                    help="the world plant's time step, overriding the scenario's (e.g. 0.001: "
                         "one plant step per wire tick, half the station's work)")
@@ -152,32 +171,66 @@ def _with_plant_step(scenario, time_step):
     return dataclasses.replace(scenario, plant=plant)
 
 
-def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress):
-    """Ticks 2..n of the station at `rate` x real time, taking the commands as they
-    arrive between ticks; returns (wall s from tick 1 to tick n, ticks started late)."""
-    late = 0
+def _wait_until(lcm, until: float, done=lambda: False):
+    """Takes the messages as they arrive (LCM's queue handled, in short sleeps) until the
+    wall time `until` (perf_counter) or until done() holds."""
+    while not done():
+        rest = until - time.perf_counter()
+        if rest <= 0:
+            return
+        if rest > 1.5e-3:
+            lcm.HandleSubscriptions(1)
+        else:
+            lcm.HandleSubscriptions(0)
+            time.sleep(min(rest, 2e-5))
+
+
+def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
+                       deadline_s: float):
+    """Ticks 2..n of the station at `rate` x real time; returns (wall s from tick 1 to
+    tick n, ticks started late, ticks whose command came after its deadline, the wall time
+    from each status' sending to its last arm's command (s; nan: late)).
+
+    after_step (the Panda's cycle, docs/wire.md "Timing"): the messages of t_{k-1} are
+    sent at their tick's wall time; the station waits for their answer, at most
+    `deadline_s` (of simulated time) after the sending; then it steps to t_k with the
+    newest command (a late one: the last one held, counted), makes the messages of t_k,
+    and sends them when t_k is due. before_step: it takes the commands as they arrive
+    until the next tick is due, then steps."""
+    late, missed, round_trip = 0, 0, []
+    pub = loop.station.publisher
+    after = pub.sample == "after_step"
+    pub.defer = True
     # The first two ticks allocate the context's caches (22 and 2 ms here): they run
     # before the real-time clock starts.
     loop.advance(0)
+    pub.send()
     loop.advance(1)
+    pub.send()
     wall0 = time.perf_counter() - period / rate
+    sent = time.clock_gettime(time.CLOCK_MONOTONIC)
     for k in range(2, n + 1):
         due = wall0 + k * period / rate
-        # Until the tick is due: take the commands as they arrive.
-        while True:
-            rest = due - time.perf_counter()
-            if rest <= 0:
-                break
-            if rest > 1.5e-3:
-                lcm.HandleSubscriptions(1)
+        if after:
+            # The answer to tick k - 1 (sent at due - period / rate), until its deadline.
+            _wait_until(lcm, due - (period - deadline_s) / rate,
+                        lambda k=k: loop.answered(k - 1))
+            if loop.answered(k - 1):
+                round_trip.append(max(loop.command_arrival) - sent)
             else:
-                lcm.HandleSubscriptions(0)
-                time.sleep(min(rest, 1e-4))
+                missed += 1
+                round_trip.append(float("nan"))
+            loop.advance(k)
+            _wait_until(lcm, due)
+        else:
+            _wait_until(lcm, due)
+            loop.advance(k)
         if time.perf_counter() - due > period / rate:
             late += 1
-        loop.advance(k)
+        pub.send()
+        sent = pub.send_wall_s[-1]
         progress.update(k * period)
-    return time.perf_counter() - wall0 - period / rate, late
+    return time.perf_counter() - wall0 - period / rate, late, missed, round_trip
 
 
 def station_main(argv=None, default_out="results") -> int:
@@ -191,6 +244,11 @@ def station_main(argv=None, default_out="results") -> int:
     from diagrams.wire.panda_driver import WireFault
     from diagrams.wire.station import (StationLoop, build_station, station_summary,
                                        write_station_folder)
+    period_ms = 1e3 / args.wire_rate_hz
+    if not 0.0 < args.command_deadline_ms < period_ms:
+        print(f"error: --command-deadline-ms {args.command_deadline_ms:g}: expected more than 0 "
+              f"and less than the wire period, {period_ms:g} ms", file=sys.stderr)
+        return 2
     try:
         faults = [WireFault.parse(s) for s in args.wire_fault]
     except ValueError as e:
@@ -200,7 +258,7 @@ def station_main(argv=None, default_out="results") -> int:
     station = build_station(scenario, lcm, wire_rate_hz=args.wire_rate_hz, faults=faults,
                             missed_limit=args.missed_commands, idle_torque=args.idle_torque,
                             sample=args.sample)
-    loop = StationLoop(station)
+    loop = StationLoop(station, lcm)
     duration = scenario.duration_s
     period = station.wire_period_s
     priority = _priority(args.realtime_priority, lcm_threads)
@@ -210,8 +268,9 @@ def station_main(argv=None, default_out="results") -> int:
           file=sys.stderr, flush=True)
     gc.collect()
     gc.disable()
-    wall, late = _run_station_ticks(loop, lcm, int(round(duration / period)), period,
-                                    args.realtime_rate, progress)
+    wall, late, missed, round_trip = _run_station_ticks(
+        loop, lcm, int(round(duration / period)), period, args.realtime_rate, progress,
+        args.command_deadline_ms * 1e-3)
     gc.enable()
     log = loop.log()
     dc = station.driver.GetMyContextFromRoot(loop.context)
@@ -225,6 +284,11 @@ def station_main(argv=None, default_out="results") -> int:
         "scenario": name, "lcm_url": args.lcm_url, "scheduler": priority,
         "target_realtime_rate": args.realtime_rate,
         "ticks_started_late": late,
+        "command_deadline_ms": args.command_deadline_ms,
+        "commands_late": missed,
+        "commands_late_note": "ticks whose command had not arrived by its deadline (the "
+                              "station stepped with the last command held)",
+        **_round_trip(round_trip),
         "wire_faults": [vars(f) for f in faults]})
     out = write_station_folder(pathlib.Path(args.out) / f"{name}_station", station, log,
                                summary)

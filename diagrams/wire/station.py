@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import pathlib
+import struct
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,7 +35,7 @@ from diagrams.experiment.build import Experiment, SlicedLogger
 from diagrams.files import atomic_folder
 from diagrams.scenario.fields import Scenario
 from diagrams.world.simulated_robot import SimulatedRobot, add_simulated_robot
-from diagrams.wire.channels import WireLayout, frozen
+from diagrams.wire.channels import WireLayout, frozen, us
 from diagrams.wire.panda_driver import (MODE_SAFE, PUBLISH_OFFSET_S, STATUS_FIELDS,
                                         SimulatedPandaDriver, StationPublisher)
 
@@ -71,7 +74,7 @@ class Station:
 
 def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: float = WIRE_RATE_HZ,
                 faults=(), missed_limit: int = 5, idle_torque: str = "hold",
-                sample: str = "before_step") -> Station:
+                sample: str = "after_step") -> Station:
     """The station in `builder` (module docstring): its own LcmInterfaceSystem on `lcm`."""
     sc = world_scenario(scenario)
     period = 1.0 / wire_rate_hz
@@ -154,12 +157,14 @@ def build_station(scenario: Scenario, lcm, **kwargs) -> Station:
 
 class StationLoop:
     """Advances a built station tick by tick: `advance(k)` runs to t_k + PUBLISH_OFFSET_S:
-    it latches the command that arrived for the previous tick (applied from the next plant
-    step on), takes the plant's steps to t_k and from t_k, and publishes the messages of
-    t_k (before or after the step from t_k: StationPublisher's `sample`). The controller's
-    command for them is latched by the next `advance`."""
+    it latches the command that arrived (the controller's answer to the messages of
+    t_{k-1}), takes the plant's steps to t_k (with it, under `sample: after_step`), and
+    makes the messages of t_k (StationPublisher's `sample`); they are sent at once, or
+    with the publisher's `defer` when the real-time loop calls `send` at the tick's wall
+    time. `command_utime` holds per arm the utime of the newest command that has arrived
+    (the loop's own subscription on the command channels: when a tick's answer is in)."""
 
-    def __init__(self, station: Station):
+    def __init__(self, station: Station, lcm=None):
         from pydrake.systems.analysis import Simulator
 
         self.station = station
@@ -168,6 +173,26 @@ class StationLoop:
         station.initialize(self.context)
         self.period = station.wire_period_s
         self.k = -1
+        L = station.layout
+        self.command_utime = [-1] * L.num_arms
+        self.command_arrival = [math.nan] * L.num_arms  # CLOCK_MONOTONIC (s)
+        if lcm is not None:
+            for a in range(L.num_arms):
+                lcm.Subscribe(L.command_channel(a), lambda data, a=a: self._on_command(a, data))
+
+    def _on_command(self, a, data):
+        try:
+            u = lcmt_panda_command.decode(data).utime
+        except (ValueError, IndexError, struct.error):
+            return  # not a command: the driver's subscriber refuses it
+        if u > self.command_utime[a]:
+            self.command_utime[a] = u
+            self.command_arrival[a] = time.clock_gettime(time.CLOCK_MONOTONIC)
+
+    def answered(self, k: int) -> bool:
+        """Has every arm's command answering the messages of tick k arrived?"""
+        u = us(k * self.period)
+        return all(c >= u for c in self.command_utime)
 
     def advance(self, k: int):
         if k == 0:
