@@ -38,7 +38,7 @@ def run_lockstep(scenario: Scenario, duration_s: float, wire_rate_hz: float = 10
     node = build_controller_node(scenario, wire_rate_hz=wire_rate_hz, stack=stack,
                                  duration_s=duration_s)
     loop = ControllerLoop(node, lcm)
-    st = StationLoop(station)
+    st = StationLoop(station, lcm)
     n = int(round(duration_s / station.wire_period_s))
     wall0 = time.perf_counter()
     error = ""

@@ -389,6 +389,7 @@ class StationPublisher(LeafSystem):
         self._status_msgs = [self._status_message(a) for a in range(n)]
         self._ft_msgs = [ft_message(0, np.zeros(6)) for _ in range(n)]
         self._outbox = []  # (channel, message or bytes) of the tick, until `send`
+        self._stamp = None  # the robot_utime (s) the outbox was encoded with, if it was
         # False: send at the publish event (lockstep); True: the loop calls `send` when
         # the tick is due (real time).
         self.defer = False
@@ -498,21 +499,33 @@ class StationPublisher(LeafSystem):
         if not self.defer:
             self.send()
 
-    def send(self):
-        """Sends this tick's messages (in the order they were made: the F/T messages, then
-        the statuses), each status stamped with robot_utime = CLOCK_MONOTONIC now. With
-        `defer` the station's loop calls it when the tick is due (the messages are made
-        right after the plant's step, sent at the tick's wall time)."""
-        wall = time.clock_gettime(time.CLOCK_MONOTONIC)
+    def encode(self, send_wall_s: float | None = None):
+        """Encodes this tick's messages (the F/T messages, then the statuses), each status
+        stamped with robot_utime = `send_wall_s` (CLOCK_MONOTONIC, s; None: now), when it
+        will be sent: the real-time loop encodes a tick's messages before it is due and
+        sends the bytes at once when it is (`send`)."""
+        wall = time.clock_gettime(time.CLOCK_MONOTONIC) if send_wall_s is None \
+            else max(send_wall_s, time.clock_gettime(time.CLOCK_MONOTONIC))
         wall_us = int(wall * 1e6)
-        self.send_wall_s.append(wall)
+        out = []
         for channel, msg in self._outbox:
-            if isinstance(msg, bytes):
-                data = msg  # a delayed message, encoded when it was made
-            else:
+            if not isinstance(msg, bytes):  # (a delayed message: encoded when it was made)
                 if hasattr(msg, "robot_utime"):
                     msg.robot_utime = wall_us
-                data = msg.encode()
+                msg = msg.encode()
+            out.append((channel, msg))
+        self._outbox = out
+        self._stamp = wall
+
+    def send(self):
+        """Sends this tick's messages (encoded now unless `encode` was called; with
+        `defer` the station's loop calls it when the tick is due: the messages are made
+        right after the plant's step, sent at the tick's wall time)."""
+        if self._stamp is None:
+            self.encode()
+        self.send_wall_s.append(time.clock_gettime(time.CLOCK_MONOTONIC))
+        for channel, data in self._outbox:
             self._lcm.Publish(channel, data)
             self.counts["sent"] += 1
         self._outbox.clear()
+        self._stamp = None

@@ -116,6 +116,18 @@ def _send_intervals(sends) -> dict:
             "send_interval_max_ms": float(d.max())}
 
 
+def _durations(name, samples) -> dict:
+    """p50 / p99 / max (us) of durations in seconds."""
+    import numpy as np
+
+    a = np.asarray(samples, float)
+    if a.size == 0:
+        return {}
+    return {f"{name}_p50_us": float(np.percentile(a, 50) * 1e6),
+            f"{name}_p99_us": float(np.percentile(a, 99) * 1e6),
+            f"{name}_max_us": float(a.max() * 1e6)}
+
+
 def _round_trip(samples) -> dict:
     """From each status' sending to its command's arrival at the station (us)."""
     import numpy as np
@@ -189,7 +201,8 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
                        deadline_s: float):
     """Ticks 2..n of the station at `rate` x real time; returns (wall s from tick 1 to
     tick n, ticks started late, ticks whose command came after its deadline, the wall time
-    from each status' sending to its last arm's command (s; nan: late)).
+    from each status' sending to its last arm's command (s; nan: late), the station's own
+    time a tick (its step and the messages made, s)).
 
     after_step (the Panda's cycle, docs/wire.md "Timing"): the messages of t_{k-1} are
     sent at their tick's wall time; the station waits for their answer, at most
@@ -197,7 +210,7 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
     newest command (a late one: the last one held, counted), makes the messages of t_k,
     and sends them when t_k is due. before_step: it takes the commands as they arrive
     until the next tick is due, then steps."""
-    late, missed, round_trip = 0, 0, []
+    late, missed, round_trip, busy = 0, 0, [], []
     pub = loop.station.publisher
     after = pub.sample == "after_step"
     pub.defer = True
@@ -208,7 +221,8 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
     loop.advance(1)
     pub.send()
     wall0 = time.perf_counter() - period / rate
-    sent = time.clock_gettime(time.CLOCK_MONOTONIC)
+    mono0 = time.clock_gettime(time.CLOCK_MONOTONIC) - period / rate
+    sent = pub.send_wall_s[-1]
     for k in range(2, n + 1):
         due = wall0 + k * period / rate
         if after:
@@ -220,17 +234,22 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
             else:
                 missed += 1
                 round_trip.append(float("nan"))
+            start = time.perf_counter()
             loop.advance(k)
+            pub.encode(mono0 + k * period / rate)  # stamped with when it is due
+            busy.append(time.perf_counter() - start)
             _wait_until(lcm, due)
         else:
             _wait_until(lcm, due)
+            start = time.perf_counter()
             loop.advance(k)
+            busy.append(time.perf_counter() - start)
         if time.perf_counter() - due > period / rate:
             late += 1
         pub.send()
         sent = pub.send_wall_s[-1]
         progress.update(k * period)
-    return time.perf_counter() - wall0 - period / rate, late, missed, round_trip
+    return (time.perf_counter() - wall0 - period / rate, late, missed, round_trip, busy)
 
 
 def station_main(argv=None, default_out="results") -> int:
@@ -268,7 +287,7 @@ def station_main(argv=None, default_out="results") -> int:
           file=sys.stderr, flush=True)
     gc.collect()
     gc.disable()
-    wall, late, missed, round_trip = _run_station_ticks(
+    wall, late, missed, round_trip, busy = _run_station_ticks(
         loop, lcm, int(round(duration / period)), period, args.realtime_rate, progress,
         args.command_deadline_ms * 1e-3)
     gc.enable()
@@ -284,11 +303,13 @@ def station_main(argv=None, default_out="results") -> int:
         "scenario": name, "lcm_url": args.lcm_url, "scheduler": priority,
         "target_realtime_rate": args.realtime_rate,
         "ticks_started_late": late,
+        "commands_refused": loop.refused,
         "command_deadline_ms": args.command_deadline_ms,
         "commands_late": missed,
         "commands_late_note": "ticks whose command had not arrived by its deadline (the "
                               "station stepped with the last command held)",
         **_round_trip(round_trip),
+        **_durations("station_tick", busy),
         "wire_faults": [vars(f) for f in faults]})
     out = write_station_folder(pathlib.Path(args.out) / f"{name}_station", station, log,
                                summary)

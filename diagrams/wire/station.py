@@ -1,15 +1,20 @@
 """The station: the simulated world of a scenario and a simulated Panda driver per arm, on the
 robot's wire (docs/wire.md).
 
-    LcmInterfaceSystem --PANDA_COMMAND_<ARM>--> LcmSubscriberSystem per arm
-        --> SimulatedPandaDriver (+ g(q); safe state) --tau--> world (add_simulated_robot)
+    the loop's LCM handlers --PANDA_COMMAND_<ARM> (decoded, fixed on the input)-->
+        SimulatedPandaDriver (+ g(q); safe state) --tau--> world (add_simulated_robot)
     world: measured [q; v], F/T readings (and their injected faults)
         --> StationPublisher --FT_<ARM>, PANDA_STATUS_<ARM>--> the wire, every wire tick
 
 The world is `diagrams.world.simulated_robot.add_simulated_robot` of the scenario with its
 sensors at the plant's own rate (controller_rate_hz = 1 / plant.time_step: the driver's
 firmware applies the newest command at every plant step, so no zero-order hold is
-inserted); the wire's rate is `wire_rate_hz` (1 kHz, the Panda's). The station logs the
+inserted); the wire's rate is `wire_rate_hz` (1 kHz, the Panda's). As the controller node,
+the station has no LCM systems in its diagram: `StationLoop`'s handlers on the DrakeLcm
+decode each command with pydrake's type and set it on the driver's command input (the
+diagram's ``lcmt_panda_command_<ARM>``) in place, where an LcmSubscriberSystem would latch it
+with an event of its own (one more Simulator step a tick, and the LcmInterfaceSystem's
+polling at every step). The station logs the
 ground truth (the object's true state, the true arm state, the torques applied and the
 driver's status) at the wire rate into its own run folder: the controller never sees it
 (its summary reads the station's log after the run, diagrams/wire/controller_node.py).
@@ -27,15 +32,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from drake import lcmt_panda_command
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer
 
 from diagrams.experiment.build import Experiment, SlicedLogger
 from diagrams.files import atomic_folder
 from diagrams.scenario.fields import Scenario
 from diagrams.world.simulated_robot import SimulatedRobot, add_simulated_robot
-from diagrams.wire.channels import WireLayout, frozen, us
+from diagrams.wire.channels import REFUSED_UNDECODABLE, WireLayout, frozen, us
 from diagrams.wire.panda_driver import (MODE_SAFE, PUBLISH_OFFSET_S, STATUS_FIELDS,
                                         SimulatedPandaDriver, StationPublisher)
 
@@ -50,7 +55,7 @@ def world_scenario(scenario: Scenario) -> Scenario:
 @dataclass
 class Station:
     """Handles to the station in a diagram: the world (``robot``), the ``driver``, the
-    ``publisher``, the command ``subscribers``, ``loggers`` (log key -> its slice of the one
+    ``publisher``, ``command_inputs`` (the name of the diagram's command input per arm), ``loggers`` (log key -> its slice of the one
     VectorLogSink),
     ``layout``, ``wire_period_s``, and ``experiment`` (an Experiment of the world side
     only, whose `initialize` sets the initial state)."""
@@ -60,7 +65,7 @@ class Station:
     layout: WireLayout
     driver: SimulatedPandaDriver
     publisher: StationPublisher
-    subscribers: list
+    command_inputs: list
     loggers: dict
     wire_period_s: float
     experiment: Experiment = None
@@ -75,7 +80,8 @@ class Station:
 def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: float = WIRE_RATE_HZ,
                 faults=(), missed_limit: int = 5, idle_torque: str = "hold",
                 sample: str = "after_step") -> Station:
-    """The station in `builder` (module docstring): its own LcmInterfaceSystem on `lcm`."""
+    """The station in `builder` (module docstring); `lcm` is the DrakeLcm its publisher
+    sends on."""
     sc = world_scenario(scenario)
     period = 1.0 / wire_rate_hz
     ratio = period / sc.plant.time_step
@@ -84,18 +90,14 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: 
                          f"time step {sc.plant.time_step:g} s")
     robot = add_simulated_robot(builder, sc)
     layout = WireLayout.of(robot.joint_names, robot.world.grasp.contact_types)
-    iface = builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
     driver = builder.AddNamedSystem("panda_driver", SimulatedPandaDriver(
         robot.robot_plant, layout, period, missed_limit=missed_limit, idle_torque=idle_torque,
         load_frames=robot.world.grasp.robot_contact_frames,
         load_kg=robot.world.object_body.default_mass()))
-    subscribers = []
-    for a in range(layout.num_arms):
-        sub = builder.AddNamedSystem(f"subscribe_{layout.command_channel(a)}",
-                                     LcmSubscriberSystem.Make(layout.command_channel(a),
-                                                              frozen(lcmt_panda_command), iface))
-        builder.Connect(sub.get_output_port(), driver.command_inputs[a])
-        subscribers.append(sub)
+    command_inputs = []
+    for port in driver.command_inputs:
+        builder.ExportInput(port, port.get_name())
+        command_inputs.append(port.get_name())
     builder.Connect(robot.arm_state_output, driver.arm_state_input)
     builder.Connect(driver.torque_output, robot.torque_input)
     publisher = builder.AddNamedSystem("station_publisher", StationPublisher(
@@ -133,8 +135,7 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: 
     sink = LogVectorOutput(mux.get_output_port(), builder, period)
     sink.set_name("log")
     loggers = {name: SlicedLogger(sink, a, b) for name, (a, b) in loggers.items()}
-    systems = dict(robot.systems, panda_driver=driver, station_publisher=publisher,
-                   lcm_interface=iface)
+    systems = dict(robot.systems, panda_driver=driver, station_publisher=publisher)
     # The world side as an Experiment, for its initial state (Experiment.initialize); its
     # warm-up evaluates the driver's torque.
     exp = Experiment(world=world, controller_plant=robot.robot_plant, controller=None,
@@ -143,7 +144,7 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: 
                      scenario=sc, q0=None, q_target=None, joint_names=robot.joint_names,
                      robot=robot)
     return Station(scenario=sc, robot=robot, layout=layout, driver=driver,
-                   publisher=publisher, subscribers=subscribers, loggers=loggers,
+                   publisher=publisher, command_inputs=command_inputs, loggers=loggers,
                    wire_period_s=period, experiment=exp, systems=systems)
 
 
@@ -156,37 +157,51 @@ def build_station(scenario: Scenario, lcm, **kwargs) -> Station:
 
 
 class StationLoop:
-    """Advances a built station tick by tick: `advance(k)` runs to t_k + PUBLISH_OFFSET_S:
-    it latches the command that arrived (the controller's answer to the messages of
-    t_{k-1}), takes the plant's steps to t_k (with it, under `sample: after_step`), and
-    makes the messages of t_k (StationPublisher's `sample`); they are sent at once, or
-    with the publisher's `defer` when the real-time loop calls `send` at the tick's wall
-    time. `command_utime` holds per arm the utime of the newest command that has arrived
-    (the loop's own subscription on the command channels: when a tick's answer is in)."""
+    """Advances a built station tick by tick: `advance(k)` takes the commands that have
+    arrived (the controller's answer to the messages of t_{k-1}) and runs to t_k +
+    PUBLISH_OFFSET_S: the plant's steps to t_k (with that command, under `sample:
+    after_step`), then the messages of t_k (StationPublisher's `sample`), sent at once or,
+    with the publisher's `defer`, when the real-time loop calls `send` at the tick's wall
+    time.
 
-    def __init__(self, station: Station, lcm=None):
+    Commands: the loop's handlers on `lcm` decode each command (pydrake's
+    lcmt_panda_command; bytes that are not one are refused, counted in `refused`, never
+    applied) and set the newest on the driver's input in place, as an
+    LcmSubscriberSystem would latch it; the driver checks it (torque mode, 7 finite
+    torques). `command_utime` holds per arm the utime of the newest command that has
+    arrived, `command_arrival` when (CLOCK_MONOTONIC, s)."""
+
+    def __init__(self, station: Station, lcm):
         from pydrake.systems.analysis import Simulator
 
-        self.station = station
+        self.station, self.lcm = station, lcm
         self.simulator = Simulator(station.diagram)
         self.context = self.simulator.get_mutable_context()
+        # Before any command: the subscriber's empty default (the driver idles).
+        self._fixed = [port.FixValue(self.context, AbstractValue.Make(
+            frozen(lcmt_panda_command)())) for port in (
+                station.diagram.GetInputPort(name) for name in station.command_inputs)]
         station.initialize(self.context)
         self.period = station.wire_period_s
         self.k = -1
         L = station.layout
         self.command_utime = [-1] * L.num_arms
-        self.command_arrival = [math.nan] * L.num_arms  # CLOCK_MONOTONIC (s)
-        if lcm is not None:
-            for a in range(L.num_arms):
-                lcm.Subscribe(L.command_channel(a), lambda data, a=a: self._on_command(a, data))
+        self.command_arrival = [math.nan] * L.num_arms
+        self.refused = {}  # channel -> {reason: count}
+        for a in range(L.num_arms):
+            lcm.Subscribe(L.command_channel(a), lambda data, a=a: self._on_command(a, data))
 
     def _on_command(self, a, data):
         try:
-            u = lcmt_panda_command.decode(data).utime
-        except (ValueError, IndexError, struct.error):
-            return  # not a command: the driver's subscriber refuses it
-        if u > self.command_utime[a]:
-            self.command_utime[a] = u
+            msg = frozen(lcmt_panda_command).decode(data)
+        except (ValueError, IndexError, struct.error):  # not an lcmt_panda_command
+            channel = self.station.layout.command_channel(a)
+            self.refused.setdefault(channel, {}).setdefault(REFUSED_UNDECODABLE, 0)
+            self.refused[channel][REFUSED_UNDECODABLE] += 1
+            return
+        self._fixed[a].GetMutableData().set_value(msg)
+        if msg.utime > self.command_utime[a]:
+            self.command_utime[a] = msg.utime
             self.command_arrival[a] = time.clock_gettime(time.CLOCK_MONOTONIC)
 
     def answered(self, k: int) -> bool:
@@ -195,6 +210,7 @@ class StationLoop:
         return all(c >= u for c in self.command_utime)
 
     def advance(self, k: int):
+        self.lcm.HandleSubscriptions(0)
         if k == 0:
             self.simulator.Initialize()
         self.simulator.AdvanceTo(k * self.period + PUBLISH_OFFSET_S)
