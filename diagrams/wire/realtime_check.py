@@ -26,6 +26,7 @@ def verdict(result: dict) -> dict:
     ticks = c.get("wire_ticks") or 0
     on_time = 1.0 - c.get("wire_missed_deadlines", ticks) / ticks if ticks else 0.0
     p99 = c.get("wire_latency_p99_us")
+    rate = s.get("target_realtime_rate") or 1.0
     rtf = [s.get("realtime_factor") or 0.0, c.get("realtime_factor") or 0.0]
     return {"ran_to_the_end": result.get("station_rc") == 0 and result.get("controller_rc") == 0,
             "wire_ticks": ticks, "wire_latency_p50_us": c.get("wire_latency_p50_us"),
@@ -34,7 +35,14 @@ def verdict(result: dict) -> dict:
             "realtime_factor_controller": rtf[1],
             "latency_met": p99 is not None and p99 <= TARGETS["wire_latency_p99_us"],
             "deadlines_met": on_time >= TARGETS["on_time_fraction"],
-            "realtime_met": min(rtf) >= TARGETS["realtime_factor"]}
+            "station_commands_late": s.get("commands_late"),
+            "station_command_round_trip_p50_us": s.get("command_round_trip_p50_us"),
+            "station_command_round_trip_p99_us": s.get("command_round_trip_p99_us"),
+            "station_tick_p50_us": s.get("station_tick_p50_us"),
+            "station_tick_p99_us": s.get("station_tick_p99_us"),
+            "stopped": c.get("wire_stop"),
+            # at a --realtime-rate R below 1: against 0.99 R (a measurement, not the target)
+            "realtime_met": min(rtf) >= TARGETS["realtime_factor"] * rate}
 
 
 def main(argv=None) -> int:
@@ -43,11 +51,24 @@ def main(argv=None) -> int:
     p.add_argument("--scenario", default="panda_position_only")
     p.add_argument("--duration", type=float, default=20.0, help="simulated s (20)")
     p.add_argument("--out", metavar="DIR", help="the two run folders (default: a temp dir)")
+    p.add_argument("--realtime-rate", type=float, default=1.0, metavar="R",
+                   help="both programs at R x real time (default 1: the target's; below 1 a "
+                        "measurement of what this machine sustains, never the target met)")
+    p.add_argument("--command-deadline-ms", type=float, metavar="MS",
+                   help="the station's deadline for a command (default: run_station.py's)")
     args = p.parse_args(argv)
+    if not args.realtime_rate > 0:
+        p.error(f"--realtime-rate {args.realtime_rate:g}: expected a positive rate")
     out = pathlib.Path(args.out or tempfile.mkdtemp(prefix="wire-realtime-"))
-    v = verdict(run_pair(args.scenario, args.duration, out, STATION, CONTROLLER,
-                         timeout_s=args.duration * 3 + 120))
+    rate = [f"--realtime-rate={args.realtime_rate:g}"]
+    deadline = ([f"--command-deadline-ms={args.command_deadline_ms:g}"]
+                if args.command_deadline_ms is not None else [])
+    v = verdict(run_pair(args.scenario, args.duration, out, STATION + rate + deadline,
+                         CONTROLLER + rate,
+                         timeout_s=args.duration / min(args.realtime_rate, 1.0) * 3 + 120))
+    v["realtime_rate_asked"] = args.realtime_rate
     print(json.dumps(v, indent=2))
-    met = v["ran_to_the_end"] and v["latency_met"] and v["deadlines_met"] and v["realtime_met"]
+    met = (v["ran_to_the_end"] and v["latency_met"] and v["deadlines_met"] and v["realtime_met"]
+           and args.realtime_rate == 1.0)
     print(f"real-time targets {'met' if met else 'NOT met'}; run folders in {out}")
     return 0 if met else 1
