@@ -198,11 +198,13 @@ def _wait_until(lcm, until: float, done=lambda: False):
 
 
 def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
-                       deadline_s: float):
-    """Ticks 2..n of the station at `rate` x real time; returns (wall s from tick 1 to
-    tick n, ticks started late, ticks whose command came after its deadline, the wall time
-    from each status' sending to its last arm's command (s; nan: late), the station's own
-    time a tick (its step and the messages made, s)).
+                       deadline_s: float, stats: dict):
+    """Ticks 2..n of the station at `rate` x real time, filling `stats` as it goes (so
+    that a run the world's divergence ends still reports them): "wall" (s from tick 1 to
+    the last), "late" (ticks started late), "missed" (ticks whose command came after its
+    deadline), "round_trip" (the wall time from each status' sending to its last arm's
+    command, s; nan: late), "busy" (the station's own time a tick: its step and the
+    messages made, s).
 
     after_step (the Panda's cycle, docs/wire.md "Timing"): the messages of t_{k-1} are
     sent at their tick's wall time; the station waits for their answer, at most
@@ -210,7 +212,8 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
     newest command (a late one: the last one held, counted), makes the messages of t_k,
     and sends them when t_k is due. before_step: it takes the commands as they arrive
     until the next tick is due, then steps."""
-    late, missed, round_trip, busy = 0, 0, [], []
+    round_trip, busy = stats.setdefault("round_trip", []), stats.setdefault("busy", [])
+    stats.update(late=0, missed=0, wall=0.0)
     pub = loop.station.publisher
     after = pub.sample == "after_step"
     pub.defer = True
@@ -232,7 +235,7 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
             if loop.answered(k - 1):
                 round_trip.append(max(loop.command_arrival) - sent)
             else:
-                missed += 1
+                stats["missed"] += 1
                 round_trip.append(float("nan"))
             start = time.perf_counter()
             loop.advance(k)
@@ -245,11 +248,11 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
             loop.advance(k)
             busy.append(time.perf_counter() - start)
         if time.perf_counter() - due > period / rate:
-            late += 1
+            stats["late"] += 1
         pub.send()
         sent = pub.send_wall_s[-1]
+        stats["wall"] = time.perf_counter() - wall0 - period / rate
         progress.update(k * period)
-    return (time.perf_counter() - wall0 - period / rate, late, missed, round_trip, busy)
 
 
 def station_main(argv=None, default_out="results") -> int:
@@ -287,10 +290,19 @@ def station_main(argv=None, default_out="results") -> int:
           file=sys.stderr, flush=True)
     gc.collect()
     gc.disable()
-    wall, late, missed, round_trip, busy = _run_station_ticks(
-        loop, lcm, int(round(duration / period)), period, args.realtime_rate, progress,
-        args.command_deadline_ms * 1e-3)
+    from systems.faults import NonFiniteSignal
+
+    stats, stopped = {}, ""
+    try:
+        _run_station_ticks(loop, lcm, int(round(duration / period)), period,
+                           args.realtime_rate, progress, args.command_deadline_ms * 1e-3,
+                           stats)
+    except NonFiniteSignal as e:  # the simulated world diverged: its logs so far
+        stopped = f"the simulated world diverged: {e}"
+        print(f"station: stopped: {stopped}", file=sys.stderr, flush=True)
     gc.enable()
+    wall, late, missed = stats["wall"], stats["late"], stats["missed"]
+    round_trip, busy = stats["round_trip"], stats["busy"]
     log = loop.log()
     dc = station.driver.GetMyContextFromRoot(loop.context)
     summary = station_summary(station, log, wall, {
@@ -303,6 +315,7 @@ def station_main(argv=None, default_out="results") -> int:
         "scenario": name, "lcm_url": args.lcm_url, "scheduler": priority,
         "target_realtime_rate": args.realtime_rate,
         "ticks_started_late": late,
+        "stopped": stopped,
         "commands_refused": loop.refused,
         "command_deadline_ms": args.command_deadline_ms,
         "commands_late": missed,
@@ -313,9 +326,11 @@ def station_main(argv=None, default_out="results") -> int:
         "wire_faults": [vars(f) for f in faults]})
     out = write_station_folder(pathlib.Path(args.out) / f"{name}_station", station, log,
                                summary)
-    print(f"station: {duration:g} s in {wall:.2f} s (real-time factor "
-          f"{summary['realtime_factor']:.3f}); wrote {out}", file=sys.stderr, flush=True)
-    return 0
+    rtf = summary["realtime_factor"]
+    print(f"station: {summary['sim_time_s']:g} of {duration:g} s in {wall:.2f} s (real-time "
+          f"factor {'n/a' if rtf is None else f'{rtf:.3f}'}); wrote {out}", file=sys.stderr,
+          flush=True)
+    return 1 if stopped else 0
 
 
 def _merge_truth(log: dict, station_dir: pathlib.Path, wait_s: float) -> str:
