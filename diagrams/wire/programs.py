@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import math
 import os
 import pathlib
 import sys
@@ -139,6 +140,27 @@ def _round_trip(samples) -> dict:
     return {"command_round_trip_p50_us": float(np.percentile(a, 50) * 1e6),
             "command_round_trip_p99_us": float(np.percentile(a, 99) * 1e6),
             "command_round_trip_max_us": float(a.max() * 1e6)}
+
+
+def _round_trip_all(loop, sends, period) -> dict:
+    """From each status' sending (tick k: sends[k]) to its command's arrival at the
+    station, every tick answered at all (late ones too; us): where the deadline falls."""
+    import numpy as np
+
+    from diagrams.wire.channels import us
+
+    d = []
+    for k, sent in enumerate(sends):
+        arrived = loop.arrivals.get(us(k * period))
+        if arrived is not None and not any(math.isnan(a) for a in arrived):
+            d.append(max(arrived) - sent)
+    if not d:
+        return {}
+    a = np.asarray(d) * 1e6
+    return {"command_round_trip_all_ticks": len(d),
+            "command_round_trip_all_p50_us": float(np.percentile(a, 50)),
+            "command_round_trip_all_p99_us": float(np.percentile(a, 99)),
+            "command_round_trip_all_max_us": float(a.max())}
 
 
 def _station_parser(default_out) -> argparse.ArgumentParser:
@@ -322,6 +344,7 @@ def station_main(argv=None, default_out="results") -> int:
         "commands_late_note": "ticks whose command had not arrived by its deadline (the "
                               "station stepped with the last command held)",
         **_round_trip(round_trip),
+        **_round_trip_all(loop, station.publisher.send_wall_s, period),
         **_durations("station_tick", busy),
         "wire_faults": [vars(f) for f in faults]})
     out = write_station_folder(pathlib.Path(args.out) / f"{name}_station", station, log,

@@ -38,6 +38,8 @@ def verdict(result: dict) -> dict:
             "station_commands_late": s.get("commands_late"),
             "station_command_round_trip_p50_us": s.get("command_round_trip_p50_us"),
             "station_command_round_trip_p99_us": s.get("command_round_trip_p99_us"),
+            "station_command_round_trip_all_p50_us": s.get("command_round_trip_all_p50_us"),
+            "station_command_round_trip_all_p99_us": s.get("command_round_trip_all_p99_us"),
             "station_tick_p50_us": s.get("station_tick_p50_us"),
             "station_tick_p99_us": s.get("station_tick_p99_us"),
             "stopped": c.get("wire_stop"),

@@ -169,7 +169,8 @@ class StationLoop:
     applied) and set the newest on the driver's input in place, as an
     LcmSubscriberSystem would latch it; the driver checks it (torque mode, 7 finite
     torques). `command_utime` holds per arm the utime of the newest command that has
-    arrived, `command_arrival` when (CLOCK_MONOTONIC, s)."""
+    arrived, `command_arrival` when (CLOCK_MONOTONIC, s); `arrivals` every command's
+    arrival by its utime (late ones too)."""
 
     def __init__(self, station: Station, lcm):
         from pydrake.systems.analysis import Simulator
@@ -188,6 +189,7 @@ class StationLoop:
         self.command_utime = [-1] * L.num_arms
         self.command_arrival = [math.nan] * L.num_arms
         self.refused = {}  # channel -> {reason: count}
+        self.arrivals = {}  # utime -> per arm when its command first arrived (s), late too
         for a in range(L.num_arms):
             lcm.Subscribe(L.command_channel(a), lambda data, a=a: self._on_command(a, data))
 
@@ -200,6 +202,10 @@ class StationLoop:
             self.refused[channel][REFUSED_UNDECODABLE] += 1
             return
         self._fixed[a].GetMutableData().set_value(msg)
+        now = time.clock_gettime(time.CLOCK_MONOTONIC)
+        arrived = self.arrivals.setdefault(msg.utime, [math.nan] * len(self.command_utime))
+        if math.isnan(arrived[a]):
+            arrived[a] = now
         if msg.utime > self.command_utime[a]:
             self.command_utime[a] = msg.utime
             self.command_arrival[a] = time.clock_gettime(time.CLOCK_MONOTONIC)
