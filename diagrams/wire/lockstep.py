@@ -1,8 +1,9 @@
 """Both programs' diagrams in one process over memq://, advanced tick by tick
 (deterministic): the station to t_k (it publishes the status and F/T of t_k), then the
 controller (it ticks at t_k and publishes its commands, which the station's driver applies
-in the plant's step from t_k to t_{k+1}: the Panda's cycle, docs/wire.md "Timing"). One DrakeLcm("memq://") serves both LcmInterfaceSystems:
-memq delivers only within one DrakeLcm instance."""
+in the plant's steps to t_{k+1}: the Panda's cycle, docs/wire.md "Timing"). One
+DrakeLcm("memq://") serves both loops' handlers: memq delivers only within one DrakeLcm
+instance."""
 
 from __future__ import annotations
 

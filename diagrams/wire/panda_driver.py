@@ -1,7 +1,9 @@
 """The simulated Panda driver: what the robot's firmware does with the wire's commands, per
 arm, and the station's publisher of the robot's messages.
 
-`SimulatedPandaDriver` (one system for all arms of the robot, a command input per arm):
+`SimulatedPandaDriver` (one diagram for all arms of the robot, a command input per arm:
+`PandaFirmware`, the logic below in Python, and the gravity compensation g(q) in C++,
+Drake's InverseDynamics added by an Adder):
 
 - **Torque mode, gravity added by the driver.** A command (lcmt_panda_command,
   control_mode_expected = CONTROL_MODE_TORQUE, 7 torques) is the torque *without* gravity,
@@ -28,7 +30,8 @@ arm, and the station's publisher of the robot's messages.
   stable). Before the first command the arms are held in the same way (the robot idles);
   robot_mode reports kIdle, kMove (commands applied) or kReflex (safe state).
 
-Ports: inputs ``lcmt_panda_command_<ARM>`` (abstract, from an LcmSubscriberSystem) per arm,
+Ports: inputs ``lcmt_panda_command_<ARM>`` (abstract: the newest command message, set by
+the station's loop; `channels.frozen` lcmt_panda_command) per arm,
 ``arm_state_measured`` [q; v] (2 nv); outputs ``joint_torque_applied`` (nv, to the world),
 ``joint_torque_commanded`` (nv: the commands' torques in effect, without gravity),
 ``driver_status`` (per arm: mode 0 idle / 1 torque / 2 safe, consecutive missed ticks,
@@ -111,7 +114,8 @@ class PandaFirmware(LeafSystem):
             allocate=lambda: AbstractValue.Make(None), calc=self._calc_out), reads)
         deps = {self._out.ticket()}
         self.besides_gravity_output = self.DeclareVectorOutputPort(
-            "joint_torque_besides_gravity", nv, lambda c, o: o.SetFromVector(self._out.Eval(c)[0]),
+            "joint_torque_besides_gravity", nv,
+            lambda c, o: o.SetFromVector(self._out.Eval(c)[0]),
             prerequisites_of_calc=deps)
         self.commanded_output = self.DeclareVectorOutputPort(
             "joint_torque_commanded", nv, lambda c, o: o.SetFromVector(self._out.Eval(c)[1]),
@@ -206,8 +210,9 @@ class PandaFirmware(LeafSystem):
         besides = tau.copy()
         if any(m != MODE_TORQUE for m in modes):
             pc = self._scratch.Eval(context)
-            safe = self.load_compensation(pc) - self._plant.CalcMassMatrix(pc) @ \
-                self._plant.GetVelocities(pc) / self._damping_time
+            v = self._plant.GetVelocities(pc)
+            safe = (self.load_compensation(pc)
+                    - self._plant.CalcMassMatrix(pc) @ v / self._damping_time)
             g = None
             for a in range(self._n):
                 if modes[a] != MODE_TORQUE:

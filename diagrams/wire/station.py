@@ -55,10 +55,10 @@ def world_scenario(scenario: Scenario) -> Scenario:
 @dataclass
 class Station:
     """Handles to the station in a diagram: the world (``robot``), the ``driver``, the
-    ``publisher``, ``command_inputs`` (the name of the diagram's command input per arm), ``loggers`` (log key -> its slice of the one
-    VectorLogSink),
-    ``layout``, ``wire_period_s``, and ``experiment`` (an Experiment of the world side
-    only, whose `initialize` sets the initial state)."""
+    ``publisher``, ``command_inputs`` (the name of the diagram's command input per arm),
+    ``loggers`` (log key -> its slice of the one VectorLogSink), ``layout``,
+    ``wire_period_s``, and ``experiment`` (an Experiment of the world side only, whose
+    `initialize` sets the initial state)."""
 
     scenario: Scenario
     robot: SimulatedRobot
