@@ -77,6 +77,32 @@ def test_driver_holds_the_arms_against_gravity_at_rest(panda_world):
     assert np.abs(tau_g).max() > 1.0  # gravity matters at this posture
 
 
+def test_driver_idle_and_safe_torques_through_its_cxx_gravity(panda_world):
+    """Before any command, idle_torque "hold" applies the safe state's g(q) - M(q) v / T_d
+    (no load configured here) and "zero" applies nothing: the firmware's Python part gives
+    the torque besides gravity, Drake's InverseDynamics adds g(q) in C++ (the sum against
+    an independent CalcGravityGeneralizedForces and CalcMassMatrix)."""
+    _, robot = panda_world
+    plant = robot.robot_plant
+    rng = np.random.default_rng(7)
+    q, v = rng.uniform(-1, 1, 14), rng.uniform(-0.5, 0.5, 14)
+    pc = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(pc, np.concatenate([q, v]))
+    expected = (-plant.CalcGravityGeneralizedForces(pc)
+                - plant.CalcMassMatrix(pc) @ v / 1e-3)
+    L = WireLayout.of(robot.joint_names, robot.world.grasp.contact_types)
+    for idle, want in (("hold", expected), ("zero", np.zeros(14))):
+        driver = SimulatedPandaDriver(plant, L, 1e-3, idle_torque=idle)
+        ctx = driver.CreateDefaultContext()
+        driver.arm_state_input.FixValue(ctx, np.concatenate([q, v]))
+        for port in driver.command_inputs:
+            port.FixValue(ctx, frozen(lcmt_panda_command)())
+        assert np.all(driver.modes(ctx) == MODE_IDLE)
+        np.testing.assert_allclose(driver.torque_output.Eval(ctx), want, rtol=1e-12,
+                                   atol=1e-9)
+        np.testing.assert_array_equal(driver.commanded_output.Eval(ctx), np.zeros(14))
+
+
 def test_controller_sends_tau_without_gravity_and_the_sum_is_tau(panda_world):
     """The node's command is tau - g_ctrl(q) (g_ctrl = -tau_g of the controller plant, by
     Drake's InverseDynamics in gravity-compensation mode); the driver adds its own g(q):

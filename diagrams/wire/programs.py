@@ -130,16 +130,9 @@ def _durations(name, samples) -> dict:
 
 
 def _round_trip(samples) -> dict:
-    """From each status' sending to its command's arrival at the station (us)."""
-    import numpy as np
-
-    a = np.asarray(samples, float)
-    a = a[np.isfinite(a)]
-    if a.size == 0:
-        return {}
-    return {"command_round_trip_p50_us": float(np.percentile(a, 50) * 1e6),
-            "command_round_trip_p99_us": float(np.percentile(a, 99) * 1e6),
-            "command_round_trip_max_us": float(a.max() * 1e6)}
+    """From each status' sending to its command's arrival at the station, the ticks
+    answered by their deadline (us)."""
+    return _durations("command_round_trip", [d for d in samples if math.isfinite(d)])
 
 
 def _round_trip_all(loop, sends, period) -> dict:

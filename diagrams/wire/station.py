@@ -201,14 +201,14 @@ class StationLoop:
             self.refused.setdefault(channel, {}).setdefault(REFUSED_UNDECODABLE, 0)
             self.refused[channel][REFUSED_UNDECODABLE] += 1
             return
-        self._fixed[a].GetMutableData().set_value(msg)
         now = time.clock_gettime(time.CLOCK_MONOTONIC)
         arrived = self.arrivals.setdefault(msg.utime, [math.nan] * len(self.command_utime))
         if math.isnan(arrived[a]):
             arrived[a] = now
-        if msg.utime > self.command_utime[a]:
+        if msg.utime > self.command_utime[a]:  # the newest (an older one that comes late
+            self._fixed[a].GetMutableData().set_value(msg)  # after it is not applied)
             self.command_utime[a] = msg.utime
-            self.command_arrival[a] = time.clock_gettime(time.CLOCK_MONOTONIC)
+            self.command_arrival[a] = now
 
     def answered(self, k: int) -> bool:
         """Has every arm's command answering the messages of tick k arrived?"""
