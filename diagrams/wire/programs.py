@@ -173,8 +173,8 @@ def _station_parser(default_out) -> argparse.ArgumentParser:
                    help="the station's timing: after_step (default; the Panda's cycle: the "
                         "command answering the messages of t_k drives the plant's step from "
                         "t_k to t_k+1, the in-process run's sampling) or before_step (the "
-                        "command acts from the plant step after the next; a tick's delay "
-                        "at 1 ms steps)")
+                        "messages of t_k sampled before the plant's step at t_k, their command "
+                        "acting from the step after it: a tick's delay at 1 ms steps)")
     p.add_argument("--command-deadline-ms", type=float, default=0.5, metavar="MS",
                    help="after_step: how long after a status the station waits for its "
                         "command (simulated ms; default 0.5: the rest of the 1 ms tick is the "
