@@ -2,8 +2,8 @@
 controller as two processes over UDP multicast on loopback, in a private network namespace
 (diagrams/wire/netns.py), at 1 kHz; prints the controller's wire numbers and the
 real-time factors against the targets (latency p99 <= 0.5 ms, at least 99.9 % of the
-commands before the next status, both processes at >= 0.99 of real time) and exits 1 when
-a target is not met. A measurement of this machine, not a test: it is not in the test suite
+commands before the next status and in by the station's deadline, both processes at >=
+0.99 of real time) and exits 1 when a target is not met. A measurement of this machine, not a test: it is not in the test suite
 (on the 2-core machine here the targets are not met; docs/wire.md has the numbers)."""
 
 import argparse
@@ -28,14 +28,24 @@ def verdict(result: dict) -> dict:
     p99 = c.get("wire_latency_p99_us")
     rate = s.get("target_realtime_rate") or 1.0
     rtf = [s.get("realtime_factor") or 0.0, c.get("realtime_factor") or 0.0]
+    # The station's side of the deadline (the Panda's cycle, docs/wire.md "Timing"): the
+    # commands that were in by its deadline, of the ticks it waited for one (all but the
+    # first two: they run before its clock starts).
+    station_ticks = round((s.get("sim_time_s") or 0.0) * (s.get("wire_rate_hz") or 1e3)) - 1
+    late = s.get("commands_late")
+    station_on_time = (1.0 - late / station_ticks) if late is not None and station_ticks > 0 \
+        else 0.0
     return {"ran_to_the_end": result.get("station_rc") == 0 and result.get("controller_rc") == 0,
             "wire_ticks": ticks, "wire_latency_p50_us": c.get("wire_latency_p50_us"),
             "wire_latency_p99_us": p99, "wire_latency_max_us": c.get("wire_latency_max_us"),
             "on_time_fraction": on_time, "realtime_factor_station": rtf[0],
             "realtime_factor_controller": rtf[1],
             "latency_met": p99 is not None and p99 <= TARGETS["wire_latency_p99_us"],
-            "deadlines_met": on_time >= TARGETS["on_time_fraction"],
-            "station_commands_late": s.get("commands_late"),
+            "station_on_time_fraction": station_on_time,
+            # both sides: the controller's command before the next status, and in by the
+            # station's deadline (a late one is held: the loop a tick behind)
+            "deadlines_met": min(on_time, station_on_time) >= TARGETS["on_time_fraction"],
+            "station_commands_late": late,
             "station_command_round_trip_p50_us": s.get("command_round_trip_p50_us"),
             "station_command_round_trip_p99_us": s.get("command_round_trip_p99_us"),
             "station_command_round_trip_all_p50_us": s.get("command_round_trip_all_p50_us"),
