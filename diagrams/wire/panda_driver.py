@@ -162,11 +162,11 @@ class PandaFirmware(LeafSystem):
             tau += J.T @ (share * up)
         return tau
 
-    def safe_torque(self, context) -> np.ndarray:
-        """The safe state's torque g(q) + J^T w_load - M(q) v / T_d."""
-        pc = self._scratch.Eval(context)
+    def safe_torque_besides_gravity(self, pc) -> np.ndarray:
+        """The safe state's torque but its g(q) (added in C++ by SimulatedPandaDriver): the
+        load's J^T w_load - M(q) v / T_d, at the plant context pc."""
         v = self._plant.GetVelocities(pc)
-        return (self.gravity_compensation(context) + self.load_compensation(pc)
+        return (self.load_compensation(pc)
                 - self._plant.CalcMassMatrix(pc) @ v / self._damping_time)
 
     def _new_command(self, a, context, last_utime):
@@ -209,10 +209,7 @@ class PandaFirmware(LeafSystem):
         tau, modes = self._commanded(context)
         besides = tau.copy()
         if any(m != MODE_TORQUE for m in modes):
-            pc = self._scratch.Eval(context)
-            v = self._plant.GetVelocities(pc)
-            safe = (self.load_compensation(pc)
-                    - self._plant.CalcMassMatrix(pc) @ v / self._damping_time)
+            safe = self.safe_torque_besides_gravity(self._scratch.Eval(context))
             g = None
             for a in range(self._n):
                 if modes[a] != MODE_TORQUE:
