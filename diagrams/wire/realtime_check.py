@@ -2,8 +2,8 @@
 controller as two processes over UDP multicast on loopback, in a private network namespace
 (diagrams/wire/netns.py), at 1 kHz; prints the controller's wire numbers and the
 real-time factors against the targets (latency p99 <= 0.5 ms, at least 99.9 % of the
-commands before the next status, both processes at >= 0.99 of real time) and exits 1 when
-a target is not met. A measurement of this machine, not a test: it is not in the test suite
+commands before the next status and in by the station's deadline, both processes at >=
+0.99 of real time) and exits 1 when a target is not met. A measurement of this machine, not a test: it is not in the test suite
 (on the 2-core machine here the targets are not met; docs/wire.md has the numbers)."""
 
 import argparse
@@ -26,15 +26,35 @@ def verdict(result: dict) -> dict:
     ticks = c.get("wire_ticks") or 0
     on_time = 1.0 - c.get("wire_missed_deadlines", ticks) / ticks if ticks else 0.0
     p99 = c.get("wire_latency_p99_us")
+    rate = s.get("target_realtime_rate") or 1.0
     rtf = [s.get("realtime_factor") or 0.0, c.get("realtime_factor") or 0.0]
+    # The station's side of the deadline (the Panda's cycle, docs/wire.md "Timing"): the
+    # commands that were in by its deadline, of the ticks it waited for one (all but the
+    # first two: they run before its clock starts).
+    station_ticks = round((s.get("sim_time_s") or 0.0) * (s.get("wire_rate_hz") or 1e3)) - 1
+    late = s.get("commands_late")
+    station_on_time = (1.0 - late / station_ticks) if late is not None and station_ticks > 0 \
+        else 0.0
     return {"ran_to_the_end": result.get("station_rc") == 0 and result.get("controller_rc") == 0,
             "wire_ticks": ticks, "wire_latency_p50_us": c.get("wire_latency_p50_us"),
             "wire_latency_p99_us": p99, "wire_latency_max_us": c.get("wire_latency_max_us"),
             "on_time_fraction": on_time, "realtime_factor_station": rtf[0],
             "realtime_factor_controller": rtf[1],
             "latency_met": p99 is not None and p99 <= TARGETS["wire_latency_p99_us"],
-            "deadlines_met": on_time >= TARGETS["on_time_fraction"],
-            "realtime_met": min(rtf) >= TARGETS["realtime_factor"]}
+            "station_on_time_fraction": station_on_time,
+            # both sides: the controller's command before the next status, and in by the
+            # station's deadline (a late one is held: the loop a tick behind)
+            "deadlines_met": min(on_time, station_on_time) >= TARGETS["on_time_fraction"],
+            "station_commands_late": late,
+            "station_command_round_trip_p50_us": s.get("command_round_trip_p50_us"),
+            "station_command_round_trip_p99_us": s.get("command_round_trip_p99_us"),
+            "station_command_round_trip_all_p50_us": s.get("command_round_trip_all_p50_us"),
+            "station_command_round_trip_all_p99_us": s.get("command_round_trip_all_p99_us"),
+            "station_tick_p50_us": s.get("station_tick_p50_us"),
+            "station_tick_p99_us": s.get("station_tick_p99_us"),
+            "stopped": c.get("wire_stop"),
+            # at a --realtime-rate R below 1: against 0.99 R (a measurement, not the target)
+            "realtime_met": min(rtf) >= TARGETS["realtime_factor"] * rate}
 
 
 def main(argv=None) -> int:
@@ -43,11 +63,24 @@ def main(argv=None) -> int:
     p.add_argument("--scenario", default="panda_position_only")
     p.add_argument("--duration", type=float, default=20.0, help="simulated s (20)")
     p.add_argument("--out", metavar="DIR", help="the two run folders (default: a temp dir)")
+    p.add_argument("--realtime-rate", type=float, default=1.0, metavar="R",
+                   help="both programs at R x real time (default 1: the target's; below 1 a "
+                        "measurement of what this machine sustains, never the target met)")
+    p.add_argument("--command-deadline-ms", type=float, metavar="MS",
+                   help="the station's deadline for a command (default: run_station.py's)")
     args = p.parse_args(argv)
+    if not args.realtime_rate > 0:
+        p.error(f"--realtime-rate {args.realtime_rate:g}: expected a positive rate")
     out = pathlib.Path(args.out or tempfile.mkdtemp(prefix="wire-realtime-"))
-    v = verdict(run_pair(args.scenario, args.duration, out, STATION, CONTROLLER,
-                         timeout_s=args.duration * 3 + 120))
+    rate = [f"--realtime-rate={args.realtime_rate:g}"]
+    deadline = ([f"--command-deadline-ms={args.command_deadline_ms:g}"]
+                if args.command_deadline_ms is not None else [])
+    v = verdict(run_pair(args.scenario, args.duration, out, STATION + rate + deadline,
+                         CONTROLLER + rate,
+                         timeout_s=args.duration / min(args.realtime_rate, 1.0) * 3 + 120))
+    v["realtime_rate_asked"] = args.realtime_rate
     print(json.dumps(v, indent=2))
-    met = v["ran_to_the_end"] and v["latency_met"] and v["deadlines_met"] and v["realtime_met"]
+    met = (v["ran_to_the_end"] and v["latency_met"] and v["deadlines_met"] and v["realtime_met"]
+           and args.realtime_rate == 1.0)
     print(f"real-time targets {'met' if met else 'NOT met'}; run folders in {out}")
     return 0 if met else 1
