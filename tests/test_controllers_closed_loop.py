@@ -82,6 +82,32 @@ def test_qp_friction_cones_raise_the_squeeze_where_the_target_is_too_low():
     assert out["paper"][0] > 0.5  # the law without cones: outside them
 
 
+@pytest.mark.parametrize("target", [5.0, 1.0])
+def test_qp_keeps_every_tick_in_the_cones_from_a_squeezed_initial_state(target):
+    """From `initial_state.preload_squeeze_N: [5]` (the world starts inside the cones: the
+    sphere's weight and a 5 N squeeze) the measured forces never leave their exact cones
+    (beyond 1e-6 N), from t = 0 on, whether the target is 5 N or 1 N (then the QP lowers
+    the squeeze only to what the cones allow); counted by the summary's metric and
+    checked here against cone_violation on every logged tick."""
+    from diagrams.results.controller_metrics import CONE_TOLERANCE_N, friction_cone_violations
+    from systems.closed_chain import split_contacts
+    from systems.math.task_priority_qp import cone_violation, contact_frames
+
+    (_, sc), = load_runs(names=["three_finger_position_only"])
+    init = dataclasses.replace(sc.initial_state, preload_squeeze_N=[5.0])
+    sc = validate(dataclasses.replace(sc, controller="qp", friction_coefficient=0.5,
+                                      interaction_force_target_N=[target] * 3,
+                                      initial_state=init), "t")
+    r = simulate(sc, name="t", duration_s=0.3, progress=False)
+    log, types = r.log, ("finger",) * 3
+    excess = [cone_violation(split_contacts(log["hand_wrench_measured"][k], types)[0],
+                             contact_frames(log["contact_positions"][k].reshape(3, 3)), 0.5)
+              for k in range(len(log["t"]))]
+    assert max(excess) <= CONE_TOLERANCE_N
+    assert friction_cone_violations(types, 0.5, log)[0] == 0
+    np.testing.assert_allclose(log["interaction_force_measured"][0], 5.0, atol=1e-6)
+
+
 def test_admittance_logs_the_servo_torque_and_counts_its_limits():
     """With the admittance the plant is driven by the joint servo: its torque is logged
     (joint_torque_applied) and the torque-limit counts read it, not the controller's zero

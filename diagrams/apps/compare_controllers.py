@@ -3,7 +3,9 @@ law, the task-priority QP and the object admittance (`controller: paper | qp | a
 on the paper's experiment (position only, full pose), the push, the torque-limited runs at
 120, 80 and 50 N m (the paper's law clipped and with `torque_limit_mode: priority`), the
 contact press and slide, three fingers (the squeeze target 5 N, and 1 N where the friction
-cones bind), and the Panda pair.
+cones bind, both from a grasp that starts squeezed at 5 N, `initial_state.
+preload_squeeze_N`, inside the cones; and 1 N from the shipped unsqueezed start), and the
+Panda pair.
 
 Writes DIR/controllers.json (every cell's numbers and the solver benchmark),
 DIR/controllers.md (the table, as in docs/controllers.md) and one overlay figure per
@@ -43,9 +45,13 @@ ROWS = [
     ("contact press", "press_force", {}, ALL),
     ("contact slide", "slide", {}, ALL),
     ("three fingers, f* = 5 N", "three_finger_position_only",
-     {"friction_coefficient": 0.5}, ALL),
+     {"friction_coefficient": 0.5, "preload_squeeze_N": [5.0]}, ALL),
     ("three fingers, f* = 1 N (cones bind)", "three_finger_position_only",
-     {"friction_coefficient": 0.5, "interaction_force_target_N": [1.0, 1.0, 1.0]}, ALL),
+     {"friction_coefficient": 0.5, "interaction_force_target_N": [1.0, 1.0, 1.0],
+      "preload_squeeze_N": [5.0]}, ALL),
+    ("three fingers, f* = 1 N, unsqueezed start", "three_finger_position_only",
+     {"friction_coefficient": 0.5, "interaction_force_target_N": [1.0, 1.0, 1.0]},
+     ("paper", "qp")),
     ("Panda pair, position only", "panda_position_only", {}, ALL),
 ]
 
@@ -55,6 +61,9 @@ def _fields(controller: str, overrides: dict, base=None) -> dict:
     PI (validation refuses the pair), so on a scenario that enables it (the Panda pair) its
     cell runs with it off (the cell's `fields` say so)."""
     fields = dict(overrides)
+    if "preload_squeeze_N" in fields:  # a field of initial_state
+        fields["initial_state"] = dataclasses.replace(
+            base.initial_state, preload_squeeze_N=fields.pop("preload_squeeze_N"))
     if controller == PAPER_PRIORITY:
         fields.update(controller="paper", torque_limit_mode="priority")
     else:
@@ -280,6 +289,8 @@ def markdown_table(cells: list) -> str:
             continue
         if "internal_wrench" in c.get("fields", {}):
             notes.append("internal-wrench PI off (the admittance cannot serve it)")
+        if "initial_state" in c.get("fields", {}):
+            notes.append("starts squeezed (initial_state.preload_squeeze_N)")
         if n.get("diverged"):
             notes.append(f"diverged: {n.get('diverged_reason', '')[:90]}")
         if n.get("push"):
@@ -386,7 +397,8 @@ def main(argv=None) -> int:
                   f"{_fmt(numbers['drift_max_mm'], '.3f')} mm  diverged {numbers['diverged']}",
                   flush=True)
         slug = name + ("".join(f"_{k}_{v}" for k, v in overrides.items()
-                               if k != "friction_coefficient")
+                               if k not in ("friction_coefficient", "preload_squeeze_N"))
+                       + ("_unsqueezed" if "unsqueezed" in label else "")
                        .replace(" ", "").replace("[", "").replace("]", "").replace(",", "-"))
         overlay_figure(label, series, out / f"{slug}.png", diverged)
         np.savez_compressed(out / f"{slug}.npz", **{

@@ -3,6 +3,7 @@ initial state, plain data with each field declared once (diagrams/world/plant.py
 the plant from them)."""
 
 from dataclasses import dataclass
+from typing import Optional
 
 from systems.declared import (
     FORCE_DAMPING_MAX,
@@ -11,6 +12,7 @@ from systems.declared import (
     TORQUE_STIFFNESS_MAX,
     Flag,
     JointMap,
+    OrNull,
     Range,
     Shape,
     spec,
@@ -47,6 +49,11 @@ class InitialState:
 
     preload_weight lowers the object by the sag of the bushings under its weight, so the
     run starts in static equilibrium (interaction force still zero) instead of dropping.
+    preload_squeeze_N (null: none) then moves the robot's joints by the least-squares
+    Newton step on the bushings' forces so that the bushings also carry an internal force
+    whose squeezes (15) are the given f_ij (one per contact pair, or one for all), the
+    object's weight and every other bushing force unchanged (diagrams/world/plant.py
+    preload_squeeze): a grasp that starts squeezed.
     """
 
     joint_positions_deg: dict[str, float] = spec(
@@ -62,3 +69,8 @@ class InitialState:
         default=True, unit="-", bound=Flag(),
         doc="start in static equilibrium: the object lowered by the bushings' sag under "
             "its weight")
+    preload_squeeze_N: Optional[list[float]] = spec(
+        default=None, unit="N", bound=OrNull(Shape(None, Range(0.0, 1e4))),
+        doc="null, or start squeezed: the robot's joints moved so that the bushings carry "
+            "these squeezes f_ij (15) (one per contact pair, or one for all) beside the "
+            "weight (the joints change by about f / k_bushing at the contacts)")

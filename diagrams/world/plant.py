@@ -285,6 +285,73 @@ def set_initial_state(world: WorldHandles, plant_context, initial: InitialState 
     plant.SetFreeBodyPose(plant_context, world.object_body, X_WO)
     plant.SetFreeBodySpatialVelocity(plant_context, world.object_body,
                                      SpatialVelocity(np.zeros(6)))
+    if initial.preload_squeeze_N is not None:
+        preload_squeeze(world, plant_context, initial.preload_squeeze_N)
+
+
+def bushing_wrenches_on_object(world: WorldHandles, plant_context) -> np.ndarray:
+    """(n, 6): each bushing's wrench on the object [moment about A_o; force], frame N (minus
+    Drake's F_A_A rotated to N, as HandWrenchSensor reports it)."""
+    out = []
+    for b in world.bushings:
+        R_WA = b.frameA().CalcPoseInWorld(plant_context).rotation().matrix()
+        F = b.CalcBushingSpatialForceOnFrameA(plant_context)
+        out.append(np.concatenate([-R_WA @ F.rotational(), -R_WA @ F.translational()]))
+    return np.array(out)
+
+
+def squeeze_internal_forces(p, f_star) -> np.ndarray:
+    """(n, 3): the smallest internal contact forces (on the object, frame N) whose
+    squeezes (15) f_ij = (f_i - f_j) . u_ij are f_star (one per pair i < j, or one for
+    all), p (n, 3) the contact points: f = U lam with U's column ij +u_ij at i and -u_ij at
+    j (forces along the lines between the contacts: no net force or moment), lam solving
+    U^T U lam = f_star."""
+    n = len(p)
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    f_star = np.broadcast_to(np.asarray(f_star, float), (len(pairs),))
+    U = np.zeros((3 * n, len(pairs)))
+    for k, (i, j) in enumerate(pairs):
+        u = (p[j] - p[i]) / np.linalg.norm(p[j] - p[i])
+        U[3 * i:3 * i + 3, k], U[3 * j:3 * j + 3, k] = u, -u
+    return (U @ np.linalg.solve(U.T @ U, f_star)).reshape(n, 3)
+
+
+def preload_squeeze(world: WorldHandles, plant_context, f_star, iterations: int = 8,
+                    tol_N: float = 1e-9):
+    """Moves the robot's driven joints (from the state in `plant_context`) so that the
+    bushings' wrenches on the object become their present values plus the internal forces
+    of `squeeze_internal_forces` at the contacts (moments unchanged): Newton steps, the
+    least-squares solution of the forces' Jacobian in the joints (central differences).
+    Raises ValueError when the robot's joints cannot reach it to tol_N."""
+    plant = world.plant
+    starts = [j.position_start() for j in world.joints]
+    p = np.array([b.frameA().CalcPoseInWorld(plant_context).translation()
+                  for b in world.bushings])
+    target = bushing_wrenches_on_object(world, plant_context)
+    target[:, 3:] += squeeze_internal_forces(p, f_star)
+    target = target.ravel()
+
+    def residual(q):
+        plant.SetPositions(plant_context, q)
+        return bushing_wrenches_on_object(world, plant_context).ravel() - target
+
+    q = plant.GetPositions(plant_context).copy()
+    r = residual(q)
+    for _ in range(iterations):
+        if np.max(np.abs(r)) <= tol_N:
+            break
+        J = np.zeros((r.size, len(starts)))
+        for k, s in enumerate(starts):
+            e = np.zeros_like(q)
+            e[s] = 1e-6
+            J[:, k] = (residual(q + e) - residual(q - e)) / 2e-6
+        q[starts] -= np.linalg.lstsq(J, r, rcond=None)[0]
+        r = residual(q)
+    if np.max(np.abs(r)) > tol_N:
+        raise ValueError(f"initial_state.preload_squeeze_N = {list(np.atleast_1d(f_star))}: "
+                         f"the robot's joints do not reach it (residual "
+                         f"{np.max(np.abs(r)):.3g} N after {iterations} Newton steps)")
+    plant.SetPositions(plant_context, q)
 
 
 def _world_stiffness(world, plant_context, bushing):

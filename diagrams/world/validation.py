@@ -192,6 +192,10 @@ def _check_targets(c: _Checker, sc: Scenario, names):
     if len(sc.interaction_force_target_N) not in (1, n_pairs):
         c.fail("interaction_force_target_N", sc.interaction_force_target_N,
                f"one force per contact pair ({n_pairs}) or a single force for all")
+    preload = sc.initial_state.preload_squeeze_N
+    if preload is not None and len(preload) not in (1, n_pairs):
+        c.fail("initial_state.preload_squeeze_N", preload,
+               f"null, or one force per contact pair ({n_pairs}) or a single force for all")
     iw = sc.internal_wrench
     n_other = max(num_constraints(types) - 6 - n_pairs, 0)
     if iw.other_target and len(iw.other_target) != n_other:
