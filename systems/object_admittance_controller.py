@@ -29,13 +29,15 @@ rest.
 
 import math
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.closed_chain import contact_types_of, status_error
 from systems.closed_chain_impedance_controller import ControlParams, declare_law_inputs
-from systems.declared import Range, spec
+from systems.declared import Choices, OrNull, Range, spec
+from systems.joint_servo import SERVO_INERTIA
 from systems.math.admittance import ADM_INIT, ADM_Q, admittance_step, state_size
 from systems.math.status import OK
 from systems.signals import ArmKinematicsData, GraspEstimate
@@ -52,13 +54,28 @@ class AdmittanceGains:
     squeeze_gain_m_per_s_per_N: float = spec(
         default=2e-3, unit="(m/s)/N", bound=Range(0.0, 1.0),
         doc="k_v: relative contact velocity per newton of squeeze error (15)")
+    squeeze_time_constant_s: Optional[float] = spec(
+        default=None, unit="s", bound=OrNull(Range(0.0, 1e3, lo_open=True)),
+        doc="null: the squeeze's gain is squeeze_gain_m_per_s_per_N; else the squeeze "
+            "loop's time constant, from which k_v follows with the grasp's stiffness (the "
+            "servo's at each contact at the start in series with the bushing's: "
+            "math.admittance.squeeze_gain_for_time_constant), so the squeeze rises as "
+            "1 - exp(-t / tau) whatever the arm")
     servo_frequency_hz: float = spec(
         default=15.0, unit="Hz", bound=Range(0.1, 200.0, lo_open=False),
-        doc="the joint servo's natural frequency (the world side's firmware): "
-            "K_p = (2 pi f)^2 m_i, K_d = 2 zeta (2 pi f) m_i, m_i = M_ii at the start")
+        doc="the joint servo's natural frequency f (the world side's firmware): "
+            "K_p = (2 pi f)^2 M, K_d = 2 zeta (2 pi f) M with M the joint-space inertia at "
+            "the start (servo_inertia: the matrix, or its diagonal)")
     servo_damping_ratio: float = spec(
         default=1.0, unit="1", bound=Range(0.0, 10.0, lo_open=True),
         doc="the joint servo's damping ratio zeta")
+    servo_inertia: str = spec(
+        default="matrix", unit="-", bound=Choices(SERVO_INERTIA),
+        doc="the servo's gains from M(q0): 'matrix' (K_p = w^2 M, K_d = 2 zeta w M: every "
+            "mode of the free arm at w) or 'diagonal' (per joint from M_ii, the servo "
+            "before this field: on coupled joints its modes are far faster than w; the "
+            "Panda chatters with it, and validation refuses it there); "
+            "systems/joint_servo.py")
 
 
 @dataclass(frozen=True)
@@ -73,9 +90,10 @@ class AdmittanceParams:
 
 
 def admittance_params(control: ControlParams, gains: AdmittanceGains, squeeze_target,
-                      period_s) -> AdmittanceParams:
+                      period_s, squeeze_gain=None) -> AdmittanceParams:
     """Checked AdmittanceParams: B_j must be invertible (the null-space task's rate
-    B_j^-1 K_j)."""
+    B_j^-1 K_j). `squeeze_gain`: k_v when it is derived (gains.squeeze_time_constant_s
+    set: diagrams/experiment/controller.py), else gains.squeeze_gain_m_per_s_per_N."""
     B_j = np.asarray(control.B_j, float)
     sign, logdet = np.linalg.slogdet(B_j)
     if not (sign > 0 and np.isfinite(logdet)) or np.linalg.cond(B_j) > 1e12:
@@ -87,8 +105,13 @@ def admittance_params(control: ControlParams, gains: AdmittanceGains, squeeze_ta
             raise ValueError(f"admittance.{name} = {v!r}: expected a finite number >= 0")
     if not period_s > 0:
         raise ValueError(f"admittance: period_s = {period_s!r}; expected > 0")
-    return AdmittanceParams(float(gains.tracking_gain_per_s),
-                            float(gains.squeeze_gain_m_per_s_per_N),
+    if gains.squeeze_time_constant_s is not None and squeeze_gain is None:
+        raise ValueError("admittance: squeeze_time_constant_s is set but no squeeze gain "
+                         "was derived from it")
+    k_v = gains.squeeze_gain_m_per_s_per_N if squeeze_gain is None else squeeze_gain
+    if not (math.isfinite(k_v) and k_v >= 0):
+        raise ValueError(f"admittance: the squeeze gain k_v = {k_v!r}; expected >= 0")
+    return AdmittanceParams(float(gains.tracking_gain_per_s), float(k_v),
                             np.asarray(squeeze_target, float).copy(), float(period_s), gains)
 
 

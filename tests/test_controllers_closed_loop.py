@@ -108,6 +108,49 @@ def test_qp_keeps_every_tick_in_the_cones_from_a_squeezed_initial_state(target):
     np.testing.assert_allclose(log["interaction_force_measured"][0], 5.0, atol=1e-6)
 
 
+def test_admittance_on_the_panda_pair_holds_the_squeeze_without_chatter():
+    """The Panda pair under the admittance with the matrix servo (the default): no
+    period-2 chatter (with the diagonal servo f_12 alternated 16.1 / 23.9 N tick by tick and
+    the clip acted on 19999 of 20001 ticks), f_12 within 0.05 N of 20 N over the last
+    0.2 s of a 1.5 s run, tick-to-tick changes below 1e-3 N."""
+    (_, sc), = load_runs(names=["panda_position_only"])
+    sc = validate(dataclasses.replace(sc, controller="admittance", internal_wrench=(
+        dataclasses.replace(sc.internal_wrench, enabled=False))), "panda")
+    r = simulate(sc, name="panda", duration_s=1.5, progress=False)
+    t, f = r.log["t"], r.log["interaction_force_measured"][:, 0]
+    late = f[t > 1.3]
+    assert np.max(np.abs(late - 20.0)) < 0.05
+    assert np.max(np.abs(np.diff(late))) < 1e-3
+    assert r.summary["torque_limit_active_ticks"] < 0.02 * len(t)
+
+
+def test_admittance_squeeze_time_constant_gives_the_first_order_rise():
+    """`admittance.squeeze_time_constant_s: 0.2` on the Panda pair (one squeeze mode): from
+    f_12 = 0 the squeeze follows the closed form f* (1 - exp(-t / tau)): its time constant,
+    fitted to log(1 - f / f*) over 0.1 to 0.8 s, within 15 % of tau (measured 0.21 to
+    0.22 s: the quasi-static grasp stiffness the gain is derived from is about 10 % above
+    the loop's, and the servo's lag adds to it; docs/controllers.md), the force within 1 N
+    (5 % of f*) of the closed form from t = tau on (early, at 0.1 s, it lags by 1.9 N: the
+    servo's and the grasp's transient), and at 5 tau within what a time constant 15 % above
+    tau leaves.
+    The old gain k_v = 2e-3 (m/s)/N gives this grasp a time constant near 0.03 s."""
+    (_, sc), = load_runs(names=["panda_position_only"])
+    tau = 0.2
+    sc = validate(dataclasses.replace(
+        sc, controller="admittance",
+        internal_wrench=dataclasses.replace(sc.internal_wrench, enabled=False),
+        admittance=dataclasses.replace(sc.admittance, squeeze_time_constant_s=tau)), "panda")
+    r = simulate(sc, name="panda", duration_s=1.0, progress=False)
+    t, f = r.log["t"], r.log["interaction_force_measured"][:, 0]
+    k = (t >= 0.1) & (t <= 0.8)
+    slope = np.polyfit(t[k], np.log(1.0 - f[k] / 20.0), 1)[0]
+    assert abs(-1.0 / slope / tau - 1.0) < 0.15
+    ref = 20.0 * (1 - np.exp(-t / tau))
+    assert np.max(np.abs(f[t >= tau] - ref[t >= tau])) < 1.0  # measured 0.79 N
+    # at 5 tau, what a time constant 15 % above tau leaves (0.26 N; measured 0.22 N)
+    assert abs(f[np.searchsorted(t, 5 * tau)] - 20.0) < 20.0 * np.exp(-5 / 1.15)
+
+
 def test_admittance_logs_the_servo_torque_and_counts_its_limits():
     """With the admittance the plant is driven by the joint servo: its torque is logged
     (joint_torque_applied) and the torque-limit counts read it, not the controller's zero

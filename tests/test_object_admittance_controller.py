@@ -186,3 +186,38 @@ def test_bad_gains_are_refused():
         _system(gains=AdmittanceGains(tracking_gain_per_s=-1.0))
     with pytest.raises(ValueError, match=r"squeeze_gain_m_per_s_per_N = nan"):
         _system(gains=AdmittanceGains(squeeze_gain_m_per_s_per_N=float("nan")))
+
+
+def test_squeeze_gain_for_time_constant_two_contacts_and_three_equal_fingers(rng):
+    """squeeze_gain_for_time_constant against the loops worked by hand: two contacts with
+    isotropic springs k_1, k_2 in series with servo springs s_1, s_2 have the one mode
+    df/dt = -k_v (K_1 + K_2) (f - f*), K_i = 1 / (1/k_i + 1/s_i); three equal fingers at
+    120 deg (springs K) have the common squeeze at 3 k_v K and the two others at 1.5 k_v K;
+    and a step of the linear loop it states reaches 1 - 1/e at the time constant."""
+    from systems.math.squeeze import squeeze_matrix
+
+    p = rng.normal(size=(2, 3))
+    U = squeeze_matrix(p)
+    s, k = [3e4, 1e4], [1e5, 2e5]
+    k_v, lam = A.squeeze_gain_for_time_constant(0.2, U, [np.eye(3) / x for x in s],
+                                                [np.eye(3) / x for x in k])
+    K = [1 / (1 / a + 1 / b) for a, b in zip(s, k)]
+    assert lam[-1] == pytest.approx(K[0] + K[1], rel=1e-12)
+    assert k_v == pytest.approx(1 / (0.2 * (K[0] + K[1])), rel=1e-12)
+    ang = np.deg2rad([0.0, 120.0, 240.0])
+    p3 = np.column_stack([np.cos(ang), np.sin(ang), np.zeros(3)]) * 0.04
+    Kf = 110.0
+    k_v3, lam3 = A.squeeze_gain_for_time_constant(0.5, squeeze_matrix(p3),
+                                                  [np.eye(3) / (2 * Kf)] * 3,
+                                                  [np.eye(3) / (2 * Kf)] * 3)
+    np.testing.assert_allclose(lam3, [1.5 * Kf, 1.5 * Kf, 3 * Kf], rtol=1e-12)
+    assert k_v3 == pytest.approx(1 / (0.5 * 3 * Kf), rel=1e-12)
+    # the loop it states, dt f = -k_v L (f - f*), from f = 0 (the fastest mode)
+    L = 3 * Kf
+    f, t, h = 0.0, 0.0, 1e-5
+    while t < 0.5 - 1e-12:
+        f += h * (-k_v3 * L * (f - 5.0))
+        t += h
+    assert f == pytest.approx(5.0 * (1 - np.exp(-1)), rel=1e-4)
+    with pytest.raises(ValueError, match="time_constant_s = 0"):
+        A.squeeze_gain_for_time_constant(0, U, [np.eye(3)] * 2, [np.eye(3)] * 2)

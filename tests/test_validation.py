@@ -94,6 +94,17 @@ CASES = [
     ("friction_negative", "friction_coefficient: -0.5", ["friction_coefficient", "> 0"]),
     ("admittance_with_internal_wrench", "controller: admittance\ninternal_wrench: {enabled: true}",
      ["internal_wrench.enabled = True", "controller 'paper' or 'qp'", "is 'admittance'"]),
+    ("servo_inertia_unknown", "admittance: {servo_inertia: full}",
+     ["admittance.servo_inertia = 'full'", "'diagonal' or 'matrix'"]),
+    ("servo_unstable_at_the_step",
+     "controller: admittance\nadmittance: {servo_frequency_hz: 200, servo_damping_ratio: 5}",
+     ["admittance.servo_inertia = 'matrix'", "spectral radius", ">= 1 at 200 Hz"]),
+    ("preload_squeeze_wrong_length", "initial_state: {preload_squeeze_N: [1.0, 2.0]}",
+     ["initial_state.preload_squeeze_N", "one force per contact pair (1)"]),
+    ("preload_squeeze_negative", "initial_state: {preload_squeeze_N: [-1.0]}",
+     ["initial_state.preload_squeeze_N", ">= 0"]),
+    ("squeeze_time_constant_negative", "admittance: {squeeze_time_constant_s: -0.1}",
+     ["admittance.squeeze_time_constant_s", "> 0"]),
 ]
 
 

@@ -107,7 +107,8 @@ def qp_config(scenario: Scenario, controller_plant: MultibodyPlant, joint_names,
                                      (pairs,)), scenario.friction_coefficient)
 
 
-def admittance_config(scenario: Scenario, control, types):
+def admittance_config(scenario: Scenario, control, types, world=None,
+                      controller_plant=None, joint_names=None):
     """The admittance's parameters of `controller: admittance` (None otherwise)."""
     if scenario.controller != "admittance":
         return None
@@ -115,9 +116,52 @@ def admittance_config(scenario: Scenario, control, types):
     from systems.object_admittance_controller import admittance_params
 
     pairs = len(contact_pairs(len(types)))
+    k_v = None
+    if scenario.admittance.squeeze_time_constant_s is not None:
+        k_v = squeeze_gain_from_time_constant(scenario, world, controller_plant, joint_names)
     return admittance_params(control, scenario.admittance, np.broadcast_to(
         np.asarray(scenario.interaction_force_target_N, float), (pairs,)),
-        scenario.controller_period_s)
+        scenario.controller_period_s, k_v)
+
+
+def squeeze_gain_from_time_constant(scenario: Scenario, world: WorldHandles,
+                                    controller_plant: MultibodyPlant, joint_names) -> float:
+    """k_v of `admittance.squeeze_time_constant_s` (math.admittance.
+    squeeze_gain_for_time_constant) at the initial joint angles, from what the controller
+    is told about the arm and the grasp: its own plant's contact Jacobians, the servo's
+    joint stiffness K_p (systems/joint_servo.servo_gains, the same gains the world's servo
+    has: its firmware's published model) and the grasp bushings' stiffness (the scenario's
+    `bushing`, per axis of the robot's contact frame)."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from diagrams.world.plant import joint_positions
+    from systems.joint_servo import servo_gains
+    from systems.math.admittance import squeeze_gain_for_time_constant
+    from systems.math.squeeze import squeeze_matrix
+
+    a = scenario.admittance
+    q0 = joint_positions(joint_names, world.joints, scenario.initial_state.joint_positions_deg,
+                         "initial_state.joint_positions_deg")
+    K_p, _ = servo_gains(controller_plant, q0, a.servo_frequency_hz, a.servo_damping_ratio,
+                         a.servo_inertia)
+    K_p = np.diag(K_p) if K_p.ndim == 1 else K_p
+    ctx = controller_plant.CreateDefaultContext()
+    controller_plant.SetPositions(ctx, q0)
+    W = controller_plant.world_frame()
+    k_b = np.asarray(scenario.bushing.force_stiffness_N_per_m, float)
+    p, C_servo, C_contact = [], [], []
+    for name in world.grasp.robot_contact_frames:
+        frame = controller_plant.GetFrameByName(name)
+        X = frame.CalcPoseInWorld(ctx)
+        J = controller_plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, frame, np.zeros(3), W, W)
+        R = X.rotation().matrix()
+        p.append(X.translation())
+        C_servo.append(J @ np.linalg.solve(K_p, J.T))
+        C_contact.append(R @ np.diag(1.0 / k_b) @ R.T)
+    k_v, _ = squeeze_gain_for_time_constant(a.squeeze_time_constant_s, squeeze_matrix(p),
+                                            C_servo, C_contact)
+    return k_v
 
 
 def controller_config(scenario: Scenario, world: WorldHandles,
@@ -155,7 +199,8 @@ def controller_config(scenario: Scenario, world: WorldHandles,
         stack=scenario.controller_stack,
         object_filter=object_filter(scenario, world, types, period), law=scenario.controller,
         qp=qp_config(scenario, controller_plant, joint_names, types),
-        admittance=admittance_config(scenario, control, types))
+        admittance=admittance_config(scenario, control, types, world, controller_plant,
+                                     joint_names))
 
 
 def add_controller(builder, config: ControllerConfig,

@@ -306,14 +306,11 @@ def squeeze_internal_forces(p, f_star) -> np.ndarray:
     all), p (n, 3) the contact points: f = U lam with U's column ij +u_ij at i and -u_ij at
     j (forces along the lines between the contacts: no net force or moment), lam solving
     U^T U lam = f_star."""
-    n = len(p)
-    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
-    f_star = np.broadcast_to(np.asarray(f_star, float), (len(pairs),))
-    U = np.zeros((3 * n, len(pairs)))
-    for k, (i, j) in enumerate(pairs):
-        u = (p[j] - p[i]) / np.linalg.norm(p[j] - p[i])
-        U[3 * i:3 * i + 3, k], U[3 * j:3 * j + 3, k] = u, -u
-    return (U @ np.linalg.solve(U.T @ U, f_star)).reshape(n, 3)
+    from systems.math.squeeze import squeeze_matrix
+
+    U = squeeze_matrix(p)
+    f_star = np.broadcast_to(np.asarray(f_star, float), (U.shape[1],))
+    return (U @ np.linalg.solve(U.T @ U, f_star)).reshape(len(p), 3)
 
 
 def preload_squeeze(world: WorldHandles, plant_context, f_star, iterations: int = 8,

@@ -159,7 +159,8 @@ def add_joint_servo(builder, scenario: Scenario, robot: "SimulatedRobot", q0,
     from systems.joint_servo import JointServo, servo_gains
 
     a = scenario.admittance
-    K_p, K_d = servo_gains(robot.robot_plant, q0, a.servo_frequency_hz, a.servo_damping_ratio)
+    K_p, K_d = servo_gains(robot.robot_plant, q0, a.servo_frequency_hz, a.servo_damping_ratio,
+                           a.servo_inertia)
     servo = builder.AddNamedSystem("joint_servo", JointServo(robot.robot_plant, K_p, K_d,
                                                              torque_limit))
     builder.Connect(robot.world.robot_state_output, servo.arm_state_input)

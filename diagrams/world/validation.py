@@ -248,6 +248,39 @@ def _check_physics(c: _Checker, sc: Scenario, names):
     c.joint_names("torque_limits_N_m", sc.torque_limits_N_m, names)
 
 
+_SERVO_PLANTS: dict = {}
+
+
+def _check_servo(c: _Checker, sc: Scenario, names):
+    """controller admittance: the joint servo stable at the plant's step on the free arm at
+    the initial state (systems/joint_servo.py servo_spectral_radius < 1)."""
+    if sc.controller != "admittance":
+        return
+    from diagrams.world.plant import joint_positions, make_controller_plant
+    from systems.joint_servo import mass_matrix_at, servo_gains, servo_spectral_radius
+
+    description = robot_of(sc)
+    key = repr(description)
+    if key not in _SERVO_PLANTS:
+        _SERVO_PLANTS[key] = make_controller_plant(description)
+    plant = _SERVO_PLANTS[key]
+    # the controller plant's positions are the driven joints, in `names`' order
+    joints = sorted((plant.get_joint(i) for i in plant.GetJointIndices()
+                     if plant.get_joint(i).num_positions() == 1),
+                    key=lambda j: j.position_start())
+    q0 = joint_positions(names, joints, sc.initial_state.joint_positions_deg)
+    a = sc.admittance
+    K_p, K_d = servo_gains(plant, q0, a.servo_frequency_hz, a.servo_damping_ratio,
+                           a.servo_inertia)
+    rho = servo_spectral_radius(mass_matrix_at(plant, q0), K_p, K_d, sc.plant.time_step)
+    if rho >= 1.0:
+        c.fail("admittance.servo_inertia", a.servo_inertia,
+               f"a joint servo stable at plant.time_step = {sc.plant.time_step} s (its "
+               f"update's spectral radius on the arm at the start is {rho:.3g} >= 1 at "
+               f"{a.servo_frequency_hz:g} Hz): servo_inertia 'matrix' or a lower "
+               f"servo_frequency_hz")
+
+
 # The parts of a scenario whose own checks walk their declared bounds, in the order their
 # messages need: the robot description after it builds (diagrams/world/robot.py names the field
 # it cannot build), the environment in check_environment, the sensor faults in
@@ -273,6 +306,7 @@ def validate(sc: Scenario, name: str) -> Scenario:
     _check_sensor_faults(c, sc)
     _check_timing(c, sc)
     _check_physics(c, sc, names)
+    _check_servo(c, sc, names)
     _check_requirements(c, sc, world)
     return sc
 

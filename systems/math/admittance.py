@@ -130,6 +130,40 @@ def admittance_step(kin, kin_offsets, est, est_offsets, hand, nv, state, F, f, p
     return qdot_c, OK
 
 
+def squeeze_gain_for_time_constant(time_constant_s, U, C_servo, C_contact):
+    """k_v ((m/s)/N) of the squeeze at velocity level, v_rel = k_v U (f* - f), such that its
+    fastest mode has the time constant `time_constant_s` (plain numpy, at build time).
+
+    Each contact i is a translational spring K_i = (C_servo_i + C_contact_i)^-1 (3 x 3,
+    frame N): the servo's compliance at the contact point, J_i K_p^-1 J_i^T for the joint
+    stiffness K_p, in series with the contact's (the grasp bushing's). With the object
+    held still, a contact moving at v_i changes its force on the object by K_i v_i, and
+    f = U^T f_c (eq. (15)), so the squeezes obey
+
+        df/dt = -k_v L (f - f*),    L = U^T diag(K_i) U   (symmetric, >= 0)
+
+    and k_v = 1 / (time_constant_s lambda_max(L)): every mode at least as slow as the time
+    constant (two contacts: one mode, L = u^T (K_1 + K_2) u; three equal fingers at 120 deg:
+    the common squeeze at the time constant, the other two modes half as fast). Quasi-
+    static: it leaves out the servo's own lag (valid when the time constant is well above
+    1 / (2 pi f) of the servo) and the object's rigid motion (exact for symmetric grasps).
+    Returns (k_v, the eigenvalues of L in N/m)."""
+    if not (np.isfinite(time_constant_s) and time_constant_s > 0):
+        raise ValueError(f"squeeze_gain_for_time_constant: time_constant_s = "
+                         f"{time_constant_s!r}; expected > 0")
+    n = len(C_servo)
+    K = np.zeros((3 * n, 3 * n))
+    for i in range(n):
+        K[3 * i:3 * i + 3, 3 * i:3 * i + 3] = np.linalg.inv(np.asarray(C_servo[i], float)
+                                                            + np.asarray(C_contact[i], float))
+    L = U.T @ K @ U
+    lam = np.linalg.eigvalsh(0.5 * (L + L.T))
+    if not lam[-1] > 0:
+        raise ValueError("squeeze_gain_for_time_constant: the grasp has no squeeze "
+                         "stiffness (L = U^T K U is zero)")
+    return 1.0 / (time_constant_s * lam[-1]), lam
+
+
 def admittance_closed_form(M, B, K, F, t):
     """The step response of M x'' + B x' + K x = F from rest (one DOF; F a step at t = 0):
     x(t) for t >= 0 (under-, critically or over-damped), the reference the tests hold the

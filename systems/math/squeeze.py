@@ -228,3 +228,18 @@ def internal_wrench_command(f, est, est_offsets, hand, row_P, row_I, other_targe
     field(out, out_offsets, SQ_ALPHA)[:] += ang.ravel()
     field(out, out_offsets, SQ_C)[:] = c
     return OK
+
+
+def squeeze_matrix(p) -> np.ndarray:
+    """U (3n, pairs), plain numpy (build time): column ij is +u_ij at contact i and -u_ij
+    at contact j (pairs i < j in interaction_forces' order), u_ij the unit vector from p_i
+    to p_j. Eq. (15) is f_ij = (U^T f)_ij for the stacked contact forces f (on the object),
+    and squeeze_accelerations(u, g, n) stacks to U g."""
+    p = np.asarray(p, float)
+    n = len(p)
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    U = np.zeros((3 * n, len(pairs)))
+    for k, (i, j) in enumerate(pairs):
+        u = (p[j] - p[i]) / np.linalg.norm(p[j] - p[i])
+        U[3 * i:3 * i + 3, k], U[3 * j:3 * j + 3, k] = u, -u
+    return U
