@@ -52,6 +52,8 @@ ROWS = [
     ("three fingers, f* = 1 N, unsqueezed start", "three_finger_position_only",
      {"friction_coefficient": 0.5, "interaction_force_target_N": [1.0, 1.0, 1.0]},
      ("paper", "qp")),
+    ("three fingers, f* = 5 N, squeeze time constant 0.5 s", "three_finger_position_only",
+     {"friction_coefficient": 0.5, "squeeze_time_constant_s": 0.5}, ("admittance",)),
     ("Panda pair, position only", "panda_position_only", {}, ALL),
 ]
 
@@ -64,6 +66,9 @@ def _fields(controller: str, overrides: dict, base=None) -> dict:
     if "preload_squeeze_N" in fields:  # a field of initial_state
         fields["initial_state"] = dataclasses.replace(
             base.initial_state, preload_squeeze_N=fields.pop("preload_squeeze_N"))
+    if "squeeze_time_constant_s" in fields:  # a field of the admittance's
+        fields["admittance"] = dataclasses.replace(
+            base.admittance, squeeze_time_constant_s=fields.pop("squeeze_time_constant_s"))
     if controller == PAPER_PRIORITY:
         fields.update(controller="paper", torque_limit_mode="priority")
     else:
@@ -289,6 +294,8 @@ def markdown_table(cells: list) -> str:
             continue
         if "internal_wrench" in c.get("fields", {}):
             notes.append("internal-wrench PI off (the admittance cannot serve it)")
+        if "admittance" in c.get("fields", {}):
+            notes.append("admittance.squeeze_time_constant_s 0.5")
         if "initial_state" in c.get("fields", {}):
             notes.append("starts squeezed (initial_state.preload_squeeze_N)")
         if n.get("diverged"):
@@ -396,10 +403,12 @@ def main(argv=None) -> int:
                   f"joint err {_fmt(numbers['joint_error_max_deg'], '.3f')} deg  drift "
                   f"{_fmt(numbers['drift_max_mm'], '.3f')} mm  diverged {numbers['diverged']}",
                   flush=True)
-        slug = name + ("".join(f"_{k}_{v}" for k, v in overrides.items()
-                               if k not in ("friction_coefficient", "preload_squeeze_N"))
-                       + ("_unsqueezed" if "unsqueezed" in label else "")
-                       .replace(" ", "").replace("[", "").replace("]", "").replace(",", "-"))
+        slug = name + "".join(f"_{k}_{v}" for k, v in overrides.items()
+                              if k not in ("friction_coefficient", "preload_squeeze_N",
+                                           "squeeze_time_constant_s")).replace(
+            " ", "").replace("[", "").replace("]", "").replace(",", "-")
+        slug += ("_unsqueezed" if "unsqueezed" in label else "") + (
+            "_squeeze_tau" if "squeeze_time_constant_s" in overrides else "")
         overlay_figure(label, series, out / f"{slug}.png", diverged)
         np.savez_compressed(out / f"{slug}.npz", **{
             f"{c}/{k}": np.asarray(v) for c, sr in series.items() if sr is not None
