@@ -274,7 +274,10 @@ class ObjectImpedanceController(Diagram):
 def estimated_object_pose(config: ControllerConfig, q) -> tuple[np.ndarray, np.ndarray]:
     """(R_NO, p_NO): the object pose the controller of `config` estimates at rest at the
     joint positions q (its own model, eq. 19's fit; not the true object), e.g. for the
-    initial reference y*(0)."""
+    initial reference y*(0). With the object-state filter's compliant grasp model
+    (estimator: ekf) the fit moved by the sag that model believes under the object's
+    weight (ObjectFilterParams.rest_sag): the filter reads the object there, behind the
+    contacts, so a reference at the fit would lift the object by the sag."""
     kin = ArmKinematics(config.controller_plant, config.contact_frame_names,
                         config.contact_types, backend=config.kinematics)
     estimator = ObjectStateEstimator(config.p_OC, config.R_OC, config.contact_types)
@@ -282,4 +285,7 @@ def estimated_object_pose(config: ControllerConfig, q) -> tuple[np.ndarray, np.n
     q = np.asarray(q, float)
     kin.arm_state_input.FixValue(context, np.concatenate([q, np.zeros(q.size)]))
     est = estimator.compute(kin.arm_kinematics_output.Eval(context))
-    return np.array(est.R_NO), np.array(est.p_NO)
+    p_NO = np.array(est.p_NO)
+    if config.object_filter is not None:  # estimator: ekf; its grasp model's rest pose
+        p_NO = p_NO + config.object_filter.rest_sag(len(config.contact_types))
+    return np.array(est.R_NO), p_NO

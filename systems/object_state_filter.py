@@ -25,7 +25,7 @@ from the sensor noise model of the sweep, docs/estimators.md):
 F/T noise s_f (per axis) enters the dynamics; joint-velocity noise s_qd gives each contact
 velocity the covariance s_qd^2 J_i J_i^T; the compliant grasp lets each contact frame sit
 s_p, s_R off its nominal place and move at s_vc, s_wc; unmodelled accelerations q_a,
-q_alpha; the random walk q_F of F.
+q_alpha; the random walk q_F of F (steps of the sweep's pushes, docs/estimators.md).
 
 Ports:
 - input  ``arm_kinematics``: ArmKinematicsData (abstract).
@@ -51,7 +51,8 @@ from systems.declared import Choices, Range, spec
 from systems.math.estimation import estimate_grasp
 from systems.math.layout import GRASP_ESTIMATE, BoundLayout
 from systems.math.object_filter import (
-    DIVERGED_COVARIANCE, FILTER_PARAMS, FILTER_STATE, object_filter_step,
+    DIVERGED_COVARIANCE, FILTER_PARAMS, FILTER_STATE, FP_COMPLIANCE, FP_GRAVITY, FP_MASS,
+    GRASP_COMPLIANT, object_filter_step,
 )
 from systems.math.status import FILTER_DIVERGED, OK
 from systems.object_state_estimator import checked_grasp_model
@@ -112,14 +113,17 @@ class ObjectFilterNoise:
         default=0.1, unit="rad/s^2/sqrt(Hz)", bound=Range(0.0, lo_open=True),
         doc="unmodelled angular acceleration (q_alpha)")
     external_force_rate_N_per_sqrt_s: float = spec(
-        default=1.6, unit="N/sqrt(s)", bound=Range(0.0, lo_open=True),
-        doc="the random walk of the external force q_F: s_W sqrt(h) / tau with the total "
-            "F/T force noise s_W = sqrt(2) 0.5 N, h = 0.5 ms and a 10 ms time constant "
-            "(5x faster than the impedance's fastest pole)")
+        default=2.7, unit="N/sqrt(s)", bound=Range(0.0, lo_open=True),
+        doc="the random walk of the external force, per axis, q_F: the intensity of "
+            "steps of mean square size E|dF|^2 at a rate lam, q_F^2 = lam E|dF|^2 / 3 "
+            "(a compound Poisson process's covariance is a Wiener process's of that "
+            "intensity, for which the filter is the best linear estimator), with the "
+            "randomized sweep's pushes: 0-10 N uniform in a uniform direction (E|dF|^2 = "
+            "100/3 N^2), on and off in its 3 s run (lam = 2/3 per s): 2.7 N/sqrt(s)")
     external_torque_rate_N_m_per_sqrt_s: float = spec(
-        default=0.35, unit="N m/sqrt(s)", bound=Range(0.0, lo_open=True),
-        doc="the same for the external moment (s_W = 0.16 N m: the torque noise and the "
-            "force noise at 0.2 m)")
+        default=0.54, unit="N m/sqrt(s)", bound=Range(0.0, lo_open=True),
+        doc="the same for the external moment: those pushes applied at the contacts' "
+            "0.2 m from O (0.2 m q_F)")
     grasp_model: str = spec(
         default="compliant", unit="-", bound=Choices(GRASP_MODELS),
         doc="'compliant': each contact joins the object through a spring-damper (the "
@@ -177,6 +181,21 @@ class ObjectFilterParams:
     gate: float
     gate_ticks: int
     period_s: float
+
+    def rest_sag(self, contacts: int) -> np.ndarray:
+        """The translation (m, frame N) by which the compliant model believes the object
+        hangs at rest below the pose the contacts' rigid fit gives: its believed weight
+        m g on the `contacts` spring-dampers of believed stiffness k, m g / (contacts k)
+        (the simulated world's preload_weight, there with the true values; the moment of
+        an off-centre weight is left out, as there). Zero for the rigid model, which
+        believes the contacts on the object."""
+        a, b = self.offsets[2 * FP_COMPLIANCE], self.offsets[2 * FP_COMPLIANCE + 1]
+        model, k = self.packed[a], self.packed[a + 1]
+        if model != GRASP_COMPLIANT:
+            return np.zeros(3)
+        mass = self.packed[self.offsets[2 * FP_MASS]]
+        gravity = self.packed[self.offsets[2 * FP_GRAVITY]:self.offsets[2 * FP_GRAVITY + 1]]
+        return mass * gravity / (contacts * k)
 
     def initial_state(self) -> np.ndarray:
         """The state before the first tick (not started: it starts from the fit)."""

@@ -8,7 +8,8 @@
 - the measurement update against the stacked Kalman update (numpy, H by finite
   differences of a measurement function written here);
 - consistency: the NEES over seeded noisy runs of a simulated object within its 95%
-  chi-square bounds (on average; the filter is slightly conservative);
+  chi-square bounds (on average; the filter is slightly conservative), for the rigid
+  model and for the compliant one against a simulated bushing truth;
 - the zero-noise limit: at rest it converges to the fit (19) and the wrench (18); with
   the LeafSystem on a Drake context (fixed inputs, one discrete step at a time);
 - divergence reported as a sensor fault (by the LeafSystem, and by a whole run on both
@@ -510,6 +511,102 @@ def test_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds():
     # its time average inside the 95% interval of one run-average (measured: 16.7 of 18, a
     # slightly conservative filter), and the run-average inside it at most ticks (measured
     # 83%: neighbouring ticks are correlated, so a few excursions come together)
+    assert lo < mean.mean() < hi, (lo, hi, mean.mean())
+    inside = np.mean((mean > lo) & (mean < hi))
+    assert inside > 0.75, (inside, lo, hi, mean.min(), mean.mean(), mean.max())
+
+
+def _moving_sensor_law(x, p_c, R_c, xdot, noise):
+    """The simulated sensor's reading (bushing_force_on_A, isotropic, its damping too)
+    between the hands' frames (p_c, R_c, velocities xdot) and the object's contact frames
+    of the state x."""
+    from systems.multibody.bushing_law import bushing_force_on_A
+
+    R, p, v, w = x[0:9].reshape(3, 3), x[9:12], x[12:15], x[15:18]
+    k3 = (noise.grasp_stiffness_N_per_m,) * 3
+    d3 = (noise.grasp_damping_N_s_per_m,) * 3
+    kt3 = (noise.grasp_torque_stiffness_N_m_per_rad,) * 3
+    dt3 = (noise.grasp_torque_damping_N_m_s_per_rad,) * 3
+    f = np.empty(12)
+    for i in range(2):
+        RA = R_c[i]
+        rO = R @ P_OC[i]
+        d = p + rO - p_c[i]
+        vA, wA = xdot[6 * i:6 * i + 3], xdot[6 * i + 3:6 * i + 6]
+        v_rel = v + np.cross(w, rO) - vA - np.cross(wA, d)
+        torque, force, code = bushing_force_on_A(
+            tuple((RA.T @ R @ R_OC[i]).ravel()), tuple(RA.T @ d), tuple(RA.T @ (w - wA)),
+            tuple(RA.T @ v_rel), kt3, dt3, k3, d3)
+        assert code == 0
+        f[6 * i:6 * i + 3] = -RA @ np.array(force)
+        f[6 * i + 3:6 * i + 6] = -RA @ np.array(torque)
+    return f
+
+
+def test_compliant_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds():
+    """The compliant model's consistency against a simulated bushing truth: the object
+    (the RK4 reference, with the model's process noise: F a random walk, white
+    accelerations) hangs on two hands through the grasp's spring-dampers (the sensor's
+    law, nonlinear, with its damping), the hands deflected by about a millimetre and a
+    degree and moving at a constant velocity of their own; the hand wrench acting on the
+    truth is the law's over each period (held, as the model holds it), the filter reads it
+    with the F/T noise and the hands' velocities with the joint-velocity noise. The
+    filter's NEES averaged over the runs, at every tick of the second half, against the
+    95% two-sided chi-square interval of the average. The same noisy reading serves the
+    update and the next prediction, as in the controller: the model takes the two noises
+    as independent (the correlation is of the F/T noise through one period's dynamics,
+    h s_f / m, about 2e-4 m/s against a velocity the update knows to about 1e-3 m/s);
+    measured: 17.4 of 18 with the same reading, 18.3 with an independent reading in the
+    prediction, so the correlation does not show at this size."""
+    noise = K_GRASP
+    prm = _params(noise)
+    runs, ticks = 24, 240
+    nees = np.zeros((runs, ticks))
+    q_F = np.array([noise.external_force_rate_N_per_sqrt_s] * 3
+                   + [noise.external_torque_rate_N_m_per_sqrt_s] * 3)
+    s_f = np.array([noise.force_std_N] * 3 + [noise.torque_std_N_m] * 3)
+    for run in range(runs):
+        rng = np.random.default_rng(200 + run)
+        J = rng.normal(size=(12, 14)) * 0.3
+        J[0:6, 7:] = 0
+        J[6:12, :7] = 0
+        x_true = _nominal(_rot(rng.normal(size=3) * 0.3), [0.0, 0.5, -0.4],
+                          rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.3,
+                          rng.normal(size=6) * np.repeat([1.0, 0.1], 3))
+        R0, p0 = x_true[0:9].reshape(3, 3), x_true[9:12]
+        p_c0 = p0 + (R0 @ P_OC.T).T + 1e-3 * rng.normal(size=(2, 3))
+        R_c = np.stack([_rot(0.02 * rng.normal(size=3)) @ R0 @ R_OC[i] for i in range(2)])
+        v_hand = rng.normal(size=3) * 0.05
+        qdot_true = np.linalg.lstsq(J, np.tile(np.concatenate([v_hand, np.zeros(3)]), 2),
+                                    rcond=None)[0]
+        xdot_true = J @ qdot_true  # (the hands' twist as J can give it)
+        P = np.diag(OF_INITIAL_STD() ** 2)
+        x = np.empty(24)
+        OF.boxplus(x_true, rng.multivariate_normal(np.zeros(18), P), x)
+        for k in range(ticks):
+            p_c = p_c0 + k * H * v_hand
+            f_true = _moving_sensor_law(x_true, p_c, R_c, xdot_true, noise)
+            f_meas = f_true + np.tile(s_f, 2) * rng.normal(size=12)
+            xdot = xdot_true + J @ (noise.joint_velocity_std_rad_per_s * rng.normal(size=14))
+            x_post, P_post = np.empty(24), np.empty((18, 18))
+            _, _, ok = OF.compliant_update(x, P, p_c, R_c, xdot, J, HAND, P_OC, R_OC,
+                                           f_meas, prm.packed, prm.offsets, x_post, P_post)
+            assert ok
+            e = np.empty(18)
+            OF.boxminus(x_true, x_post, e)
+            nees[run, k] = e @ np.linalg.solve(P_post, e)
+            x_pred, P_pred = np.empty(24), np.empty((18, 18))
+            OF.predict(x_post, P_post, f_meas, p_c, HAND, prm.packed, prm.offsets, x_pred,
+                       P_pred)
+            x_true = _rk4(x_true, f_true, p_c, H, 2)
+            x_true[12:15] += np.sqrt(H) * noise.acceleration_density * rng.normal(size=3)
+            x_true[15:18] += np.sqrt(H) * noise.angular_acceleration_density \
+                * rng.normal(size=3)
+            x_true[18:24] += np.sqrt(H) * q_F * rng.normal(size=6)
+            x, P = x_pred, P_pred
+    mean = nees[:, ticks // 2:].mean(axis=0)
+    lo, hi = chi2.ppf([0.025, 0.975], 18 * runs) / runs
+    # measured: time average 17.4 (interval 15.7-20.5), 94% of the ticks inside
     assert lo < mean.mean() < hi, (lo, hi, mean.mean())
     inside = np.mean((mean > lo) & (mean < hi))
     assert inside > 0.75, (inside, lo, hi, mean.min(), mean.mean(), mean.max())

@@ -8,9 +8,10 @@ quasi-static wrench (18)) and the object-state filter (`estimator: ekf`) side by
    sensors): the RMS errors of the estimated pose (position, rotation angle), twist
    (linear, angular) and external wrench (force, moment about O) against the true object,
    from the logs (the true state and, for scoring only, the push and the true contact
-   wrench; the controller never sees them). The filter's noise model is its default scaled
-   with the sensors' noise (SCALED: the default's derivation applied to the noise at
-   hand); the bias is not in its model.
+   wrench; the controller never sees them). The filter's sensor noise terms are its
+   defaults scaled with the sensors' noise (SCALED: the default's derivation applied to
+   the noise at hand; the wrench's random walk models the world, not a sensor, and stays);
+   the bias is not in its model.
 2. The closed loop with each estimator, noise-free: the paper's experiment (q1, q9, drift,
    f12), the push (peak and final displacement), the contact press (normal force).
 3. The randomized sweep's stable count with each (the paper's law and with the
@@ -40,11 +41,11 @@ ESTIMATORS = ("fit", "ekf")
 SCENARIOS = (("paper_position_only", "paper.yaml", 4.0), ("push_position_only", "paper.yaml", 3.0),
              ("press_force", "contact.yaml", 4.0))
 SKIP_S = 0.05  # the first ticks: both start from the fit
-# The filter's noise terms scaled with the sensors' noise: the sensors' own, the wrench's
-# random walk derived from them, and the grasp's deformation, which the noise drives (the
-# paper's law leaves the internal wrench other than the squeeze to drift).
+# The filter's noise terms scaled with the sensors' noise: the sensors' own and the grasp's
+# deformation, which the noise drives (the paper's law leaves the internal wrench other
+# than the squeeze to drift). Not the wrench's random walk: it models the external wrench
+# (the sweep's pushes), not a sensor.
 SCALED = ("force_std_N", "torque_std_N_m", "joint_velocity_std_rad_per_s",
-          "external_force_rate_N_per_sqrt_s", "external_torque_rate_N_m_per_sqrt_s",
           "contact_position_std_m", "contact_rotation_std_rad",
           "contact_velocity_std_m_per_s", "contact_angular_velocity_std_rad_per_s")
 

@@ -70,8 +70,9 @@ reports it as a sensor fault (systems/object_state_filter.py).
 
 Timing: the state holds the prior of this tick; `object_filter_step` updates it with this
 tick's measurements (the posterior is what the controller uses this tick) and predicts the
-prior of the next tick with this tick's hand wrenches. The first tick starts from the fit
-(19) and (18) with the initial covariance.
+prior of the next tick with this tick's hand wrenches. The first tick's prior is the fit
+(19) and (18) with the initial covariance, updated with that tick's measurements like any
+other.
 """
 
 import numba
@@ -573,6 +574,45 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
 
 
 @numba.njit(cache=True)
+def kalman_correct(x, P, PHt, S, nu, x_out, P_out):
+    """The Kalman correction both grasp models end in: from the prior (x, P), P H^T (PHt,
+    ERROR_SIZE x d), the innovation's covariance S = H P H^T + R (d x d) and the innovation
+    nu (d): K = PHt S^-1 (S's Cholesky factor, S^-1 [PHt^T, nu] by two triangular solves),
+    x_out = x [+] K nu, P_out = P - K PHt^T (symmetric, its upper triangle computed).
+    Returns (nu^T S^-1 nu, ok): not ok where S is not positive definite."""
+    d = nu.shape[0]
+    LS, ok = cholesky(S)
+    if not ok:
+        return np.nan, False
+    B = np.empty((d, ERROR_SIZE + 1))
+    for a in range(d):
+        for r in range(ERROR_SIZE):
+            B[a, r] = PHt[r, a]
+        B[a, ERROR_SIZE] = nu[a]
+    _lower_solve_inplace(LS, B)
+    _upper_solve_inplace(LS, B)
+    dx = np.zeros(ERROR_SIZE)
+    nis = 0.0
+    for a in range(d):
+        nis += nu[a] * B[a, ERROR_SIZE]
+    for r in range(ERROR_SIZE):
+        t2 = 0.0
+        for a in range(d):
+            t2 += PHt[r, a] * B[a, ERROR_SIZE]
+        dx[r] = t2
+    boxplus(x, dx, x_out)
+    for i in range(ERROR_SIZE):
+        for j in range(i, ERROR_SIZE):
+            t2 = 0.0
+            for a in range(d):
+                t2 += PHt[i, a] * B[a, j]
+            v2 = P[i, j] - t2
+            P_out[i, j] = v2
+            P_out[j, i] = v2
+    return nis, True
+
+
+@numba.njit(cache=True)
 def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_out, P_out):
     """The posterior of this tick (x_out, P_out) from the prior (x, P) and the contacts'
     measured poses and velocities; returns (the stacked NIS, the innovation's NIS z^T S^-1 z
@@ -597,37 +637,14 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
         z[i] = Linv[i, ACTIVE]
         for j in range(ACTIVE):
             S[i, j] = P[i, j] + Linv[i, j]
-    LS, ok = cholesky(S)
+    # the equivalent measurement z = [I12 0] dx + noise (Lam^-1): P H^T = P[:, a]
+    PHt = np.ascontiguousarray(P[:, 0:ACTIVE])
+    zz, ok = kalman_correct(x, P, PHt, S, z, x_out, P_out)
     if not ok:
         return np.nan, np.nan, False
-    # K = P[:, a] S^-1: solve S K^T = P[a, :] (and S^-1 z beside it)
-    Kt = np.empty((ACTIVE, ERROR_SIZE + 1))
-    for r in range(ACTIVE):
-        for c in range(ERROR_SIZE):
-            Kt[r, c] = P[r, c]
-        Kt[r, ERROR_SIZE] = z[r]
-    _lower_solve_inplace(LS, Kt)
-    _upper_solve_inplace(LS, Kt)
-    dx = np.zeros(ERROR_SIZE)
-    for r in range(ERROR_SIZE):
-        t = 0.0
-        for k in range(ACTIVE):
-            t += Kt[k, r] * z[k]
-        dx[r] = t
-    boxplus(x, dx, x_out)
-    for i in range(ERROR_SIZE):
-        for j in range(i, ERROR_SIZE):
-            t = 0.0
-            for k in range(ACTIVE):
-                t += Kt[k, i] * P[k, j]
-            s = P[i, j] - t
-            P_out[i, j] = s
-            P_out[j, i] = s
     bz = 0.0
-    zz = 0.0
     for k in range(ACTIVE):
         bz += b[k] * z[k]
-        zz += z[k] * Kt[k, ERROR_SIZE]
     return c0 - bz + zz, zz, True
 
 
@@ -759,35 +776,9 @@ def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f,
                 t2 += H[a, q] * PHt[q, c]
             S[a, c] = t2
             S[c, a] = t2
-    LS, ok = cholesky(S)
+    nis, ok = kalman_correct(x, P, PHt, S, nu, x_out, P_out)
     if not ok:
         return np.nan, np.nan, False
-    # S^-1 [PHt^T, nu]
-    B = np.empty((m, ERROR_SIZE + 1))
-    for a in range(m):
-        for r in range(ERROR_SIZE):
-            B[a, r] = PHt[r, a]
-        B[a, ERROR_SIZE] = nu[a]
-    _lower_solve_inplace(LS, B)
-    _upper_solve_inplace(LS, B)
-    dx = np.zeros(ERROR_SIZE)
-    nis = 0.0
-    for a in range(m):
-        nis += nu[a] * B[a, ERROR_SIZE]
-    for r in range(ERROR_SIZE):
-        t2 = 0.0
-        for a in range(m):
-            t2 += PHt[r, a] * B[a, ERROR_SIZE]
-        dx[r] = t2
-    boxplus(x, dx, x_out)
-    for i in range(ERROR_SIZE):
-        for j in range(i, ERROR_SIZE):
-            t2 = 0.0
-            for a in range(m):
-                t2 += PHt[i, a] * B[a, j]
-            v2 = P[i, j] - t2
-            P_out[i, j] = v2
-            P_out[j, i] = v2
     return nis, nis, True
 
 
@@ -826,36 +817,41 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
     x = np.empty(NOMINAL_SIZE)
     x_post = np.empty(NOMINAL_SIZE)
     P_post = np.empty((ERROR_SIZE, ERROR_SIZE))
+    P_prior = np.empty((ERROR_SIZE, ERROR_SIZE))
     over = field(xf, xo, FS_OVER)[0]
     nis = 0.0
     ok = True
     if field(xf, xo, FS_STARTED)[0] < 0.5:
-        # the first tick: the fit (19), (18) and the initial covariance
-        x_post[0:9] = field(est, eo, EST_R)
-        x_post[9:12] = field(est, eo, EST_P)
-        x_post[12:18] = field(est, eo, EST_YDOT)
+        # the first tick: the prior is the fit (19), (18) with the initial covariance, and
+        # this tick's update follows (with the compliant model it moves the pose behind
+        # the contacts the bushings hold deflected: the fit alone sits a sag off the
+        # object)
+        x[0:9] = field(est, eo, EST_R)
+        x[9:12] = field(est, eo, EST_P)
+        x[12:18] = field(est, eo, EST_YDOT)
         R_NO = field(est, eo, EST_R).reshape((3, 3))
         G = field(est, eo, EST_G).reshape((m, 6))
-        x_post[18:24] = external_wrench(G, f, field(prm, po, FP_MASS)[0],
-                                        mv(R_NO, field(prm, po, FP_P_OG)),
-                                        field(prm, po, FP_GRAVITY))
+        x[18:24] = external_wrench(G, f, field(prm, po, FP_MASS)[0],
+                                   mv(R_NO, field(prm, po, FP_P_OG)),
+                                   field(prm, po, FP_GRAVITY))
         s0 = field(prm, po, FP_INIT)
-        P_post[:, :] = 0.0
+        P_prior[:, :] = 0.0
         for k in range(ERROR_SIZE):
-            P_post[k, k] = s0[k] * s0[k]
+            P_prior[k, k] = s0[k] * s0[k]
     else:
         x[:] = xf[xo[2 * FS_R]:xo[2 * FS_F + 1]]
-        if field(prm, po, FP_COMPLIANCE)[0] == GRASP_COMPLIANT:
-            _, nis, ok = compliant_update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, f, prm,
-                                          po, x_post, P_post)
-        else:
-            _, nis, ok = update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po, x_post,
-                                P_post)
-        if not ok:
-            x_post[:] = x
-            P_post[:, :] = P
-        else:
-            over = over + 1.0 if nis > field(prm, po, FP_GATE)[0] else 0.0
+        P_prior[:, :] = P
+    if field(prm, po, FP_COMPLIANCE)[0] == GRASP_COMPLIANT:
+        _, nis, ok = compliant_update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC, f,
+                                      prm, po, x_post, P_post)
+    else:
+        _, nis, ok = update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po,
+                            x_post, P_post)
+    if not ok:
+        x_post[:] = x
+        P_post[:, :] = P_prior
+    else:
+        over = over + 1.0 if nis > field(prm, po, FP_GATE)[0] else 0.0
     field(est, eo, EST_R)[:] = x_post[0:9]
     field(est, eo, EST_P)[:] = x_post[9:12]
     rotation_to_quaternion_into(x_post[0:9].reshape((3, 3)), field(est, eo, EST_QUAT))
