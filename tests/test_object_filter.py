@@ -786,3 +786,29 @@ def test_a_run_whose_filter_diverges_stops_and_reports_a_sensor_fault(stack):
     stop = summary["sensor_fault_stop"]
     assert stop["fault"] == "object-state filter diverged" and stop["sensor"] == 0
     assert 0 < stop["time_s"] < 0.3
+
+
+def test_with_the_compliant_filter_the_initial_reference_is_the_sagged_object():
+    """y*(0) with estimator: ekf (compliant) is where the world starts the object, sagged
+    under its weight on the bushings (the world's preload_weight, computed from the plant's
+    own mass and bushing stiffness), to 1e-9 m where the believed values are the true ones;
+    with the fit it is the contacts' pose, the sag (0.98 mm) above it."""
+    from diagrams.experiment.build import build_diagram
+    from diagrams.scenario.fields import load_scenario
+
+    poses = {}
+    for estimator in ("ekf", "fit"):
+        sc = load_scenario("paper_position_only_ekf")
+        sc.estimator = estimator
+        exp = build_diagram(sc)
+        context = exp.diagram.CreateDefaultContext()
+        exp.initialize(context)
+        plant = exp.world.plant
+        X = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context),
+                                      exp.world.object_body)
+        poses[estimator] = (np.asarray(exp.object_pose0[:3]), X.translation())
+    y0, p_true = poses["ekf"]
+    np.testing.assert_allclose(y0, p_true, atol=1e-9)
+    y0_fit, p_true_fit = poses["fit"]
+    np.testing.assert_allclose(p_true_fit, p_true, atol=1e-12)
+    assert 0.9e-3 < y0_fit[2] - p_true[2] < 1.1e-3
