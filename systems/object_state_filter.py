@@ -189,7 +189,7 @@ class ObjectFilterParams:
         (the simulated world's preload_weight, there with the true values; the moment of
         an off-centre weight is left out, as there). Zero for the rigid model, which
         believes the contacts on the object."""
-        a, b = self.offsets[2 * FP_COMPLIANCE], self.offsets[2 * FP_COMPLIANCE + 1]
+        a = self.offsets[2 * FP_COMPLIANCE]  # [model, k, d, k_t, d_t]
         model, k = self.packed[a], self.packed[a + 1]
         if model != GRASP_COMPLIANT:
             return np.zeros(3)
