@@ -5,7 +5,6 @@ project system built on it."""
 import importlib
 import pkgutil
 
-import numpy as np
 import pytest
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import SpatialInertia
@@ -118,4 +117,4 @@ def test_every_project_system_is_witness_free():
     plain = [f"{c.__module__}.{c.__qualname__}" for c in classes
              if not issubclass(c, WitnessFreeLeafSystem) and c is not WitnessFreeLeafSystem]
     assert plain == [], f"LeafSystems not built on WitnessFreeLeafSystem: {plain}"
-    assert np.all([c.DoGetWitnessFunctions is len for c in classes])
+    assert all(c.DoGetWitnessFunctions is len for c in classes)

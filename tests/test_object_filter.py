@@ -449,6 +449,44 @@ def test_compliant_at_rest_it_finds_the_object_behind_deflected_contacts():
 
 
 # --- consistency --------------------------------------------------------------------------
+def _nees_noise(noise):
+    """(q_F, s_f): the wrench random walk's intensities and the F/T noise, per axis."""
+    q_F = np.array([noise.external_force_rate_N_per_sqrt_s] * 3
+                   + [noise.external_torque_rate_N_m_per_sqrt_s] * 3)
+    s_f = np.array([noise.force_std_N] * 3 + [noise.torque_std_N_m] * 3)
+    return q_F, s_f
+
+
+def _nees_case(rng):
+    """A seeded case: the two arms' contact Jacobian (7 joints each) and the true state."""
+    J = rng.normal(size=(12, 14)) * 0.3
+    J[0:6, 7:] = 0
+    J[6:12, :7] = 0
+    x_true = _nominal(_rot(rng.normal(size=3) * 0.3), [0.0, 0.5, -0.4],
+                      rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.3,
+                      rng.normal(size=6) * np.repeat([1.0, 0.1], 3))
+    return J, x_true
+
+
+def _process_noise(x_true, noise, q_F, rng):
+    """The model's process noise on the truth over one period, in place."""
+    x_true[12:15] += np.sqrt(H) * noise.acceleration_density * rng.normal(size=3)
+    x_true[15:18] += np.sqrt(H) * noise.angular_acceleration_density * rng.normal(size=3)
+    x_true[18:24] += np.sqrt(H) * q_F * rng.normal(size=6)
+
+
+def _assert_nees_consistent(nees):
+    """The NEES (runs x ticks) averaged over the runs, over the second half of the ticks:
+    its time average inside the 95% two-sided chi-square interval of one run-average, and
+    the run-average inside that interval at more than 3/4 of the ticks."""
+    runs, ticks = nees.shape
+    mean = nees[:, ticks // 2:].mean(axis=0)  # over the runs, at each tick
+    lo, hi = chi2.ppf([0.025, 0.975], 18 * runs) / runs
+    assert lo < mean.mean() < hi, (lo, hi, mean.mean())
+    inside = np.mean((mean > lo) & (mean < hi))
+    assert inside > 0.75, (inside, lo, hi, mean.min(), mean.mean(), mean.max())
+
+
 def test_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds():
     """A simulated object (the RK4 reference, truth with the model's process noise: F a
     random walk, white accelerations), noisy contact poses, velocities and F/T readings as
@@ -458,17 +496,10 @@ def test_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds():
     prm = _params(noise)
     runs, ticks = 24, 240
     nees = np.zeros((runs, ticks))
-    q_F = np.array([noise.external_force_rate_N_per_sqrt_s] * 3
-                   + [noise.external_torque_rate_N_m_per_sqrt_s] * 3)
-    s_f = np.array([noise.force_std_N] * 3 + [noise.torque_std_N_m] * 3)
+    q_F, s_f = _nees_noise(noise)
     for run in range(runs):
         rng = np.random.default_rng(100 + run)
-        J = rng.normal(size=(12, 14)) * 0.3
-        J[0:6, 7:] = 0
-        J[6:12, :7] = 0
-        x_true = _nominal(_rot(rng.normal(size=3) * 0.3), [0.0, 0.5, -0.4],
-                          rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.3,
-                          rng.normal(size=6) * np.repeat([1.0, 0.1], 3))
+        J, x_true = _nees_case(rng)
         P = np.diag(OF_INITIAL_STD() ** 2)
         x = np.empty(24)
         OF.boxplus(x_true, rng.multivariate_normal(np.zeros(18), P), x)
@@ -501,19 +532,11 @@ def test_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds():
             OF.predict(x_post, P_post, f_meas, p_c, HAND, prm.packed, prm.offsets, x_pred,
                        P_pred)
             x_true = _rk4(x_true, f_true, p_contacts, H, 2)
-            x_true[12:15] += np.sqrt(H) * noise.acceleration_density * rng.normal(size=3)
-            x_true[15:18] += np.sqrt(H) * noise.angular_acceleration_density \
-                * rng.normal(size=3)
-            x_true[18:24] += np.sqrt(H) * q_F * rng.normal(size=6)
+            _process_noise(x_true, noise, q_F, rng)
             x, P = x_pred, P_pred
-    mean = nees[:, ticks // 2:].mean(axis=0)  # over the runs, at each tick
-    lo, hi = chi2.ppf([0.025, 0.975], 18 * runs) / runs
-    # its time average inside the 95% interval of one run-average (measured: 16.7 of 18, a
-    # slightly conservative filter), and the run-average inside it at most ticks (measured
-    # 83%: neighbouring ticks are correlated, so a few excursions come together)
-    assert lo < mean.mean() < hi, (lo, hi, mean.mean())
-    inside = np.mean((mean > lo) & (mean < hi))
-    assert inside > 0.75, (inside, lo, hi, mean.min(), mean.mean(), mean.max())
+    # measured: time average 16.7 of 18 (a slightly conservative filter), 83% of the ticks
+    # inside (neighbouring ticks are correlated, so a few excursions come together)
+    _assert_nees_consistent(nees)
 
 
 def _moving_sensor_law(x, p_c, R_c, xdot, noise):
@@ -562,17 +585,10 @@ def test_compliant_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds
     prm = _params(noise)
     runs, ticks = 24, 240
     nees = np.zeros((runs, ticks))
-    q_F = np.array([noise.external_force_rate_N_per_sqrt_s] * 3
-                   + [noise.external_torque_rate_N_m_per_sqrt_s] * 3)
-    s_f = np.array([noise.force_std_N] * 3 + [noise.torque_std_N_m] * 3)
+    q_F, s_f = _nees_noise(noise)
     for run in range(runs):
         rng = np.random.default_rng(200 + run)
-        J = rng.normal(size=(12, 14)) * 0.3
-        J[0:6, 7:] = 0
-        J[6:12, :7] = 0
-        x_true = _nominal(_rot(rng.normal(size=3) * 0.3), [0.0, 0.5, -0.4],
-                          rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.3,
-                          rng.normal(size=6) * np.repeat([1.0, 0.1], 3))
+        J, x_true = _nees_case(rng)
         R0, p0 = x_true[0:9].reshape(3, 3), x_true[9:12]
         p_c0 = p0 + (R0 @ P_OC.T).T + 1e-3 * rng.normal(size=(2, 3))
         R_c = np.stack([_rot(0.02 * rng.normal(size=3)) @ R0 @ R_OC[i] for i in range(2)])
@@ -599,17 +615,10 @@ def test_compliant_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds
             OF.predict(x_post, P_post, f_meas, p_c, HAND, prm.packed, prm.offsets, x_pred,
                        P_pred)
             x_true = _rk4(x_true, f_true, p_c, H, 2)
-            x_true[12:15] += np.sqrt(H) * noise.acceleration_density * rng.normal(size=3)
-            x_true[15:18] += np.sqrt(H) * noise.angular_acceleration_density \
-                * rng.normal(size=3)
-            x_true[18:24] += np.sqrt(H) * q_F * rng.normal(size=6)
+            _process_noise(x_true, noise, q_F, rng)
             x, P = x_pred, P_pred
-    mean = nees[:, ticks // 2:].mean(axis=0)
-    lo, hi = chi2.ppf([0.025, 0.975], 18 * runs) / runs
     # measured: time average 17.4 (interval 15.7-20.5), 94% of the ticks inside
-    assert lo < mean.mean() < hi, (lo, hi, mean.mean())
-    inside = np.mean((mean > lo) & (mean < hi))
-    assert inside > 0.75, (inside, lo, hi, mean.min(), mean.mean(), mean.max())
+    _assert_nees_consistent(nees)
 
 
 def OF_INITIAL_STD():
