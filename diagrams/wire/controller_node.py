@@ -68,6 +68,7 @@ from diagrams.experiment.build import Experiment, SlicedLogger, add_experiment
 from diagrams.experiment.controller import add_controller
 from diagrams.scenario.fields import Scenario
 from diagrams.wire.channels import (
+    ARM_JOINTS,
     REFERENCE_CHANNEL,
     REFUSED_UNDECODABLE,
     WireLayout,
@@ -316,6 +317,7 @@ class ControllerLoop:
         self._channels = ([L.status_channel(a) for a in range(n)]
                           + [L.ft_channel(a) for a in range(n)])
         self._commands = [L.command_channel(a) for a in range(n)]
+        self._command_msgs = [command_message(0, np.zeros(ARM_JOINTS)) for _ in range(n)]
         self._joints = [L.joints(a) for a in range(n)]
         self._velocities = [slice(nv + j.start, nv + j.stop) for j in self._joints]
         for a in range(n):
@@ -408,12 +410,12 @@ class ControllerLoop:
         k = int(round(utime / self._period_us))
         return k * self.node.period_s
 
-    def _wire_status(self, t: float) -> np.ndarray:
+    def _wire_status(self, t: float) -> list:
         """Per status channel, then per F/T channel: fresh, stale or refused at t."""
         oldest = (t - self._half) * 1e6
-        return np.array([WIRE_REFUSED if ch.refused else
-                         WIRE_FRESH if ch.stamp is not None and ch.stamp > oldest else
-                         WIRE_STALE for ch in self._status + self._ft], float)
+        return [WIRE_REFUSED if ch.refused else
+                WIRE_FRESH if ch.stamp is not None and ch.stamp > oldest else
+                WIRE_STALE for ch in self._status + self._ft]
 
     def _references(self, t: float) -> np.ndarray:
         if self._reference is not None:
@@ -447,9 +449,11 @@ class ControllerLoop:
         ctx, L = self.context, self.layout
         n, nv = L.num_arms, L.num_joints
         wire = self._wire_status(t)
-        fresh = (wire[n:] == WIRE_FRESH).astype(float)
-        if np.any(wire[:n] != WIRE_FRESH):
-            fresh[:] = 0.0
+        # (Python floats, not numpy's: a handful of numbers, on the latency path)
+        status_fresh = all(w == WIRE_FRESH for w in wire[:n])
+        fresh = np.array([1.0 if status_fresh and w == WIRE_FRESH else 0.0
+                          for w in wire[n:]])
+        wire = np.array(wire, float)
         ref = self._references(t)
         ctx.SetTime(t)
         self._fix("arm_state_measured", self._state)
@@ -468,8 +472,10 @@ class ControllerLoop:
         if publishing:
             t_us = us(t)
             for a in range(n):
-                self.lcm.Publish(self._commands[a],
-                                 command_message(t_us, tau[self._joints[a]]).encode())
+                msg = self._command_msgs[a]  # (encoded at once: one message an arm, refilled)
+                msg.utime = t_us
+                msg.joint_torque = tau[self._joints[a]].tolist()
+                self.lcm.Publish(self._commands[a], msg.encode())
             published = _now()
         # Off the latency path: the log of this tick, then the update to the next.
         self.node.logger.ForcedPublish(self._logger_context)

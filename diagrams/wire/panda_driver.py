@@ -104,23 +104,27 @@ class PandaFirmware(WitnessFreeLeafSystem):
         # State per arm: mode, last good utime, consecutive missed ticks, refused count,
         # success rate, last good torque (7).
         self._n = n
+        # driver_status: per arm its rows _STATUS_ROWS of the state's first 5 n.
+        self._status_index = np.array([r * n + a for a in range(n) for r in _STATUS_ROWS])
         self._x = self.DeclareDiscreteState(np.concatenate([
             np.zeros(n), np.full(n, -1.0), np.zeros(n), np.zeros(n), np.zeros(n),
             np.full(n, -1.0), np.zeros(nv)]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.wire_period_s, 0.0, self._update)
-        reads = {self.xd_ticket(), self._scratch.ticket(), self.arm_state_input.ticket()} | {
-            p.ticket() for p in self.command_inputs}
-        # One evaluation per plant step: (tau applied, tau commanded, effective modes).
-        self._out = self.DeclareCacheEntry("driver output", ValueProducer(
-            allocate=lambda: AbstractValue.Make(None), calc=self._calc_out), reads)
-        deps = {self._out.ticket()}
+        # The commands in effect (torque per joint, mode per arm): a function of the
+        # command messages and the driver's state only, not of the arm's state, so that it
+        # is recomputed when a command arrives or the wire tick's update runs, not at
+        # every plant step.
+        self._in_effect = self.DeclareCacheEntry("commands in effect", ValueProducer(
+            allocate=lambda: AbstractValue.Make(None),
+            calc=lambda c, v: v.set_value(self._commanded(c))),
+            {self.xd_ticket()} | {p.ticket() for p in self.command_inputs})
         self.besides_gravity_output = self.DeclareVectorOutputPort(
-            "joint_torque_besides_gravity", nv,
-            lambda c, o: o.SetFromVector(self._out.Eval(c)[0]),
-            prerequisites_of_calc=deps)
+            "joint_torque_besides_gravity", nv, self._calc_besides_gravity,
+            prerequisites_of_calc={self._in_effect.ticket(), self._scratch.ticket(),
+                                   self.arm_state_input.ticket()})
         self.commanded_output = self.DeclareVectorOutputPort(
-            "joint_torque_commanded", nv, lambda c, o: o.SetFromVector(self._out.Eval(c)[1]),
-            prerequisites_of_calc=deps)
+            "joint_torque_commanded", nv, self._calc_commanded,
+            prerequisites_of_calc={self._in_effect.ticket()})
         self.status_output = self.DeclareVectorOutputPort(
             "driver_status", len(STATUS_FIELDS) * n, self._calc_status,
             prerequisites_of_calc={self.xd_ticket()})
@@ -190,7 +194,7 @@ class PandaFirmware(WitnessFreeLeafSystem):
     def _commanded(self, context) -> tuple[np.ndarray, np.ndarray]:
         """(torque without gravity per joint, effective mode per arm) now: the newest good
         command (the subscriber's, if good, else the last good one)."""
-        # Runs every plant step: the state read once, plain indexing (no views dict).
+        # Runs when a command arrives and at the wire tick's update: the state read once.
         x = context.get_discrete_state(self._x).value()
         n = self._n
         tau = x[6 * n:].copy()
@@ -204,31 +208,42 @@ class PandaFirmware(WitnessFreeLeafSystem):
                 modes[a] = MODE_TORQUE
         return tau, modes
 
-    def _calc_out(self, context, value):
-        # Runs every plant step. The common case (every arm in torque mode) does no plant
-        # math here: g(q) is added in C++ (SimulatedPandaDriver's InverseDynamics).
-        tau, modes = self._commanded(context)
+    def _calc_besides_gravity(self, context, output):
+        # Runs every plant step. In torque mode (the common case) the torque is the
+        # commands' in effect, cached apart from the arm's state (it changes once a wire
+        # tick at most): no plant math here, g(q) is added in C++ (SimulatedPandaDriver's
+        # InverseDynamics).
+        tau, modes = self._in_effect.Eval(context)
+        if all(m == MODE_TORQUE for m in modes):
+            output.SetFromVector(tau)
+            return
+        # An arm idle or in the safe state: its torque depends on the arm's state.
         besides = tau.copy()
+        safe = self.safe_torque_besides_gravity(self._scratch.Eval(context))
+        g = None
+        for a in range(self._n):
+            if modes[a] != MODE_TORQUE:
+                j = self._joints[a]
+                if self._idle_zero and modes[a] == MODE_IDLE:
+                    if g is None:
+                        g = self.gravity_compensation(context)
+                    besides[j] = -g[j]  # the driver's + g(q) cancelled: no torque
+                else:
+                    besides[j] = safe[j]
+        output.SetFromVector(besides)
+
+    def _calc_commanded(self, context, output):
+        tau, modes = self._in_effect.Eval(context)
         if any(m != MODE_TORQUE for m in modes):
-            safe = self.safe_torque_besides_gravity(self._scratch.Eval(context))
-            g = None
+            tau = tau.copy()
             for a in range(self._n):
                 if modes[a] != MODE_TORQUE:
-                    j = self._joints[a]
-                    if self._idle_zero and modes[a] == MODE_IDLE:
-                        if g is None:
-                            g = self.gravity_compensation(context)
-                        besides[j] = -g[j]  # the driver's + g(q) cancelled: no torque
-                    else:
-                        besides[j] = safe[j]
-                    tau[j] = 0.0
-        value.set_value((besides, tau, modes))
+                    tau[self._joints[a]] = 0.0
+        output.SetFromVector(tau)
 
     def _calc_status(self, context, output):
         # [mode, missed, refused, rate] per arm: rows 0, 2, 3, 4 of the state's first 5 n.
-        n = self._n
-        x = context.get_discrete_state(self._x).value()[:5 * n].reshape(5, n)
-        output.SetFromVector(x[_STATUS_ROWS].T.ravel())
+        output.SetFromVector(context.get_discrete_state(self._x).value()[self._status_index])
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._x).value().copy()
@@ -401,13 +416,14 @@ class StationPublisher(WitnessFreeLeafSystem):
         """t_k: the wire tick at or just before the context's time."""
         return round((context.get_time() - self._offset) / self._period) * self._period
 
-    def _timestamps(self, context) -> np.ndarray:
+    def _timestamps(self, context) -> list:
         """The newest fresh F/T sample time per hand (the state holds the one before this
-        tick)."""
-        fresh = self.fresh_input.Eval(context)
-        ts = context.get_discrete_state(self._ts).value().copy()
-        ts[fresh > 0.5] = self.tick_time(context)
-        return ts
+        tick). Python floats: it runs twice a wire tick, and numpy's scalars cost more than
+        these few numbers."""
+        t = self.tick_time(context)
+        return [t if f > 0.5 else s for f, s in zip(
+            self.fresh_input.Eval(context).tolist(),
+            context.get_discrete_state(self._ts).value().tolist())]
 
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._ts).SetFromVector(self._timestamps(context))
@@ -433,7 +449,7 @@ class StationPublisher(WitnessFreeLeafSystem):
         msg.joint_velocity = msg.joint_velocity_desired = v[j]
         msg.joint_torque = applied[j]  # link side, gravity included
         msg.joint_torque_desired = commanded[j]  # the command: without gravity
-        msg.control_command_success_rate = float(st[3])
+        msg.control_command_success_rate = st[3]
         msg.robot_mode = ROBOT_MODE[int(round(st[0]))]
         return msg
 
@@ -462,6 +478,9 @@ class StationPublisher(WitnessFreeLeafSystem):
     def _queue_message(self, channel, msg, t):
         """This tick's message on `channel`, with the wire's faults: dropped, delayed
         (queued for its due tick, encoded now) or put in the tick's outbox."""
+        if not self._faults:
+            self._outbox.append((channel, msg))
+            return
         msg, kinds = self._corrupt(channel, msg, t)
         if any(f.kind == "drop" for f in kinds):
             self.counts["dropped"] += 1
@@ -489,7 +508,8 @@ class StationPublisher(WitnessFreeLeafSystem):
         q, v = x[:nv], x[nv:]
         applied = self.applied_input.Eval(context).tolist()
         commanded = self.commanded_input.Eval(context).tolist()
-        st = self.driver_status_input.Eval(context).reshape(L.num_arms, len(STATUS_FIELDS))
+        st = self.driver_status_input.Eval(context).tolist()
+        w = len(STATUS_FIELDS)
         t_us = us(t)
         for a in range(L.num_arms):
             m = self._ft_msgs[a]
@@ -498,7 +518,8 @@ class StationPublisher(WitnessFreeLeafSystem):
             self._queue_message(L.ft_channel(a), m, t)
         for a in range(L.num_arms):
             self._queue_message(L.status_channel(a), self._fill_status(
-                self._status_msgs[a], a, t_us, q, v, applied, commanded, st[a]), t)
+                self._status_msgs[a], a, t_us, q, v, applied, commanded,
+                st[w * a:w * a + w]), t)
         if not self.defer:
             self.send()
 

@@ -40,6 +40,9 @@ def _common(p: argparse.ArgumentParser, default_out):
     p.add_argument("--realtime-priority", type=int, default=0, metavar="P",
                    help="run under SCHED_FIFO priority P (1-99; 0: the normal scheduler), as "
                         "libfranka's RealtimeConfig::kEnforce does")
+    p.add_argument("--cpu", type=int, metavar="N",
+                   help="pin the program (its main thread and LCM's receive thread) to CPU N "
+                        "(default: not pinned)")
 
 
 def _load(args):
@@ -73,6 +76,20 @@ def _lcm(url: str):
     before = _tasks()
     lcm = DrakeLcm(url)
     return lcm, sorted(int(t) for t in _tasks() - before)
+
+
+def _pin(cpu, lcm_threads=()) -> str:
+    """The main thread and LCM's receive threads on CPU `cpu` (None: not pinned): a
+    message's hand-over from the receive thread to the loop is then a switch on one CPU,
+    not a wake-up across CPUs."""
+    if cpu is None:
+        return ""
+    try:
+        for tid in (0, *lcm_threads):
+            os.sched_setaffinity(tid, {int(cpu)})
+        return f", CPU {cpu}"
+    except OSError as e:
+        return f", not pinned (CPU {cpu} refused: {e})"
 
 
 def _priority(p: int, lcm_threads=()) -> str:
@@ -156,6 +173,19 @@ def _round_trip_all(loop, sends, period) -> dict:
             "command_round_trip_all_max_us": float(a.max())}
 
 
+def _applied_steps(applied, substeps) -> dict:
+    """before_step: how many ticks' commands acted from each plant step of their tick (1:
+    the first after the step computed while the controller computes; `substeps`: the next
+    tick's first, or later)."""
+    if not applied:
+        return {}
+    counts = {str(j): 0 for j in range(1, substeps + 1)}
+    for j in applied:
+        counts[str(j)] += 1
+    return {"command_applied_from_step_counts": counts,
+            "plant_steps_per_wire_tick": substeps}
+
+
 def _station_parser(default_out) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description="The station: the simulated world of a scenario "
                                 "and a simulated Panda driver per arm on the robot's wire.")
@@ -216,18 +246,26 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
                        deadline_s: float, stats: dict):
     """Ticks 2..n of the station at `rate` x real time, filling `stats` as it goes (so
     that a run the world's divergence ends still reports them): "wall" (s from tick 1 to
-    the last), "late" (ticks started late), "missed" (ticks whose command came after its
+    the last), "late" (ticks sent late), "missed" (ticks whose command came after its
     deadline), "round_trip" (the wall time from each status' sending to its last arm's
-    command, s; nan: late), "busy" (the station's own time a tick: its step and the
-    messages made, s).
+    command, s; nan: late), "busy" (the station's own time a tick: its steps and the
+    messages made, s), "applied_step" (before_step: per tick, the plant step of the tick
+    from which its command acted, 1 at best; m, the steps a tick, when it came later).
 
-    after_step (the Panda's cycle, docs/wire.md "Timing"): the messages of t_{k-1} are
-    sent at their tick's wall time; the station waits for their answer, at most
-    `deadline_s` (of simulated time) after the sending; then it steps to t_k with the
-    newest command (a late one: the last one held, counted), makes the messages of t_k,
-    and sends them when t_k is due. before_step: it takes the commands as they arrive
-    until the next tick is due, then steps."""
+    after_step (docs/wire.md "Timing"): the messages of t_{k-1} are sent at their tick's
+    wall time; the station waits for their answer, at most `deadline_s` (of simulated
+    time) after the sending; then it steps to t_k with the newest command (a late one: the
+    last one held, counted), makes the messages of t_k, and sends them when t_k is due.
+
+    before_step (the robot's: the world does not wait): right after the messages of
+    t_{k-1} are sent the station takes the plant's step from t_{k-1} with the command in
+    effect, while the controller computes; before each later step of the tick, from
+    t_{k-1} + j h, it takes the commands that have arrived, waiting for the answer at
+    most until that step's wall time (t_{k-1} + j h): the answer acts from the first
+    step that begins after it arrived. Then the messages of t_k are made, sent when t_k
+    is due, and the log of t_k is taken (off the path to them)."""
     round_trip, busy = stats.setdefault("round_trip", []), stats.setdefault("busy", [])
+    applied = stats.setdefault("applied_step", [])
     stats.update(late=0, missed=0, wall=0.0)
     pub = loop.station.publisher
     after = pub.sample == "after_step"
@@ -241,6 +279,7 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
     wall0 = time.perf_counter() - period / rate
     mono0 = time.clock_gettime(time.CLOCK_MONOTONIC) - period / rate
     sent = pub.send_wall_s[-1]
+    m, h = loop.substeps, loop.plant_step
     for k in range(2, n + 1):
         due = wall0 + k * period / rate
         if after:
@@ -256,16 +295,36 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
             loop.advance(k)
             pub.encode(mono0 + k * period / rate)  # stamped with when it is due
             busy.append(time.perf_counter() - start)
-            _wait_until(lcm, due)
         else:
-            _wait_until(lcm, due)
+            prev, t_prev = due - period / rate, (k - 1) * period
+            work = 0.0
+            took = m
+            for j in range(m):
+                if j >= 1 and took == m:
+                    _wait_until(lcm, prev + j * h / rate, lambda k=k: loop.answered(k - 1))
+                    if loop.answered(k - 1):
+                        took = j
+                        if j == 1:
+                            round_trip.append(max(loop.command_arrival) - sent)
+                else:
+                    lcm.HandleSubscriptions(0)
+                start = time.perf_counter()
+                loop.advance_to(t_prev + (j + 1) * h if j + 1 < m else k * period)
+                work += time.perf_counter() - start
+            if took != 1:
+                stats["missed"] += 1
+                round_trip.append(float("nan"))
+            applied.append(took)
             start = time.perf_counter()
-            loop.advance(k)
-            busy.append(time.perf_counter() - start)
+            pub.encode(mono0 + k * period / rate)
+            busy.append(work + time.perf_counter() - start)
+        _wait_until(lcm, due)
         if time.perf_counter() - due > period / rate:
             stats["late"] += 1
         pub.send()
         sent = pub.send_wall_s[-1]
+        if not after:
+            loop.log_tick()
         stats["wall"] = time.perf_counter() - wall0 - period / rate
         progress.update(k * period)
 
@@ -298,7 +357,7 @@ def station_main(argv=None, default_out="results") -> int:
     loop = StationLoop(station, lcm)
     duration = scenario.duration_s
     period = station.wire_period_s
-    priority = _priority(args.realtime_priority, lcm_threads)
+    priority = _priority(args.realtime_priority, lcm_threads) + _pin(args.cpu, lcm_threads)
     progress = _Progress(duration, not args.no_progress, "station")
     print(f"station: {name} on {args.lcm_url}, {len(station.layout.arms)} arms "
           f"({', '.join(station.layout.arms)}), {1 / period:g} Hz, {priority}",
@@ -336,6 +395,8 @@ def station_main(argv=None, default_out="results") -> int:
         "commands_late": missed,
         "commands_late_note": "ticks whose command had not arrived by its deadline (the "
                               "station stepped with the last command held)",
+        "sample": args.sample,
+        **_applied_steps(stats.get("applied_step", []), loop.substeps),
         **_round_trip(round_trip),
         **_round_trip_all(loop, station.publisher.send_wall_s, period),
         **_durations("station_tick", busy),
@@ -422,7 +483,7 @@ def controller_main(argv=None, default_out="results") -> int:
     duration = scenario.duration_s
     # Compile / load the kernels now, not in the first tick.
     node.experiment.systems["object_impedance_controller"]  # noqa: B018
-    priority = _priority(args.realtime_priority, lcm_threads)
+    priority = _priority(args.realtime_priority, lcm_threads) + _pin(args.cpu, lcm_threads)
     print(f"controller: {name} on {args.lcm_url}, {node.config.stack} stack, "
           f"{1 / node.period_s:g} Hz, {priority}; ready", file=sys.stderr, flush=True)
     gc.collect()

@@ -67,7 +67,12 @@ def main(argv=None) -> int:
                    help="both programs at R x real time (default 1: the target's; below 1 a "
                         "measurement of what this machine sustains, never the target met)")
     p.add_argument("--command-deadline-ms", type=float, metavar="MS",
-                   help="the station's deadline for a command (default: run_station.py's)")
+                   help="after_step: the station's deadline for a command (default: "
+                        "run_station.py's)")
+    p.add_argument("--sample", choices=("before_step", "after_step"), default="after_step",
+                   help="the station's timing (run_station.py --sample)")
+    p.add_argument("--pin", action="store_true",
+                   help="the station on CPU 0 and the controller on CPU 1 (--cpu)")
     args = p.parse_args(argv)
     if not args.realtime_rate > 0:
         p.error(f"--realtime-rate {args.realtime_rate:g}: expected a positive rate")
@@ -75,8 +80,11 @@ def main(argv=None) -> int:
     rate = [f"--realtime-rate={args.realtime_rate:g}"]
     deadline = ([f"--command-deadline-ms={args.command_deadline_ms:g}"]
                 if args.command_deadline_ms is not None else [])
-    v = verdict(run_pair(args.scenario, args.duration, out, STATION + rate + deadline,
-                         CONTROLLER + rate,
+    station = [f"--sample={args.sample}", "--realtime-priority=50"] + (
+        ["--plant-time-step=0.001"] if args.sample == "after_step" else []) + (
+        ["--cpu=0"] if args.pin else [])
+    v = verdict(run_pair(args.scenario, args.duration, out, station + rate + deadline,
+                         CONTROLLER + rate + (["--cpu=1"] if args.pin else []),
                          timeout_s=args.duration / min(args.realtime_rate, 1.0) * 3 + 120))
     v["realtime_rate_asked"] = args.realtime_rate
     print(json.dumps(v, indent=2))

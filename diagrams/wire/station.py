@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from drake import lcmt_panda_command
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, TriggerType
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer
 
 from diagrams.experiment.build import Experiment, SlicedLogger
@@ -71,6 +71,7 @@ class Station:
     experiment: Experiment = None
     diagram: object = None
     systems: dict = field(default_factory=dict)
+    log_sink: object = None  # the VectorLogSink when the loop forces the log (before_step)
 
     def initialize(self, root_context):
         """The scenario's initial state in `root_context` (the root diagram's)."""
@@ -132,7 +133,13 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: 
         builder.Connect(port, mux.get_input_port(k))
         loggers[name] = (a, a + port.size())
         a += port.size()
-    sink = LogVectorOutput(mux.get_output_port(), builder, period)
+    # before_step: the loop forces the log at each t_k (StationLoop.log_tick), when the
+    # context holds x(t_k) as a periodic publish at t_k would see it, so that the real-time
+    # loop can take it after the tick's messages are sent, off the path to them.
+    log_forced = sample == "before_step"
+    sink = (LogVectorOutput(mux.get_output_port(), builder,
+                            publish_triggers={TriggerType.kForced}) if log_forced else
+            LogVectorOutput(mux.get_output_port(), builder, period))
     sink.set_name("log")
     loggers = {name: SlicedLogger(sink, a, b) for name, (a, b) in loggers.items()}
     systems = dict(robot.systems, panda_driver=driver, station_publisher=publisher)
@@ -145,7 +152,8 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, lcm, wire_rate_hz: 
                      robot=robot)
     return Station(scenario=sc, robot=robot, layout=layout, driver=driver,
                    publisher=publisher, command_inputs=command_inputs, loggers=loggers,
-                   wire_period_s=period, experiment=exp, systems=systems)
+                   wire_period_s=period, experiment=exp, systems=systems,
+                   log_sink=sink if log_forced else None)
 
 
 def build_station(scenario: Scenario, lcm, **kwargs) -> Station:
@@ -184,6 +192,10 @@ class StationLoop:
                 station.diagram.GetInputPort(name) for name in station.command_inputs)]
         station.initialize(self.context)
         self.period = station.wire_period_s
+        self.plant_step = station.scenario.plant.time_step
+        self.substeps = int(round(self.period / self.plant_step))  # plant steps a tick
+        self._log_context = (station.log_sink.GetMyContextFromRoot(self.context)
+                             if station.log_sink is not None else None)
         self.k = -1
         L = station.layout
         self.command_utime = [-1] * L.num_arms
@@ -216,11 +228,27 @@ class StationLoop:
         return all(c >= u for c in self.command_utime)
 
     def advance(self, k: int):
+        """Lockstep: the commands that have arrived, then to t_k + PUBLISH_OFFSET_S (under
+        before_step, the log of t_k is forced on the way, at t_k)."""
         self.lcm.HandleSubscriptions(0)
         if k == 0:
             self.simulator.Initialize()
+        if self._log_context is not None:
+            if k > 0:  # (at t_0 AdvanceTo would take the steps at t_0 first)
+                self.simulator.AdvanceTo(k * self.period)
+            self.log_tick()
         self.simulator.AdvanceTo(k * self.period + PUBLISH_OFFSET_S)
         self.k = k
+
+    def advance_to(self, t: float):
+        """To simulated time t, with the commands set on the driver's input as they are (the
+        real-time loop takes the arrived ones before)."""
+        self.simulator.AdvanceTo(t)
+
+    def log_tick(self):
+        """The station's log of now (before_step: the loop calls it at each t_k, when the
+        context holds x(t_k))."""
+        self.station.log_sink.ForcedPublish(self._log_context)
 
     def log(self) -> dict:
         return station_log(self.station, self.context)
