@@ -63,6 +63,17 @@ LOG_KEYS_DOC = {
                            "1 hold_last, 2 safe_hold)",
     "robot_contact_force_true": "with an environment: the sum of |f| (N) over the contacts "
                                 "touching the robot (0 when its collisions are filtered)",
+    # the controller on the robot's wire (scripts/run_controller.py, docs/wire.md):
+    "wire_status": "per status channel, then per F/T channel, at each tick: 0 fresh, 1 "
+                   "stale, 2 refused",
+    "wire_tick_times_s": "the wire ticks the controller ran and published (simulated s; a "
+                         "late loop skips to the newest status)",
+    "wire_status_arrival_s": "per published tick and arm: when its status arrived "
+                             "(CLOCK_MONOTONIC s; nan: stale)",
+    "wire_status_sent_s": "per published tick and arm: when the station sent that status "
+                          "(its robot_utime, CLOCK_MONOTONIC s)",
+    "wire_command_published_s": "per published tick: when its commands were published "
+                                "(CLOCK_MONOTONIC s); the latency is this minus the arrival",
     # derived after the run (not logged), where the grasp has internal directions beside
     # the squeezes (two hands):
     "internal_wrench_other": "O^T f: coordinates of the measured wrenches on the unit "

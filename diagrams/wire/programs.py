@@ -278,7 +278,7 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
     pub.send()
     wall0 = time.perf_counter() - period / rate
     mono0 = time.clock_gettime(time.CLOCK_MONOTONIC) - period / rate
-    sent = pub.send_wall_s[-1]
+    sent, sent_at = pub.send_wall_s[-1], time.perf_counter()
     m, h = loop.substeps, loop.plant_step
     for k in range(2, n + 1):
         due = wall0 + k * period / rate
@@ -296,12 +296,15 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
             pub.encode(mono0 + k * period / rate)  # stamped with when it is due
             busy.append(time.perf_counter() - start)
         else:
-            prev, t_prev = due - period / rate, (k - 1) * period
+            # The step from t_{k-1} + j h is due j h after the messages of t_{k-1} were
+            # actually sent: a station that ran late (a stall of the machine) still gives
+            # the controller its time to answer, and catches up by the steps' own speed.
+            t_prev = (k - 1) * period
             work = 0.0
             took = m
             for j in range(m):
                 if j >= 1 and took == m:
-                    _wait_until(lcm, prev + j * h / rate, lambda k=k: loop.answered(k - 1))
+                    _wait_until(lcm, sent_at + j * h / rate, lambda k=k: loop.answered(k - 1))
                     if loop.answered(k - 1):
                         took = j
                         if j == 1:
@@ -322,7 +325,7 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
         if time.perf_counter() - due > period / rate:
             stats["late"] += 1
         pub.send()
-        sent = pub.send_wall_s[-1]
+        sent, sent_at = pub.send_wall_s[-1], time.perf_counter()
         if not after:
             loop.log_tick()
         stats["wall"] = time.perf_counter() - wall0 - period / rate
@@ -400,6 +403,9 @@ def station_main(argv=None, default_out="results") -> int:
         **_round_trip(round_trip),
         **_round_trip_all(loop, station.publisher.send_wall_s, period),
         **_durations("station_tick", busy),
+        # the longest ticks: their wire tick (simulated s) and their time (us)
+        "station_tick_longest": [[(int(i) + 2) * period, float(busy[i]) * 1e6] for i in
+                                 sorted(range(len(busy)), key=busy.__getitem__)[-5:][::-1]],
         "wire_faults": [vars(f) for f in faults]})
     out = write_station_folder(pathlib.Path(args.out) / f"{name}_station", station, log,
                                summary)
@@ -507,6 +513,11 @@ def controller_main(argv=None, default_out="results") -> int:
         pathlib.Path(args.out) / f"{name}_station"
     truth = _merge_truth(log, station_dir, 0.0 if code else args.truth_wait_s)
     log["wire_tick_times_s"] = ran  # the ticks the controller ran (a late one skips)
+    # What the wire's numbers are computed from (ControllerLoop.wire_summary), per tick.
+    n_arms = node.layout.num_arms
+    log["wire_status_arrival_s"] = np.array([r.arrivals for r in recs], float).reshape(-1, n_arms)
+    log["wire_status_sent_s"] = np.array([r.sends for r in recs], float).reshape(-1, n_arms)
+    log["wire_command_published_s"] = np.array([r.publish for r in recs], float)
     summary = summarize(node.experiment, log, wall, bool(code), stopped)
     summary.update(scenario=name, role="controller", lcm_url=args.lcm_url,
                    target_realtime_rate=args.realtime_rate,
