@@ -142,19 +142,28 @@ def test_controller_sends_tau_without_gravity_and_the_sum_is_tau(panda_world):
 # in both), so its final squeeze is a phase of that oscillation: the test compares the
 # squeeze's mean over the last 0.5 s there (measured 21.07 N on the wire, 21.05 N
 # in-process) instead of its final value.
+#
+# before_step, the real-time station's timing (docs/wire.md "Timing"): the status of t_k
+# carries x(t_k) and its command acts from the next plant step, t_k + 0.5 ms (half a wire
+# tick later than the in-process run's): on the humanoid, measured q1 29.9734 against
+# 29.9644 deg, drift 0.198 against 0.176 mm, rotation 47.817 against 47.844 deg, squeeze
+# 20.00003 against 20.00063 N. The Panda pair's scenario, already oscillating at 1 kHz,
+# diverges with that half tick (drift 297 mm by 4 s): not compared (docs/wire.md).
 TOLERANCES = {
-    "paper_position_only": dict(stiff_deg=0.01, joints_deg=1.0, drift_m=2e-7, rot_deg=0.1,
-                                squeeze_final_N=0.001),
-    "panda_position_only": dict(stiff_deg=0.1, joints_deg=0.4, drift_m=2e-4, rot_deg=0.2,
-                                squeeze_mean_last_N=0.1),
+    ("paper_position_only", "after_step"): dict(
+        stiff_deg=0.01, joints_deg=1.0, drift_m=2e-7, rot_deg=0.1, squeeze_final_N=0.001),
+    ("panda_position_only", "after_step"): dict(
+        stiff_deg=0.1, joints_deg=0.4, drift_m=2e-4, rot_deg=0.2, squeeze_mean_last_N=0.1),
+    ("paper_position_only", "before_step"): dict(
+        stiff_deg=0.03, joints_deg=1.0, drift_m=6e-5, rot_deg=0.1, squeeze_final_N=0.002),
 }
 SQUEEZE_WINDOW_S = 0.5
 
 
-@pytest.mark.parametrize("name", sorted(TOLERANCES))
-def test_lockstep_reproduces_the_in_process_run(name):
+@pytest.mark.parametrize("name,sample", sorted(TOLERANCES))
+def test_lockstep_reproduces_the_in_process_run(name, sample):
     sc = _scenario(name)
-    run = run_lockstep(sc, DURATION, idle_torque="zero")
+    run = run_lockstep(sc, DURATION, idle_torque="zero", sample=sample)
     assert run.error == ""
     log = dict(run.node_log)
     n = min(len(log["t"]), len(run.station_log["t"]))
@@ -164,7 +173,7 @@ def test_lockstep_reproduces_the_in_process_run(name):
     ref_run = simulate(dataclasses.replace(sc, controller_rate_hz=1000.0,
                                            controller_stack="fused"), name, progress=False)
     ref = ref_run.summary
-    tol = TOLERANCES[name]
+    tol = TOLERANCES[name, sample]
     assert not wire["diverged"] and not ref["diverged"]
     assert wire["sim_time_s"] == pytest.approx(DURATION)
     stiff = list(ref["joint_targets_deg"])
