@@ -261,9 +261,9 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
     t_{k-1} are sent the station takes the plant's step from t_{k-1} with the command in
     effect, while the controller computes; before each later step of the tick, from
     t_{k-1} + j h, it takes the commands that have arrived, waiting for the answer at
-    most until that step's wall time (t_{k-1} + j h): the answer acts from the first
-    step that begins after it arrived. Then the messages of t_k are made, sent when t_k
-    is due, and the log of t_k is taken (off the path to them)."""
+    most until that step's wall time, j h after the messages' sending: the answer acts
+    from the first step that begins after it arrived. Then the messages of t_k are
+    made, sent when t_k is due, and the log of t_k is taken (off the path to them)."""
     round_trip, busy = stats.setdefault("round_trip", []), stats.setdefault("busy", [])
     applied = stats.setdefault("applied_step", [])
     stats.update(late=0, missed=0, wall=0.0)
@@ -298,13 +298,17 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
         else:
             # The step from t_{k-1} + j h is due j h after the messages of t_{k-1} were
             # actually sent: a station that ran late (a stall of the machine) still gives
-            # the controller its time to answer, and catches up by the steps' own speed.
+            # the controller its time to answer. (Counting from the tick's due time
+            # instead, a late station's steps go on without the answers and the loop runs
+            # a tick behind, which these scenarios do not survive; the price is a station
+            # that catches up only by its steps' own speed: docs/wire.md "Real time".)
             t_prev = (k - 1) * period
+            sent_ref = sent_at
             work = 0.0
             took = m
             for j in range(m):
                 if j >= 1 and took == m:
-                    _wait_until(lcm, sent_at + j * h / rate, lambda k=k: loop.answered(k - 1))
+                    _wait_until(lcm, sent_ref + j * h / rate, lambda k=k: loop.answered(k - 1))
                     if loop.answered(k - 1):
                         took = j
                         if j == 1:
