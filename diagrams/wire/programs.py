@@ -400,8 +400,11 @@ def station_main(argv=None, default_out="results") -> int:
         "commands_refused": loop.refused,
         "command_deadline_ms": args.command_deadline_ms,
         "commands_late": missed,
-        "commands_late_note": "ticks whose command had not arrived by its deadline (the "
-                              "station stepped with the last command held)",
+        "commands_late_note": (
+            "ticks whose command had not arrived by its deadline (the station stepped with "
+            "the last command held)" if args.sample == "after_step" else
+            "ticks whose answer came after the tick's first plant step was due (half a "
+            "tick after the messages' sending): it acted from a later step"),
         "sample": args.sample,
         **_applied_steps(stats.get("applied_step", []), loop.substeps),
         **_round_trip(round_trip),
