@@ -114,7 +114,7 @@ def test_the_station_accounts_for_when_each_answer_acted(realtime_run):
 
 
 def test_the_paper_experiment_is_met_over_the_wire(realtime_run):
-    """The paper's numbers (READING-NOTES) from the controller's run, its object from the
+    """The paper's numbers (docs/reproduction.md) from the controller's run, its object from the
     station's ground truth: q1 at 30 deg and q9 at -10 deg, the squeeze at 20 N, the object
     held within 1 mm of where it was."""
     c = realtime_run["controller_summary"]
