@@ -46,7 +46,11 @@ def test_every_scenario_runs_and_writes_its_folder(tmp_path, name):
     contact = {"object_contact_wrench_true", "robot_contact_force_true"}
     faults = {"sensor_fault_status", "sensor_fault_action"}
     servo = {"joint_torque_applied"}  # the joint servo's torque, with controller admittance
-    assert (set(LOG_KEYS_DOC) - {"internal_wrench_other"} - contact - faults - servo
+    # the controller on the wire's (scripts/run_controller.py), never in-process
+    wire = {"wire_status", "wire_tick_times_s", "wire_status_arrival_s", "wire_status_sent_s",
+            "wire_command_published_s"}
+    assert not wire & set(log.files)
+    assert (set(LOG_KEYS_DOC) - {"internal_wrench_other"} - contact - faults - servo - wire
             <= set(log.files))
     assert ("joint_torque_applied" in log.files) == (summary.get("controller") == "admittance")
     assert (faults <= set(log.files)) == ("sensor_fault_ticks" in summary)
