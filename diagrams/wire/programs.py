@@ -79,9 +79,9 @@ def _lcm(url: str):
 
 
 def _pin(cpu, lcm_threads=()) -> str:
-    """The main thread and LCM's receive threads on CPU `cpu` (None: not pinned): a
-    message's hand-over from the receive thread to the loop is then a switch on one CPU,
-    not a wake-up across CPUs."""
+    """The main thread and LCM's receive threads on CPU `cpu` (None: not pinned), as
+    real-time setups isolate their loops' CPUs. (Here, the station on CPU 0 and the
+    controller on CPU 1 gained nothing: docs/wire.md "Real time".)"""
     if cpu is None:
         return ""
     try:
@@ -303,12 +303,11 @@ def _run_station_ticks(loop, lcm, n: int, period: float, rate: float, progress,
             # a tick behind, which these scenarios do not survive; the price is a station
             # that catches up only by its steps' own speed: docs/wire.md "Real time".)
             t_prev = (k - 1) * period
-            sent_ref = sent_at
             work = 0.0
             took = m
             for j in range(m):
                 if j >= 1 and took == m:
-                    _wait_until(lcm, sent_ref + j * h / rate, lambda k=k: loop.answered(k - 1))
+                    _wait_until(lcm, sent_at + j * h / rate, lambda k=k: loop.answered(k - 1))
                     if loop.answered(k - 1):
                         took = j
                         if j == 1:
