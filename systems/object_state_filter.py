@@ -66,6 +66,9 @@ ESTIMATORS = ("fit", "ekf")
 # measurements, within s_p, s_R, s_vc, s_wc); 'compliant', each contact a spring-damper
 # (the grasp_* stiffness and damping) whose measured wrench is the measurement.
 GRASP_MODELS = ("rigid", "compliant")
+# The wrench-jump test (object_filter.wrench_jump_test; math.object_filter's
+# wrench_jump_statistic): 'chi_square' or 'off'.
+WRENCH_JUMP_TESTS = ("chi_square", "off")
 
 # The initial standard deviations of the error state [dp; dth; dv; dw; dF] (the first
 # tick starts from the fit, which is this good at rest): a few mm and degrees, a few cm/s,
@@ -144,6 +147,36 @@ class ObjectFilterNoise:
     grasp_torque_damping_N_m_s_per_rad: float = spec(
         default=1.0, unit="N m s/rad", bound=Range(0.0, lo_open=True),
         doc="a hand's rotational damping per axis (the shipped bushing's)")
+    wrench_jump_test: str = spec(
+        default="chi_square", unit="-", bound=Choices(WRENCH_JUMP_TESTS),
+        doc="a jump of the external wrench at an unknown time (a push on or off), on top of "
+            "its random walk: 'chi_square', each tick's innovation part that moves F "
+            "(T = dF^T C^-1 dF, C = K_F S K_F^T its covariance: chi-square with 6 degrees "
+            "of freedom where the model holds) tested at wrench_jump_false_alarm_rate_per_s;"
+            " on detection the prior gets the jump's covariance (wrench_jump_*_std, in the "
+            "last period, through the dynamics) and the tick is updated again; 'off': the "
+            "random walk alone")
+    wrench_jump_false_alarm_rate_per_s: float = spec(
+        default=1.0 / 15.0, unit="1/s", bound=Range(0.0, lo_open=True),
+        doc="the jump test's false alarms per second where nothing jumps (per tick: this "
+            "times the period, the chi-square test's probability): a tenth of the rate of "
+            "the randomized sweep's pushes' steps (on and off in its 3 s run: 2/3 per s), "
+            "so one alarm in ten is false")
+    wrench_jump_window_s: float = spec(
+        default=0.01, unit="s", bound=Range(0.0, lo_open=True),
+        doc="the time constant of the discounted sum over which the jump test collects "
+            "the wrench's corrections (longer: smaller jumps found, later): 10 ms, the time "
+            "in which the random walk alone takes up a third of a step (the push, "
+            "docs/estimators.md)")
+    wrench_jump_force_std_N: float = spec(
+        default=math.sqrt(100.0 / 9.0), unit="N", bound=Range(0.0, lo_open=True),
+        doc="the prior size of a jump of the external force, per axis: the randomized "
+            "sweep's pushes, 0-10 N uniform in a uniform direction, E|dF|^2 = 100/3 N^2, "
+            "100/9 N^2 per axis (3.33 N)")
+    wrench_jump_torque_std_N_m: float = spec(
+        default=0.2 * math.sqrt(100.0 / 9.0), unit="N m", bound=Range(0.0, lo_open=True),
+        doc="the same for the external moment: those pushes at the contacts' 0.2 m from O "
+            "(as external_torque_rate: 0.2 m x 3.33 N = 0.67 N m)")
     gate_probability: float = spec(
         default=0.999999, unit="1", bound=Range(0.5, 1.0, hi_open=True),
         doc="the chi-square gate on the normalised innovation squared (NIS; rigid model: "
@@ -239,8 +272,11 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
     if noise.grasp_model not in GRASP_MODELS:
         raise ValueError(f"object_filter.grasp_model = {noise.grasp_model!r}: expected one "
                          f"of {list(GRASP_MODELS)}")
+    if noise.wrench_jump_test not in WRENCH_JUMP_TESTS:
+        raise ValueError(f"object_filter.wrench_jump_test = {noise.wrench_jump_test!r}: "
+                         f"expected one of {list(WRENCH_JUMP_TESTS)}")
     for name in ObjectFilterNoise.__dataclass_fields__:
-        if name == "grasp_model":
+        if name in ("grasp_model", "wrench_jump_test"):
             continue
         value = getattr(noise, name)
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -267,6 +303,15 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
     compliant = noise.grasp_model == "compliant"
     gate = float(chi2.ppf(noise.gate_probability, m if compliant else 12))
     gate_ticks = max(1, int(math.ceil(noise.gate_time_s / period_s - 1e-9)))
+    # the jump test: chi-square, 6 degrees of freedom, at the false-alarm probability per
+    # tick (the rate times the period); 0: no test
+    alarm = noise.wrench_jump_false_alarm_rate_per_s * period_s
+    if noise.wrench_jump_test == "chi_square" and not alarm < 0.5:
+        raise ValueError(f"object_filter.wrench_jump_false_alarm_rate_per_s = "
+                         f"{noise.wrench_jump_false_alarm_rate_per_s!r}: expected below "
+                         f"0.5 per period ({0.5 / period_s:g} per s)")
+    jump_threshold = float(chi2.isf(alarm, 6)) if noise.wrench_jump_test == "chi_square" \
+        else 0.0
     values = dict(
         mass=mass_kg, p_OG=p_OG, I_G=I_G, gravity=g, h=period_s,
         wrench_std=np.array(std, float),
@@ -280,7 +325,11 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
         initial_std=INITIAL_STD, gate=gate, gate_ticks=gate_ticks,
         compliance=[1.0 if compliant else 0.0, noise.grasp_stiffness_N_per_m,
                     noise.grasp_damping_N_s_per_m, noise.grasp_torque_stiffness_N_m_per_rad,
-                    noise.grasp_torque_damping_N_m_s_per_rad])
+                    noise.grasp_torque_damping_N_m_s_per_rad],
+        jump_threshold=jump_threshold,
+        jump_decay=math.exp(-period_s / noise.wrench_jump_window_s),
+        jump_var=[noise.wrench_jump_force_std_N ** 2] * 3
+        + [noise.wrench_jump_torque_std_N_m ** 2] * 3)
     bound = FILTER_PARAMS.bind(m=m)
     packed = bound.new()
     for name in FILTER_PARAMS.names:

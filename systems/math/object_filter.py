@@ -106,10 +106,15 @@ DIVERGED_NONE, DIVERGED_COVARIANCE, DIVERGED_GATE = 0, 1, 2
 FILTER_STATE = Layout("object filter state", [
     ("R", (3, 3)), ("p", (3,)), ("v", (3,)), ("w", (3,)), ("F", (6,)),
     ("P", (ERROR_SIZE, ERROR_SIZE)), ("started", (1,)), ("over_gate", (1,)), ("nis", (1,)),
-    ("reason", (1,))])
-FS_R, FS_P, FS_V, FS_W, FS_F, FS_COV, FS_STARTED, FS_OVER, FS_NIS, FS_REASON = \
-    FILTER_STATE.indices("R", "p", "v", "w", "F", "P", "started", "over_gate", "nis",
-                         "reason")
+    ("reason", (1,)), ("jump_sum", (6,)), ("jump_cov", (6, 6)), ("jump_statistic", (1,)),
+    ("jump_onset", (1,)), ("jumps", (1,))])
+(FS_R, FS_P, FS_V, FS_W, FS_F, FS_COV, FS_STARTED, FS_OVER, FS_NIS, FS_REASON, FS_JUMP_D,
+ FS_JUMP_C, FS_JUMP_T, FS_JUMP_N, FS_JUMPS) = FILTER_STATE.indices(
+    "R", "p", "v", "w", "F", "P", "started", "over_gate", "nis", "reason", "jump_sum",
+    "jump_cov", "jump_statistic", "jump_onset", "jumps")
+# The wrench-jump test's (wrench_jump_test): the discounted sum D of the wrench's
+# corrections and its covariance C, the statistic D^T C^-1 D, the ticks since it was last
+# at or below its mean (the onset's estimate) and the count of jumps detected.
 
 # Its parameters (one float array; systems/object_state_filter.py fills it by name):
 # the believed object, the period h, the noise model, the initial standard deviations and
@@ -121,12 +126,16 @@ FILTER_PARAMS = Layout("object filter parameters", [
     ("wrench_std", ("m",)), ("accel_density", (2,)), ("wrench_rate", (6,)),
     ("pose_std", (2,)), ("joint_velocity_std", (1,)), ("contact_velocity_std", (2,)),
     ("initial_std", (ERROR_SIZE,)), ("gate", (1,)), ("gate_ticks", (1,)),
-    ("compliance", (5,))])
+    ("compliance", (5,)), ("jump_threshold", (1,)), ("jump_var", (6,)), ("jump_decay", (1,))])
 (FP_MASS, FP_P_OG, FP_I_G, FP_GRAVITY, FP_H, FP_WSTD, FP_ACC, FP_WRATE, FP_POSE,
- FP_QD, FP_VC, FP_INIT, FP_GATE, FP_GATE_TICKS, FP_COMPLIANCE) = FILTER_PARAMS.indices(
+ FP_QD, FP_VC, FP_INIT, FP_GATE, FP_GATE_TICKS, FP_COMPLIANCE, FP_JUMP_T,
+ FP_JUMP_VAR, FP_JUMP_DECAY) = FILTER_PARAMS.indices(
     "mass", "p_OG", "I_G", "gravity", "h", "wrench_std", "accel_density", "wrench_rate",
     "pose_std", "joint_velocity_std", "contact_velocity_std", "initial_std", "gate",
-    "gate_ticks", "compliance")
+    "gate_ticks", "compliance", "jump_threshold", "jump_var", "jump_decay")
+# jump_threshold: the wrench-jump test's chi-square threshold (6 degrees of freedom; 0: no
+# test), jump_var: the jump's prior variance per axis of F, jump_decay: the discount per
+# tick of its sum, exp(-h / window) (wrench_jump_test below).
 # compliance: [grasp model (0 rigid, 1 compliant), k (N/m), d (N s/m), k_t (N m/rad),
 # d_t (N m s/rad)]: the grasp's spring-damper per contact (the compliant measurement below).
 GRASP_RIGID, GRASP_COMPLIANT = 0, 1
@@ -574,12 +583,14 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
 
 
 @numba.njit(cache=True)
-def kalman_correct(x, P, PHt, S, nu, x_out, P_out):
+def kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench):
     """The Kalman correction both grasp models end in: from the prior (x, P), P H^T (PHt,
     ERROR_SIZE x d), the innovation's covariance S = H P H^T + R (d x d) and the innovation
     nu (d): K = PHt S^-1 (S's Cholesky factor, S^-1 [PHt^T, nu] by two triangular solves),
-    x_out = x [+] K nu, P_out = P - K PHt^T (symmetric, its upper triangle computed).
-    Returns (nu^T S^-1 nu, ok): not ok where S is not positive definite."""
+    x_out = x [+] K nu, P_out = P - K PHt^T (symmetric, its upper triangle computed);
+    wrench[:, 0] = the wrench's correction dF = K_F nu and wrench[:, 1:7] its covariance
+    K_F S K_F^T where the model holds (the jump test's, wrench_jump_test). Returns
+    (nu^T S^-1 nu, ok): not ok where S is not positive definite."""
     d = nu.shape[0]
     LS, ok = cholesky(S)
     if not ok:
@@ -590,6 +601,14 @@ def kalman_correct(x, P, PHt, S, nu, x_out, P_out):
             B[a, r] = PHt[r, a]
         B[a, ERROR_SIZE] = nu[a]
     _lower_solve_inplace(LS, B)
+    # K_F S K_F^T = A A^T, A^T = L_S^-1 (P H^T)[dF rows]^T (B's dF columns)
+    for i in range(6):
+        for j in range(i, 6):
+            t2 = 0.0
+            for a in range(d):
+                t2 += B[a, 12 + i] * B[a, 12 + j]
+            wrench[i, 1 + j] = t2
+            wrench[j, 1 + i] = t2
     _upper_solve_inplace(LS, B)
     dx = np.zeros(ERROR_SIZE)
     nis = 0.0
@@ -600,6 +619,8 @@ def kalman_correct(x, P, PHt, S, nu, x_out, P_out):
         for a in range(d):
             t2 += PHt[r, a] * B[a, ERROR_SIZE]
         dx[r] = t2
+    for i in range(6):
+        wrench[i, 0] = dx[12 + i]
     boxplus(x, dx, x_out)
     for i in range(ERROR_SIZE):
         for j in range(i, ERROR_SIZE):
@@ -613,7 +634,8 @@ def kalman_correct(x, P, PHt, S, nu, x_out, P_out):
 
 
 @numba.njit(cache=True)
-def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_out, P_out):
+def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_out, P_out,
+           wrench):
     """The posterior of this tick (x_out, P_out) from the prior (x, P) and the contacts'
     measured poses and velocities; returns (the stacked NIS, the innovation's NIS z^T S^-1 z
     (ACTIVE degrees of freedom: the gate's), ok)."""
@@ -639,7 +661,7 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
             S[i, j] = P[i, j] + Linv[i, j]
     # the equivalent measurement z = [I12 0] dx + noise (Lam^-1): P H^T = P[:, a]
     PHt = np.ascontiguousarray(P[:, 0:ACTIVE])
-    zz, ok = kalman_correct(x, P, PHt, S, z, x_out, P_out)
+    zz, ok = kalman_correct(x, P, PHt, S, z, x_out, P_out, wrench)
     if not ok:
         return np.nan, np.nan, False
     bz = 0.0
@@ -650,7 +672,7 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
 
 @numba.njit(cache=True)
 def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f, prm, po,
-                     x_out, P_out):
+                     x_out, P_out, wrench):
     """The posterior (x_out, P_out) with the compliant grasp model: each contact joins the
     object through a spring-damper (the grasp's, believed constants k, d per axis; a
     hand's k_t, d_t too), so its measured wrench f_i is a measurement of the object's state
@@ -776,10 +798,75 @@ def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f,
                 t2 += H[a, q] * PHt[q, c]
             S[a, c] = t2
             S[c, a] = t2
-    nis, ok = kalman_correct(x, P, PHt, S, nu, x_out, P_out)
+    nis, ok = kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench)
     if not ok:
         return np.nan, np.nan, False
     return nis, nis, True
+
+
+@numba.njit(cache=True)
+def wrench_jump_inflate(x, P, n, prm, po):
+    """P += Gam Sig Gam^T in place: a jump of the external wrench n periods ago (F constant
+    since), of prior covariance Sig = diag(jump_var) (mean zero), through the dynamics
+    linearised over those periods (Gam = the dF columns: (n h)^2/2 M^-1 on [dp; dth],
+    n h M^-1 on [dv; dw], I on dF; M the spatial inertia at x). Returns False where M is
+    not positive definite."""
+    mass = field(prm, po, FP_MASS)[0]
+    h = n * field(prm, po, FP_H)[0]
+    var = field(prm, po, FP_JUMP_VAR)
+    M, _ = spatial_inertia_and_bias((x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]),
+                                    (x[15], x[16], x[17]), mass, field(prm, po, FP_P_OG),
+                                    field(prm, po, FP_I_G).reshape((3, 3)),
+                                    field(prm, po, FP_GRAVITY))
+    L, ok = cholesky(M)
+    if not ok:
+        return False
+    Minv = chol_inverse(L)
+    Gam = np.zeros((ERROR_SIZE, 6))
+    hh = 0.5 * h * h
+    for r in range(6):
+        for q in range(6):
+            Gam[r, q] = hh * Minv[r, q]
+            Gam[6 + r, q] = h * Minv[r, q]
+        Gam[12 + r, r] = 1.0
+    for i in range(ERROR_SIZE):
+        for j in range(i, ERROR_SIZE):
+            t = 0.0
+            for q in range(6):
+                t += Gam[i, q] * var[q] * Gam[j, q]
+            P[i, j] += t
+            if j != i:
+                P[j, i] += t
+    return True
+
+
+@numba.njit(cache=True)
+def wrench_jump_test(xf, xo, wrench, prm, po, D, C):
+    """The wrench-jump test of one tick (object_filter.wrench_jump_test): the tick's
+    correction of the wrench dF = K_F nu and its covariance K_F S K_F^T (wrench, from
+    kalman_correct) join the discounted sums of the earlier ticks',
+
+        D = lam D + dF,   C = lam^2 C + K_F S K_F^T,   lam = exp(-h / window),
+
+    (into D, C). Where the filter's model holds the innovations are white, the ticks'
+    corrections independent, and C is D's covariance: T = D^T C^-1 D is chi-square with
+    6 degrees of freedom at every tick; a jump of F makes the corrections point one way
+    and T grow. Returns T (NaN where C is not positive definite: no test)."""
+    lam = field(prm, po, FP_JUMP_DECAY)[0]
+    D0 = field(xf, xo, FS_JUMP_D)
+    C0 = field(xf, xo, FS_JUMP_C).reshape((6, 6))
+    for i in range(6):
+        D[i] = lam * D0[i] + wrench[i, 0]
+        for j in range(6):
+            C[i, j] = lam * lam * C0[i, j] + wrench[i, 1 + j]
+    L, ok = cholesky(C)
+    if not ok:
+        return np.nan
+    y = chol_solve(L, D)
+    t = 0.0
+    for i in range(6):
+        t += D[i] * y[i]
+    return t
 
 
 @numba.njit(cache=True)
@@ -841,12 +928,37 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
     else:
         x[:] = xf[xo[2 * FS_R]:xo[2 * FS_F + 1]]
         P_prior[:, :] = P
-    if field(prm, po, FP_COMPLIANCE)[0] == GRASP_COMPLIANT:
+    compliant = field(prm, po, FP_COMPLIANCE)[0] == GRASP_COMPLIANT
+    wrench = np.zeros((6, 7))
+    if compliant:
         _, nis, ok = compliant_update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC, f,
-                                      prm, po, x_post, P_post)
+                                      prm, po, x_post, P_post, wrench)
     else:
         _, nis, ok = update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po,
-                            x_post, P_post)
+                            x_post, P_post, wrench)
+    jumps = field(xf, xo, FS_JUMPS)[0]
+    onset = field(xf, xo, FS_JUMP_N)[0] + 1.0
+    threshold = field(prm, po, FP_JUMP_T)[0]
+    D = np.zeros(6)
+    C = np.zeros((6, 6))
+    statistic = np.nan
+    if ok and threshold > 0.0:
+        statistic = wrench_jump_test(xf, xo, wrench, prm, po, D, C)
+        if not statistic > 6.0:  # at or below its mean: no jump under way
+            onset = 0.0
+        if statistic > threshold and wrench_jump_inflate(x, P_prior, max(onset, 1.0), prm, po):
+            # a jump of the external wrench detected: the prior with the jump's covariance
+            # (onset ticks ago), this tick's update again, the test's sums restarted
+            jumps += 1.0
+            onset = 0.0
+            D[:] = 0.0
+            C[:, :] = 0.0
+            if compliant:
+                _, nis, ok = compliant_update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC,
+                                              R_OC, f, prm, po, x_post, P_post, wrench)
+            else:
+                _, nis, ok = update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm,
+                                    po, x_post, P_post, wrench)
     if not ok:
         x_post[:] = x
         P_post[:, :] = P_prior
@@ -874,4 +986,9 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
     field(xf_next, xo, FS_OVER)[0] = over
     field(xf_next, xo, FS_NIS)[0] = nis
     field(xf_next, xo, FS_REASON)[0] = reason
+    field(xf_next, xo, FS_JUMP_D)[:] = D
+    field(xf_next, xo, FS_JUMP_C)[:] = C.ravel()
+    field(xf_next, xo, FS_JUMP_T)[0] = statistic
+    field(xf_next, xo, FS_JUMP_N)[0] = onset
+    field(xf_next, xo, FS_JUMPS)[0] = jumps
     return OK if reason == DIVERGED_NONE else FILTER_DIVERGED
