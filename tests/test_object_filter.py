@@ -267,7 +267,7 @@ def test_update_equals_the_stacked_kalman_update():
     x_post, P_post = np.empty(24), np.empty((18, 18))
     nis, nis_innovation, ok = OF.update(x, P, p_c, R_c, xdot, J, HAND, P_OC, R_OC,
                                         prm.packed, prm.offsets, x_post, P_post,
-                                        np.empty(1))
+                                        np.zeros((6, 7)))
     assert ok
     # the stacked update in numpy, H = -d(residual)/d(dx) by central differences
     nu = _residual(x, p_c, R_c, xdot)
@@ -389,7 +389,7 @@ def test_compliant_update_equals_the_stacked_kalman_update():
     prm = object_filter_params(TYPES, K_GRASP, MASS, P_OG, I_G, GRAVITY, H)
     x_post, P_post = np.empty(24), np.empty((18, 18))
     nis, _, ok = OF.compliant_update(x, P, p_c, R_c, xdot, J, HAND, P_OC, R_OC, f,
-                                     prm.packed, prm.offsets, x_post, P_post, np.empty(1))
+                                     prm.packed, prm.offsets, x_post, P_post, np.zeros((6, 7)))
     assert ok
     nu = _bushing_residual(x, p_c, R_c, xdot, f, K_GRASP)
     Hm = np.empty((12, 18))
@@ -521,7 +521,7 @@ def test_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds():
             xdot = xdot + np.tile(floor, 2) * rng.normal(size=12)
             x_post, P_post = np.empty(24), np.empty((18, 18))
             _, _, ok = OF.update(x, P, p_c, R_c, xdot, J, HAND, P_OC, R_OC, prm.packed,
-                                 prm.offsets, x_post, P_post, np.empty(1))
+                                 prm.offsets, x_post, P_post, np.zeros((6, 7)))
             assert ok
             e = np.empty(18)
             OF.boxminus(x_true, x_post, e)
@@ -608,7 +608,7 @@ def test_compliant_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds
             x_post, P_post = np.empty(24), np.empty((18, 18))
             _, _, ok = OF.compliant_update(x, P, p_c, R_c, xdot, J, HAND, P_OC, R_OC,
                                            f_meas, prm.packed, prm.offsets, x_post, P_post,
-                                           np.empty(1))
+                                           np.zeros((6, 7)))
             assert ok
             e = np.empty(18)
             OF.boxminus(x_true, x_post, e)
