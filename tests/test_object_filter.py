@@ -823,3 +823,121 @@ def test_with_the_compliant_filter_the_initial_reference_is_the_sagged_object():
     y0_fit, p_true_fit = poses["fit"]
     np.testing.assert_allclose(p_true_fit, p_true, atol=1e-12)
     assert 0.9e-3 < y0_fit[2] - p_true[2] < 1.1e-3
+
+
+# --- the wrench-jump test -------------------------------------------------------------------
+def test_the_jump_statistic_is_chi_square_6_on_noise_only_runs():
+    """The jump test's statistic T = D^T C^-1 D (math.object_filter.wrench_jump_test) on
+    seeded runs where nothing jumps (the compliant consistency case: the truth with the
+    model's own process noise, F a random walk), sampled every 4 windows (the discounted
+    sums then share e^-4 of their weight: close to independent samples): the count above
+    the chi-square(6) 90% quantile inside its binomial 99% interval, and the samples' sum
+    inside the chi-square(6 x samples) 99% interval. The test's threshold is this
+    distribution's quantile at the stated false-alarm probability per tick."""
+    from scipy.stats import binom
+
+    noise = K_GRASP
+    prm = _params(noise)
+    layout = prm.state_layout
+    window = round(noise.wrench_jump_window_s / H)
+    runs, spacing, samples_per_run = 16, 4 * window, 8
+    ticks = spacing * (samples_per_run + 1)
+    q_F, s_f = _nees_noise(noise)
+    samples = []
+    for run in range(runs):
+        rng = np.random.default_rng(300 + run)
+        J, x_true = _nees_case(rng)
+        R0, p0 = x_true[0:9].reshape(3, 3), x_true[9:12]
+        p_c = p0 + (R0 @ P_OC.T).T + 1e-3 * rng.normal(size=(2, 3))
+        R_c = np.stack([_rot(0.02 * rng.normal(size=3)) @ R0 @ R_OC[i] for i in range(2)])
+        xdot_true = np.zeros(12)
+        P = np.diag(OF_INITIAL_STD() ** 2)
+        x = np.empty(24)
+        OF.boxplus(x_true, rng.multivariate_normal(np.zeros(18), P), x)
+        xs = layout.new()
+        views = layout.views(xs)
+        D, C = np.zeros(6), np.zeros((6, 6))
+        for k in range(ticks):
+            f_true = _moving_sensor_law(x_true, p_c, R_c, xdot_true, noise)
+            f_meas = f_true + np.tile(s_f, 2) * rng.normal(size=12)
+            xdot = xdot_true + J @ (noise.joint_velocity_std_rad_per_s * rng.normal(size=14))
+            x_post, P_post, wrench = np.empty(24), np.empty((18, 18)), np.zeros((6, 7))
+            _, _, ok = OF.compliant_update(x, P, p_c, R_c, xdot, J, HAND, P_OC, R_OC,
+                                           f_meas, prm.packed, prm.offsets, x_post, P_post,
+                                           wrench)
+            assert ok
+            T = OF.wrench_jump_test(xs, layout.offsets, wrench, prm.packed, prm.offsets, D, C)
+            views["jump_sum"][:] = D
+            views["jump_cov"][:] = C
+            if k % spacing == spacing - 1 and k >= spacing:
+                samples.append(T)
+            x_pred, P_pred = np.empty(24), np.empty((18, 18))
+            OF.predict(x_post, P_post, f_meas, p_c, HAND, prm.packed, prm.offsets, x_pred,
+                       P_pred)
+            x_true = _rk4(x_true, f_true, p_c, H, 2)
+            _process_noise(x_true, noise, q_F, rng)
+            x, P = x_pred, P_pred
+    samples = np.array(samples)
+    n = len(samples)
+    assert n == runs * samples_per_run and np.all(np.isfinite(samples))
+    above = int(np.sum(samples > chi2.isf(0.1, 6)))
+    lo, hi = binom.ppf([0.005, 0.995], n, 0.1)
+    assert lo <= above <= hi, (above, lo, hi)
+    lo, hi = chi2.ppf([0.005, 0.995], 6 * n)
+    assert lo < samples.sum() < hi, (samples.sum(), lo, hi, samples.mean())
+
+
+def _jump_run(noise, step_tick, ticks, step, seed=5):
+    """The LeafSystem on a Drake context, the object at rest in the compliant grasp (the
+    hands held still, their F/T readings the weight split with the model's noise); at
+    step_tick the readings change by `step` (a push the bushings take up: the object
+    settles a deflection further, held by an external wrench that (18) gives). Returns
+    (the filter's F per tick, (18)'s F after the step, the jump count per tick)."""
+    sys_ = ObjectStateFilter(P_OC, R_OC, TYPES, _params(noise))
+    layout = sys_.params.state_layout
+    context = sys_.CreateDefaultContext()
+    x_rest = _nominal(_rot([0.3, 0.1, -0.2]), [0.0, 0.5, -0.4], np.zeros(3), np.zeros(3),
+                      np.zeros(6))
+    kin = _kinematics(x_rest)
+    sys_.arm_kinematics_input.FixValue(context, kin)
+    rng = np.random.default_rng(seed)
+    f0 = np.zeros(12)
+    f0[2] = f0[8] = MASS * 9.81 / 2
+    s_f = np.tile([noise.force_std_N] * 3 + [noise.torque_std_N_m] * 3, 2)
+    F, jumps = np.empty((ticks, 6)), np.empty(ticks)
+    for k in range(ticks):
+        f = f0 + (step if k >= step_tick else 0.0) + s_f * rng.normal(size=12)
+        sys_.hand_wrench_input.FixValue(context, f)
+        F[k] = sys_.external_wrench_output.Eval(context)
+        _step(sys_, context)
+        jumps[k] = layout.views(context.get_discrete_state_vector().value())["jumps"][0]
+    est = sys_.grasp_estimate_output.Eval(context)
+    F18 = external_wrench(grasp_matrix(est.r, HAND), f0 + step, MASS,
+                          x_rest[0:9].reshape(3, 3) @ P_OG, GRAVITY)
+    return F, F18, jumps
+
+
+def test_a_step_of_the_jump_priors_size_is_detected_within_the_window():
+    """A step of the external force of the jump prior's rms size (|dF| = sqrt(100/3) =
+    5.8 N, the sweep's pushes') at rest: detected once, within the test's window (10 ms)
+    of the step, none before it (1000 noisy ticks); after it the filter's F reaches (18)'s
+    within 1 N sooner than with the test off, and both end within 0.3 N of (18)."""
+    step = np.zeros(12)
+    step[0] = step[6] = -0.5 * np.sqrt(100.0 / 3.0)  # the hands pull 5.8 N less along x
+    at, ticks = 1000, 1400
+    window = round(K_GRASP.wrench_jump_window_s / H)
+    F, F18, jumps = _jump_run(K_GRASP, at, ticks, step)
+    assert jumps[at - 1] == 0, jumps[at - 1]
+    first = int(np.argmax(jumps > 0))
+    assert at <= first < at + window, (first - at, window)
+    F_off, F18_off, jumps_off = _jump_run(ObjectFilterNoise(wrench_jump_test="off"), at,
+                                          ticks, step)
+    assert np.all(jumps_off == 0)
+    np.testing.assert_allclose(F18_off, F18)
+
+    def settle(Fk):
+        err = np.linalg.norm(Fk[:, :3] - F18[:3], axis=1)
+        return at + int(np.argmax((np.arange(ticks) >= at) & (err < 1.0)))
+    assert settle(F) < settle(F_off), (settle(F) - at, settle(F_off) - at)
+    for Fk in (F, F_off):
+        assert np.linalg.norm(Fk[-1, :3] - F18[:3]) < 0.3, (Fk[-1], F18)
