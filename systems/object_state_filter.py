@@ -177,6 +177,13 @@ class ObjectFilterNoise:
         default=0.2 * math.sqrt(100.0 / 9.0), unit="N m", bound=Range(0.0, lo_open=True),
         doc="the same for the external moment: those pushes at the contacts' 0.2 m from O "
             "(as external_torque_rate: 0.2 m x 3.33 N = 0.67 N m)")
+    grasp_stiffness_relative_std: float = spec(
+        default=0.5, unit="1", bound=Range(0.0),
+        doc="the compliant model's gate only: how uncertain the grasp's stiffness is, as "
+            "one factor (1 + e) on every bushing's springs, rms of e: the gate's NIS takes "
+            "the springs' share of the predicted reading times e as an unknown bias of the "
+            "innovation (rank one: nu^T (S + b b^T)^-1 nu). 0.5: the randomized sweep's "
+            "stiffness factor, uniform on [0.5, 2] about the believed, E[(c - 1)^2] = 0.25")
     gate_probability: float = spec(
         default=0.999999, unit="1", bound=Range(0.5, 1.0, hi_open=True),
         doc="the chi-square gate on the normalised innovation squared (NIS; rigid model: "
@@ -278,6 +285,8 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
     for name in ObjectFilterNoise.__dataclass_fields__:
         if name in ("grasp_model", "wrench_jump_test"):
             continue
+        if name == "grasp_stiffness_relative_std" and getattr(noise, name) == 0:
+            continue
         value = getattr(noise, name)
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             if name == "gate_probability" and 0.5 <= value < 1:
@@ -328,6 +337,7 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
                     noise.grasp_torque_damping_N_m_s_per_rad],
         jump_threshold=jump_threshold,
         jump_decay=math.exp(-period_s / noise.wrench_jump_window_s),
+        stiffness_std=noise.grasp_stiffness_relative_std,
         jump_var=[noise.wrench_jump_force_std_N ** 2] * 3
         + [noise.wrench_jump_torque_std_N_m ** 2] * 3)
     bound = FILTER_PARAMS.bind(m=m)

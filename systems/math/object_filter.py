@@ -126,16 +126,20 @@ FILTER_PARAMS = Layout("object filter parameters", [
     ("wrench_std", ("m",)), ("accel_density", (2,)), ("wrench_rate", (6,)),
     ("pose_std", (2,)), ("joint_velocity_std", (1,)), ("contact_velocity_std", (2,)),
     ("initial_std", (ERROR_SIZE,)), ("gate", (1,)), ("gate_ticks", (1,)),
-    ("compliance", (5,)), ("jump_threshold", (1,)), ("jump_var", (6,)), ("jump_decay", (1,))])
+    ("compliance", (5,)), ("jump_threshold", (1,)), ("jump_var", (6,)), ("jump_decay", (1,)),
+    ("stiffness_std", (1,))])
 (FP_MASS, FP_P_OG, FP_I_G, FP_GRAVITY, FP_H, FP_WSTD, FP_ACC, FP_WRATE, FP_POSE,
  FP_QD, FP_VC, FP_INIT, FP_GATE, FP_GATE_TICKS, FP_COMPLIANCE, FP_JUMP_T,
- FP_JUMP_VAR, FP_JUMP_DECAY) = FILTER_PARAMS.indices(
+ FP_JUMP_VAR, FP_JUMP_DECAY, FP_STIFF_STD) = FILTER_PARAMS.indices(
     "mass", "p_OG", "I_G", "gravity", "h", "wrench_std", "accel_density", "wrench_rate",
     "pose_std", "joint_velocity_std", "contact_velocity_std", "initial_std", "gate",
-    "gate_ticks", "compliance", "jump_threshold", "jump_var", "jump_decay")
+    "gate_ticks", "compliance", "jump_threshold", "jump_var", "jump_decay",
+    "stiffness_std")
 # jump_threshold: the wrench-jump test's chi-square threshold (6 degrees of freedom; 0: no
 # test), jump_var: the jump's prior variance per axis of F, jump_decay: the discount per
-# tick of its sum, exp(-h / window) (wrench_jump_test below).
+# tick of its sum, exp(-h / window) (wrench_jump_test below); stiffness_std: the relative
+# uncertainty of the grasp's stiffness, one factor for every bushing (the compliant
+# model's gate, compliant_update).
 # compliance: [grasp model (0 rigid, 1 compliant), k (N/m), d (N s/m), k_t (N m/rad),
 # d_t (N m s/rad)]: the grasp's spring-damper per contact (the compliant measurement below).
 GRASP_RIGID, GRASP_COMPLIANT = 0, 1
@@ -583,24 +587,38 @@ def measurement_information(x, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC
 
 
 @numba.njit(cache=True)
-def kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench):
+def kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench, gate_b):
     """The Kalman correction both grasp models end in: from the prior (x, P), P H^T (PHt,
     ERROR_SIZE x d), the innovation's covariance S = H P H^T + R (d x d) and the innovation
     nu (d): K = PHt S^-1 (S's Cholesky factor, S^-1 [PHt^T, nu] by two triangular solves),
     x_out = x [+] K nu, P_out = P - K PHt^T (symmetric, its upper triangle computed);
     wrench[:, 0] = the wrench's correction dF = K_F nu and wrench[:, 1:7] its covariance
-    K_F S K_F^T where the model holds (the jump test's, wrench_jump_test). Returns
-    (nu^T S^-1 nu, ok): not ok where S is not positive definite."""
+    K_F S K_F^T where the model holds (the jump test's, wrench_jump_test). gate_b: a
+    direction b (d) of an unknown bias of the innovation, of variance 1 (the compliant
+    model's uncertain stiffness); the gate's NIS is nu^T (S + b b^T)^-1 nu = nu^T S^-1 nu
+    - (b^T S^-1 nu)^2 / (1 + b^T S^-1 b) (Sherman-Morrison, with S's Cholesky factor;
+    nu^T S^-1 nu itself where b = 0). Returns (nu^T S^-1 nu, the gate's NIS, ok): not ok
+    where S is not positive definite."""
     d = nu.shape[0]
     LS, ok = cholesky(S)
     if not ok:
-        return np.nan, False
-    B = np.empty((d, ERROR_SIZE + 1))
+        return np.nan, np.nan, False
+    B = np.empty((d, ERROR_SIZE + 2))
+    bb = 0.0
     for a in range(d):
         for r in range(ERROR_SIZE):
             B[a, r] = PHt[r, a]
         B[a, ERROR_SIZE] = nu[a]
+        B[a, ERROR_SIZE + 1] = gate_b[a]
+        bb += gate_b[a] * gate_b[a]
     _lower_solve_inplace(LS, B)
+    # the gate's rank-one term from the whitened y = L_S^-1 nu and z = L_S^-1 b
+    yy, zy, zz = 0.0, 0.0, 0.0
+    if bb > 0.0:
+        for a in range(d):
+            yy += B[a, ERROR_SIZE] * B[a, ERROR_SIZE]
+            zy += B[a, ERROR_SIZE + 1] * B[a, ERROR_SIZE]
+            zz += B[a, ERROR_SIZE + 1] * B[a, ERROR_SIZE + 1]
     # K_F S K_F^T = A A^T, A^T = L_S^-1 (P H^T)[dF rows]^T (B's dF columns)
     for i in range(6):
         for j in range(i, 6):
@@ -621,6 +639,7 @@ def kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench):
         dx[r] = t2
     for i in range(6):
         wrench[i, 0] = dx[12 + i]
+    gate_nis = nis if bb == 0.0 else yy - zy * zy / (1.0 + zz)
     boxplus(x, dx, x_out)
     for i in range(ERROR_SIZE):
         for j in range(i, ERROR_SIZE):
@@ -630,7 +649,7 @@ def kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench):
             v2 = P[i, j] - t2
             P_out[i, j] = v2
             P_out[j, i] = v2
-    return nis, True
+    return nis, gate_nis, True
 
 
 @numba.njit(cache=True)
@@ -661,7 +680,7 @@ def update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, prm, po, x_o
             S[i, j] = P[i, j] + Linv[i, j]
     # the equivalent measurement z = [I12 0] dx + noise (Lam^-1): P H^T = P[:, a]
     PHt = np.ascontiguousarray(P[:, 0:ACTIVE])
-    zz, ok = kalman_correct(x, P, PHt, S, z, x_out, P_out, wrench)
+    zz, _, ok = kalman_correct(x, P, PHt, S, z, x_out, P_out, wrench, np.zeros(ACTIVE))
     if not ok:
         return np.nan, np.nan, False
     bz = 0.0
@@ -708,6 +727,8 @@ def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f,
     H = np.zeros((m, ACTIVE))
     nu = np.empty(m)
     Rm = np.zeros((m, m))
+    gate_b = np.zeros(m)
+    s_k = field(prm, po, FP_STIFF_STD)[0]
     nv = J.shape[1]
     k3, d3 = (k, k, k), (d, d, d)
     for i in range(n):
@@ -748,6 +769,15 @@ def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f,
             return np.nan, np.nan, False
         fW = mv3(RA, force)
         tW = mv3(RA, torque)
+        # the gate's bias direction: the springs' share of the predicted reading times the
+        # stiffness's relative uncertainty (one factor for every bushing: one direction)
+        for q in range(3):
+            gate_b[row + q] = -s_k * k * dW[q]
+        if hand[i]:
+            rv = mv3(RA, log3((R_AC[0], R_AC[1], R_AC[2], R_AC[3], R_AC[4], R_AC[5],
+                               R_AC[6], R_AC[7], R_AC[8])))
+            for q in range(3):
+                gate_b[row + 3 + q] = -s_k * kt * rv[q]
         for q in range(3):
             nu[row + q] = f[row + q] + fW[q]  # the object feels minus the force on A
         if hand[i]:
@@ -798,10 +828,10 @@ def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f,
                 t2 += H[a, q] * PHt[q, c]
             S[a, c] = t2
             S[c, a] = t2
-    nis, ok = kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench)
+    nis, gate_nis, ok = kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench, gate_b)
     if not ok:
         return np.nan, np.nan, False
-    return nis, nis, True
+    return nis, gate_nis, True
 
 
 @numba.njit(cache=True)
