@@ -15,8 +15,12 @@ pose and twist into the grasp estimate and F into the wrench output, and predict
 tick's prior with this tick's f. Discrete state: the filter's FILTER_STATE (nominal state,
 covariance 18 x 18, gate counter), updated at the controller period.
 
+External wrench jumps: a chi-square test on the innovation's part that moves F
+(`wrench_jump_*` fields; math.object_filter's module docstring).
+
 A filter that diverges (covariance not finite or not positive definite, or the NIS above
-the chi-square gate for `gate_time_s`) raises ObjectFilterDiverged, a SensorFaultStop: the
+the chi-square gate for `gate_time_s`; the compliant model's NIS allowing for the stated
+stiffness uncertainty) raises ObjectFilterDiverged, a SensorFaultStop: the
 run stops and reports it as a sensor fault, under every on_sensor_fault policy (a diverged
 filter has no last good estimate to hold: its own state is what failed).
 

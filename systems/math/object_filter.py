@@ -63,10 +63,26 @@ reads where the object is behind the deflected contacts from the forces (0.5 N /
 0.05 mm), and where a hand moves on while the object stops (pressed on a table), it sees
 the object stop, which the rigid one attributes to F.
 
+Wrench jumps (wrench_jump_test, object_filter.wrench_jump_test: chi_square): besides its
+random walk, F may jump at an unknown time (a push on or off, a contact made). Each tick's
+correction of F, dF = K_F nu, and its covariance K_F S K_F^T (white innovations: the ticks'
+corrections independent) join discounted sums D, C (time constant wrench_jump_window_s);
+T = D^T C^-1 D is chi-square with 6 degrees of freedom where nothing jumps, and a jump makes
+the corrections point one way. T above its quantile at the stated false-alarm probability
+per tick (wrench_jump_false_alarm_rate_per_s times h) is a detected jump: the prior gets the
+jump's covariance (the stated push prior, wrench_jump_*_std) as a jump n ticks ago carried
+through the dynamics (wrench_jump_inflate; n the ticks since T was last at or below its
+mean, 6, as CUSUM dates a change from its statistic's last zero), the tick is updated again
+and the sums restart. The state counts the jumps detected.
+
 Divergence: a state or covariance (or Lam, or S) that is not finite or not positive
 definite, or an innovation NIS (below) above `gate` for `gate_ticks` consecutive ticks,
 returns FILTER_DIVERGED with the reason in the state (DIVERGED_*); the Python caller
-reports it as a sensor fault (systems/object_state_filter.py).
+reports it as a sensor fault (systems/object_state_filter.py). The compliant model's gated
+NIS allows for the stated uncertainty of the grasp's stiffness (one factor 1 + e on every
+bushing's springs, rms grasp_stiffness_relative_std): the springs' share of the predicted
+reading times that std is a bias direction b of the innovation, and the gate tests
+nu^T (S + b b^T)^-1 nu (the Kalman update itself keeps S).
 
 Timing: the state holds the prior of this tick; `object_filter_step` updates it with this
 tick's measurements (the posterior is what the controller uses this tick) and predicts the
