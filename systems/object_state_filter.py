@@ -56,7 +56,7 @@ from systems.declared import Choices, Range, spec
 from systems.math.estimation import estimate_grasp
 from systems.math.layout import GRASP_ESTIMATE, BoundLayout
 from systems.math.object_filter import (
-    DIVERGED_COVARIANCE, FILTER_PARAMS, FILTER_STATE, FP_COMPLIANCE, FP_GRAVITY, FP_MASS,
+    DIVERGED_COVARIANCE, DIVERGED_JUMPS, FILTER_PARAMS, FILTER_STATE, FP_COMPLIANCE, FP_GRAVITY, FP_MASS,
     GRASP_COMPLIANT, object_filter_step,
 )
 from systems.math.status import FILTER_DIVERGED, OK
@@ -160,6 +160,12 @@ class ObjectFilterNoise:
             " on detection the prior gets the jump's covariance (wrench_jump_*_std, in the "
             "last period, through the dynamics) and the tick is updated again; 'off': the "
             "random walk alone")
+    wrench_jump_rate_per_s: float = spec(
+        default=2.0 / 3.0, unit="1/s", bound=Range(0.0, lo_open=True),
+        doc="the rate of the jumps the test is for: the randomized sweep's pushes, on and "
+            "off in its 3 s run (2/3 per s); with the false alarms' rate it bounds how many "
+            "detections the gate's time may hold (a Poisson quantile at gate_probability): "
+            "more are a divergence, a sensor fault")
     wrench_jump_false_alarm_rate_per_s: float = spec(
         default=1.0 / 15.0, unit="1/s", bound=Range(0.0, lo_open=True),
         doc="the jump test's false alarms per second where nothing jumps (per tick: this "
@@ -202,11 +208,16 @@ class ObjectFilterNoise:
 class ObjectFilterDiverged(SensorFaultStop):
     """The object-state filter diverged: the run stops, reported as a sensor fault."""
 
-    def __init__(self, reason: int, time: float, nis: float, gate: float, gate_s: float):
+    def __init__(self, reason: int, time: float, nis: float, gate: float, gate_s: float,
+                 jump_limit: float = math.nan):
         RuntimeError.__init__(self, (
             f"sensor fault: the object-state filter diverged at t = {time:.4f} s: "
             + ("its state or covariance is not finite or not positive definite"
                if reason == DIVERGED_COVARIANCE else
+               f"it detected jumps of the external wrench faster than its stated rates "
+               f"allow (more than {jump_limit:g} within {gate_s:g} s: "
+               f"object_filter.wrench_jump_rate_per_s)"
+               if reason == DIVERGED_JUMPS else
                f"its normalised innovation squared {nis:.4g} stayed above the gate "
                f"{gate:.4g} for {gate_s:g} s (object_filter.gate_time_s)")
             + "; stop"))
@@ -226,6 +237,7 @@ class ObjectFilterParams:
     gate: float
     gate_ticks: int
     period_s: float
+    jump_limit: float = math.nan
 
     def rest_sag(self, contacts: int) -> np.ndarray:
         """The translation (m, frame N) by which the compliant model believes the object
@@ -251,7 +263,8 @@ class ObjectFilterParams:
         if status == FILTER_DIVERGED:
             s = self.state_layout.views(state_next)
             raise ObjectFilterDiverged(int(s["reason"][0]), time, float(s["nis"][0]),
-                                       self.gate, self.gate_ticks * self.period_s)
+                                       self.gate, self.gate_ticks * self.period_s,
+                                       self.jump_limit)
 
 
 def _positive_definite(name: str, A) -> np.ndarray:
@@ -325,6 +338,12 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
                          f"0.5 per period ({0.5 / period_s:g} per s)")
     jump_threshold = float(chi2.isf(alarm, 6)) if noise.wrench_jump_test == "chi_square" \
         else 0.0
+    # the most detections within the gate's time the stated rates allow at the gate's
+    # probability (Poisson; more are a divergence)
+    from scipy.stats import poisson
+    jump_limit = float(poisson.ppf(noise.gate_probability, (
+        noise.wrench_jump_rate_per_s + noise.wrench_jump_false_alarm_rate_per_s)
+        * gate_ticks * period_s))
     values = dict(
         mass=mass_kg, p_OG=p_OG, I_G=I_G, gravity=g, h=period_s,
         wrench_std=np.array(std, float),
@@ -342,6 +361,7 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
         jump_threshold=jump_threshold,
         jump_decay=math.exp(-period_s / noise.wrench_jump_window_s),
         stiffness_std=noise.grasp_stiffness_relative_std,
+        jump_limit=jump_limit,
         jump_var=[noise.wrench_jump_force_std_N ** 2] * 3
         + [noise.wrench_jump_torque_std_N_m ** 2] * 3)
     bound = FILTER_PARAMS.bind(m=m)
@@ -351,7 +371,8 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
     packed.setflags(write=False)
     return ObjectFilterParams(packed=packed, offsets=bound.offsets,
                               state_layout=FILTER_STATE.bind(), gate=gate,
-                              gate_ticks=gate_ticks, period_s=float(period_s))
+                              gate_ticks=gate_ticks, period_s=float(period_s),
+                              jump_limit=jump_limit)
 
 
 class ObjectStateFilter(WitnessFreeLeafSystem):

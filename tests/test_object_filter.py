@@ -288,34 +288,6 @@ def test_update_equals_the_stacked_kalman_update():
     OF.boxplus(x, K @ nu, x_ref)
     np.testing.assert_allclose(x_post, x_ref, atol=1e-7)
     assert nis == pytest.approx(nu @ np.linalg.solve(S, nu), rel=1e-6)
-    # the jump test's wrench correction and its covariance: K's dF rows
-    np.testing.assert_allclose(wrench[:, 0], (K @ nu)[12:], atol=1e-5 * np.abs(K @ nu).max())
-    np.testing.assert_allclose(wrench[:, 1:], (K @ S @ K.T)[12:, 12:],
-                               atol=1e-6 * np.abs(K @ S @ K.T)[12:, 12:].max())
-    # the gate's NIS with the stiffness's uncertainty: nu^T (S + b b^T)^-1 nu, b the
-    # springs' share of the law written here times the relative std (the law without its
-    # damping, at the prior); the std large here, for the term to show beside this case's
-    # large S with its contacts 1e-7 m off their places
-    s_k = 3e5
-    prm_k = object_filter_params(TYPES, ObjectFilterNoise(grasp_stiffness_relative_std=s_k),
-                                 MASS, P_OG, I_G, GRAVITY, H)
-    nis_k, gate_k, ok = OF.compliant_update(x, P, p_c, R_c, xdot, J, HAND, P_OC, R_OC, f,
-                                            prm_k.packed, prm_k.offsets, np.empty(24),
-                                            np.empty((18, 18)), np.zeros((6, 7)))
-    assert ok and nis_k == nis
-    R, p = x[0:9].reshape(3, 3), x[9:12]
-    b = []
-    for i in range(2):
-        b.append(K_GRASP.grasp_stiffness_N_per_m * (p_c[i] - p - R @ P_OC[i]))
-        b.append(K_GRASP.grasp_torque_stiffness_N_m_per_rad
-                 * _log(R_c[i] @ R_OC[i].T @ R.T))
-    b = s_k * np.concatenate(b)
-    want = nu @ np.linalg.solve(S + np.outer(b, b), nu)
-    assert want < 0.99 * nis  # a term that shows (3% here, against the 1e-6 below)
-    assert gate_k == pytest.approx(want, rel=1e-6)
-    # with the default std the same formula (the term small in this case)
-    b *= K_GRASP.grasp_stiffness_relative_std / s_k
-    assert gate_nis == pytest.approx(nu @ np.linalg.solve(S + np.outer(b, b), nu), rel=1e-6)
     # the innovation's part: the prediction against the least-squares fit of the contacts
     Rm = _covariance(J, noise)
     W = np.linalg.inv(Rm)

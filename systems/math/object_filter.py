@@ -73,7 +73,12 @@ per tick (wrench_jump_false_alarm_rate_per_s times h) is a detected jump: the pr
 jump's covariance (the stated push prior, wrench_jump_*_std) as a jump n ticks ago carried
 through the dynamics (wrench_jump_inflate; n the ticks since T was last at or below its
 mean, 6, as CUSUM dates a change from its statistic's last zero), the tick is updated again
-and the sums restart. The state counts the jumps detected.
+and the sums restart. The state counts the jumps detected. The divergence gate tests the
+tick's first update (the prior as predicted), and jumps detected faster than the stated
+rates allow (their count discounted over the gate's time above the Poisson quantile of
+the stated jump and false-alarm rates at the gate's probability: jump_limit) are a
+divergence too (DIVERGED_JUMPS): measurements that leave the model, which the test would
+otherwise take for jump after jump.
 
 Divergence: a state or covariance (or Lam, or S) that is not finite or not positive
 definite, or an innovation NIS (below) above `gate` for `gate_ticks` consecutive ticks,
@@ -114,7 +119,7 @@ NOMINAL_SIZE = 24  # R (9), p, v, w, F (6)
 ACTIVE = 12  # the measured states: pose and twist
 
 # Why a filter diverged (the state's "reason").
-DIVERGED_NONE, DIVERGED_COVARIANCE, DIVERGED_GATE = 0, 1, 2
+DIVERGED_NONE, DIVERGED_COVARIANCE, DIVERGED_GATE, DIVERGED_JUMPS = 0, 1, 2, 3
 
 # The filter's state: the nominal x (R, p, v, w, F side by side: `nominal`), the covariance
 # P of the error state, whether it has started, the count of consecutive ticks over the
@@ -123,14 +128,15 @@ FILTER_STATE = Layout("object filter state", [
     ("R", (3, 3)), ("p", (3,)), ("v", (3,)), ("w", (3,)), ("F", (6,)),
     ("P", (ERROR_SIZE, ERROR_SIZE)), ("started", (1,)), ("over_gate", (1,)), ("nis", (1,)),
     ("reason", (1,)), ("jump_sum", (6,)), ("jump_cov", (6, 6)), ("jump_statistic", (1,)),
-    ("jump_onset", (1,)), ("jumps", (1,))])
+    ("jump_onset", (1,)), ("jumps", (1,)), ("jumps_recent", (1,))])
 (FS_R, FS_P, FS_V, FS_W, FS_F, FS_COV, FS_STARTED, FS_OVER, FS_NIS, FS_REASON, FS_JUMP_D,
- FS_JUMP_C, FS_JUMP_T, FS_JUMP_N, FS_JUMPS) = FILTER_STATE.indices(
+ FS_JUMP_C, FS_JUMP_T, FS_JUMP_N, FS_JUMPS, FS_JUMPS_RECENT) = FILTER_STATE.indices(
     "R", "p", "v", "w", "F", "P", "started", "over_gate", "nis", "reason", "jump_sum",
-    "jump_cov", "jump_statistic", "jump_onset", "jumps")
+    "jump_cov", "jump_statistic", "jump_onset", "jumps", "jumps_recent")
 # The wrench-jump test's (wrench_jump_test): the discounted sum D of the wrench's
 # corrections and its covariance C, the statistic D^T C^-1 D, the ticks since it was last
-# at or below its mean (the onset's estimate) and the count of jumps detected.
+# at or below its mean (the onset's estimate), the count of jumps detected and their
+# count discounted over the gate's time (the divergence test on their rate).
 
 # Its parameters (one float array; systems/object_state_filter.py fills it by name):
 # the believed object, the period h, the noise model, the initial standard deviations and
@@ -143,19 +149,20 @@ FILTER_PARAMS = Layout("object filter parameters", [
     ("pose_std", (2,)), ("joint_velocity_std", (1,)), ("contact_velocity_std", (2,)),
     ("initial_std", (ERROR_SIZE,)), ("gate", (1,)), ("gate_ticks", (1,)),
     ("compliance", (5,)), ("jump_threshold", (1,)), ("jump_var", (6,)), ("jump_decay", (1,)),
-    ("stiffness_std", (1,))])
+    ("stiffness_std", (1,)), ("jump_limit", (1,))])
 (FP_MASS, FP_P_OG, FP_I_G, FP_GRAVITY, FP_H, FP_WSTD, FP_ACC, FP_WRATE, FP_POSE,
  FP_QD, FP_VC, FP_INIT, FP_GATE, FP_GATE_TICKS, FP_COMPLIANCE, FP_JUMP_T,
- FP_JUMP_VAR, FP_JUMP_DECAY, FP_STIFF_STD) = FILTER_PARAMS.indices(
+ FP_JUMP_VAR, FP_JUMP_DECAY, FP_STIFF_STD, FP_JUMP_LIMIT) = FILTER_PARAMS.indices(
     "mass", "p_OG", "I_G", "gravity", "h", "wrench_std", "accel_density", "wrench_rate",
     "pose_std", "joint_velocity_std", "contact_velocity_std", "initial_std", "gate",
     "gate_ticks", "compliance", "jump_threshold", "jump_var", "jump_decay",
-    "stiffness_std")
+    "stiffness_std", "jump_limit")
 # jump_threshold: the wrench-jump test's chi-square threshold (6 degrees of freedom; 0: no
 # test), jump_var: the jump's prior variance per axis of F, jump_decay: the discount per
 # tick of its sum, exp(-h / window) (wrench_jump_test below); stiffness_std: the relative
 # uncertainty of the grasp's stiffness, one factor for every bushing (the compliant
-# model's gate, compliant_update).
+# model's gate, compliant_update); jump_limit: the most jumps the stated rates allow within
+# the gate's time at the gate's probability (more: diverged).
 # compliance: [grasp model (0 rigid, 1 compliant), k (N/m), d (N s/m), k_t (N m/rad),
 # d_t (N m s/rad)]: the grasp's spring-damper per contact (the compliant measurement below).
 GRASP_RIGID, GRASP_COMPLIANT = 0, 1
@@ -983,11 +990,14 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
         _, nis, ok = update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po,
                             x_post, P_post, wrench)
     jumps = field(xf, xo, FS_JUMPS)[0]
+    # the detections' count discounted over the gate's time (exp(-1 / gate_ticks) a tick)
+    recent = field(xf, xo, FS_JUMPS_RECENT)[0] * np.exp(-1.0 / field(prm, po, FP_GATE_TICKS)[0])
     onset = field(xf, xo, FS_JUMP_N)[0] + 1.0
     threshold = field(prm, po, FP_JUMP_T)[0]
     D = np.zeros(6)
     C = np.zeros((6, 6))
     statistic = np.nan
+    gate_nis = nis  # the gate tests the prior as predicted, before a jump's inflation
     if ok and threshold > 0.0:
         statistic = wrench_jump_test(xf, xo, wrench, prm, po, D, C)
         if not statistic > 6.0:  # at or below its mean: no jump under way
@@ -996,6 +1006,7 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
             # a jump of the external wrench detected: the prior with the jump's covariance
             # (onset ticks ago), this tick's update again, the test's sums restarted
             jumps += 1.0
+            recent += 1.0
             onset = 0.0
             D[:] = 0.0
             C[:, :] = 0.0
@@ -1009,7 +1020,8 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
         x_post[:] = x
         P_post[:, :] = P_prior
     else:
-        over = over + 1.0 if nis > field(prm, po, FP_GATE)[0] else 0.0
+        over = over + 1.0 if gate_nis > field(prm, po, FP_GATE)[0] else 0.0
+        nis = gate_nis
     field(est, eo, EST_R)[:] = x_post[0:9]
     field(est, eo, EST_P)[:] = x_post[9:12]
     rotation_to_quaternion_into(x_post[0:9].reshape((3, 3)), field(est, eo, EST_QUAT))
@@ -1028,6 +1040,8 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
         P_next[:, :] = P_post
     if reason == DIVERGED_NONE and over >= field(prm, po, FP_GATE_TICKS)[0]:
         reason = DIVERGED_GATE
+    if reason == DIVERGED_NONE and threshold > 0.0 and recent > field(prm, po, FP_JUMP_LIMIT)[0]:
+        reason = DIVERGED_JUMPS  # jump after jump: measurements the model does not hold
     field(xf_next, xo, FS_STARTED)[0] = 1.0
     field(xf_next, xo, FS_OVER)[0] = over
     field(xf_next, xo, FS_NIS)[0] = nis
@@ -1037,4 +1051,5 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
     field(xf_next, xo, FS_JUMP_T)[0] = statistic
     field(xf_next, xo, FS_JUMP_N)[0] = onset
     field(xf_next, xo, FS_JUMPS)[0] = jumps
+    field(xf_next, xo, FS_JUMPS_RECENT)[0] = recent
     return OK if reason == DIVERGED_NONE else FILTER_DIVERGED
