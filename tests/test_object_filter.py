@@ -498,6 +498,15 @@ def _nees_case(rng):
     return J, x_true
 
 
+def _deflected_contacts(rng, x_true):
+    """The hands' contact poses (p_c (2, 3), R_c (2, 3, 3)) of the object at x_true,
+    deflected by about 1 mm and 1 deg: the grasp's springs under load."""
+    R0, p0 = x_true[0:9].reshape(3, 3), x_true[9:12]
+    p_c = p0 + (R0 @ P_OC.T).T + 1e-3 * rng.normal(size=(2, 3))
+    R_c = np.stack([_rot(0.02 * rng.normal(size=3)) @ R0 @ R_OC[i] for i in range(2)])
+    return p_c, R_c
+
+
 def _process_noise(x_true, noise, q_F, rng):
     """The model's process noise on the truth over one period, in place."""
     x_true[12:15] += np.sqrt(H) * noise.acceleration_density * rng.normal(size=3)
@@ -619,9 +628,7 @@ def test_compliant_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds
     for run in range(runs):
         rng = np.random.default_rng(200 + run)
         J, x_true = _nees_case(rng)
-        R0, p0 = x_true[0:9].reshape(3, 3), x_true[9:12]
-        p_c0 = p0 + (R0 @ P_OC.T).T + 1e-3 * rng.normal(size=(2, 3))
-        R_c = np.stack([_rot(0.02 * rng.normal(size=3)) @ R0 @ R_OC[i] for i in range(2)])
+        p_c0, R_c = _deflected_contacts(rng, x_true)
         v_hand = rng.normal(size=3) * 0.05
         qdot_true = np.linalg.lstsq(J, np.tile(np.concatenate([v_hand, np.zeros(3)]), 2),
                                     rcond=None)[0]
@@ -876,9 +883,7 @@ def test_the_jump_statistic_is_chi_square_6_on_noise_only_runs():
     for run in range(runs):
         rng = np.random.default_rng(300 + run)
         J, x_true = _nees_case(rng)
-        R0, p0 = x_true[0:9].reshape(3, 3), x_true[9:12]
-        p_c = p0 + (R0 @ P_OC.T).T + 1e-3 * rng.normal(size=(2, 3))
-        R_c = np.stack([_rot(0.02 * rng.normal(size=3)) @ R0 @ R_OC[i] for i in range(2)])
+        p_c, R_c = _deflected_contacts(rng, x_true)
         xdot_true = np.zeros(12)
         P = np.diag(OF_INITIAL_STD() ** 2)
         x = np.empty(24)
