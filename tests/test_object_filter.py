@@ -514,6 +514,18 @@ def _process_noise(x_true, noise, q_F, rng):
     x_true[18:24] += np.sqrt(H) * q_F * rng.normal(size=6)
 
 
+def _tick_on(x_post, P_post, f_meas, p_c, prm, x_true, f_true, p_truth, noise, q_F, rng):
+    """One period on, for the seeded consistency cases: the filter's prediction from its
+    update (the hand wrenches f_meas, the contacts p_c it measured) and the truth's (RK4
+    under f_true at its contacts p_truth, then the model's process noise). Returns (x, P,
+    x_true) of the next tick."""
+    x_pred, P_pred = np.empty(24), np.empty((18, 18))
+    OF.predict(x_post, P_post, f_meas, p_c, HAND, prm.packed, prm.offsets, x_pred, P_pred)
+    x_true = _rk4(x_true, f_true, p_truth, H, 2)
+    _process_noise(x_true, noise, q_F, rng)
+    return x_pred, P_pred, x_true
+
+
 def _assert_nees_consistent(nees):
     """The NEES (runs x ticks) averaged over the runs, over the second half of the ticks:
     its time average inside the 95% two-sided chi-square interval of one run-average, and
@@ -567,12 +579,8 @@ def test_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds():
             # the truth one tick on (contacts where the truth's frames are)
             p_contacts = x_true[9:12] + (x_true[0:9].reshape(3, 3) @ P_OC.T).T
             f_meas = f_true + np.tile(s_f, 2) * rng.normal(size=12)
-            x_pred, P_pred = np.empty(24), np.empty((18, 18))
-            OF.predict(x_post, P_post, f_meas, p_c, HAND, prm.packed, prm.offsets, x_pred,
-                       P_pred)
-            x_true = _rk4(x_true, f_true, p_contacts, H, 2)
-            _process_noise(x_true, noise, q_F, rng)
-            x, P = x_pred, P_pred
+            x, P, x_true = _tick_on(x_post, P_post, f_meas, p_c, prm, x_true, f_true,
+                                    p_contacts, noise, q_F, rng)
     # measured: time average 16.7 of 18 (a slightly conservative filter), 83% of the ticks
     # inside (neighbouring ticks are correlated, so a few excursions come together)
     _assert_nees_consistent(nees)
@@ -649,12 +657,8 @@ def test_compliant_nees_over_seeded_noisy_runs_lies_within_its_95_percent_bounds
             e = np.empty(18)
             OF.boxminus(x_true, x_post, e)
             nees[run, k] = e @ np.linalg.solve(P_post, e)
-            x_pred, P_pred = np.empty(24), np.empty((18, 18))
-            OF.predict(x_post, P_post, f_meas, p_c, HAND, prm.packed, prm.offsets, x_pred,
-                       P_pred)
-            x_true = _rk4(x_true, f_true, p_c, H, 2)
-            _process_noise(x_true, noise, q_F, rng)
-            x, P = x_pred, P_pred
+            x, P, x_true = _tick_on(x_post, P_post, f_meas, p_c, prm, x_true, f_true, p_c,
+                                    noise, q_F, rng)
     # measured: time average 17.4 (interval 15.7-20.5), 94% of the ticks inside
     _assert_nees_consistent(nees)
 
@@ -905,12 +909,8 @@ def test_the_jump_statistic_is_chi_square_6_on_noise_only_runs():
             views["jump_cov"][:] = C
             if k % spacing == spacing - 1 and k >= spacing:
                 samples.append(T)
-            x_pred, P_pred = np.empty(24), np.empty((18, 18))
-            OF.predict(x_post, P_post, f_meas, p_c, HAND, prm.packed, prm.offsets, x_pred,
-                       P_pred)
-            x_true = _rk4(x_true, f_true, p_c, H, 2)
-            _process_noise(x_true, noise, q_F, rng)
-            x, P = x_pred, P_pred
+            x, P, x_true = _tick_on(x_post, P_post, f_meas, p_c, prm, x_true, f_true, p_c,
+                                    noise, q_F, rng)
     samples = np.array(samples)
     n = len(samples)
     assert n == runs * samples_per_run and np.all(np.isfinite(samples))
