@@ -317,3 +317,20 @@ def test_realtime_priority_raises_the_lcm_receive_thread_too():
             os.sched_setscheduler(t, os.SCHED_OTHER, os.sched_param(0))
         stop.set()
         thread.join()
+
+
+@pytest.mark.parametrize("program,argv,expected", [
+    ("station", ["--sample", "before_step", "--plant-time-step", "0.001"],
+     "--sample before_step with 1 plant step(s) a wire tick"),
+    ("station", ["--command-deadline-ms", "1.5"], "--command-deadline-ms 1.5: expected"),
+    ("station", ["--cpu", "4096"], "--cpu 4096: expected one of this process's CPUs"),
+    ("controller", ["--cpu", "-1"], "--cpu -1: expected one of this process's CPUs"),
+])
+def test_the_programs_refuse_bad_flags_in_one_line(program, argv, expected, capsys):
+    """Refused before any LCM or diagram is made: exit 2, one line naming the value."""
+    from diagrams.wire.programs import controller_main, station_main
+
+    main = station_main if program == "station" else controller_main
+    assert main(["--scenario", "paper_position_only", "--duration", "0.01", *argv]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
+    assert len(err) == 1 and expected in err[0], err

@@ -51,6 +51,10 @@ def _load(args):
     if args.scenario is None and args.config is None:
         print("error: --scenario NAME (or --config FILE.yaml) is required", file=sys.stderr)
         return None
+    if args.cpu is not None and args.cpu not in os.sched_getaffinity(0):
+        print(f"error: --cpu {args.cpu}: expected one of this process's CPUs, "
+              f"{sorted(os.sched_getaffinity(0))}", file=sys.stderr)
+        return None
     try:
         runs = load_runs(args.config, [args.scenario] if args.scenario else None,
                          args.duration)
@@ -347,6 +351,14 @@ def station_main(argv=None, default_out="results") -> int:
     from diagrams.wire.station import (StationLoop, build_station, station_summary,
                                        write_station_folder)
     period_ms = 1e3 / args.wire_rate_hz
+    steps = period_ms * 1e-3 / scenario.plant.time_step
+    if args.sample == "before_step" and steps < 2 - 1e-9:
+        # An answer could then never act within its tick: the step it would drive is the one
+        # computed while the controller computes.
+        print(f"error: --sample before_step with {steps:g} plant step(s) a wire tick (plant "
+              f"time step {scenario.plant.time_step:g} s, wire period {period_ms:g} ms): "
+              f"expected at least 2", file=sys.stderr)
+        return 2
     if not 0.0 < args.command_deadline_ms < period_ms:
         print(f"error: --command-deadline-ms {args.command_deadline_ms:g}: expected more than 0 "
               f"and less than the wire period, {period_ms:g} ms", file=sys.stderr)
