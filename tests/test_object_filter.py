@@ -200,6 +200,9 @@ def test_transition_matrix_matches_finite_differences_of_the_prediction():
             cols.append(d)
         A_fd[:, j] = (cols[0] - cols[1]) / 2e-6
     np.testing.assert_allclose(A, A_fd, atol=2e-6 * H * 1e3)
+    # the twist's rows are h times the accelerations' Jacobian, which the prediction holds
+    # exactly over the period: there the closed form meets the differences to theirs
+    np.testing.assert_allclose(A[6:12], A_fd[6:12], atol=1e-8)
     np.testing.assert_allclose(Q, Q.T, atol=0)
     assert np.all(Q[:6] == 0)  # the pose moves only through the twist
     assert np.linalg.eigvalsh(Q[6:, 6:]).min() > 0

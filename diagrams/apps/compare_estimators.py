@@ -169,14 +169,17 @@ def _sweep_task(args):
     return (base, estimator), index, bool(row["stable"]), row.get("diverged_reason", "")
 
 
-def tick_cost(samples=2000) -> dict:
+def tick_cost(rounds=60, number=200) -> dict:
     """Median cost (us) of one fused controller tick with each estimator (the tick's
-    compiled call at a recorded state, repeated), and of the filter's step alone."""
+    compiled call at a recorded state of the paper's experiment, repeated), and the
+    filter's share, their difference. CPU time of batches of `number` calls, the two
+    estimators' batches alternated in one sitting (a shared machine's load then weighs on
+    both alike), the first tenth of the rounds dropped (warm-up)."""
     from diagrams.experiment.build import build_diagram
     from pydrake.systems.analysis import Simulator
     from systems import tick as T
 
-    out = {}
+    calls = {}
     for estimator in ESTIMATORS:
         sc = _scenario("paper_position_only", "paper.yaml", 0.3, estimator)
         exp = build_diagram(sc)
@@ -189,16 +192,18 @@ def tick_cost(samples=2000) -> dict:
             .GetSubsystemByName("fused_controller_tick")
         c = tick.GetMyContextFromRoot(ctx)
         args = tick.tick_arguments(c, np.empty(tick.model.out.size))
-
-        def call():
-            T.controller_tick(*args)
-        call()
-        times = []
-        for _ in range(samples):
-            t0 = time.perf_counter()
-            call()
-            times.append(time.perf_counter() - t0)
-        out[f"tick_{estimator}_us"] = 1e6 * statistics.median(times)
+        T.controller_tick(*args)
+        calls[estimator] = (args, exp, sim)  # the diagram and context kept alive
+    batches = {e: [] for e in ESTIMATORS}
+    for _ in range(rounds):
+        for estimator in ESTIMATORS:
+            args = calls[estimator][0]
+            t0 = time.process_time()
+            for _ in range(number):
+                T.controller_tick(*args)
+            batches[estimator].append((time.process_time() - t0) / number)
+    out = {f"tick_{e}_us": 1e6 * statistics.median(b[rounds // 10:])
+           for e, b in batches.items()}
     out["filter_step_us"] = out["tick_ekf_us"] - out["tick_fit_us"]
     return out
 
@@ -269,7 +274,7 @@ def markdown(result) -> str:
     if not result["sweep"]:
         lines.append("| (not run) | | |")
     c = result["tick_cost"]
-    lines += ["", "## Cost of one fused controller tick (median)", "",
+    lines += ["", "## Cost of one fused controller tick (median CPU time, the two alternated)", "",
               f"fit {c['tick_fit_us']:.1f} us, ekf {c['tick_ekf_us']:.1f} us: the filter's "
               f"step {c['filter_step_us']:.1f} us.", ""]
     return "\n".join(lines)

@@ -105,7 +105,7 @@ from systems.math.layout import (
     EST_G, EST_P, EST_QUAT, EST_R, EST_YDOT, KIN_J, KIN_P, KIN_R, KIN_V, Layout, field,
 )
 from systems.math.small_linalg import (
-    chol_inverse, chol_solve, cholesky, cross3, mtv3, mv, mv3,
+    chol_inverse, chol_solve, cholesky, cross3, dot3, mtv3, mv, mv3,
 )
 from systems.math.so3 import exp3, log3, rotation_to_quaternion_into
 from systems.math.status import FILTER_DIVERGED, OK
@@ -286,6 +286,13 @@ def predict_nominal(x, f, p_contacts, hand, mass, p_OG, I_G, gravity, h, out):
         W[k] += x[18 + k]
     acc = object_accelerations((x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]),
                                (x[15], x[16], x[17]), W, mass, p_OG, I_G, gravity)
+    _advance_nominal(x, acc, h, out)
+    return acc
+
+
+@numba.njit(cache=True)
+def _advance_nominal(x, acc, h, out):
+    """predict_nominal's step with the accelerations [a_O; alpha] at x given."""
     hh = 0.5 * h * h
     E = exp3((h * x[15] + hh * acc[3], h * x[16] + hh * acc[4], h * x[17] + hh * acc[5]))
     for i in range(3):
@@ -297,30 +304,55 @@ def predict_nominal(x, f, p_contacts, hand, mass, p_OG, I_G, gravity, h, out):
         out[15 + k] = x[15 + k] + h * acc[3 + k]
     for k in range(6):
         out[18 + k] = x[18 + k]
-    return acc
 
 
 @numba.njit(cache=True)
-def _sparse_mm(A, B, out):
-    """out = A B, skipping the zeros of A (the transition matrix is mostly zero)."""
-    n, k, c = A.shape[0], A.shape[1], B.shape[1]
+def _row_nonzeros(A):
+    """(idx, count): the columns of each row of A that are not zero, in order (the
+    transition matrix is mostly zero; one pass serves both of A P A^T's products)."""
+    n, k = A.shape[0], A.shape[1]
+    idx = np.empty((n, k), np.int64)
+    count = np.zeros(n, np.int64)
     for i in range(n):
+        c = 0
+        for q in range(k):
+            idx[i, c] = q
+            c += A[i, q] != 0.0  # branch-free: the pattern is irregular
+        count[i] = c
+    return idx, count
+
+
+@numba.njit(cache=True)
+def _sparse_mm(A, idx, count, B, out):
+    """out = A B over A's nonzeros (_row_nonzeros), each entry's sum in column order."""
+    c = B.shape[1]
+    for i in range(A.shape[0]):
         for j in range(c):
             out[i, j] = 0.0
-        for q in range(k):
+        for t in range(count[i]):
+            q = idx[i, t]
             a = A[i, q]
-            if a != 0.0:
-                for j in range(c):
-                    out[i, j] += a * B[q, j]
+            for j in range(c):
+                out[i, j] += a * B[q, j]
 
 
 @numba.njit(cache=True)
 def transition_and_noise(x, f, p_contacts, hand, prm, po):
-    """(A, Q): the error-state transition over one period and the process noise
+    """(A, Q): the error-state transition over one period and the process noise at the
+    nominal state x (_transition)."""
+    A, Q, _ = _transition(x, f, p_contacts, hand, prm, po)
+    return A, Q
+
+
+@numba.njit(cache=True)
+def _transition(x, f, p_contacts, hand, prm, po):
+    """(A, Q, [a_O; alpha]): the error-state transition over one period and the process noise
     (module docstring), at the nominal state x. The Jacobian of [a_O; alpha]: by dF
     M^-1; by dp M^-1 [0; f_hands^x] (the hands' moment about O moves with O); by dw
-    M^-1 dk/dw and by dth, where M and k both turn with R, forward differences of
-    spatial_inertia_and_bias (the one implementation of the dynamics)."""
+    M^-1 dk/dw and by dth M^-1 (dk - dM [a_O; alpha]), where M and k both turn with R:
+    the derivatives of spatial_inertia_and_bias's M and k in closed form (checked against
+    finite differences of the prediction,
+    tests/test_object_filter.py::test_transition_matrix_matches_finite_differences_of_the_prediction)."""
     mass = field(prm, po, FP_MASS)[0]
     p_OG = field(prm, po, FP_P_OG)
     I_G = field(prm, po, FP_I_G).reshape((3, 3))
@@ -332,42 +364,93 @@ def transition_and_noise(x, f, p_contacts, hand, prm, po):
     L0, ok = cholesky(M0)
     if not ok:  # a non-finite state: a non-finite transition (the caller's check)
         return (np.full((ERROR_SIZE, ERROR_SIZE), np.nan),
-                np.full((ERROR_SIZE, ERROR_SIZE), np.nan))
+                np.full((ERROR_SIZE, ERROR_SIZE), np.nan), np.full(6, np.nan))
     Jac = np.zeros((6, ERROR_SIZE))
     Minv = chol_inverse(L0)
     W = hand_wrench_about(f, p_contacts, x[9:12], hand)
     fh = (W[0], W[1], W[2])
     for q in range(6):
         W[q] += x[18 + q]
-    acc0 = np.empty(6)
-    for r in range(6):
-        t = 0.0
-        for q in range(6):
-            t += Minv[r, q] * (W[q] + k0[q])
-        acc0[r] = t
+    # (as object_accelerations computes them: predict_nominal's, bit for bit)
+    kW = np.empty(6)
+    for q in range(6):
+        kW[q] = k0[q] + W[q]
+    acc0 = chol_solve(L0, kW)
     fx = (0.0, -fh[2], fh[1], fh[2], 0.0, -fh[0], -fh[1], fh[0], 0.0)
-    eps_th, eps_w = 1e-7, 1e-6 * (1.0 + abs(w[0]) + abs(w[1]) + abs(w[2]))
+    # the derivatives of M and k (spatial_inertia_and_bias) in closed form: a turn dth e_j
+    # (R -> exp(dth e_j^) R) moves c = R p_OG by e_j x c and I_R = R I_G R^T by
+    # e_j^ I_R + (e_j^ I_R)^T (c . dc = 0); d[a; alpha] = M^-1 (dk - dM [a; alpha]), W fixed
+    c = mv3(R, (p_OG[0], p_OG[1], p_OG[2]))
+    IR = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            t = 0.0
+            for q in range(3):
+                t += (R[3 * i] * I_G[0, q] + R[3 * i + 1] * I_G[1, q]
+                      + R[3 * i + 2] * I_G[2, q]) * R[3 * j + q]
+            IR[i, j] = t
+    a_O = (acc0[0], acc0[1], acc0[2])
+    alpha = (acc0[3], acc0[4], acc0[5])
+    mg = (mass * gravity[0], mass * gravity[1], mass * gravity[2])
+    wc = cross3(w, c)
+    wwc = cross3(w, wc)
+    IRw = (IR[0, 0] * w[0] + IR[0, 1] * w[1] + IR[0, 2] * w[2],
+           IR[1, 0] * w[0] + IR[1, 1] * w[1] + IR[1, 2] * w[2],
+           IR[2, 0] * w[0] + IR[2, 1] * w[1] + IR[2, 2] * w[2])
+    dr = np.empty(6)
     for j in range(3):
         e = (1.0 if j == 0 else 0.0, 1.0 if j == 1 else 0.0, 1.0 if j == 2 else 0.0)
-        # dth: R -> exp(eps e_j) R
-        E = exp3((eps_th * e[0], eps_th * e[1], eps_th * e[2]))
-        Rj = (E[0] * R[0] + E[1] * R[3] + E[2] * R[6], E[0] * R[1] + E[1] * R[4] + E[2] * R[7],
-              E[0] * R[2] + E[1] * R[5] + E[2] * R[8], E[3] * R[0] + E[4] * R[3] + E[5] * R[6],
-              E[3] * R[1] + E[4] * R[4] + E[5] * R[7], E[3] * R[2] + E[4] * R[5] + E[5] * R[8],
-              E[6] * R[0] + E[7] * R[3] + E[8] * R[6], E[6] * R[1] + E[7] * R[4] + E[8] * R[7],
-              E[6] * R[2] + E[7] * R[5] + E[8] * R[8])
-        acc = object_accelerations(Rj, w, W, mass, p_OG, I_G, gravity)
-        for r in range(6):
-            Jac[r, 3 + j] = (acc[r] - acc0[r]) / eps_th
-        # dw: only k changes
-        _, kj = spatial_inertia_and_bias(
-            R, (w[0] + eps_w * e[0], w[1] + eps_w * e[1], w[2] + eps_w * e[2]), mass, p_OG,
-            I_G, gravity)
+        # dth_j
+        dc = cross3(e, c)
+        dI = np.empty((3, 3))  # X + X^T, X = e^ I_R (its columns e x I_R's)
+        for b in range(3):
+            col = cross3(e, (IR[0, b], IR[1, b], IR[2, b]))
+            for a in range(3):
+                dI[a, b] = col[a]
+        for a in range(3):
+            for b in range(a, 3):
+                t = dI[a, b] + dI[b, a]
+                dI[a, b] = t
+                dI[b, a] = t
+        dIw = (dI[0, 0] * w[0] + dI[0, 1] * w[1] + dI[0, 2] * w[2],
+               dI[1, 0] * w[0] + dI[1, 1] * w[1] + dI[1, 2] * w[2],
+               dI[2, 0] * w[0] + dI[2, 1] * w[1] + dI[2, 2] * w[2])
+        dIa = (dI[0, 0] * alpha[0] + dI[0, 1] * alpha[1] + dI[0, 2] * alpha[2],
+               dI[1, 0] * alpha[0] + dI[1, 1] * alpha[1] + dI[1, 2] * alpha[2],
+               dI[2, 0] * alpha[0] + dI[2, 1] * alpha[1] + dI[2, 2] * alpha[2])
+        wwdc = cross3(w, cross3(w, dc))
+        top_k = (-mass * wwdc[0], -mass * wwdc[1], -mass * wwdc[2])
+        b1 = cross3(dc, mg)
+        b2 = cross3(w, dIw)
+        b3 = cross3(dc, wwc)
+        b4 = cross3(c, wwdc)
+        dca = cross3(dc, alpha)  # dM's upper row on [a; alpha]: -m dc x alpha
+        dcO = cross3(dc, a_O)
+        c_al, dc_al = dot3(c, alpha), dot3(dc, alpha)
+        for q in range(3):
+            dr[q] = top_k[q] + mass * dca[q]
+            dr[3 + q] = (b1[q] - b2[q] - mass * b3[q] - mass * b4[q]
+                         - (mass * dcO[q] + dIa[q] - mass * (dc[q] * c_al + c[q] * dc_al)))
         for r in range(6):
             t = 0.0
             for q in range(6):
-                t += Minv[r, q] * (kj[q] - k0[q])
-            Jac[r, 9 + j] = t / eps_w
+                t += Minv[r, q] * dr[q]
+            Jac[r, 3 + j] = t
+        # dw_j: only k moves
+        ewc = cross3(e, wc)
+        wec = cross3(w, cross3(e, c))
+        g1 = cross3(e, IRw)
+        g2 = cross3(w, (IR[0, j], IR[1, j], IR[2, j]))
+        s3 = (ewc[0] + wec[0], ewc[1] + wec[1], ewc[2] + wec[2])
+        cs3 = cross3(c, s3)
+        for q in range(3):
+            dr[q] = -mass * s3[q]
+            dr[3 + q] = -(g1[q] + g2[q]) - mass * cs3[q]
+        for r in range(6):
+            t = 0.0
+            for q in range(6):
+                t += Minv[r, q] * dr[q]
+            Jac[r, 9 + j] = t
         # dp: M^-1 [0; f_hands^x]
         for r in range(6):
             t = 0.0
@@ -429,20 +512,19 @@ def transition_and_noise(x, f, p_contacts, hand, prm, po):
         Q[9 + k, 9 + k] += h * qa[1] * qa[1]
     for k in range(6):
         Q[12 + k, 12 + k] += h * qF[k] * qF[k]
-    return A, Q
+    return A, Q, acc0
 
 
 @numba.njit(cache=True)
 def predict(x, P, f, p_contacts, hand, prm, po, x_out, P_out):
     """The prior of the next tick: x_out = the nominal one period on, P_out = A P A^T + Q."""
-    A, Q = transition_and_noise(x, f, p_contacts, hand, prm, po)
-    predict_nominal(x, f, p_contacts, hand, field(prm, po, FP_MASS)[0],
-                    field(prm, po, FP_P_OG), field(prm, po, FP_I_G).reshape((3, 3)),
-                    field(prm, po, FP_GRAVITY), field(prm, po, FP_H)[0], x_out)
+    A, Q, acc = _transition(x, f, p_contacts, hand, prm, po)
+    _advance_nominal(x, acc, field(prm, po, FP_H)[0], x_out)  # predict_nominal's step
     AP = np.empty((ERROR_SIZE, ERROR_SIZE))
-    _sparse_mm(A, P, AP)
+    idx, count = _row_nonzeros(A)
+    _sparse_mm(A, idx, count, P, AP)
     APT = np.ascontiguousarray(AP.T)  # P A^T (P symmetric)
-    _sparse_mm(A, APT, P_out)
+    _sparse_mm(A, idx, count, APT, P_out)
     for i in range(ERROR_SIZE):
         for j in range(i, ERROR_SIZE):
             s = 0.5 * (P_out[i, j] + P_out[j, i]) + Q[i, j]
@@ -454,14 +536,17 @@ def predict(x, P, f, p_contacts, hand, prm, po, x_out, P_out):
 @numba.njit(cache=True)
 def _lower_solve_inplace(L, B):
     """B <- L^-1 B (L lower triangular d x d, B d x k)."""
+    # row by row, axpy over B's contiguous columns (vectorised; each entry's sum in the
+    # same order as the dot-product form)
     d, k = B.shape[0], B.shape[1]
     for i in range(d):
         inv = 1.0 / L[i, i]
+        for q in range(i):
+            a = L[i, q]
+            for c in range(k):
+                B[i, c] -= a * B[q, c]
         for c in range(k):
-            s = B[i, c]
-            for q in range(i):
-                s -= L[i, q] * B[q, c]
-            B[i, c] = s * inv
+            B[i, c] *= inv
 
 
 @numba.njit(cache=True)
@@ -470,11 +555,12 @@ def _upper_solve_inplace(L, B):
     d, k = B.shape[0], B.shape[1]
     for i in range(d - 1, -1, -1):
         inv = 1.0 / L[i, i]
+        for q in range(i + 1, d):
+            a = L[q, i]
+            for c in range(k):
+                B[i, c] -= a * B[q, c]
         for c in range(k):
-            s = B[i, c]
-            for q in range(i + 1, d):
-                s -= L[q, i] * B[q, c]
-            B[i, c] = s * inv
+            B[i, c] *= inv
 
 
 @numba.njit(cache=True)
@@ -664,12 +750,16 @@ def kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench, gate_b):
         wrench[i, 0] = dx[12 + i]
     gate_nis = nis if bb == 0.0 else yy - zy * zy / (1.0 + zz)
     boxplus(x, dx, x_out)
+    row = np.empty(ERROR_SIZE)
     for i in range(ERROR_SIZE):
         for j in range(i, ERROR_SIZE):
-            t2 = 0.0
-            for a in range(d):
-                t2 += PHt[i, a] * B[a, j]
-            v2 = P[i, j] - t2
+            row[j] = 0.0
+        for a in range(d):
+            c = PHt[i, a]
+            for j in range(i, ERROR_SIZE):
+                row[j] += c * B[a, j]
+        for j in range(i, ERROR_SIZE):
+            v2 = P[i, j] - row[j]
             P_out[i, j] = v2
             P_out[j, i] = v2
     return nis, gate_nis, True
@@ -836,21 +926,24 @@ def compliant_update(x, P, p_contacts, R_contacts, xdot, J, hand, p_OC, R_OC, f,
                 Rm[row + c, row + a] = t2
             Rm[row + a, row + a] += s[row + a] * s[row + a]
     # PHt = P[:, a] H^T (ERROR_SIZE x m), S = H P_aa H^T + R
+    # (axpy over contiguous rows, vectorised; each entry's sum in the dot product's order)
+    HT = np.ascontiguousarray(H.T)
     PHt = np.zeros((ERROR_SIZE, m))
     for r in range(ERROR_SIZE):
-        for c in range(m):
-            t2 = 0.0
-            for q in range(ACTIVE):
-                t2 += P[r, q] * H[c, q]
-            PHt[r, c] = t2
+        for q in range(ACTIVE):
+            a = P[r, q]
+            for c in range(m):
+                PHt[r, c] += a * HT[q, c]
     S = np.empty((m, m))
     for a in range(m):
         for c in range(a, m):
-            t2 = Rm[a, c]
-            for q in range(ACTIVE):
-                t2 += H[a, q] * PHt[q, c]
-            S[a, c] = t2
-            S[c, a] = t2
+            S[a, c] = Rm[a, c]
+        for q in range(ACTIVE):
+            e = H[a, q]
+            for c in range(a, m):
+                S[a, c] += e * PHt[q, c]
+        for c in range(a + 1, m):
+            S[c, a] = S[a, c]
     nis, gate_nis, ok = kalman_correct(x, P, PHt, S, nu, x_out, P_out, wrench, gate_b)
     if not ok:
         return np.nan, np.nan, False
