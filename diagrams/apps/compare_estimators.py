@@ -409,6 +409,9 @@ def main(argv=None):
                 s["stable"] += int(stable)
                 if not stable:
                     s["diverged"][index] = reason
+                done = sum(v["runs"] for v in result["sweep"].values())
+                if done % 50 == 0 or done == len(sweep_tasks):
+                    print(f"  sweep: {done} of {len(sweep_tasks)} runs", flush=True)
     if args.sweep_from:
         result["sweep"] = json.loads(pathlib.Path(args.sweep_from).read_text())["sweep"]
     ratios = {}
