@@ -277,9 +277,11 @@ def markdown(result, heading="##") -> str:
     if not result["sweep"]:
         lines.append("| (not run) | | |")
     c = result["tick_cost"]
-    lines += ["", f"{heading} Cost of one fused controller tick (median CPU time, the two alternated)", "",
-              f"fit {c['tick_fit_us']:.1f} us, ekf {c['tick_ekf_us']:.1f} us: the filter's "
-              f"step {c['filter_step_us']:.1f} us.", ""]
+    lines += ["", f"{heading} Cost of one fused controller tick (median CPU time, the two "
+              "alternated)", "",
+              f"fit {c['tick_fit_us']:.1f} us, ekf {c['tick_ekf_us']:.1f} us: the filter adds "
+              f"{c['filter_step_us']:.1f} us to the tick (`filter_step_us`, their difference).",
+              ""]
     return "\n".join(lines)
 
 
