@@ -40,6 +40,17 @@ def atomic_path(path):
         raise
 
 
+def replace_between(text: str, begin: str, end: str, body: str, where: str = "the page") -> str:
+    """`text` with what lies between its marker lines `begin` and `end` replaced by `body`
+    (the generated part of a hand-written page: begin, a blank line, body, end). A page
+    without exactly one of each is refused: ValueError naming `where`."""
+    if text.count(begin) != 1 or text.count(end) != 1:
+        raise ValueError(f"{where}: expected one {begin!r} and one {end!r} marker line")
+    head, rest = text.split(begin)
+    _, tail = rest.split(end)
+    return f"{head}{begin}\n\n{body}\n{end}{tail}"
+
+
 def write_text_atomic(path, text: str):
     """Writes `text` to `path` so that a reader sees the old file or the new one."""
     with atomic_path(path) as tmp:

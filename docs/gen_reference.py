@@ -61,11 +61,8 @@ def summary_keys_table(summary_keys: dict | None = None) -> str:
 
 
 def _between(page_text: str, begin: str, end: str, table: str) -> str:
-    if begin not in page_text or end not in page_text:
-        raise ValueError(f"{LOG_KEYS_PAGE} lacks the marker lines {begin!r} and {end!r}")
-    head, rest = page_text.split(begin, 1)
-    _, tail = rest.split(end, 1)
-    return f"{head}{begin}\n\n{table}\n{end}{tail}"
+    return _declared("diagrams.files", "replace_between")(page_text, begin, end, table,
+                                                           str(LOG_KEYS_PAGE))
 
 
 def render_log_keys_page(page_text: str, table: str, summary_table: str | None = None) -> str:
