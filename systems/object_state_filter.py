@@ -52,7 +52,7 @@ from pydrake.systems.framework import ValueProducer
 
 from systems.leaf_system import WitnessFreeLeafSystem
 from systems.closed_chain import hand_flags, num_constraints
-from systems.declared import Choices, Range, spec
+from systems.declared import Choices, Range, check_fields, spec
 from systems.math.estimation import estimate_grasp
 from systems.math.layout import GRASP_ESTIMATE, BoundLayout
 from systems.math.object_filter import (
@@ -284,7 +284,7 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
     """The checked parameters of the filter: the believed object (mass > 0, centre of mass
     in O, inertia about the centre of mass in O's axes, positive definite), gravity, the
     controller period and the noise model. A bad value raises a ValueError naming it."""
-    from scipy.stats import chi2
+    from scipy.stats import chi2, poisson
 
     types = tuple(contact_types)
     m = num_constraints(types)
@@ -293,26 +293,10 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
                          f"divide by it), got {mass_kg!r}")
     if not (math.isfinite(period_s) and period_s > 0):
         raise ValueError(f"period_s = {period_s!r}: expected > 0")
-    if noise.grasp_model not in GRASP_MODELS:
-        raise ValueError(f"object_filter.grasp_model = {noise.grasp_model!r}: expected one "
-                         f"of {list(GRASP_MODELS)}")
-    if noise.wrench_jump_test not in WRENCH_JUMP_TESTS:
-        raise ValueError(f"object_filter.wrench_jump_test = {noise.wrench_jump_test!r}: "
-                         f"expected one of {list(WRENCH_JUMP_TESTS)}")
-    for name in ObjectFilterNoise.__dataclass_fields__:
-        if name in ("grasp_model", "wrench_jump_test"):
-            continue
-        if name == "grasp_stiffness_relative_std" and getattr(noise, name) == 0:
-            continue
-        value = getattr(noise, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            if name == "gate_probability" and 0.5 <= value < 1:
-                continue
-            raise ValueError(f"object_filter.{name} = {value!r}: expected a finite number "
-                             f"> 0 (a noise level of 0 makes the covariance singular)")
-    if not 0.5 <= noise.gate_probability < 1.0:
-        raise ValueError(f"object_filter.gate_probability = {noise.gate_probability!r}: "
-                         f"expected in [0.5, 1)")
+    # every field against its declared bound (the scenario loader's check, for a caller
+    # that builds the noise model itself): the noise levels > 0 (0 makes the covariance
+    # singular), the stiffness's relative std >= 0, the gate's probability in [0.5, 1)
+    check_fields(noise, "object_filter")
     p_OG = np.asarray(com_in_object_m, float)
     g = np.asarray(gravity, float)
     if p_OG.shape != (3,) or g.shape != (3,):
@@ -340,7 +324,6 @@ def object_filter_params(contact_types, noise: ObjectFilterNoise, mass_kg: float
         else 0.0
     # the most detections within the gate's time the stated rates allow at the gate's
     # probability (Poisson; more are a divergence)
-    from scipy.stats import poisson
     jump_limit = float(poisson.ppf(noise.gate_probability, (
         noise.wrench_jump_rate_per_s + noise.wrench_jump_false_alarm_rate_per_s)
         * gate_ticks * period_s))
