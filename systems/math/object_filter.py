@@ -223,6 +223,29 @@ def hand_wrench_about(f, p_contacts, p, hand):
     return W
 
 
+@numba.njit(cache=True, inline="always")
+def _rotated_inertia(R, I_G):
+    """R I_G R^T, the inertia about G in N's axes, as a row-major 9-tuple (R one too)."""
+    RI = (R[0] * I_G[0, 0] + R[1] * I_G[1, 0] + R[2] * I_G[2, 0],  # R I_G
+          R[0] * I_G[0, 1] + R[1] * I_G[1, 1] + R[2] * I_G[2, 1],
+          R[0] * I_G[0, 2] + R[1] * I_G[1, 2] + R[2] * I_G[2, 2],
+          R[3] * I_G[0, 0] + R[4] * I_G[1, 0] + R[5] * I_G[2, 0],
+          R[3] * I_G[0, 1] + R[4] * I_G[1, 1] + R[5] * I_G[2, 1],
+          R[3] * I_G[0, 2] + R[4] * I_G[1, 2] + R[5] * I_G[2, 2],
+          R[6] * I_G[0, 0] + R[7] * I_G[1, 0] + R[8] * I_G[2, 0],
+          R[6] * I_G[0, 1] + R[7] * I_G[1, 1] + R[8] * I_G[2, 1],
+          R[6] * I_G[0, 2] + R[7] * I_G[1, 2] + R[8] * I_G[2, 2])
+    return (RI[0] * R[0] + RI[1] * R[1] + RI[2] * R[2],  # (R I_G) R^T
+            RI[0] * R[3] + RI[1] * R[4] + RI[2] * R[5],
+            RI[0] * R[6] + RI[1] * R[7] + RI[2] * R[8],
+            RI[3] * R[0] + RI[4] * R[1] + RI[5] * R[2],
+            RI[3] * R[3] + RI[4] * R[4] + RI[5] * R[5],
+            RI[3] * R[6] + RI[4] * R[7] + RI[5] * R[8],
+            RI[6] * R[0] + RI[7] * R[1] + RI[8] * R[2],
+            RI[6] * R[3] + RI[7] * R[4] + RI[8] * R[5],
+            RI[6] * R[6] + RI[7] * R[7] + RI[8] * R[8])
+
+
 @numba.njit(cache=True)
 def spatial_inertia_and_bias(R, w, mass, p_OG, I_G, gravity):
     """(M, k) of the Newton-Euler equations about O (module docstring), M [a_O; alpha] =
@@ -230,15 +253,11 @@ def spatial_inertia_and_bias(R, w, mass, p_OG, I_G, gravity):
     spatial inertia about O in N, k gravity and the velocity terms; R the rotation
     (row-major 9-tuple), w the angular velocity (3-tuple)."""
     c = mv3(R, (p_OG[0], p_OG[1], p_OG[2]))
-    RI = np.empty((3, 3))  # R I_G
-    for i in range(3):
-        for j in range(3):
-            RI[i, j] = R[3 * i] * I_G[0, j] + R[3 * i + 1] * I_G[1, j] + R[3 * i + 2] * I_G[2, j]
+    IR = _rotated_inertia(R, I_G)
     M = np.zeros((6, 6))
     for i in range(3):  # I = R I_G R^T into M's lower right block
         for j in range(3):
-            M[3 + i, 3 + j] = (RI[i, 0] * R[3 * j] + RI[i, 1] * R[3 * j + 1]
-                               + RI[i, 2] * R[3 * j + 2])
+            M[3 + i, 3 + j] = IR[3 * i + j]
     Iw = (M[3, 3] * w[0] + M[3, 4] * w[1] + M[3, 5] * w[2],
           M[4, 3] * w[0] + M[4, 4] * w[1] + M[4, 5] * w[2],
           M[5, 3] * w[0] + M[5, 4] * w[1] + M[5, 5] * w[2])
@@ -336,6 +355,16 @@ def _sparse_mm(A, idx, count, B, out):
                 out[i, j] += a * B[q, j]
 
 
+@numba.njit(cache=True, inline="always")
+def _mv_into_column(A, x, out, col):
+    """out[:, col] = A x (mv's sums, without its allocation)."""
+    for r in range(A.shape[0]):
+        t = 0.0
+        for q in range(A.shape[1]):
+            t += A[r, q] * x[q]
+        out[r, col] = t
+
+
 @numba.njit(cache=True)
 def transition_and_noise(x, f, p_contacts, hand, prm, po):
     """(A, Q): the error-state transition over one period and the process noise at the
@@ -381,43 +410,27 @@ def _transition(x, f, p_contacts, hand, prm, po):
     # (R -> exp(dth e_j^) R) moves c = R p_OG by e_j x c and I_R = R I_G R^T by
     # e_j^ I_R + (e_j^ I_R)^T (c . dc = 0); d[a; alpha] = M^-1 (dk - dM [a; alpha]), W fixed
     c = mv3(R, (p_OG[0], p_OG[1], p_OG[2]))
-    IR = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            t = 0.0
-            for q in range(3):
-                t += (R[3 * i] * I_G[0, q] + R[3 * i + 1] * I_G[1, q]
-                      + R[3 * i + 2] * I_G[2, q]) * R[3 * j + q]
-            IR[i, j] = t
+    IR = _rotated_inertia(R, I_G)
     a_O = (acc0[0], acc0[1], acc0[2])
     alpha = (acc0[3], acc0[4], acc0[5])
     mg = (mass * gravity[0], mass * gravity[1], mass * gravity[2])
     wc = cross3(w, c)
     wwc = cross3(w, wc)
-    IRw = (IR[0, 0] * w[0] + IR[0, 1] * w[1] + IR[0, 2] * w[2],
-           IR[1, 0] * w[0] + IR[1, 1] * w[1] + IR[1, 2] * w[2],
-           IR[2, 0] * w[0] + IR[2, 1] * w[1] + IR[2, 2] * w[2])
+    IRw = mv3(IR, w)
     dr = np.empty(6)
     for j in range(3):
         e = (1.0 if j == 0 else 0.0, 1.0 if j == 1 else 0.0, 1.0 if j == 2 else 0.0)
         # dth_j
         dc = cross3(e, c)
-        dI = np.empty((3, 3))  # X + X^T, X = e^ I_R (its columns e x I_R's)
-        for b in range(3):
-            col = cross3(e, (IR[0, b], IR[1, b], IR[2, b]))
-            for a in range(3):
-                dI[a, b] = col[a]
-        for a in range(3):
-            for b in range(a, 3):
-                t = dI[a, b] + dI[b, a]
-                dI[a, b] = t
-                dI[b, a] = t
-        dIw = (dI[0, 0] * w[0] + dI[0, 1] * w[1] + dI[0, 2] * w[2],
-               dI[1, 0] * w[0] + dI[1, 1] * w[1] + dI[1, 2] * w[2],
-               dI[2, 0] * w[0] + dI[2, 1] * w[1] + dI[2, 2] * w[2])
-        dIa = (dI[0, 0] * alpha[0] + dI[0, 1] * alpha[1] + dI[0, 2] * alpha[2],
-               dI[1, 0] * alpha[0] + dI[1, 1] * alpha[1] + dI[1, 2] * alpha[2],
-               dI[2, 0] * alpha[0] + dI[2, 1] * alpha[1] + dI[2, 2] * alpha[2])
+        # dI = X + X^T, X = e^ I_R: X's columns are e x I_R's (x0, x1, x2)
+        x0 = cross3(e, (IR[0], IR[3], IR[6]))
+        x1 = cross3(e, (IR[1], IR[4], IR[7]))
+        x2 = cross3(e, (IR[2], IR[5], IR[8]))
+        dI = (x0[0] + x0[0], x1[0] + x0[1], x2[0] + x0[2],
+              x0[1] + x1[0], x1[1] + x1[1], x2[1] + x1[2],
+              x0[2] + x2[0], x1[2] + x2[1], x2[2] + x2[2])
+        dIw = mv3(dI, w)
+        dIa = mv3(dI, alpha)
         wwdc = cross3(w, cross3(w, dc))
         top_k = (-mass * wwdc[0], -mass * wwdc[1], -mass * wwdc[2])
         b1 = cross3(dc, mg)
@@ -431,26 +444,18 @@ def _transition(x, f, p_contacts, hand, prm, po):
             dr[q] = top_k[q] + mass * dca[q]
             dr[3 + q] = (b1[q] - b2[q] - mass * b3[q] - mass * b4[q]
                          - (mass * dcO[q] + dIa[q] - mass * (dc[q] * c_al + c[q] * dc_al)))
-        for r in range(6):
-            t = 0.0
-            for q in range(6):
-                t += Minv[r, q] * dr[q]
-            Jac[r, 3 + j] = t
+        _mv_into_column(Minv, dr, Jac, 3 + j)
         # dw_j: only k moves
         ewc = cross3(e, wc)
         wec = cross3(w, cross3(e, c))
         g1 = cross3(e, IRw)
-        g2 = cross3(w, (IR[0, j], IR[1, j], IR[2, j]))
+        g2 = cross3(w, (IR[j], IR[3 + j], IR[6 + j]))
         s3 = (ewc[0] + wec[0], ewc[1] + wec[1], ewc[2] + wec[2])
         cs3 = cross3(c, s3)
         for q in range(3):
             dr[q] = -mass * s3[q]
             dr[3 + q] = -(g1[q] + g2[q]) - mass * cs3[q]
-        for r in range(6):
-            t = 0.0
-            for q in range(6):
-                t += Minv[r, q] * dr[q]
-            Jac[r, 9 + j] = t
+        _mv_into_column(Minv, dr, Jac, 9 + j)
         # dp: M^-1 [0; f_hands^x]
         for r in range(6):
             t = 0.0
@@ -1030,6 +1035,20 @@ def _finite_spd_diagonal(P, x):
     return True
 
 
+@numba.njit(cache=True, inline="always")  # as a call (16 arrays passed) 0.6 us a tick here
+def _measurement_update(compliant, x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, f, prm, po,
+                        x_post, P_post, wrench):
+    """The tick's update with the grasp model of the parameters (compliant_update or the
+    rigid update): (the gated NIS, ok)."""
+    if compliant:
+        _, nis, ok = compliant_update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, f, prm, po,
+                                      x_post, P_post, wrench)
+    else:
+        _, nis, ok = update(x, P, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po, x_post,
+                            P_post, wrench)
+    return nis, ok
+
+
 @numba.njit(cache=True)
 def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, po,
                        xf_next, F_out):
@@ -1076,12 +1095,8 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
         P_prior[:, :] = P
     compliant = field(prm, po, FP_COMPLIANCE)[0] == GRASP_COMPLIANT
     wrench = np.zeros((6, 7))
-    if compliant:
-        _, nis, ok = compliant_update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC, f,
-                                      prm, po, x_post, P_post, wrench)
-    else:
-        _, nis, ok = update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm, po,
-                            x_post, P_post, wrench)
+    nis, ok = _measurement_update(compliant, x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC,
+                                  f, prm, po, x_post, P_post, wrench)
     jumps = field(xf, xo, FS_JUMPS)[0]
     # the detections' count discounted over the gate's time (exp(-1 / gate_ticks) a tick)
     recent = field(xf, xo, FS_JUMPS_RECENT)[0] * np.exp(-1.0 / field(prm, po, FP_GATE_TICKS)[0])
@@ -1103,12 +1118,8 @@ def object_filter_step(xf, xo, kin, ko, est, eo, f, hand, nv, p_OC, R_OC, prm, p
             onset = 0.0
             D[:] = 0.0
             C[:, :] = 0.0
-            if compliant:
-                _, nis, ok = compliant_update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC,
-                                              R_OC, f, prm, po, x_post, P_post, wrench)
-            else:
-                _, nis, ok = update(x, P_prior, p_c, R_c, xdot, J, hand, p_OC, R_OC, prm,
-                                    po, x_post, P_post, wrench)
+            nis, ok = _measurement_update(compliant, x, P_prior, p_c, R_c, xdot, J, hand,
+                                          p_OC, R_OC, f, prm, po, x_post, P_post, wrench)
     if not ok:
         x_post[:] = x
         P_post[:, :] = P_prior
